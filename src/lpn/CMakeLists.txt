@@ -1,0 +1,1 @@
+kessel_module(lpn DEPS Eigen3::Eigen KLU::KLU)

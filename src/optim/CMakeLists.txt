@@ -1,0 +1,1 @@
+kessel_module(optim DEPS Eigen3::Eigen)

@@ -1,0 +1,6 @@
+find_package(doctest REQUIRED)
+include(${doctest_DIR}/doctest.cmake)
+add_subdirectory(lpn)
+add_subdirectory(smc)
+add_subdirectory(optim)
+add_subdirectory(io)

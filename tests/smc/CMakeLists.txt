@@ -1,0 +1,1 @@
+kessel_test_module(smc DEPS kessel_smc)
