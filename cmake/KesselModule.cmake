@@ -2,7 +2,7 @@
 # built from every .cpp in the module's folder.
 function(kessel_module name)
   cmake_parse_arguments(ARG "" "" "DEPS" ${ARGN})
-  file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
+  file(GLOB_RECURSE sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
   if(sources)
     add_library(kessel_${name} STATIC ${sources})
     target_link_libraries(kessel_${name} PUBLIC kessel_options ${ARG_DEPS})
@@ -16,7 +16,7 @@ endfunction()
 # tests/ folder; every TEST_CASE is discovered as its own CTest test.
 function(kessel_test_module name)
   cmake_parse_arguments(ARG "" "" "DEPS" ${ARGN})
-  file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
+  file(GLOB_RECURSE sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
   if(NOT sources)
     return()
   endif()

@@ -4,6 +4,11 @@
 #include <iostream>
 #include <string>
 
+#include "io/csv_output.hpp"
+#include "io/input_error.hpp"
+#include "io/svzerod_model.hpp"
+#include "lpn/workspace.hpp"
+
 namespace kessel::app {
 namespace {
 
@@ -16,6 +21,25 @@ usage:
 exit codes: 0 done, 1 numerical failure, 2 bad input or config, 75 stopped and resumable
 )";
 
+int simulate_command(int argc, char** argv) {
+  if (argc != 4) {
+    std::cerr << "usage: kessel simulate MODEL.json OUT.csv\n";
+    return kExitBadInput;
+  }
+  const io::LoadedModel loaded = io::load_model_file(argv[2]);
+  for (const auto& w : loaded.warnings) std::cerr << "kessel: warning: " << w << "\n";
+  lpn::Workspace ws(*loaded.model);
+  io::StateRecorder states(loaded.model->num_variables());
+  const auto summary = lpn::simulate(*loaded.model, loaded.settings,
+                                     loaded.model->default_parameters().data(), ws, states);
+  if (summary.status != lpn::SolveStatus::kOk) {
+    std::cerr << "kessel: " << argv[2] << ": simulation failed: " << summary.message() << "\n";
+    return kExitNumerical;
+  }
+  io::write_file_atomically(argv[3], io::format_csv(loaded, states));
+  return kExitOk;
+}
+
 }  // namespace
 
 int run_cli(int argc, char** argv) {
@@ -27,7 +51,17 @@ int run_cli(int argc, char** argv) {
     std::cout << "kessel " << KESSEL_VERSION << "\n";
     return kExitOk;
   }
-  std::cerr << "kessel: unknown command '" << argv[1] << "' (see kessel --help)\n";
+  const std::string command = argv[1];
+  try {
+    if (command == "simulate") return simulate_command(argc, argv);
+  } catch (const io::InputError& e) {
+    std::cerr << "kessel: " << e.what() << "\n";
+    return kExitBadInput;
+  } catch (const std::exception& e) {
+    std::cerr << "kessel: internal error: " << e.what() << "\n";
+    return kExitNumerical;
+  }
+  std::cerr << "kessel: unknown command '" << command << "' (see kessel --help)\n";
   return kExitBadInput;
 }
 

@@ -1,0 +1,106 @@
+#include "io/csv_output.hpp"
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+
+#include "io/input_error.hpp"
+
+namespace kessel::io {
+
+void StateRecorder::record(double t, const double* y, const double* ydot) {
+  times.push_back(t);
+  ys.insert(ys.end(), y, y + n_);
+  ydots.insert(ydots.end(), ydot, ydot + n_);
+}
+
+namespace {
+
+void append_number(std::string& out, double v) {
+  char buf[40];
+  std::snprintf(buf, sizeof buf, ",%.16e", v);
+  out += buf;
+}
+
+// One row: name, time (empty for means), then values.
+void append_row(std::string& out, const std::string& name, const double* time,
+                const std::vector<double>& values) {
+  out += name;
+  if (time != nullptr) {
+    append_number(out, *time);
+  } else {
+    out += ',';
+  }
+  for (double v : values) append_number(out, v);
+  out += '\n';
+}
+
+// Rows for one entity whose values at state k are given by fill(k, values).
+template <class Fill>
+void append_series(std::string& out, const std::string& name, const StateRecorder& st,
+                   bool mean_only, std::size_t width, Fill fill) {
+  std::vector<double> values(width), sum(width, 0.0);
+  for (int k = 0; k < st.size(); ++k) {
+    fill(k, values);
+    if (mean_only) {
+      for (std::size_t j = 0; j < width; ++j) sum[j] += values[j];
+    } else {
+      append_row(out, name, &st.times[k], values);
+    }
+  }
+  if (!mean_only) return;
+  for (double& v : sum) v /= st.size();
+  append_row(out, name, nullptr, sum);
+}
+
+}  // namespace
+
+std::string format_csv(const LoadedModel& m, const StateRecorder& st) {
+  const lpn::Model& model = *m.model;
+  const bool d = m.output.derivative;
+  std::string out;
+  if (m.output.variable_based) {
+    out += d ? "name,time,y,ydot\n" : "name,time,y\n";
+    for (int v = 0; v < model.num_variables(); ++v)
+      append_series(out, model.variable_names()[v], st, m.output.mean_only, d ? 2 : 1,
+                    [&](int k, std::vector<double>& x) {
+                      x[0] = st.y(k)[v];
+                      if (d) x[1] = st.ydot(k)[v];
+                    });
+    return out;
+  }
+  out += "name,time,flow_in,flow_out,pressure_in,pressure_out";
+  out += d ? ",d_flow_in,d_flow_out,d_pressure_in,d_pressure_out\n" : "\n";
+  for (int e : m.vessel_blocks) {
+    const lpn::Element& el = model.element(e);
+    const int in = el.inlet_nodes()[0], outn = el.outlet_nodes()[0];
+    const int vars[4] = {model.node_flow(in), model.node_flow(outn), model.node_pressure(in),
+                         model.node_pressure(outn)};
+    append_series(out, el.name(), st, m.output.mean_only, d ? 8 : 4,
+                  [&](int k, std::vector<double>& x) {
+                    for (int j = 0; j < 4; ++j) {
+                      x[j] = st.y(k)[vars[j]];
+                      if (d) x[4 + j] = st.ydot(k)[vars[j]];
+                    }
+                  });
+  }
+  return out;
+}
+
+void write_file_atomically(const std::string& path, const std::string& text) {
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
+    if (!f) throw InputError(path, "", "cannot write output file");
+    f << text;
+    if (!f.flush()) throw InputError(path, "", "cannot write output file");
+  }
+  std::error_code ec;
+  std::filesystem::rename(tmp, path, ec);
+  if (ec) {
+    std::filesystem::remove(tmp, ec);
+    throw InputError(path, "", "cannot write output file");
+  }
+}
+
+}  // namespace kessel::io

@@ -1,0 +1,33 @@
+#pragma once
+// svZeroDSolver-compatible CSV results: vessel-based (name,time,flow_in,flow_out,pressure_in,
+// pressure_out[,d_…]) or variable-based (name,time,y[,ydot]), optionally means only; every
+// number printed as %.16e. Written to a temporary file and renamed, so a failed run leaves no
+// partial output.
+#include <string>
+#include <vector>
+
+#include "io/svzerod_model.hpp"
+#include "lpn/simulation.hpp"
+
+namespace kessel::io {
+
+// Keeps every stored state (what the CSV needs).
+class StateRecorder final : public lpn::StateObserver {
+ public:
+  explicit StateRecorder(int n) : n_(n) {}
+  void record(double t, const double* y, const double* ydot) override;
+  int size() const { return static_cast<int>(times.size()); }
+  const double* y(int k) const { return ys.data() + static_cast<std::size_t>(k) * n_; }
+  const double* ydot(int k) const { return ydots.data() + static_cast<std::size_t>(k) * n_; }
+  std::vector<double> times, ys, ydots;
+
+ private:
+  int n_;
+};
+
+// The CSV text for the recorded states.
+std::string format_csv(const LoadedModel& model, const StateRecorder& states);
+// Writes text atomically (temporary file + rename); throws InputError if it cannot.
+void write_file_atomically(const std::string& path, const std::string& text);
+
+}  // namespace kessel::io

@@ -1,0 +1,510 @@
+#include "io/svzerod_model.hpp"
+
+#include <cmath>
+#include <fstream>
+#include <array>
+#include <map>
+#include <set>
+#include <sstream>
+
+#include "io/input_error.hpp"
+#include "lpn/registry.hpp"
+
+namespace kessel::io {
+
+using nlohmann::json;
+
+namespace {
+
+// Block types of svZeroDSolver that kessel does not model (heart and closed-loop elements).
+const std::set<std::string> kUnsupported = {
+    "ClosedLoopRCR", "ClosedLoopCoronaryLeft", "ClosedLoopCoronaryRight",
+    "ClosedLoopHeartAndPulmonary", "ValveTanh", "PiecewiseValve", "ChamberElastanceInductor",
+    "ChamberElastanceInductorExponential", "LinearElastanceChamber", "ChamberSphere",
+    "BloodVesselRC", "BloodVesselRCR"};
+
+std::string fmt(double v) {
+  std::ostringstream s;
+  s.precision(17);
+  s << v;
+  return s.str();
+}
+
+class Reader {
+ public:
+  explicit Reader(std::string file) : file_(std::move(file)) {}
+
+  [[noreturn]] void fail(const std::string& path, const std::string& problem) const {
+    throw InputError(file_, path, problem);
+  }
+  const json& member(const json& obj, const std::string& path, const char* key) const {
+    if (!obj.contains(key)) fail(path, std::string("missing required field '") + key + "'");
+    return obj.at(key);
+  }
+  const json& object(const json& obj, const std::string& path, const char* key) const {
+    const json& v = member(obj, path, key);
+    if (!v.is_object()) fail(path + "." + key, "must be an object");
+    return v;
+  }
+  std::string string(const json& obj, const std::string& path, const char* key) const {
+    const json& v = member(obj, path, key);
+    if (!v.is_string()) fail(path + "." + key, "must be a string");
+    return v.get<std::string>();
+  }
+  double number(const json& v, const std::string& path) const {
+    if (!v.is_number()) fail(path, "must be a number");
+    const double x = v.get<double>();
+    if (!std::isfinite(x)) fail(path, "must be finite");
+    return x;
+  }
+  int integer(const json& v, const std::string& path, int min) const {
+    if (!v.is_number_integer() && !(v.is_number() && std::floor(v.get<double>()) == v.get<double>()))
+      fail(path, "must be an integer");
+    const double x = v.get<double>();
+    if (x < min || x > 1e9) fail(path, "must be an integer >= " + std::to_string(min));
+    return static_cast<int>(x);
+  }
+  bool boolean(const json& obj, const std::string& path, const char* key, bool fallback) const {
+    if (!obj.contains(key)) return fallback;
+    if (!obj.at(key).is_boolean()) fail(path + "." + key, "must be true or false");
+    return obj.at(key).get<bool>();
+  }
+  std::vector<double> numbers(const json& v, const std::string& path) const {
+    if (!v.is_array() || v.empty()) fail(path, "must be a non-empty array of numbers");
+    std::vector<double> out;
+    for (std::size_t k = 0; k < v.size(); ++k)
+      out.push_back(number(v[k], path + "[" + std::to_string(k) + "]"));
+    return out;
+  }
+  const std::string& file() const { return file_; }
+
+ private:
+  std::string file_;
+};
+
+// One block as read from the file, before nodes are numbered.
+struct RawBlock {
+  std::string type, name, path;
+  lpn::Category category;
+  const json* values = nullptr;  // the value object (may be null for a junction)
+  std::string values_path;
+};
+
+// The parameters of one block in registry order, flattened, validated.
+class ParameterReader {
+ public:
+  ParameterReader(const Reader& r, std::vector<std::string>& warnings)
+      : r_(r), warnings_(warnings) {}
+
+  std::vector<lpn::TimeFunction> read(const RawBlock& b, const lpn::ElementSpec& spec,
+                                      std::size_t n_inlets, std::size_t n_outlets) {
+    static const json kEmpty = json::object();
+    const json& values = b.values ? *b.values : kEmpty;
+    check_keys(b, spec, values);
+    std::vector<lpn::TimeFunction> out;
+    for (const auto& p : spec.parameters) {
+      const std::string path = b.values_path + "." + p.name;
+      const std::size_t count = p.multiplicity == lpn::Multiplicity::kPerOutlet ? n_outlets
+                                : p.multiplicity == lpn::Multiplicity::kPerPort
+                                    ? n_inlets + n_outlets
+                                    : 1;
+      if (!values.contains(p.name)) {
+        if (p.required) r_.fail(b.values_path, "missing required parameter '" + p.name + "'");
+        for (std::size_t k = 0; k < count; ++k) out.emplace_back(p.default_value);
+        continue;
+      }
+      const json& v = values.at(p.name);
+      if (p.multiplicity != lpn::Multiplicity::kScalar) {
+        read_list(v, path, p, count, out);
+      } else if (p.may_vary_in_time && v.is_array()) {
+        out.push_back(read_signal(b, values, v, path));
+      } else {
+        out.emplace_back(checked(r_.number(v, path), path, p));
+      }
+    }
+    return out;
+  }
+
+  // Period of every time-varying parameter must agree (svZeroDSolver compares exactly).
+  void note_period(const lpn::TimeFunction& f, const std::string& path) {
+    if (f.is_constant()) return;
+    if (period_path_.empty()) {
+      period_ = f.period();
+      period_path_ = path;
+    } else if (f.period() != period_) {
+      r_.fail(path, "inconsistent cardiac periods: this signal has period " + fmt(f.period()) +
+                        " but " + period_path_ + " has period " + fmt(period_));
+    }
+  }
+  double period() const { return period_; }
+  const std::string& period_path() const { return period_path_; }
+
+ private:
+  void check_keys(const RawBlock& b, const lpn::ElementSpec& spec, const json& values) const {
+    if (!values.is_object()) r_.fail(b.values_path, "must be an object");
+    for (const auto& [key, v] : values.items()) {
+      if (key.empty() || key[0] == '_' || key == "t" || key == "closed_loop_outlet") continue;
+      bool known = false;
+      for (const auto& p : spec.parameters) known = known || p.name == key;
+      if (!known) r_.fail(b.values_path + "." + key, "unknown parameter for block type " + b.type);
+    }
+  }
+  double checked(double x, const std::string& path, const lpn::ParameterSpec& p) const {
+    if (x < 0.0 && p.nonnegative) r_.fail(path, "must be >= 0 (got " + fmt(x) + ")");
+    if (x < 0.0 && p.warn_if_negative)
+      warnings_.push_back(r_.file() + ": " + path + ": negative value " + fmt(x) + " accepted");
+    return x;
+  }
+  void read_list(const json& v, const std::string& path, const lpn::ParameterSpec& p,
+                 std::size_t count, std::vector<lpn::TimeFunction>& out) {
+    if (p.multiplicity == lpn::Multiplicity::kPerPort && v.is_number()) {
+      const double x = checked(r_.number(v, path), path, p);
+      for (std::size_t k = 0; k < count; ++k) out.emplace_back(x);
+      return;
+    }
+    const auto xs = r_.numbers(v, path);
+    if (xs.size() != count)
+      r_.fail(path, "needs " + std::to_string(count) + " values (one per " +
+                        (p.multiplicity == lpn::Multiplicity::kPerOutlet ? "outlet" : "port") +
+                        "), got " + std::to_string(xs.size()));
+    for (std::size_t k = 0; k < xs.size(); ++k)
+      out.emplace_back(checked(xs[k], path + "[" + std::to_string(k) + "]", p));
+  }
+  lpn::TimeFunction read_signal(const RawBlock& b, const json& values, const json& v,
+                                const std::string& path) {
+    const auto x = r_.numbers(v, path);
+    if (!values.contains("t")) r_.fail(b.values_path, "missing 't' for time-varying " + path);
+    const auto t = r_.numbers(values.at("t"), b.values_path + ".t");
+    if (t.size() != x.size())
+      r_.fail(path, "has " + std::to_string(x.size()) + " values but " + b.values_path + ".t has " +
+                        std::to_string(t.size()));
+    if (x.size() == 1) return lpn::TimeFunction(x[0]);
+    for (std::size_t k = 1; k < t.size(); ++k)
+      if (!(t[k] > t[k - 1])) r_.fail(b.values_path + ".t", "must be strictly increasing");
+    lpn::TimeFunction f(t, x);
+    note_period(f, path);
+    return f;
+  }
+
+  const Reader& r_;
+  std::vector<std::string>& warnings_;
+  double period_ = -1.0;
+  std::string period_path_;
+};
+
+}  // namespace
+
+json read_json_file(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw InputError(path, "", "cannot open file");
+  try {
+    return json::parse(in);
+  } catch (const json::parse_error& e) {
+    throw InputError(path, "", std::string("malformed JSON: ") + e.what());
+  }
+}
+
+LoadedModel load_model_file(const std::string& path) { return load_model(read_json_file(path), path); }
+
+namespace {
+
+struct Builder {
+  const Reader& r;
+  LoadedModel& out;
+  std::vector<RawBlock> blocks;
+  std::map<std::string, int> by_name;
+  std::vector<std::pair<int, int>> connections;  // (upstream block, downstream block)
+
+  int add_block(RawBlock b) {
+    if (by_name.count(b.name)) r.fail(b.path, "duplicate block name '" + b.name + "'");
+    by_name[b.name] = static_cast<int>(blocks.size());
+    blocks.push_back(std::move(b));
+    return static_cast<int>(blocks.size()) - 1;
+  }
+  const lpn::ElementSpec& spec_of(const std::string& type, const std::string& path,
+                                  lpn::Category category) const {
+    if (kUnsupported.count(type))
+      r.fail(path, "unsupported block type '" + type + "' (heart and closed-loop elements are "
+                   "not part of kessel)");
+    const lpn::ElementSpec* spec = lpn::find_element_spec(type);
+    if (spec == nullptr || spec->category != category) {
+      std::string known;
+      for (const auto& t : lpn::registered_types(category)) known += (known.empty() ? "" : ", ") + t;
+      r.fail(path, "unknown block type '" + type + "' (known: " + known + ")");
+    }
+    return *spec;
+  }
+};
+
+void reject_heart_sections(const Reader& r, const json& doc) {
+  for (const char* key : {"chambers", "valves", "closed_loop_blocks",
+                          "external_solver_coupling_blocks"}) {
+    if (!doc.contains(key)) continue;
+    const json& v = doc.at(key);
+    if (!v.is_array()) r.fail(key, "must be an array");
+    if (v.empty()) continue;
+    const json& first = v[0];
+    std::string type = "?";
+    for (const char* t : {"type", "closed_loop_type"})
+      if (first.is_object() && first.contains(t) && first.at(t).is_string())
+        type = first.at(t).get<std::string>();
+    r.fail(std::string(key) + "[0]", "unsupported block type '" + type +
+                                         "' (heart, valve, chamber and coupling blocks are not "
+                                         "part of kessel)");
+  }
+}
+
+const json& array_field(const Reader& r, const json& doc, const char* key, bool required) {
+  static const json kEmpty = json::array();
+  if (!doc.contains(key)) {
+    if (required) r.fail("", std::string("missing required field '") + key + "'");
+    return kEmpty;
+  }
+  if (!doc.at(key).is_array()) r.fail(key, "must be an array");
+  return doc.at(key);
+}
+
+void read_simulation_parameters(const Reader& r, const json& doc, LoadedModel& out) {
+  const json& sp = r.object(doc, "", "simulation_parameters");
+  const std::string path = "simulation_parameters";
+  auto& s = out.settings;
+  if (r.boolean(sp, path, "coupled_simulation", false))
+    r.fail(path + ".coupled_simulation", "external solver coupling is not supported");
+  s.number_of_cardiac_cycles =
+      r.integer(r.member(sp, path, "number_of_cardiac_cycles"), path + ".number_of_cardiac_cycles", 1);
+  s.number_of_time_pts_per_cardiac_cycle =
+      r.integer(r.member(sp, path, "number_of_time_pts_per_cardiac_cycle"),
+                path + ".number_of_time_pts_per_cardiac_cycle", 2);
+  auto num = [&](const char* key, double fallback) {
+    return sp.contains(key) ? r.number(sp.at(key), path + "." + key) : fallback;
+  };
+  s.absolute_tolerance = num("absolute_tolerance", 1e-8);
+  if (s.absolute_tolerance <= 0.0) r.fail(path + ".absolute_tolerance", "must be > 0");
+  s.maximum_nonlinear_iterations =
+      sp.contains("maximum_nonlinear_iterations")
+          ? r.integer(sp.at("maximum_nonlinear_iterations"), path + ".maximum_nonlinear_iterations", 1)
+          : 30;
+  s.steady_initial = r.boolean(sp, path, "steady_initial", true);
+  s.rho_infty = num("rho_infty", 0.5);
+  if (s.rho_infty < 0.0 || s.rho_infty > 1.0) r.fail(path + ".rho_infty", "must be in [0, 1]");
+  out.output.variable_based = r.boolean(sp, path, "output_variable_based", false);
+  out.output.mean_only = r.boolean(sp, path, "output_mean_only", false);
+  out.output.derivative = r.boolean(sp, path, "output_derivative", false);
+  s.output_all_cycles = r.boolean(sp, path, "output_all_cycles", false);
+  s.output_interval = sp.contains("output_interval")
+                          ? r.integer(sp.at("output_interval"), path + ".output_interval", 1)
+                          : 1;
+  s.use_cycle_to_cycle_error = r.boolean(sp, path, "use_cycle_to_cycle_error", false);
+  s.sim_cycle_to_cycle_percent_error = num("sim_cycle_to_cycle_percent_error", 1.0);
+  if (s.use_cycle_to_cycle_error && !(s.sim_cycle_to_cycle_percent_error > 0.0))
+    r.fail(path + ".sim_cycle_to_cycle_percent_error", "must be > 0");
+  s.cardiac_period = num("cardiac_period", -1.0);
+}
+
+
+int find_root(std::vector<int>& parent, int i) {
+  while (parent[i] != i) i = parent[i] = parent[parent[i]];
+  return i;
+}
+
+void check_ports(const Reader& r, const RawBlock& blk, std::size_t n_in, std::size_t n_out) {
+  using lpn::Category;
+  if (blk.category == Category::kVessel) {
+    if (n_in != 1)
+      r.fail(blk.path, "vessel '" + blk.name + "' has " + std::to_string(n_in) +
+                           " inlet connections (needs exactly one: an inlet boundary condition "
+                           "or a junction outlet)");
+    if (n_out != 1)
+      r.fail(blk.path, "vessel '" + blk.name + "' has " + std::to_string(n_out) +
+                           " outlet connections (needs exactly one: an outlet boundary "
+                           "condition or a junction inlet)");
+  } else if (blk.category == Category::kBoundaryCondition) {
+    if (n_in + n_out != 1)
+      r.fail(blk.path, "boundary condition '" + blk.name + "' is used by " +
+                           std::to_string(n_in + n_out) + " vessel ends (needs exactly one)");
+  } else if (blk.type == "BloodVesselJunction" && n_in != 1) {
+    r.fail(blk.path + ".inlet_vessels", "a BloodVesselJunction has exactly one inlet");
+  }
+}
+
+void check_connected(const Reader& r, const Builder& b) {
+  std::vector<int> parent(b.blocks.size());
+  for (std::size_t i = 0; i < parent.size(); ++i) parent[i] = static_cast<int>(i);
+  for (auto [u, d] : b.connections) parent[find_root(parent, u)] = find_root(parent, d);
+  for (std::size_t i = 1; i < b.blocks.size(); ++i)
+    if (find_root(parent, static_cast<int>(i)) != find_root(parent, 0))
+      r.fail(b.blocks[i].path, "block '" + b.blocks[i].name + "' is not connected to '" +
+                                   b.blocks[0].name + "': the network is disconnected");
+}
+
+double resolve_period(const Reader& r, const ParameterReader& params, double t_param) {
+  const bool given = t_param != -1.0;
+  if (given && !(t_param > 0.0))
+    r.fail("simulation_parameters.cardiac_period", "must be > 0");
+  if (params.period() > 0.0) {
+    if (given && params.period() != t_param)
+      r.fail("simulation_parameters.cardiac_period",
+             "inconsistent cardiac periods: cardiac_period is " + fmt(t_param) + " but " +
+                 params.period_path() + " has period " + fmt(params.period()));
+    return params.period();
+  }
+  return given ? t_param : 1.0;
+}
+
+std::vector<double> read_initial(const Reader& r, const json& doc, const char* key,
+                                 const lpn::Model& model, bool all_keys) {
+  std::vector<double> y;
+  if (!doc.contains(key)) return y;
+  const json& ic = doc.at(key);
+  if (!ic.is_object()) r.fail(key, "must be an object");
+  y.assign(static_cast<std::size_t>(model.num_variables()), 0.0);
+  for (const auto& [name, v] : ic.items()) {
+    const double x = r.number(v, std::string(key) + "." + name);
+    if (all_keys && (name == "pressure_all" || name == "flow_all")) continue;
+    const int k = model.variable_index(name);
+    if (k < 0) r.fail(std::string(key) + "." + name, "no variable named '" + name + "' in the model");
+    y[k] = x;
+  }
+  if (!all_keys) return y;
+  for (int k = 0; k < model.num_variables(); ++k) {
+    const std::string& name = model.variable_names()[k];
+    if (ic.contains(name)) continue;
+    const bool pressure = name.rfind("pressure:", 0) == 0;
+    if (pressure && ic.contains("pressure_all")) y[k] = ic.at("pressure_all").get<double>();
+    else if (!pressure && name.rfind("flow:", 0) == 0 && ic.contains("flow_all"))
+      y[k] = ic.at("flow_all").get<double>();
+  }
+  return y;
+}
+
+void build_network(Builder& b, const json& doc) {
+  const Reader& r = b.r;
+  LoadedModel& out = b.out;
+  auto& net = out.network;
+  std::vector<std::vector<int>> in(b.blocks.size()), outn(b.blocks.size());
+  for (auto [u, d] : b.connections) {
+    const int node = static_cast<int>(net.node_names.size());
+    net.node_names.push_back(b.blocks[u].name + ":" + b.blocks[d].name);
+    outn[u].push_back(node);
+    in[d].push_back(node);
+  }
+  if (b.blocks.empty()) r.fail("", "the model has no blocks");
+  for (std::size_t i = 0; i < b.blocks.size(); ++i) check_ports(r, b.blocks[i], in[i].size(), outn[i].size());
+  check_connected(r, b);
+  ParameterReader params(r, out.warnings);
+  for (std::size_t i = 0; i < b.blocks.size(); ++i) {
+    const RawBlock& blk = b.blocks[i];
+    const auto* spec = lpn::find_element_spec(blk.type);
+    net.blocks.push_back({blk.type, blk.name, in[i], outn[i],
+                          params.read(blk, *spec, in[i].size(), outn[i].size())});
+    if (blk.category == lpn::Category::kVessel) out.vessel_blocks.push_back(static_cast<int>(i));
+  }
+  auto& s = out.settings;
+  s.cardiac_period = resolve_period(r, params, s.cardiac_period);
+  out.model = std::make_unique<lpn::Model>(net);
+  s.initial_y = read_initial(r, doc, "initial_condition", *out.model, true);
+  s.initial_ydot = read_initial(r, doc, "initial_condition_d", *out.model, false);
+}
+
+}  // namespace
+
+LoadedModel load_model(const json& doc, const std::string& file) {
+  Reader r(file);
+  LoadedModel out;
+  out.file = file;
+  if (!doc.is_object()) r.fail("", "the top level must be a JSON object");
+  reject_heart_sections(r, doc);
+  read_simulation_parameters(r, doc, out);
+  Builder b{r, out, {}, {}, {}};
+
+  // Blocks in svZeroDSolver's creation order: vessels, boundary conditions, junctions.
+  const json& vessels = array_field(r, doc, "vessels", false);
+  const json& bcs = array_field(r, doc, "boundary_conditions", true);
+  const json& junctions = array_field(r, doc, "junctions", false);
+  std::map<long long, std::string> vessel_by_id;
+  for (std::size_t i = 0; i < vessels.size(); ++i) {
+    const std::string path = "vessels[" + std::to_string(i) + "]";
+    const json& v = vessels[i];
+    if (!v.is_object()) r.fail(path, "must be an object");
+    RawBlock blk{v.contains("zero_d_element_type") ? r.string(v, path, "zero_d_element_type")
+                                                   : std::string("BloodVessel"),
+                 r.string(v, path, "vessel_name"), path, lpn::Category::kVessel, nullptr, ""};
+    b.spec_of(blk.type, path + ".zero_d_element_type", lpn::Category::kVessel);
+    blk.values = &r.object(v, path, "zero_d_element_values");
+    blk.values_path = path + ".zero_d_element_values";
+    if (v.contains("vessel_id")) {
+      const long long id = r.integer(v.at("vessel_id"), path + ".vessel_id", 0);
+      if (vessel_by_id.count(id)) r.fail(path + ".vessel_id", "duplicate vessel_id " + std::to_string(id));
+      vessel_by_id[id] = blk.name;
+    }
+    b.add_block(std::move(blk));
+  }
+  for (std::size_t i = 0; i < bcs.size(); ++i) {
+    const std::string path = "boundary_conditions[" + std::to_string(i) + "]";
+    const json& v = bcs[i];
+    if (!v.is_object()) r.fail(path, "must be an object");
+    RawBlock blk{r.string(v, path, "bc_type"), r.string(v, path, "bc_name"), path,
+                 lpn::Category::kBoundaryCondition, nullptr, ""};
+    b.spec_of(blk.type, path + ".bc_type", lpn::Category::kBoundaryCondition);
+    blk.values = &r.object(v, path, "bc_values");
+    blk.values_path = path + ".bc_values";
+    b.add_block(std::move(blk));
+  }
+  // Connections in the peer's node order: vessel BCs, then junction ports.
+  for (std::size_t i = 0; i < vessels.size(); ++i) {
+    const std::string path = "vessels[" + std::to_string(i) + "]";
+    const json& v = vessels[i];
+    const int self = b.by_name.at(v.at("vessel_name").get<std::string>());
+    if (!v.contains("boundary_conditions")) continue;
+    const json& bc = r.object(v, path, "boundary_conditions");
+    for (const char* end : {"inlet", "outlet"}) {
+      if (!bc.contains(end)) continue;
+      const std::string name = r.string(bc, path + ".boundary_conditions", end);
+      auto it = b.by_name.find(name);
+      if (it == b.by_name.end() || b.blocks[it->second].category != lpn::Category::kBoundaryCondition)
+        r.fail(path + ".boundary_conditions." + end, "no boundary condition named '" + name + "'");
+      if (std::string(end) == "inlet")
+        b.connections.emplace_back(it->second, self);
+      else
+        b.connections.emplace_back(self, it->second);
+    }
+  }
+  for (std::size_t i = 0; i < junctions.size(); ++i) {
+    const std::string path = "junctions[" + std::to_string(i) + "]";
+    const json& v = junctions[i];
+    if (!v.is_object()) r.fail(path, "must be an object");
+    RawBlock blk{r.string(v, path, "junction_type"), r.string(v, path, "junction_name"), path,
+                 lpn::Category::kJunction, nullptr, path + ".junction_values"};
+    b.spec_of(blk.type, path + ".junction_type", lpn::Category::kJunction);
+    if (v.contains("junction_values")) blk.values = &r.object(v, path, "junction_values");
+    const int self = b.add_block(std::move(blk));
+    const bool by_id = v.contains("inlet_vessels") || v.contains("outlet_vessels");
+    for (const char* side : by_id ? std::array{"inlet_vessels", "outlet_vessels"}
+                                  : std::array{"inlet_blocks", "outlet_blocks"}) {
+      const json& list = r.member(v, path, side);
+      const std::string lpath = path + "." + side;
+      if (!list.is_array() || list.empty()) r.fail(lpath, "must be a non-empty array");
+      for (std::size_t k = 0; k < list.size(); ++k) {
+        const std::string kpath = lpath + "[" + std::to_string(k) + "]";
+        std::string name;
+        if (by_id) {
+          const long long id = r.integer(list[k], kpath, 0);
+          if (!vessel_by_id.count(id)) r.fail(kpath, "no vessel with vessel_id " + std::to_string(id));
+          name = vessel_by_id.at(id);
+        } else {
+          if (!list[k].is_string()) r.fail(kpath, "must be a block name");
+          name = list[k].get<std::string>();
+          if (!b.by_name.count(name)) r.fail(kpath, "no block named '" + name + "'");
+        }
+        const int other = b.by_name.at(name);
+        if (side[0] == 'i') b.connections.emplace_back(other, self);
+        else b.connections.emplace_back(self, other);
+      }
+    }
+  }
+  build_network(b, doc);
+  out.json = doc;
+  return out;
+}
+
+}  // namespace kessel::io

@@ -1,0 +1,40 @@
+#pragma once
+// Reader of svZeroDSolver input files (the peer's JSON format, unchanged): validates every
+// field, resolves the cardiac period, orders blocks and nodes exactly as the peer does (so
+// variable names and CSV rows match), and builds an immutable lpn::Model.
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "lpn/model.hpp"
+#include "lpn/simulation.hpp"
+
+namespace kessel::io {
+
+struct OutputOptions {
+  bool variable_based = false;
+  bool mean_only = false;
+  bool derivative = false;
+};
+
+struct LoadedModel {
+  std::string file;
+  nlohmann::json json;  // the parsed input, kept for writing derived models
+  lpn::NetworkDescription network;
+  std::unique_ptr<lpn::Model> model;
+  lpn::SimulationSettings settings;
+  OutputOptions output;
+  std::vector<std::string> warnings;  // accepted but suspicious input (e.g. negative stenosis)
+  std::vector<int> vessel_blocks;     // element indices of vessels, in file order
+};
+
+// Parses a file; throws InputError naming file, JSON path and problem.
+LoadedModel load_model_file(const std::string& path);
+// Same from an already parsed document; `file` is used in messages.
+LoadedModel load_model(const nlohmann::json& doc, const std::string& file);
+// Parses JSON text from a file with a clear error (shared by every config reader).
+nlohmann::json read_json_file(const std::string& path);
+
+}  // namespace kessel::io

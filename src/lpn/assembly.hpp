@@ -1,0 +1,25 @@
+#pragma once
+// Assembly of the global system E·ẏ + F·y + c (paper eq. 6) from the elements, into the value
+// arrays of a Workspace, each part only when what it depends on changed.
+#include "lpn/model.hpp"
+#include "lpn/workspace.hpp"
+
+namespace kessel::lpn {
+
+// E and F from the parameters, for a steady or unsteady phase; also selects the nonlinear
+// elements for these parameters. Clears c and dc/dy, dc/dẏ.
+void assemble_matrices(const Model& model, const double* params, const EvalContext& ctx,
+                       Workspace& ws);
+// Time-dependent c (and E, F entries of time-varying elements) at ctx.t.
+void assemble_time(const Model& model, const double* params, const EvalContext& ctx,
+                   Workspace& ws);
+// Solution-dependent c, dc/dy, dc/dẏ at (y, ẏ).
+void assemble_solution(const Model& model, const double* params, const double* y,
+                       const double* ydot, Workspace& ws);
+// r = −(E·ẏ + F·y + c_time + c_solution); returns max_i |r_i| (NaN if any entry is not finite).
+double assemble_residual(const Model& model, const double* y, const double* ydot, Workspace& ws);
+// Initial-state constants of every element that has them (coronary BCs).
+void compute_state_constants(const Model& model, const double* params, const EvalContext& ctx,
+                             Workspace& ws);
+
+}  // namespace kessel::lpn

@@ -1,0 +1,41 @@
+#include "lpn/element.hpp"
+
+#include "lpn/check.hpp"
+
+namespace kessel::lpn {
+
+Element::Element(Connections connections, std::vector<TimeFunction> parameters)
+    : name_(std::move(connections.name)),
+      inlet_nodes_(std::move(connections.inlet_nodes)),
+      outlet_nodes_(std::move(connections.outlet_nodes)),
+      parameters_(std::move(parameters)) {
+  parameter_means_.reserve(parameters_.size());
+  for (const auto& f : parameters_) parameter_means_.push_back(f.mean());
+}
+
+void Element::bind(int first_equation, std::vector<int> internal_variables, int first_parameter) {
+  first_eq_ = first_equation;
+  first_param_ = first_parameter;
+  KESSEL_CHECK(variables_.size() == 2 * (inlet_nodes_.size() + outlet_nodes_.size()));
+  variables_.insert(variables_.end(), internal_variables.begin(), internal_variables.end());
+}
+
+void Element::set_node_variables(const std::vector<std::pair<int, int>>& node_pq) {
+  variables_.clear();
+  for (int node : inlet_nodes_) {
+    variables_.push_back(node_pq[node].first);
+    variables_.push_back(node_pq[node].second);
+  }
+  for (int node : outlet_nodes_) {
+    variables_.push_back(node_pq[node].first);
+    variables_.push_back(node_pq[node].second);
+  }
+}
+
+double Element::param(int k, const double* p, const EvalContext& ctx) const {
+  const TimeFunction& f = parameters_[k];
+  if (f.is_constant()) return p[k];
+  return ctx.steady ? parameter_means_[k] : f(ctx.t);
+}
+
+}  // namespace kessel::lpn

@@ -1,0 +1,132 @@
+#pragma once
+// Base class of every LPN element (paper eq. 6): an element owns a contiguous block of global
+// equations and contributes  E·ẏ + F·y + c(t, y, ẏ)  to them. Contributions are kept apart by
+// what they depend on, so that each is assembled only as often as it changes:
+//   stamp_matrices : E and F entries from the parameters (once per solve),
+//   stamp_time     : time-dependent c entries, and matrix entries if time_varying_matrix(),
+//   stamp_solution : solution-dependent c with dc/dy and dc/dẏ (every Newton iteration).
+// The inverse problem (paper eq. 10) uses parameter_jacobian: dr/dα at a given (y, ẏ).
+//
+// Local numbering: variables are the element's nodes (P then Q of each, inlets first, then
+// outlets) followed by its internal variables; equations are numbered from 0. Elements are
+// immutable once the Model is built and are used from many threads through const&.
+#include <span>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "lpn/check.hpp"
+#include "lpn/time_function.hpp"
+
+namespace kessel::lpn {
+
+// What a stamp writes into: one element's view of the global value arrays.
+class Stamp {
+ public:
+  Stamp(const int* slots, int n_vars, int first_eq, double* E, double* F, double* dc_dy,
+        double* dc_dydot, double* c)
+      : slots_(slots), n_vars_(n_vars), first_eq_(first_eq), E_(E), F_(F), dc_dy_(dc_dy),
+        dc_dydot_(dc_dydot), c_(c) {}
+  void E(int eq, int var, double v) const { E_[slot(eq, var)] = v; }
+  void F(int eq, int var, double v) const { F_[slot(eq, var)] = v; }
+  void dc_dy(int eq, int var, double v) const { dc_dy_[slot(eq, var)] = v; }
+  void dc_dydot(int eq, int var, double v) const { dc_dydot_[slot(eq, var)] = v; }
+  void c(int eq, double v) const { c_[first_eq_ + eq] = v; }
+
+ private:
+  int slot(int eq, int var) const {
+    const int k = slots_[eq * n_vars_ + var];
+    KESSEL_CHECK(k >= 0);  // the element wrote outside the structure() it declared
+    return k;
+  }
+  const int* slots_;
+  int n_vars_, first_eq_;
+  double *E_, *F_, *dc_dy_, *dc_dydot_, *c_;
+};
+
+// Where, when and in which mode an element is evaluated.
+struct EvalContext {
+  double t = 0.0;
+  bool steady = false;   // steady_initial pre-run: time functions at their mean, see elements
+  double period = 1.0;   // the model's cardiac period T
+  const double* state_constants = nullptr;  // this element's initial-state constants, if any
+};
+
+// Row-major dense dr/dα of one element: rows = its equations, cols = its parameters.
+struct ParameterJacobian {
+  double* values;
+  int n_params;
+  double& operator()(int eq, int param) const { return values[eq * n_params + param]; }
+};
+
+class Element {
+ public:
+  struct Connections {
+    std::string name;
+    std::vector<int> inlet_nodes, outlet_nodes;  // node ids, each node = (P, Q) variables
+  };
+  Element(Connections connections, std::vector<TimeFunction> parameters);
+  virtual ~Element() = default;
+  Element(const Element&) = delete;
+  Element& operator=(const Element&) = delete;
+
+  const std::string& name() const { return name_; }
+  virtual const char* type() const = 0;
+  virtual int num_equations() const = 0;
+  virtual std::vector<std::string> internal_variable_names() const { return {}; }
+  // Local (eq, var) pairs that E, F, dc/dy or dc/dẏ may touch (the element's pattern).
+  virtual std::vector<std::pair<int, int>> structure() const = 0;
+
+  virtual void stamp_matrices(const double* p, const EvalContext& ctx, const Stamp& s) const = 0;
+  virtual void stamp_time(const double* /*p*/, const EvalContext& /*ctx*/,
+                          const Stamp& /*s*/) const {}
+  virtual void stamp_solution(const double* /*p*/, const double* /*y*/, const double* /*ydot*/,
+                              const Stamp& /*s*/) const {}
+  virtual bool time_dependent() const { return false; }
+  virtual bool time_varying_matrix() const { return false; }
+  // Whether stamp_solution contributes for these parameter values (e.g. stenosis S != 0).
+  virtual bool nonlinear(const double* /*p*/) const { return false; }
+  // Constants an element fixes from the initial state of the unsteady run (coronary BCs:
+  // P_im,0 and P_cim,0), computed after the steady pre-run; ctx.t = 0.
+  virtual int num_state_constants() const { return 0; }
+  virtual void compute_state_constants(const double* /*p*/, const double* /*y*/,
+                                       const double* /*ydot*/, const EvalContext& /*ctx*/,
+                                       double* /*out*/) const {}
+  // dr/dα at local (y, ẏ) (local numbering); false if the element cannot be optimized.
+  virtual bool parameter_jacobian(const double* /*p*/, const double* /*y*/,
+                                  const double* /*ydot*/, const ParameterJacobian& /*J*/) const {
+    return false;
+  }
+
+  // Set by the model builder.
+  void bind(int first_equation, std::vector<int> internal_variables, int first_parameter);
+  int first_equation() const { return first_eq_; }
+  int first_parameter() const { return first_param_; }
+  int num_parameters() const { return static_cast<int>(parameters_.size()); }
+  const std::vector<int>& inlet_nodes() const { return inlet_nodes_; }
+  const std::vector<int>& outlet_nodes() const { return outlet_nodes_; }
+  // Global variable id of each local variable.
+  const std::vector<int>& variables() const { return variables_; }
+  void set_node_variables(const std::vector<std::pair<int, int>>& node_pq);
+  const TimeFunction& parameter_function(int k) const { return parameters_[k]; }
+
+ protected:
+  // Parameter k: the solve's scalar p[k] unless the file gave it as a function of time.
+  double param(int k, const double* p, const EvalContext& ctx) const;
+  int n_inlets() const { return static_cast<int>(inlet_nodes_.size()); }
+  int n_outlets() const { return static_cast<int>(outlet_nodes_.size()); }
+  // Local variable ids of node j (inlets first, then outlets).
+  static int P(int node) { return 2 * node; }
+  static int Q(int node) { return 2 * node + 1; }
+  int internal(int k) const { return 2 * (n_inlets() + n_outlets()) + k; }
+
+ private:
+  std::string name_;
+  std::vector<int> inlet_nodes_, outlet_nodes_;
+  std::vector<TimeFunction> parameters_;
+  std::vector<double> parameter_means_;
+  std::vector<int> variables_;
+  int first_eq_ = -1, first_param_ = -1;
+};
+
+}  // namespace kessel::lpn

@@ -1,0 +1,24 @@
+#pragma once
+// PRESSURE boundary condition: prescribes the pressure at its node.
+//   0: P − P̂(t) = 0          F = [1 0], c = −P̂(t)
+// Local variables: 0 P, 1 Q. Parameters: P (constant or periodic over `t`).
+#include "lpn/element.hpp"
+
+namespace kessel::lpn {
+
+class PressureBC final : public Element {
+ public:
+  using Element::Element;
+  const char* type() const override { return "PRESSURE"; }
+  int num_equations() const override { return 1; }
+  std::vector<std::pair<int, int>> structure() const override { return {{0, 0}}; }
+  void stamp_matrices(const double*, const EvalContext&, const Stamp& s) const override {
+    s.F(0, 0, 1.0);
+  }
+  void stamp_time(const double* p, const EvalContext& ctx, const Stamp& s) const override {
+    s.c(0, -param(0, p, ctx));
+  }
+  bool time_dependent() const override { return true; }
+};
+
+}  // namespace kessel::lpn

@@ -1,0 +1,43 @@
+#pragma once
+// Generalized-α time integration with Newton–Raphson (paper appendix B.1; Jansen et al. 2000),
+// as svZeroDSolver does it:
+//   α_m = (3 − ρ∞)/(2(1 + ρ∞)),  α_f = 1/(1 + ρ∞),  γ = ½ + α_m − α_f,
+//   predictor ẏ⁰ = ẏₙ(γ − 1)/γ, y⁰ = yₙ; iterate at (y_{n+α_f}, ẏ_{n+α_m}), time tₙ + α_f·Δt:
+//   r = −(E·ẏ + F·y + c) and stop when max|r| < tol (checked before each solve), else
+//   K·Δẏ = r with K = α_m(E + ∂c/∂ẏ) + α_f·γ·Δt(F + ∂c/∂y);  ẏ += Δẏ, y += γΔt·Δẏ.
+// The LU of K is reused while it still contracts the residual well (chord Newton): a linear
+// network factors once per run, a stenosed one only when the iteration slows down. The
+// converged step satisfies the same tolerance as exact Newton.
+#include "lpn/model.hpp"
+#include "lpn/workspace.hpp"
+
+namespace kessel::lpn {
+
+struct IntegratorSettings {
+  double rho_infty = 0.5;
+  double dt = 0.0;
+  double absolute_tolerance = 1e-8;
+  int maximum_nonlinear_iterations = 30;
+};
+
+class GeneralizedAlpha {
+ public:
+  GeneralizedAlpha(const Model& model, IntegratorSettings settings);
+  // Assembles E and F for a phase (steady pre-run or unsteady run) into ws.
+  void begin(const double* params, const EvalContext& ctx, Workspace& ws) const;
+  // Advances (ws.y, ws.ydot) from t_n to t_n + Δt. On failure ws keeps the last iterate.
+  SolveStatus step(const double* params, double t_n, const EvalContext& ctx,
+                   Workspace& ws) const;
+
+  double alpha_m() const { return alpha_m_; }
+  double alpha_f() const { return alpha_f_; }
+  double gamma() const { return gamma_; }
+
+ private:
+  bool refactor(Workspace& ws) const;
+  const Model& model_;
+  IntegratorSettings settings_;
+  double alpha_m_, alpha_f_, gamma_;
+};
+
+}  // namespace kessel::lpn

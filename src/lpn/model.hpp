@@ -1,0 +1,77 @@
+#pragma once
+// The immutable LPN model: elements, nodes, the global DOF map, the sparsity pattern of the
+// system and its symbolic LU. Built once from a NetworkDescription, then shared read-only by
+// every thread (all members const after construction); a solve's mutable state lives in a
+// Workspace (lpn/workspace.hpp) and its parameter values are passed as an argument.
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "lpn/element.hpp"
+#include "lpn/registry.hpp"
+#include "lpn/sparse.hpp"
+#include "lpn/sparse_lu.hpp"
+
+namespace kessel::lpn {
+
+struct BlockDescription {
+  std::string type;  // registry key, e.g. "BloodVessel", "RCR", "NORMAL_JUNCTION"
+  std::string name;
+  std::vector<int> inlet_nodes, outlet_nodes;  // indices into NetworkDescription::node_names
+  std::vector<TimeFunction> parameters;        // in the registry's flattened parameter order
+};
+
+struct NetworkDescription {
+  std::vector<std::string> node_names;  // a node joins one upstream and one downstream block
+  std::vector<BlockDescription> blocks; // in DOF-assignment order
+};
+
+class Model {
+ public:
+  explicit Model(const NetworkDescription& network);
+  Model(const Model&) = delete;
+  Model& operator=(const Model&) = delete;
+
+  int num_variables() const { return static_cast<int>(variable_names_.size()); }
+  const std::vector<std::string>& variable_names() const { return variable_names_; }
+  int variable_index(const std::string& name) const;  // -1 if absent
+  const std::vector<std::string>& node_names() const { return node_names_; }
+  int node_pressure(int node) const { return node_pq_[node].first; }
+  int node_flow(int node) const { return node_pq_[node].second; }
+
+  int num_elements() const { return static_cast<int>(elements_.size()); }
+  const Element& element(int i) const { return *elements_[i]; }
+  Category category(int i) const { return categories_[i]; }
+  // The element upstream / downstream of a node.
+  int node_upstream(int node) const { return node_up_[node]; }
+  int node_downstream(int node) const { return node_down_[node]; }
+  int element_index(const std::string& name) const;  // -1 if absent
+  const int* element_slots(int i) const { return slots_[i].data(); }
+  const std::vector<int>& time_dependent_elements() const { return time_elements_; }
+  // True when some element's E or F depends on time (K must be refactored every step).
+  bool time_varying_matrix() const { return time_matrix_; }
+  // Nonlinear elements for these parameter values (a model without stenosis has none).
+  std::vector<int> nonlinear_elements(const double* params) const;
+
+  // Scalar parameters of all elements, concatenated in element order (file values).
+  const std::vector<double>& default_parameters() const { return parameters_; }
+  const std::vector<std::string>& parameter_names() const { return parameter_names_; }
+
+  const CscPattern& pattern() const { return pattern_; }
+  const SymbolicLu& symbolic_lu() const { return *symbolic_; }
+
+ private:
+  std::vector<std::string> node_names_, variable_names_, parameter_names_;
+  std::vector<std::pair<int, int>> node_pq_;
+  std::vector<std::unique_ptr<Element>> elements_;
+  std::vector<std::vector<int>> slots_;  // per element: eq*n_vars + var -> value slot, or -1
+  std::vector<int> time_elements_;
+  std::vector<Category> categories_;
+  std::vector<int> node_up_, node_down_;
+  std::vector<double> parameters_;
+  bool time_matrix_ = false;
+  CscPattern pattern_;
+  std::unique_ptr<SymbolicLu> symbolic_;
+};
+
+}  // namespace kessel::lpn

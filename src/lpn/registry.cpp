@@ -1,0 +1,99 @@
+#include "lpn/registry.hpp"
+
+#include <map>
+
+#include "lpn/elements/blood_vessel.hpp"
+#include "lpn/elements/blood_vessel_crl.hpp"
+#include "lpn/elements/blood_vessel_junction.hpp"
+#include "lpn/elements/coronary_bc.hpp"
+#include "lpn/elements/coronary_var_res_bc.hpp"
+#include "lpn/elements/flow_bc.hpp"
+#include "lpn/elements/junction.hpp"
+#include "lpn/elements/pressure_bc.hpp"
+#include "lpn/elements/rcr_bc.hpp"
+#include "lpn/elements/resistance_bc.hpp"
+#include "lpn/elements/resistive_junction.hpp"
+
+namespace kessel::lpn {
+
+namespace {
+
+template <class T>
+ElementSpec spec(std::string type, Category category, std::vector<ParameterSpec> params) {
+  return {std::move(type), category, std::move(params),
+          [](Element::Connections c, std::vector<TimeFunction> p) -> std::unique_ptr<Element> {
+            return std::make_unique<T>(std::move(c), std::move(p));
+          }};
+}
+
+// Parameter shorthands: a resistance/capacitance/inductance (≥ 0), a signed value.
+ParameterSpec positive(std::string name) { return {std::move(name)}; }
+ParameterSpec optional(std::string name) { return {std::move(name), false, 0.0}; }
+ParameterSpec signal(std::string name, bool required = true) {
+  ParameterSpec p{std::move(name), required, 0.0};
+  p.may_vary_in_time = true;
+  p.nonnegative = false;
+  return p;
+}
+ParameterSpec stenosis(Multiplicity m = Multiplicity::kScalar) {
+  ParameterSpec p{"stenosis_coefficient", false, 0.0, m};
+  p.nonnegative = false;
+  p.warn_if_negative = true;
+  return p;
+}
+ParameterSpec per(Multiplicity m, std::string name, bool required) {
+  return {std::move(name), required, 0.0, m};
+}
+
+std::vector<ParameterSpec> vessel_parameters() {
+  return {positive("R_poiseuille"), optional("C"), optional("L"), stenosis()};
+}
+
+const std::map<std::string, ElementSpec>& registry() {
+  using enum Category;
+  using M = Multiplicity;
+  static const std::map<std::string, ElementSpec> table = [] {
+    std::map<std::string, ElementSpec> t;
+    auto add = [&t](ElementSpec s) { t.emplace(s.type, std::move(s)); };
+    // ---- the one place where element types are registered ----
+    add(spec<BloodVessel>("BloodVessel", kVessel, vessel_parameters()));
+    add(spec<BloodVesselCRL>("BloodVesselCRL", kVessel, vessel_parameters()));
+    add(spec<Junction>("NORMAL_JUNCTION", kJunction, {}));
+    add(spec<BloodVesselJunction>("BloodVesselJunction", kJunction,
+                                  {per(M::kPerOutlet, "R_poiseuille", true),
+                                   per(M::kPerOutlet, "L", false), stenosis(M::kPerOutlet)}));
+    add(spec<ResistiveJunction>("resistive_junction", kJunction, {per(M::kPerPort, "R", true)}));
+    add(spec<FlowBC>("FLOW", kBoundaryCondition, {signal("Q")}));
+    add(spec<PressureBC>("PRESSURE", kBoundaryCondition, {signal("P")}));
+    add(spec<ResistanceBC>("RESISTANCE", kBoundaryCondition, {positive("R"), signal("Pd")}));
+    add(spec<RcrBC>("RCR", kBoundaryCondition,
+                    {positive("Rp"), positive("C"), positive("Rd"), signal("Pd", false)}));
+    add(spec<CoronaryBC>("CORONARY", kBoundaryCondition,
+                         {positive("Ra1"), positive("Ra2"), positive("Rv1"), positive("Ca"),
+                          positive("Cc"), signal("Pim"), signal("P_v")}));
+    add(spec<CoronaryVarResBC>(
+        "CORONARY_VAR_RES", kBoundaryCondition,
+        {positive("Ra1"), positive("Ra2_min"), positive("Ra2_max"), positive("Rv1"),
+         positive("Ca"), positive("Cc"), signal("Pim"), signal("P_v"), positive("T_vc"),
+         positive("T_vr")}));
+    return t;
+  }();
+  return table;
+}
+
+}  // namespace
+
+const ElementSpec* find_element_spec(const std::string& type) {
+  const auto& table = registry();
+  auto it = table.find(type);
+  return it == table.end() ? nullptr : &it->second;
+}
+
+std::vector<std::string> registered_types(Category category) {
+  std::vector<std::string> out;
+  for (const auto& [name, s] : registry())
+    if (s.category == category) out.push_back(name);
+  return out;
+}
+
+}  // namespace kessel::lpn

@@ -1,0 +1,44 @@
+#pragma once
+// The one registry of element types: each type's JSON name, category, parameters (names as
+// svZeroDSolver spells them, defaults, constraints) and factory. Adding an element is one
+// file plus one line in registry.cpp; the loader asks this registry what to read.
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "lpn/element.hpp"
+
+namespace kessel::lpn {
+
+enum class Category { kVessel, kJunction, kBoundaryCondition };
+// How many values a parameter has: one, one per junction outlet, or one per junction port.
+enum class Multiplicity { kScalar, kPerOutlet, kPerPort };
+
+struct ParameterSpec {
+  std::string name;
+  bool required = true;
+  double default_value = 0.0;
+  Multiplicity multiplicity = Multiplicity::kScalar;
+  bool may_vary_in_time = false;  // may be given as an array over `t`
+  bool nonnegative = true;      // negative values are refused (stenosis: warned)
+  bool warn_if_negative = false;
+};
+
+struct ElementSpec {
+  std::string type;
+  Category category;
+  std::vector<ParameterSpec> parameters;
+  std::function<std::unique_ptr<Element>(Element::Connections, std::vector<TimeFunction>)> make;
+};
+
+struct BlockDescription;
+// "name" or "name[k]" for each flattened parameter of a block, in element parameter order.
+std::vector<std::string> flattened_parameter_names(const ElementSpec& spec,
+                                                   const BlockDescription& block);
+
+// nullptr if the type is unknown.
+const ElementSpec* find_element_spec(const std::string& type);
+std::vector<std::string> registered_types(Category category);
+
+}  // namespace kessel::lpn

@@ -1,0 +1,34 @@
+#include "lpn/workspace.hpp"
+
+namespace kessel::lpn {
+
+const char* to_string(SolveStatus status) {
+  switch (status) {
+    case SolveStatus::kOk: return "ok";
+    case SolveStatus::kNewtonDidNotConverge: return "Newton iteration did not converge";
+    case SolveStatus::kSingularMatrix: return "singular system matrix";
+    case SolveStatus::kNonFinite: return "non-finite value in the solution";
+  }
+  return "unknown";
+}
+
+Workspace::Workspace(const Model& model) {
+  const auto nnz = static_cast<std::size_t>(model.pattern().nnz());
+  const auto n = static_cast<std::size_t>(model.num_variables());
+  for (auto* v : {&E, &F, &dc_dy, &dc_dydot, &K}) v->assign(nnz, 0.0);
+  for (auto* v : {&c_time, &c_solution, &r, &y, &ydot, &y_next, &ydot_next, &y_af, &ydot_am})
+    v->assign(n, 0.0);
+  int offset = 0;
+  std::size_t max_local = 0;
+  for (int i = 0; i < model.num_elements(); ++i) {
+    state_offset.push_back(offset);
+    offset += model.element(i).num_state_constants();
+    max_local = std::max(max_local, model.element(i).variables().size());
+  }
+  state_constants.assign(static_cast<std::size_t>(offset), 0.0);
+  local_y.assign(max_local, 0.0);
+  local_ydot.assign(max_local, 0.0);
+  nonlinear.reserve(static_cast<std::size_t>(model.num_elements()));
+}
+
+}  // namespace kessel::lpn

@@ -1,0 +1,42 @@
+#pragma once
+// Everything one forward solve mutates, owned by one thread (move-only). Sized once from a
+// Model; no allocation happens inside a time step.
+#include <vector>
+
+#include "lpn/model.hpp"
+#include "lpn/sparse_lu.hpp"
+
+namespace kessel::lpn {
+
+enum class SolveStatus { kOk, kNewtonDidNotConverge, kSingularMatrix, kNonFinite };
+const char* to_string(SolveStatus status);
+
+struct SolveCounters {
+  long steps = 0;
+  long newton_iterations = 0;
+  long factorizations = 0;
+};
+
+class Workspace {
+ public:
+  explicit Workspace(const Model& model);
+  Workspace(Workspace&&) noexcept = default;
+  Workspace& operator=(Workspace&&) noexcept = default;
+  Workspace(const Workspace&) = delete;
+  Workspace& operator=(const Workspace&) = delete;
+
+  // Value arrays on the model's pattern.
+  std::vector<double> E, F, dc_dy, dc_dydot, K;
+  // Length num_variables(): residual parts and the states of one generalized-α step.
+  std::vector<double> c_time, c_solution, r, y, ydot, y_next, ydot_next, y_af, ydot_am;
+  std::vector<double> state_constants;  // per element, at state_offset[i]
+  std::vector<int> state_offset;
+  std::vector<int> nonlinear;  // elements with a solution-dependent part for the current α
+  // Per-element local copies of (y, ẏ) for stamp_solution.
+  std::vector<double> local_y, local_ydot;
+  NumericLu lu;
+  bool factor_current = false;  // lu holds a factorization of the current K
+  SolveCounters counters;
+};
+
+}  // namespace kessel::lpn
