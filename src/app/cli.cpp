@@ -21,13 +21,22 @@ usage:
 exit codes: 0 done, 1 numerical failure, 2 bad input or config, 75 stopped and resumable
 )";
 
+// At most a few warnings verbatim, then their count.
+void print_warnings(const std::vector<std::string>& warnings) {
+  constexpr std::size_t kShown = 3;
+  for (std::size_t i = 0; i < warnings.size() && i < kShown; ++i)
+    std::cerr << "kessel: warning: " << warnings[i] << "\n";
+  if (warnings.size() > kShown)
+    std::cerr << "kessel: warning: ... and " << warnings.size() - kShown << " more like these\n";
+}
+
 int simulate_command(int argc, char** argv) {
   if (argc != 4) {
     std::cerr << "usage: kessel simulate MODEL.json OUT.csv\n";
     return kExitBadInput;
   }
   const io::LoadedModel loaded = io::load_model_file(argv[2]);
-  for (const auto& w : loaded.warnings) std::cerr << "kessel: warning: " << w << "\n";
+  print_warnings(loaded.warnings);
   lpn::Workspace ws(*loaded.model);
   io::StateRecorder states(loaded.model->num_variables());
   const auto summary = lpn::simulate(*loaded.model, loaded.settings,

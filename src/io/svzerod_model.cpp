@@ -236,7 +236,27 @@ struct Builder {
   }
 };
 
+// A closed-loop heart fixes its own period; a conflicting cardiac_period is named as such.
+void check_heart_period(const Reader& r, const json& doc) {
+  if (!doc.contains("closed_loop_blocks") || !doc.at("closed_loop_blocks").is_array()) return;
+  const json& sp = doc.value("simulation_parameters", json::object());
+  if (!sp.is_object() || !sp.contains("cardiac_period") || !sp.at("cardiac_period").is_number())
+    return;
+  const double t_param = sp.at("cardiac_period").get<double>();
+  const json& blocks = doc.at("closed_loop_blocks");
+  for (std::size_t i = 0; i < blocks.size(); ++i) {
+    if (!blocks[i].is_object() || !blocks[i].contains("cardiac_cycle_period")) continue;
+    const json& v = blocks[i].at("cardiac_cycle_period");
+    if (v.is_number() && v.get<double>() != t_param)
+      r.fail("simulation_parameters.cardiac_period",
+             "inconsistent cardiac periods: cardiac_period is " + fmt(t_param) +
+                 " but closed_loop_blocks[" + std::to_string(i) + "].cardiac_cycle_period is " +
+                 fmt(v.get<double>()));
+  }
+}
+
 void reject_heart_sections(const Reader& r, const json& doc) {
+  check_heart_period(r, doc);
   for (const char* key : {"chambers", "valves", "closed_loop_blocks",
                           "external_solver_coupling_blocks"}) {
     if (!doc.contains(key)) continue;
