@@ -1,6 +1,8 @@
 #include "io/svzerod_model.hpp"
 
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <array>
 #include <map>
@@ -23,11 +25,12 @@ const std::set<std::string> kUnsupported = {
     "ChamberElastanceInductorExponential", "LinearElastanceChamber", "ChamberSphere",
     "BloodVesselRC", "BloodVesselRCR"};
 
+// Shortest of %.15g / %.17g that reads back as v.
 std::string fmt(double v) {
-  std::ostringstream s;
-  s.precision(17);
-  s << v;
-  return s.str();
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.15g", v);
+  if (std::strtod(buf, nullptr) != v) std::snprintf(buf, sizeof buf, "%.17g", v);
+  return buf;
 }
 
 class Reader {
