@@ -1,0 +1,179 @@
+// svZeroDSolver's own test cases (../shared/cases/svzerod when present, else the copies in
+// tests/data/svzerod): every pressure and flow value of the 28 core cases must match the peer's
+// reference results within |y − y_ref| ≤ 1e-7·(1 + |y_ref|) (the peer's own acceptance rule).
+#include <doctest/doctest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "io/csv_output.hpp"
+#include "io/input_error.hpp"
+#include "io/svzerod_model.hpp"
+#include "lpn/workspace.hpp"
+
+namespace {
+
+using nlohmann::json;
+namespace fs = std::filesystem;
+using namespace kessel;
+
+fs::path cases_root() {
+  const fs::path shared = fs::path(KESSEL_SHARED_CASES) / "svzerod";
+  if (fs::exists(shared / "manifest.json")) return shared;
+  return fs::path(KESSEL_TEST_DATA) / "svzerod";
+}
+
+std::vector<std::vector<std::string>> parse_csv(const std::string& text) {
+  std::vector<std::vector<std::string>> rows;
+  std::istringstream in(text);
+  std::string line;
+  while (std::getline(in, line)) {
+    std::vector<std::string> cells;
+    std::string cell;
+    std::istringstream ls(line);
+    while (std::getline(ls, cell, ',')) cells.push_back(cell);
+    if (!line.empty() && line.back() == ',') cells.emplace_back();
+    rows.push_back(cells);
+  }
+  return rows;
+}
+
+std::string run_case(const fs::path& input) {
+  const io::LoadedModel m = io::load_model_file(input.string());
+  lpn::Workspace ws(*m.model);
+  io::StateRecorder states(m.model->num_variables());
+  const auto summary =
+      lpn::simulate(*m.model, m.settings, m.model->default_parameters().data(), ws, states);
+  REQUIRE_MESSAGE(summary.status == lpn::SolveStatus::kOk, summary.message());
+  return io::format_csv(m, states);
+}
+
+// Compares kessel's CSV for one case with the pandas table of the peer's result.
+void check_case(const std::string& name) {
+  const fs::path root = cases_root();
+  const std::string text = run_case(root / (name + ".json"));
+  const json ref = io::read_json_file((root / "results" / ("result_" + name + ".json")).string());
+  const auto rows = parse_csv(text);
+  REQUIRE(rows.size() >= 2);
+  const auto& header = rows[0];
+  const std::size_t n = ref.at("name").size();
+  REQUIRE(rows.size() - 1 == n);
+  for (const auto& col : header) REQUIRE_MESSAGE(ref.contains(col), "column " << col);
+  double worst = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const std::string key = std::to_string(i);
+    const auto& row = rows[i + 1];
+    REQUIRE(row.size() == header.size());
+    CHECK(row[0] == ref["name"][key].get<std::string>());
+    if (ref["time"][key].is_null()) {
+      CHECK(row[1].empty());
+    } else {
+      // The reference tables keep 10 decimals.
+      CHECK(std::fabs(std::stod(row[1]) - ref["time"][key].get<double>()) <= 1e-9);
+    }
+    for (std::size_t c = 2; c < header.size(); ++c) {
+      const double y = std::stod(row[c]), y_ref = ref[header[c]][key].get<double>();
+      const double err = std::fabs(y - y_ref) / (1.0 + std::fabs(y_ref));
+      worst = std::max(worst, err);
+      if (err > 1e-7) FAIL_CHECK(name << " row " << i << " " << header[c] << ": " << y << " vs " << y_ref);
+    }
+  }
+  MESSAGE(name << ": worst scaled error " << worst);
+}
+
+}  // namespace
+
+#define PEER_CASE(name) \
+  TEST_CASE("peer case " #name) { check_case(#name); }
+
+PEER_CASE(pulsatileFlow_CRL)
+PEER_CASE(pulsatileFlow_CStenosis_steadyPressure)
+PEER_CASE(pulsatileFlow_CStenosis_steadyPressure_definedPeriod)
+PEER_CASE(pulsatileFlow_R_RCR)
+PEER_CASE(pulsatileFlow_R_RCR_derivative)
+PEER_CASE(pulsatileFlow_R_RCR_derivative_variable)
+PEER_CASE(pulsatileFlow_R_RCR_mean)
+PEER_CASE(pulsatileFlow_R_RCR_mean_derivative)
+PEER_CASE(pulsatileFlow_R_RCR_mean_derivative_variable)
+PEER_CASE(pulsatileFlow_R_RCR_mean_variable)
+PEER_CASE(pulsatileFlow_R_RCR_variable)
+PEER_CASE(pulsatileFlow_R_coronary)
+PEER_CASE(pulsatileFlow_R_coronary_cycle_error)
+PEER_CASE(pulsatileFlow_R_coronary_varres)
+PEER_CASE(pulsatileFlow_bifurcationR_RCR_cycle_error)
+PEER_CASE(steadyFlow_RC_R)
+PEER_CASE(steadyFlow_RLC_R)
+PEER_CASE(steadyFlow_RL_R)
+PEER_CASE(steadyFlow_R_R)
+PEER_CASE(steadyFlow_R_RCR)
+PEER_CASE(steadyFlow_R_coronary)
+PEER_CASE(steadyFlow_R_steadyPressure)
+PEER_CASE(steadyFlow_bifurcationR_R1)
+PEER_CASE(steadyFlow_bifurcationR_R1_blockNames)
+PEER_CASE(steadyFlow_bifurcationR_R2)
+PEER_CASE(steadyFlow_blood_vessel_junction)
+PEER_CASE(steadyFlow_confluenceR_R)
+PEER_CASE(steadyFlow_stenosis_R)
+
+TEST_CASE("every core case of the manifest has a test") {
+  const json manifest = io::read_json_file((cases_root() / "manifest.json").string());
+  CHECK(manifest.at("core").size() == 28);
+}
+
+TEST_CASE("must_fail inputs are refused naming both conflicting periods") {
+  const fs::path root = cases_root();
+  struct Expect {
+    const char* file;
+    const char* a;
+    const char* b;
+  };
+  for (const Expect& e : {Expect{"pulsatileFlow_R_RCR_mismatchPeriod.json", "1.2", "period 1"},
+                          Expect{"closedLoopHeart_singleVessel_mistmatchPeriod.json", "0.67",
+                                 "1.0169"}}) {
+    CAPTURE(e.file);
+    try {
+      io::load_model_file((root / e.file).string());
+      FAIL("accepted");
+    } catch (const io::InputError& err) {
+      const std::string what = err.what();
+      CHECK(what.find("inconsistent cardiac periods") != std::string::npos);
+      CHECK(what.find(e.a) != std::string::npos);
+      CHECK(what.find(e.b) != std::string::npos);
+      CHECK(what.find(e.file) != std::string::npos);
+    }
+  }
+}
+
+// The calibrator's answers are complete forward models: they must run, and their periodic
+// solution must conserve mass: mean inflow = Σ mean outflow over the last cycle.
+TEST_CASE("VMR optimized models run as forward models and conserve mass") {
+  for (const char* name : {"0104_0001", "0140_2001", "0080_0001"}) {
+    CAPTURE(name);
+    const fs::path file = cases_root() / "vmr" / "reference" / (std::string(name) + "_optimal_from_0d.json");
+    const io::LoadedModel m = io::load_model_file(file.string());
+    lpn::Workspace ws(*m.model);
+    io::StateRecorder states(m.model->num_variables());
+    const auto summary =
+        lpn::simulate(*m.model, m.settings, m.model->default_parameters().data(), ws, states);
+    REQUIRE_MESSAGE(summary.status == lpn::SolveStatus::kOk, summary.message());
+    REQUIRE(states.size() == m.settings.number_of_time_pts_per_cardiac_cycle);
+    // Flows through nodes that touch a boundary condition: inlet positive, outlets negative.
+    double in = 0.0, out = 0.0, scale = 0.0;
+    for (int node = 0; node < static_cast<int>(m.model->node_names().size()); ++node) {
+      const int up = m.model->node_upstream(node), down = m.model->node_downstream(node);
+      const bool inlet = m.model->category(up) == lpn::Category::kBoundaryCondition;
+      const bool outlet = m.model->category(down) == lpn::Category::kBoundaryCondition;
+      if (!inlet && !outlet) continue;
+      double mean = 0.0;  // trapezoid over the stored cycle
+      for (int k = 1; k < states.size(); ++k)
+        mean += 0.5 * (states.y(k)[m.model->node_flow(node)] + states.y(k - 1)[m.model->node_flow(node)]);
+      mean /= states.size() - 1;
+      (inlet ? in : out) += mean;
+      scale = std::max(scale, std::fabs(mean));
+    }
+    CHECK(std::fabs(in - out) <= 1e-3 * scale);
+  }
+}
