@@ -1,0 +1,50 @@
+#include "smc/likelihood.hpp"
+
+#include <omp.h>
+
+#include <chrono>
+#include <cmath>
+#include <limits>
+
+namespace kessel::smc {
+
+void LogLikelihood::evaluate_batch(const Eigen::Ref<const Eigen::MatrixXd>& theta,
+                                   Eigen::Ref<Eigen::VectorXd> loglik,
+                                   const BatchContext& ctx) const {
+  const int n = static_cast<int>(theta.cols());
+  const int d = static_cast<int>(theta.rows());
+  // Particles cost about the same, so a static schedule balances and has the least overhead.
+#pragma omp parallel for schedule(static) num_threads(ctx.threads)
+  for (int j = 0; j < n; ++j) {
+    double value;
+    try {
+      value = evaluate(theta.col(j).data(), d, omp_get_thread_num());
+    } catch (...) {
+      value = std::numeric_limits<double>::quiet_NaN();
+    }
+    loglik[j] = value;
+  }
+}
+
+int resolve_threads(int requested) { return requested > 0 ? requested : omp_get_max_threads(); }
+
+}  // namespace kessel::smc
+
+namespace kessel::smc {
+
+void evaluate_counted(const LogLikelihood& loglik, const Eigen::Ref<const Eigen::MatrixXd>& theta,
+                      Eigen::Ref<Eigen::VectorXd> out, const BatchContext& ctx, BatchTally& tally) {
+  if (theta.cols() == 0) return;
+  const auto start = std::chrono::steady_clock::now();
+  loglik.evaluate_batch(theta, out, ctx);
+  tally.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  tally.evaluations += theta.cols();
+  for (Eigen::Index j = 0; j < out.size(); ++j) {
+    if (!std::isfinite(out[j])) {
+      out[j] = -std::numeric_limits<double>::infinity();
+      ++tally.failed;
+    }
+  }
+}
+
+}  // namespace kessel::smc

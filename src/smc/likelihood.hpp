@@ -1,0 +1,76 @@
+#pragma once
+// The log-likelihood ℓ(θ) = log p(y_obs | θ) seen by the SMC engine (paper eq. (likelihood)).
+//
+// The engine asks for a whole batch at once — one call per stage and MCMC move, holding every
+// proposal that lies inside the prior support — so that a later layer (MPI) can spread a batch
+// over ranks by overriding evaluate_batch() without touching the algorithm. The default
+// evaluate_batch() runs an OpenMP `parallel for schedule(static)` over the columns and calls the
+// per-particle evaluate() from each thread.
+//
+// Failure: a non-finite value (−∞, NaN, +∞) or an exception thrown by evaluate() marks a failed
+// evaluation. The engine counts it and treats it as ℓ = −∞ (zero likelihood: the particle gets
+// zero weight, the proposal is rejected); it never aborts a run. No exception crosses the OpenMP
+// region: the default evaluate_batch() catches inside the loop.
+//
+// ℓ must include the likelihood's normalizing constant if the log-evidence is to be meaningful.
+//
+// Thread safety: evaluate() is called concurrently with distinct thread_id in [0, threads) where
+// threads = BatchContext::threads = resolve_threads(SmcOptions::threads); an implementation keeps
+// per-thread scratch space indexed by thread_id and must not write shared state otherwise.
+
+#include <Eigen/Core>
+#include <functional>
+
+namespace kessel::smc {
+
+struct BatchContext {
+  int stage = 0;    // SMC stage (0 = the prior draws)
+  int move = -1;    // MCMC move inside the stage, −1 for the prior draws
+  int threads = 1;  // OpenMP threads the batch may use; thread_id < threads
+};
+
+class LogLikelihood {
+ public:
+  virtual ~LogLikelihood() = default;
+
+  // ℓ(θ) for one parameter vector theta[0..d). Thread-safe (see above).
+  virtual double evaluate(const double* theta, int d, int thread_id) const = 0;
+
+  // theta: d × n, column j is one parameter vector. Writes ℓ of column j to loglik[j].
+  virtual void evaluate_batch(const Eigen::Ref<const Eigen::MatrixXd>& theta,
+                              Eigen::Ref<Eigen::VectorXd> loglik, const BatchContext& ctx) const;
+};
+
+// Adapter for a callable double(const double* theta, int d, int thread_id).
+class FunctionLogLikelihood final : public LogLikelihood {
+ public:
+  using Function = std::function<double(const double* theta, int d, int thread_id)>;
+  explicit FunctionLogLikelihood(Function f) : f_(std::move(f)) {}
+  double evaluate(const double* theta, int d, int thread_id) const override {
+    return f_(theta, d, thread_id);
+  }
+
+ private:
+  Function f_;
+};
+
+// Number of OpenMP threads a run uses: `requested` if > 0, else omp_get_max_threads().
+int resolve_threads(int requested);
+
+}  // namespace kessel::smc
+
+namespace kessel::smc {
+
+// What the engine tallies around each batch call.
+struct BatchTally {
+  long evaluations = 0;   // columns evaluated
+  long failed = 0;        // of which non-finite (or threw)
+  double seconds = 0.0;   // wall time inside evaluate_batch()
+};
+
+// Calls loglik.evaluate_batch() (timed), then replaces every non-finite result by −∞ and counts
+// it, so that downstream code sees either a finite value or −∞.
+void evaluate_counted(const LogLikelihood& loglik, const Eigen::Ref<const Eigen::MatrixXd>& theta,
+                      Eigen::Ref<Eigen::VectorXd> out, const BatchContext& ctx, BatchTally& tally);
+
+}  // namespace kessel::smc

@@ -1,0 +1,248 @@
+#include "smc/mcmc.hpp"
+
+#include <algorithm>
+#include <boost/random/normal_distribution.hpp>
+#include <cmath>
+#include <limits>
+#include <type_traits>
+
+#include "smc/check.hpp"
+
+namespace kessel::smc {
+
+namespace {
+
+// Calls f(std::integral_constant<int, d>) for d ≤ 8, else f(std::integral_constant<int, 0>): the
+// per-particle loops over d unroll for the small dimensions of Windkessel calibration.
+template <class F>
+void with_dimension(int d, F&& f) {
+  switch (d) {
+    case 1: return f(std::integral_constant<int, 1>{});
+    case 2: return f(std::integral_constant<int, 2>{});
+    case 3: return f(std::integral_constant<int, 3>{});
+    case 4: return f(std::integral_constant<int, 4>{});
+    case 5: return f(std::integral_constant<int, 5>{});
+    case 6: return f(std::integral_constant<int, 6>{});
+    case 7: return f(std::integral_constant<int, 7>{});
+    case 8: return f(std::integral_constant<int, 8>{});
+    default: return f(std::integral_constant<int, 0>{});
+  }
+}
+
+}  // namespace
+
+MoveStats& MoveStats::operator+=(const MoveStats& o) {
+  proposals_rw += o.proposals_rw;
+  proposals_imh += o.proposals_imh;
+  accepted_rw += o.accepted_rw;
+  accepted_imh += o.accepted_imh;
+  evaluations_rw += o.evaluations_rw;
+  evaluations_imh += o.evaluations_imh;
+  outside_support += o.outside_support;
+  jump_rw += o.jump_rw;
+  jump_imh += o.jump_imh;
+  return *this;
+}
+
+Rejuvenator::Rejuvenator(const Prior& prior, const LogLikelihood& loglik, int particles,
+                         int threads)
+    : prior_(prior),
+      loglik_(loglik),
+      d_(prior.dimension()),
+      n_(particles),
+      threads_(threads),
+      white_(d_, n_),
+      white_norm2_(n_),
+      white_proposal_norm2_(n_),
+      proposal_(d_, n_),
+      white_proposal_(d_, n_),
+      batch_loglik_(n_),
+      u_(n_),
+      jump_(n_),
+      independent_(static_cast<std::size_t>(n_)),
+      inside_(static_cast<std::size_t>(n_)),
+      accepted_(static_cast<std::size_t>(n_)),
+      eval_index_(static_cast<std::size_t>(n_)) {}
+
+void Rejuvenator::begin_stage(const ParticleCloud& cloud, const CloudMoments& moments,
+                              double imh_inflation) {
+  KESSEL_SMC_CHECK(cloud.size() == n_ && cloud.dimension() == d_, "cloud size changed");
+  mean_ = moments.mean;
+  chol_ = moments.chol;
+  inflation_ = imh_inflation;
+  chol_inv_ = chol_.triangularView<Eigen::Lower>().solve(Eigen::MatrixXd::Identity(d_, d_));
+  chol_inv_ /= inflation_;
+  const int d = d_;
+  // Row-packed lower triangles of hL and (hL)⁻¹ for the per-particle loops.
+  chol_packed_.clear();
+  std::vector<double> inv_packed;
+  for (int r = 0; r < d; ++r) {
+    for (int c = 0; c <= r; ++c) {
+      chol_packed_.push_back(inflation_ * chol_(r, c));
+      inv_packed.push_back(chol_inv_(r, c));
+    }
+  }
+  with_dimension(d, [&](auto dim) { whiten<decltype(dim)::value>(cloud, inv_packed); });
+}
+
+template <int D>
+void Rejuvenator::whiten(const ParticleCloud& cloud, const std::vector<double>& inv_packed) {
+  const int d = D > 0 ? D : d_;
+  const double* m = mean_.data();
+#pragma omp parallel for schedule(static) num_threads(threads_)
+  for (int i = 0; i < n_; ++i) {
+    const double* x = cloud.theta.col(i).data();
+    double* z = white_.col(i).data();
+    const double* li = inv_packed.data();
+    double norm2 = 0.0;
+    for (int r = 0; r < d; ++r) {
+      double s = 0.0;
+      for (int c = 0; c <= r; ++c) s += li[c] * (x[c] - m[c]);
+      li += r + 1;
+      z[r] = s;
+      norm2 += s * s;
+    }
+    white_norm2_[i] = norm2;
+  }
+}
+
+namespace {
+
+// What one proposal writes; everything else is read-only for the loop.
+struct ProposalSlot {
+  double* x;             // θ', d values
+  double* w;             // z' (whitened θ'), d values
+  const double* w_cur;   // z of the current particle
+};
+
+// One particle's proposal. flatten inlines Boost's ziggurat and the engine into the loop so that
+// the engine state stays in registers (measured: half the instructions per normal draw).
+template <int D>
+[[gnu::flatten]] inline bool propose_one(Rng& rng, int d, const ProposalSlot& slot,
+                                         double imh_share, double h, double rw_scale,
+                                         const double* m, const double* hl, double& jump2,
+                                         double& norm2) {
+  boost::random::normal_distribution<double> normal;
+  const bool independent = imh_share >= 1.0 || (imh_share > 0.0 && uniform01(rng) < imh_share);
+  double* w = slot.w;
+  jump2 = 0.0;  // ‖L⁻¹(θ' − θ)‖²
+  norm2 = 0.0;  // ‖z'‖²
+  if (independent) {
+    for (int a = 0; a < d; ++a) {
+      w[a] = normal(rng);
+      const double step = w[a] - slot.w_cur[a];
+      jump2 += step * step;
+      norm2 += w[a] * w[a];
+    }
+    jump2 *= h * h;
+  } else {
+    const double rw_white = rw_scale / h;  // a random-walk step λ L z is (λ/h) z when whitened
+    for (int a = 0; a < d; ++a) {
+      const double z = normal(rng);
+      w[a] = slot.w_cur[a] + rw_white * z;
+      jump2 += z * z;
+      norm2 += w[a] * w[a];
+    }
+    jump2 *= rw_scale * rw_scale;
+  }
+  // θ' = m + (hL) z': the whitened coordinates determine the proposal for both kernels.
+  for (int r = 0; r < d; ++r) {
+    double s = m[r];
+    for (int c = 0; c <= r; ++c) s += hl[c] * w[c];
+    hl += r + 1;
+    slot.x[r] = s;
+  }
+  return independent;
+}
+
+}  // namespace
+
+template <int D>
+void Rejuvenator::propose(double imh_share, double rw_scale, std::uint64_t prefix) {
+  const int d = D > 0 ? D : d_;
+  const double h = inflation_;
+  const double* m = mean_.data();
+  const double* hl = chol_packed_.data();
+#pragma omp parallel for schedule(static) num_threads(threads_)
+  for (int i = 0; i < n_; ++i) {
+    Rng rng(stream_key(prefix, static_cast<std::uint64_t>(i)));
+    const ProposalSlot slot{proposal_.col(i).data(), white_proposal_.col(i).data(),
+                            white_.col(i).data()};
+    double jump2, norm2;
+    const bool independent =
+        propose_one<D>(rng, d, slot, imh_share, h, rw_scale, m, hl, jump2, norm2);
+    white_proposal_norm2_[i] = norm2;
+    u_[i] = uniform01(rng);
+    jump_[i] = jump2 / (2.0 * d);
+    independent_[i] = independent ? 1 : 0;
+    inside_[i] = prior_.in_support(slot.x) ? 1 : 0;
+    accepted_[i] = 0;
+  }
+}
+
+MoveStats Rejuvenator::move(ParticleCloud& cloud, double zeta, double imh_share, double rw_scale,
+                            std::uint64_t seed, int stage, int move, BatchTally& tally) {
+  // 1. Proposals, one independent stream per particle.
+  const std::uint64_t prefix = stream_prefix(seed, StreamPurpose::kMove,
+                                             static_cast<std::uint64_t>(stage),
+                                             static_cast<std::uint64_t>(move));
+  with_dimension(d_, [&](auto dim) { propose<decltype(dim)::value>(imh_share, rw_scale, prefix); });
+
+  // 2. Compact the in-support proposals in place (columns only move left) and evaluate them in
+  //    one batch.
+  int n_eval = 0;
+  for (int i = 0; i < n_; ++i) {
+    if (!inside_[i]) continue;
+    if (n_eval != i) {
+      std::copy_n(proposal_.col(i).data(), d_, proposal_.col(n_eval).data());
+      std::copy_n(white_proposal_.col(i).data(), d_, white_proposal_.col(n_eval).data());
+      white_proposal_norm2_[n_eval] = white_proposal_norm2_[i];
+    }
+    eval_index_[n_eval++] = i;
+  }
+  evaluate_counted(loglik_, proposal_.leftCols(n_eval), batch_loglik_.head(n_eval),
+                   {stage, move, threads_}, tally);
+
+  // 3. Accept or reject: log r = ζ(ℓ' − ℓ) + log p(θ') − log p(θ) [+ log q(θ) − log q(θ')].
+#pragma omp parallel for schedule(static) num_threads(threads_)
+  for (int k = 0; k < n_eval; ++k) {
+    const int i = eval_index_[k];
+    const double ll = batch_loglik_[k];
+    if (!(ll > -std::numeric_limits<double>::infinity())) continue;
+    const double* x = proposal_.col(k).data();
+    const double lp = prior_.log_density(x);
+    double log_ratio = zeta * (ll - cloud.log_likelihood[i]) + (lp - cloud.log_prior[i]);
+    if (independent_[i]) {
+      log_ratio += 0.5 * (white_proposal_norm2_[k] - white_norm2_[i]);
+    }
+    // Accept iff u < exp(log r); NaN rejects.
+    if (!(log_ratio >= 0.0 || u_[i] < std::exp(log_ratio))) continue;
+    std::copy_n(x, d_, cloud.theta.col(i).data());
+    std::copy_n(white_proposal_.col(k).data(), d_, white_.col(i).data());
+    white_norm2_[i] = white_proposal_norm2_[k];
+    cloud.log_likelihood[i] = ll;
+    cloud.log_prior[i] = lp;
+    accepted_[i] = 1;
+  }
+
+  // 4. Statistics, summed in particle order.
+  MoveStats stats;
+  for (int i = 0; i < n_; ++i) {
+    const double jump = accepted_[i] ? jump_[i] : 0.0;
+    if (independent_[i]) {
+      ++stats.proposals_imh;
+      stats.evaluations_imh += inside_[i];
+      stats.accepted_imh += accepted_[i];
+      stats.jump_imh += jump;
+    } else {
+      ++stats.proposals_rw;
+      stats.evaluations_rw += inside_[i];
+      stats.accepted_rw += accepted_[i];
+      stats.jump_rw += jump;
+    }
+    stats.outside_support += 1 - inside_[i];
+  }
+  return stats;
+}
+
+}  // namespace kessel::smc

@@ -1,0 +1,93 @@
+#pragma once
+// MCMC rejuvenation of a particle cloud under π_ζ(θ) ∝ p(θ) L(θ)^ζ (paper appendix C,
+// "Rejuvenate"): one move proposes for every particle, evaluates every in-support proposal in ONE
+// batch call, and accepts or rejects each with the Metropolis–Hastings ratio
+//     r = ζ (ℓ' − ℓ) + log p(θ') − log p(θ) [+ log q(θ) − log q(θ') for independent MH].
+// A proposal outside the prior support is rejected without a likelihood call; a failed
+// evaluation (ℓ' = −∞) is rejected. The kernels and their adaptation are described in
+// options.hpp (KernelType).
+//
+// Randomness: particle i in stage s, move m draws, in this order, the kernel choice (mixture
+// only), d standard normals and the acceptance uniform from the stream (seed, kMove, s, m, i).
+// Proposals and acceptances run in an OpenMP parallel for over particles; every per-particle
+// result lands in its own slot, and the move statistics are summed afterwards on one thread in
+// particle order, so the outcome does not depend on the thread count.
+//
+// Ownership: a Rejuvenator holds the scratch buffers of one run (sized once, no allocation per
+// move) and references to the prior and likelihood, which must outlive it.
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <vector>
+
+#include "smc/cloud.hpp"
+#include "smc/likelihood.hpp"
+#include "smc/prior.hpp"
+
+namespace kessel::smc {
+
+// Kernel parameters carried from move to move and stage to stage (part of the checkpoint).
+struct KernelAdaptation {
+  double rw_scale = 0.0;   // λ; 0 = not yet set (the first move uses 2.38/√d)
+  double imh_share = 0.5;  // mixture: probability of an independent-MH proposal
+};
+
+// Sums over the particles of one move (or, added up, of a stage).
+struct MoveStats {
+  long proposals_rw = 0, proposals_imh = 0;
+  long accepted_rw = 0, accepted_imh = 0;
+  long evaluations_rw = 0, evaluations_imh = 0;
+  long outside_support = 0;
+  double jump_rw = 0.0, jump_imh = 0.0;  // Σ_i J_i, J_i = ‖L⁻¹(θ' − θ)‖² / (2d) if accepted
+
+  MoveStats& operator+=(const MoveStats& o);
+  long proposals() const { return proposals_rw + proposals_imh; }
+  long accepted() const { return accepted_rw + accepted_imh; }
+};
+
+class Rejuvenator {
+ public:
+  Rejuvenator(const Prior& prior, const LogLikelihood& loglik, int particles, int threads);
+
+  // Fixes the stage's proposal geometry from the weighted moments of the cloud before
+  // resampling, and caches log q(θ_i) of the (resampled) cloud.
+  void begin_stage(const ParticleCloud& cloud, const CloudMoments& moments, double imh_inflation);
+
+  // One move of every particle. imh_share ∈ [0, 1]: probability of an independent proposal.
+  MoveStats move(ParticleCloud& cloud, double zeta, double imh_share, double rw_scale,
+                 std::uint64_t seed, int stage, int move, BatchTally& tally);
+
+ private:
+  // The per-particle loops, specialized for a compile-time dimension D (0 = d_ at run time).
+  template <int D>
+  void whiten(const ParticleCloud& cloud, const std::vector<double>& inv_packed);
+  template <int D>
+  void propose(double imh_share, double rw_scale, std::uint64_t prefix);
+
+  const Prior& prior_;
+  const LogLikelihood& loglik_;
+  int d_;
+  int n_;
+  int threads_;
+  double inflation_ = 1.0;          // h
+  Eigen::VectorXd mean_;            // m
+  Eigen::MatrixXd chol_;            // L, L Lᵀ = S
+  Eigen::MatrixXd chol_inv_;        // (hL)⁻¹
+  std::vector<double> chol_packed_; // hL, lower triangle packed by rows
+  // Whitened coordinates of the current particles, z_i = L⁻¹(θ_i − m)/h (d × N): they give
+  // log q(θ_i) = −½‖z_i‖² and every jump distance in O(d).
+  Eigen::MatrixXd white_;
+  Eigen::VectorXd white_norm2_;           // N, ‖z_i‖²
+  Eigen::VectorXd white_proposal_norm2_;  // N, ‖z_i'‖² (same compaction as the proposals)
+  Eigen::MatrixXd proposal_;        // d × N; after step 2 its first n_eval columns are the batch
+  Eigen::MatrixXd white_proposal_;  // d × N, whitened proposals (same compaction)
+  Eigen::VectorXd batch_loglik_;    // N
+  Eigen::VectorXd u_;               // N, acceptance uniforms
+  Eigen::VectorXd jump_;            // N, J_i of this move
+  std::vector<unsigned char> independent_;  // N, 1 if particle i proposed from q
+  std::vector<unsigned char> inside_;       // N, proposal in the prior support
+  std::vector<unsigned char> accepted_;     // N
+  std::vector<int> eval_index_;             // particle of each batch column
+};
+
+}  // namespace kessel::smc

@@ -1,0 +1,78 @@
+#pragma once
+// Options of an SMC run (paper section 2.1.3 and appendix C). Every field has its default here;
+// validate() checks them once before a run and names the offending field.
+
+#include <cstdint>
+#include <string>
+#include <string_view>
+
+#include "smc/resampling.hpp"
+
+namespace kessel::smc {
+
+// The rejuvenation kernel K (paper appendix C, "Rejuvenate"); each is π_ζ-invariant Metropolis–
+// Hastings, and a proposal outside the prior support is rejected without a likelihood call.
+enum class KernelType {
+  // Gaussian random walk θ' = θ + λ L z, L Lᵀ = weighted cloud covariance, z ~ N(0, I); the
+  // scale λ starts at 2.38/√d and is adapted towards rw_target_acceptance.
+  kRandomWalk,
+  // Independent MH: θ' ~ N(m, h² S) with (m, S) the weighted cloud mean and covariance, h =
+  // imh_inflation.
+  kIndependent,
+  // Per particle and move, independent MH with probability p, else random walk (a mixture of
+  // π-invariant kernels with state-independent weights is π-invariant). p is adapted after
+  // every move to the kernels' measured jump distance per likelihood evaluation, within
+  // [min_kernel_share, 1 − min_kernel_share]: near 1 on unimodal targets, where the fitted
+  // Gaussian is an excellent proposal, lower where it is poor (multimodal, curved).
+  kMixture,
+};
+
+std::string_view to_string(KernelType kernel);
+// Parses "rw", "independent", "mixture"; false for anything else.
+bool parse_kernel_type(std::string_view name, KernelType* kernel);
+
+struct SmcOptions {
+  // N, the number of particles.
+  int particles = 10000;
+  // α: the next exponent makes the conditional ESS of the incremental weights α·N.
+  double ess_target = 0.5;
+  // Resample when ESS < resample_threshold·N after reweighting; 1 resamples at every stage (as
+  // `particles` does). In (0, 1].
+  double resample_threshold = 1.0;
+  ResamplingScheme resampling = ResamplingScheme::kSystematic;
+  KernelType kernel = KernelType::kMixture;
+
+  // MCMC moves per stage: 0 = adaptive, > 0 = exactly that many (the peer uses 2).
+  int mcmc_steps = 0;
+  // Adaptive moves: after each move the stage's decorrelation D = Σ_moves mean_i J_i is updated,
+  // J_i = ‖L⁻¹(θ_i' − θ_i)‖² / (2d) for an accepted move and 0 otherwise (L from the stage's
+  // weighted cloud covariance; an independent fresh draw has E[J] = 1). The stage stops moving
+  // when D ≥ decorrelation_target (or final_decorrelation_target at ζ = 1, whose particles are
+  // the output), after at least min_mcmc_steps and at most max_mcmc_steps moves.
+  double decorrelation_target = 0.75;
+  double final_decorrelation_target = 1.5;
+  int min_mcmc_steps = 1;
+  int max_mcmc_steps = 20;
+
+  // Random walk: acceptance rate the scale λ is steered to (after every move,
+  // λ ← λ · Φ⁻¹(a*/2) / Φ⁻¹(a/2), the ratio clipped to [1/2, 2]); in (0, 1).
+  double rw_target_acceptance = 0.3;
+  // Independent MH: proposal N(m, h² S) with h = imh_inflation ≥ 1 (heavier than the target
+  // guards the tails).
+  double imh_inflation = 1.1;
+  // Mixture: each kernel's share never drops below this; in [0, 0.5].
+  double min_kernel_share = 0.05;
+
+  // Seed of every random stream (see rng.hpp).
+  std::uint64_t seed = 1;
+  // OpenMP threads for the proposals and the default batch evaluation; 0 = omp_get_max_threads().
+  int threads = 0;
+  // Stop with SmcStatus::kMaxStages if ζ has not reached 1 after this many stages.
+  int max_stages = 500;
+
+  // True iff every field is in range; otherwise writes "field = value: rule" to *why (if
+  // non-null).
+  bool validate(std::string* why) const;
+};
+
+}  // namespace kessel::smc

@@ -1,0 +1,336 @@
+#include "smc/sampler.hpp"
+
+#include <algorithm>
+#include <boost/math/special_functions/erf.hpp>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <sstream>
+#include <utility>
+#include <vector>
+
+#include "smc/resampling.hpp"
+#include "smc/tempering.hpp"
+#include "smc/weights.hpp"
+
+namespace kessel::smc {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double seconds_since(Clock::time_point start) {
+  return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+// Φ⁻¹(p), the standard normal quantile.
+double normal_quantile(double p) { return -std::sqrt(2.0) * boost::math::erfc_inv(2.0 * p); }
+
+// Random-walk scale update: for a Gaussian target the acceptance of a scaled random walk is
+// ≈ 2Φ(−λ√d c/2), so multiplying λ by Φ⁻¹(a*/2)/Φ⁻¹(a/2) moves the acceptance a to a* in one
+// step there; elsewhere it is a damped fixed-point iteration (ratio clipped to [1/2, 2]).
+double adapted_rw_scale(double scale, double acceptance, double target) {
+  const double a = std::clamp(acceptance, 0.01, 0.99);
+  const double ratio = normal_quantile(0.5 * target) / normal_quantile(0.5 * a);
+  return scale * std::clamp(ratio, 0.5, 2.0);
+}
+
+// Mixture share of the independent kernel from the kernels' jump per likelihood evaluation e:
+// p = e_imh² / (e_imh² + e_rw²), so the better kernel takes nearly all particles while the other
+// keeps enough to be measured.
+double adapted_imh_share(double share, const MoveStats& s, double min_share) {
+  if (s.proposals_imh == 0 || s.proposals_rw == 0) return share;
+  const double e_imh = s.jump_imh / static_cast<double>(std::max(s.evaluations_imh, 1L));
+  const double e_rw = s.jump_rw / static_cast<double>(std::max(s.evaluations_rw, 1L));
+  const double denom = e_imh * e_imh + e_rw * e_rw;
+  if (!(denom > 0.0)) return share;
+  return std::clamp(e_imh * e_imh / denom, min_share, 1.0 - min_share);
+}
+
+class Engine {
+ public:
+  Engine(const Prior& prior, const LogLikelihood& loglik, const SmcOptions& options,
+         const SmcCallbacks& callbacks)
+      : prior_(prior),
+        loglik_(loglik),
+        options_(options),
+        callbacks_(callbacks),
+        n_(options.particles),
+        d_(prior.dimension()),
+        threads_(resolve_threads(options.threads)),
+        rejuvenator_(prior, loglik, n_, threads_),
+        W_(n_) {}
+
+  int threads() const { return threads_; }
+
+  SmcResult run(SmcState state) {
+    SmcResult result;
+    result.threads = threads_;
+    result.status = SmcStatus::kConverged;
+    while (!state.finished()) {
+      if (state.stage >= options_.max_stages) {
+        result.status = SmcStatus::kMaxStages;
+        std::ostringstream msg;
+        msg << "zeta = " << state.zeta << " after max_stages = " << options_.max_stages
+            << " stages";
+        result.message = msg.str();
+        break;
+      }
+      StageRecord record;
+      const bool ok = state.stage < 0 ? initialize(state, record) : advance(state, record);
+      state.records.push_back(record);
+      if (!ok) {
+        result.status = SmcStatus::kAllFailed;
+        std::ostringstream msg;
+        msg << "the likelihood failed for all " << record.evaluations << " prior draws of stage "
+            << record.stage << "; check the model and the prior bounds";
+        result.message = msg.str();
+        break;
+      }
+      if (callbacks_.progress) callbacks_.progress(record);
+      if (callbacks_.stage && !callbacks_.stage(state)) {
+        if (!state.finished()) {
+          result.status = SmcStatus::kStopped;
+          result.message = "stopped by the stage callback after stage " +
+                           std::to_string(state.stage);
+        }
+        break;
+      }
+    }
+    result.state = std::move(state);
+    return result;
+  }
+
+ private:
+  // Stage 0: θ_i ~ p from stream (seed, kInit, 0, 0, i), one batch evaluation.
+  bool initialize(SmcState& state, StageRecord& record) {
+    const auto start = Clock::now();
+    ParticleCloud& c = state.particles;
+    c.resize(d_, n_);
+    const std::uint64_t prefix = stream_prefix(state.seed, StreamPurpose::kInit, 0, 0);
+#pragma omp parallel for schedule(static) num_threads(threads_)
+    for (int i = 0; i < n_; ++i) {
+      Rng rng(stream_key(prefix, static_cast<std::uint64_t>(i)));
+      prior_.sample(rng, c.theta.col(i).data());
+      c.log_prior[i] = prior_.log_density(c.theta.col(i).data());
+    }
+    c.log_weight.setZero();
+    BatchTally tally;
+    evaluate_counted(loglik_, c.theta, c.log_likelihood, {0, -1, threads_}, tally);
+    state.stage = 0;
+    state.zeta = 0.0;
+    state.log_evidence = 0.0;
+    record.stage = 0;
+    record.ess = n_;
+    record.evaluations = tally.evaluations;
+    record.failed_evaluations = tally.failed;
+    record.likelihood_seconds = tally.seconds;
+    record.seconds = seconds_since(start);
+    return tally.failed < tally.evaluations;
+  }
+
+  bool advance(SmcState& state, StageRecord& record) {
+    const auto start = Clock::now();
+    const int s = state.stage + 1;
+    ParticleCloud& c = state.particles;
+    record.stage = s;
+
+    // 1. Tempering and reweighting.
+    normalize_log_weights(c.log_weight, W_);
+    const TemperingStep step =
+        next_tempering_step(W_, c.log_likelihood, 1.0 - state.zeta, options_.ess_target);
+    if (!step.ok) return false;
+    const double zeta = step.reached_max ? 1.0 : std::min(state.zeta + step.delta, 1.0);
+    for (int i = 0; i < n_; ++i) {
+      if (c.log_weight[i] > -std::numeric_limits<double>::infinity()) {
+        c.log_weight[i] += step.delta * c.log_likelihood[i];
+      }
+    }
+    normalize_log_weights(c.log_weight, W_);
+    state.zeta = zeta;
+    state.log_evidence += step.log_increment;
+    record.zeta = zeta;
+    record.ess = effective_sample_size(W_);
+    record.log_evidence_increment = step.log_increment;
+    record.log_evidence = state.log_evidence;
+
+    // 2.–3. Proposal geometry from the weighted cloud, then resampling.
+    const CloudMoments moments = cloud_moments(c.theta, W_);
+    if (record.ess < options_.resample_threshold * n_) {
+      Rng rng(state.seed, StreamPurpose::kResample, static_cast<std::uint64_t>(s), 0, 0);
+      resample_offspring(options_.resampling, W_, n_, rng, counts_);
+      offspring_to_ancestors(counts_, ancestors_);
+      ParticleCloud& next = spare_;
+      next.resize(d_, n_);
+      for (int i = 0; i < n_; ++i) {
+        const int a = ancestors_[static_cast<std::size_t>(i)];
+        next.theta.col(i) = c.theta.col(a);
+        next.log_likelihood[i] = c.log_likelihood[a];
+        next.log_prior[i] = c.log_prior[a];
+      }
+      next.log_weight.setZero();
+      std::swap(c, next);
+      record.resampled = true;
+    }
+
+    // 4. Rejuvenation.
+    rejuvenator_.begin_stage(c, moments, options_.imh_inflation);
+    KernelAdaptation& adapt = state.adaptation;
+    if (!(adapt.rw_scale > 0.0)) adapt.rw_scale = 2.38 / std::sqrt(static_cast<double>(d_));
+    const double target =
+        zeta >= 1.0 ? options_.final_decorrelation_target : options_.decorrelation_target;
+    MoveStats total;
+    BatchTally tally;
+    double decorrelation = 0.0;
+    int moves = 0;
+    for (;;) {
+      double share = adapt.imh_share;
+      if (options_.kernel == KernelType::kRandomWalk) share = 0.0;
+      if (options_.kernel == KernelType::kIndependent) share = 1.0;
+      record.rw_scale = adapt.rw_scale;
+      const MoveStats m =
+          rejuvenator_.move(c, zeta, share, adapt.rw_scale, state.seed, s, moves, tally);
+      ++moves;
+      total += m;
+      decorrelation += (m.jump_rw + m.jump_imh) / n_;
+      if (m.proposals_rw > 0) {
+        adapt.rw_scale = adapted_rw_scale(
+            adapt.rw_scale, static_cast<double>(m.accepted_rw) / m.proposals_rw,
+            options_.rw_target_acceptance);
+      }
+      if (options_.kernel == KernelType::kMixture) {
+        adapt.imh_share = adapted_imh_share(adapt.imh_share, m, options_.min_kernel_share);
+      }
+      const bool done = options_.mcmc_steps > 0
+                            ? moves >= options_.mcmc_steps
+                            : moves >= options_.max_mcmc_steps ||
+                                  (moves >= options_.min_mcmc_steps && decorrelation >= target);
+      if (done) break;
+    }
+
+    record.mcmc_steps = moves;
+    record.decorrelation = decorrelation;
+    record.acceptance_rate = static_cast<double>(total.accepted()) / total.proposals();
+    record.rw_acceptance =
+        total.proposals_rw > 0 ? static_cast<double>(total.accepted_rw) / total.proposals_rw : 0.0;
+    record.imh_acceptance = total.proposals_imh > 0
+                                ? static_cast<double>(total.accepted_imh) / total.proposals_imh
+                                : 0.0;
+    record.imh_share = static_cast<double>(total.proposals_imh) / total.proposals();
+    record.evaluations = tally.evaluations;
+    record.failed_evaluations = tally.failed;
+    record.outside_support = total.outside_support;
+    record.likelihood_seconds = tally.seconds;
+    state.stage = s;
+    record.seconds = seconds_since(start);
+    return true;
+  }
+
+  const Prior& prior_;
+  const LogLikelihood& loglik_;
+  const SmcOptions& options_;
+  const SmcCallbacks& callbacks_;
+  int n_;
+  int d_;
+  int threads_;
+  Rejuvenator rejuvenator_;
+  Eigen::VectorXd W_;
+  ParticleCloud spare_;
+  std::vector<int> counts_;
+  std::vector<int> ancestors_;
+};
+
+SmcResult invalid(SmcStatus status, std::string message) {
+  SmcResult result;
+  result.status = status;
+  result.message = std::move(message);
+  return result;
+}
+
+}  // namespace
+
+std::string_view to_string(SmcStatus status) {
+  switch (status) {
+    case SmcStatus::kConverged:
+      return "converged";
+    case SmcStatus::kStopped:
+      return "stopped";
+    case SmcStatus::kMaxStages:
+      return "max_stages";
+    case SmcStatus::kAllFailed:
+      return "all_failed";
+    case SmcStatus::kInvalidOptions:
+      return "invalid_options";
+    case SmcStatus::kInvalidState:
+      return "invalid_state";
+  }
+  return "unknown";
+}
+
+std::string SmcResult::brief_report() const {
+  std::ostringstream out;
+  out << "SMC " << to_string(status);
+  if (!message.empty()) out << " (" << message << ")";
+  const ParticleCloud& c = state.particles;
+  out << ": " << std::max(state.stage, 0) << " stages, zeta = " << state.zeta
+      << ", N = " << c.size() << ", d = " << c.dimension() << ", log Z = " << state.log_evidence
+      << ", " << state.evaluations() << " likelihood evaluations (" << state.failed_evaluations()
+      << " failed, " << state.outside_support() << " proposals outside the prior skipped), "
+      << state.seconds() << " s of which " << state.likelihood_seconds() << " s in the likelihood, "
+      << threads << " threads";
+  return out.str();
+}
+
+std::string SmcResult::stage_line(const StageRecord& r) {
+  char line[320];
+  std::snprintf(line, sizeof line,
+                "stage %3d  zeta %.4e  ESS %7.1f%s  moves %2d  acc %.3f (rw %.3f, imh %.3f, "
+                "imh share %.2f)  D %.2f  evals %ld (failed %ld, outside %ld)  dlogZ %+.4f  "
+                "logZ %+.4f  %.3f s",
+                r.stage, r.zeta, r.ess, r.resampled ? " resampled" : "", r.mcmc_steps,
+                r.acceptance_rate, r.rw_acceptance, r.imh_acceptance, r.imh_share,
+                r.decorrelation, r.evaluations, r.failed_evaluations, r.outside_support,
+                r.log_evidence_increment, r.log_evidence, r.seconds);
+  return line;
+}
+
+SmcResult run(const Prior& prior, const LogLikelihood& loglik, const SmcOptions& options,
+              const SmcCallbacks& callbacks) {
+  std::string why;
+  if (!options.validate(&why)) return invalid(SmcStatus::kInvalidOptions, why);
+  SmcState state;
+  state.seed = options.seed;
+  Engine engine(prior, loglik, options, callbacks);
+  return engine.run(std::move(state));
+}
+
+SmcResult resume(const SmcState& state, const Prior& prior, const LogLikelihood& loglik,
+                 const SmcOptions& options, const SmcCallbacks& callbacks) {
+  std::string why;
+  if (!options.validate(&why)) return invalid(SmcStatus::kInvalidOptions, why);
+  std::ostringstream msg;
+  const ParticleCloud& c = state.particles;
+  if (state.stream_version != kStreamDerivationVersion) {
+    msg << "state stream_version " << state.stream_version << " differs from this build's "
+        << kStreamDerivationVersion;
+  } else if (state.seed != options.seed) {
+    msg << "state seed " << state.seed << " differs from options.seed " << options.seed;
+  } else if (state.stage >= 0 &&
+             (c.size() != options.particles || c.dimension() != prior.dimension() ||
+              c.log_weight.size() != c.size() || c.log_likelihood.size() != c.size() ||
+              c.log_prior.size() != c.size())) {
+    msg << "state particles are " << c.dimension() << " x " << c.size()
+        << ", expected prior dimension " << prior.dimension() << " x options.particles "
+        << options.particles << " with matching per-particle vectors";
+  } else if (state.stage >= 0 && static_cast<int>(state.records.size()) != state.stage + 1) {
+    msg << "state has " << state.records.size() << " stage records for stage " << state.stage;
+  } else if (!(state.zeta >= 0.0 && state.zeta <= 1.0)) {
+    msg << "state zeta = " << state.zeta << " outside [0, 1]";
+  }
+  if (!msg.str().empty()) return invalid(SmcStatus::kInvalidState, msg.str());
+  Engine engine(prior, loglik, options, callbacks);
+  return engine.run(state);
+}
+
+}  // namespace kessel::smc

@@ -1,0 +1,359 @@
+#include <doctest/doctest.h>
+
+#include <atomic>
+#include <cmath>
+#include <cstring>
+#include <mutex>
+#include <string>
+#include <vector>
+
+#include "smc/sampler.hpp"
+#include "targets.hpp"
+
+using namespace kessel::smc;
+using kessel::smc::test::Bimodal2;
+using kessel::smc::test::FailingHalf;
+using kessel::smc::test::Gaussian5;
+
+namespace {
+
+bool same_bits(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b) {
+  return a.rows() == b.rows() && a.cols() == b.cols() &&
+         std::memcmp(a.data(), b.data(), sizeof(double) * static_cast<std::size_t>(a.size())) == 0;
+}
+bool same_bits(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; }
+
+// Every double of the two runs, bit for bit (timings excepted).
+void check_identical(const SmcResult& a, const SmcResult& b) {
+  CHECK(a.status == b.status);
+  CHECK(a.state.stage == b.state.stage);
+  CHECK(same_bits(a.state.zeta, b.state.zeta));
+  CHECK(same_bits(a.log_evidence(), b.log_evidence()));
+  CHECK(same_bits(a.particles().theta, b.particles().theta));
+  CHECK(same_bits(a.particles().log_weight, b.particles().log_weight));
+  CHECK(same_bits(a.particles().log_likelihood, b.particles().log_likelihood));
+  CHECK(same_bits(a.particles().log_prior, b.particles().log_prior));
+  CHECK(same_bits(a.state.adaptation.rw_scale, b.state.adaptation.rw_scale));
+  CHECK(same_bits(a.state.adaptation.imh_share, b.state.adaptation.imh_share));
+  REQUIRE(a.stages().size() == b.stages().size());
+  for (std::size_t s = 0; s < a.stages().size(); ++s) {
+    CAPTURE(s);
+    const StageRecord& x = a.stages()[s];
+    const StageRecord& y = b.stages()[s];
+    CHECK(x.stage == y.stage);
+    CHECK(same_bits(x.zeta, y.zeta));
+    CHECK(same_bits(x.ess, y.ess));
+    CHECK(x.resampled == y.resampled);
+    CHECK(x.mcmc_steps == y.mcmc_steps);
+    CHECK(same_bits(x.acceptance_rate, y.acceptance_rate));
+    CHECK(same_bits(x.rw_acceptance, y.rw_acceptance));
+    CHECK(same_bits(x.imh_acceptance, y.imh_acceptance));
+    CHECK(same_bits(x.imh_share, y.imh_share));
+    CHECK(same_bits(x.rw_scale, y.rw_scale));
+    CHECK(same_bits(x.decorrelation, y.decorrelation));
+    CHECK(x.evaluations == y.evaluations);
+    CHECK(x.failed_evaluations == y.failed_evaluations);
+    CHECK(x.outside_support == y.outside_support);
+    CHECK(same_bits(x.log_evidence_increment, y.log_evidence_increment));
+    CHECK(same_bits(x.log_evidence, y.log_evidence));
+  }
+}
+
+SmcOptions small_options(int particles, std::uint64_t seed) {
+  SmcOptions o;
+  o.particles = particles;
+  o.seed = seed;
+  o.threads = 1;
+  return o;
+}
+
+}  // namespace
+
+TEST_CASE("5-D Gaussian posterior: moments and log-evidence") {
+  const Gaussian5 target;
+  const SmcOptions options = small_options(4000, 2024);
+  const SmcResult r = run(target.prior, target, options);
+  REQUIRE_MESSAGE(r.converged(), r.brief_report());
+  const Eigen::VectorXd mean = r.particles().mean();
+  const Eigen::VectorXd sd = r.particles().covariance().diagonal().cwiseSqrt();
+  // Monte Carlo error with N = 4000 near-independent draws: 0.016 σ for a mean, 1.1 % for an sd,
+  // ≈ 0.06 for log Z; the bounds are ~5 of those.
+  for (int a = 0; a < 5; ++a) {
+    CAPTURE(a);
+    CHECK(std::fabs(mean[a] - target.mu[a]) < 0.08 * target.sd[a]);
+    CHECK(std::fabs(sd[a] / target.sd[a] - 1.0) < 0.06);
+  }
+  CHECK(std::fabs(r.log_evidence() - target.log_z) < 0.3);
+  CHECK(r.state.zeta == 1.0);
+  CHECK(r.state.evaluations() < 20L * options.particles);  // the budget per N
+  CHECK(r.state.failed_evaluations() == 0);
+  // Each intermediate stage ends exactly on the ESS target; the last one at or above it.
+  const auto& st = r.stages();
+  for (std::size_t s = 1; s + 1 < st.size(); ++s) {
+    CHECK(st[s].ess == doctest::Approx(0.5 * options.particles).epsilon(1e-7));
+  }
+  CHECK(st.back().ess >= 0.5 * options.particles * (1.0 - 1e-9));
+  CHECK(r.brief_report().find("converged") != std::string::npos);
+}
+
+TEST_CASE("bimodal mixture: mode weights 0.3 / 0.7") {
+  const Bimodal2 target;
+  const SmcResult r = run(target.prior, target, small_options(10000, 7));
+  REQUIRE_MESSAGE(r.converged(), r.brief_report());
+  const ParticleCloud& c = r.particles();
+  const Eigen::VectorXd W = c.normalized_weights();
+  double low = 0.0;
+  for (int i = 0; i < c.size(); ++i) {
+    if (c.theta(0, i) + c.theta(1, i) < 0.0) low += W[i];
+  }
+  CHECK(low == doctest::Approx(0.3).epsilon(0.1));  // 0.3 ± 0.03
+  CHECK(std::fabs(r.log_evidence() - target.log_z) < 0.2);
+  // Within each mode the spread is that of N(±3, I).
+  double m2 = 0.0, wsum = 0.0;
+  for (int i = 0; i < c.size(); ++i) {
+    if (c.theta(0, i) + c.theta(1, i) > 0.0) {
+      m2 += W[i] * (c.theta(0, i) - 3.0) * (c.theta(0, i) - 3.0);
+      wsum += W[i];
+    }
+  }
+  CHECK(m2 / wsum == doctest::Approx(1.0).epsilon(0.1));
+}
+
+TEST_CASE("a likelihood that fails on part of the prior: failures are counted, never abort") {
+  const FailingHalf target;
+  const SmcResult r = run(target.prior, target, small_options(6000, 99));
+  REQUIRE_MESSAGE(r.converged(), r.brief_report());
+  CHECK(r.state.failed_evaluations() > 0);
+  CHECK(r.stages()[0].failed_evaluations > 0.4 * 6000);  // half the prior fails
+  CHECK(r.stages()[0].failed_evaluations < 0.6 * 6000);
+  const ParticleCloud& c = r.particles();
+  const Eigen::VectorXd W = c.normalized_weights();
+  int weighted_in_failed_region = 0;
+  for (int i = 0; i < c.size(); ++i) weighted_in_failed_region += W[i] > 0.0 && c.theta(0, i) > 0.0;
+  CHECK(weighted_in_failed_region == 0);
+  const Eigen::VectorXd mean = c.mean();
+  const Eigen::MatrixXd cov = c.covariance();
+  CHECK(mean[0] == doctest::Approx(-std::sqrt(2.0 / M_PI)).epsilon(0.05));
+  CHECK(cov(0, 0) == doctest::Approx(1.0 - 2.0 / M_PI).epsilon(0.1));
+  CHECK(std::fabs(mean[1]) < 0.08);
+  CHECK(cov(1, 1) == doctest::Approx(1.0).epsilon(0.1));
+  CHECK(std::fabs(r.log_evidence() - target.log_z) < 0.2);
+}
+
+TEST_CASE("a likelihood that fails everywhere gives a clear error") {
+  const FunctionLogLikelihood broken(
+      [](const double*, int, int) { return std::numeric_limits<double>::quiet_NaN(); });
+  const UniformBoxPrior prior(Eigen::VectorXd::Zero(2), Eigen::VectorXd::Ones(2));
+  const SmcResult r = run(prior, broken, small_options(500, 1));
+  CHECK(r.status == SmcStatus::kAllFailed);
+  CHECK(r.message.find("failed for all 500 prior draws") != std::string::npos);
+  CHECK(r.stages().size() == 1);
+  CHECK(r.state.failed_evaluations() == 500);
+}
+
+TEST_CASE("bit-identical results on 1 and 4 threads") {
+  const Gaussian5 target;
+  SmcOptions options = small_options(3000, 5);
+  const SmcResult one = run(target.prior, target, options);
+  options.threads = 4;
+  const SmcResult four = run(target.prior, target, options);
+  REQUIRE(one.converged());
+  CHECK(one.threads == 1);
+  CHECK(four.threads == 4);
+  check_identical(one, four);
+  // Also for the mixture kernel's random-walk share and a failing region.
+  const FailingHalf failing;
+  options.threads = 1;
+  const SmcResult f1 = run(failing.prior, failing, options);
+  options.threads = 3;
+  const SmcResult f3 = run(failing.prior, failing, options);
+  check_identical(f1, f3);
+}
+
+TEST_CASE("resuming from the state after stage k reproduces the uninterrupted run") {
+  const Gaussian5 target;
+  const SmcOptions options = small_options(2000, 77);
+  std::vector<SmcState> states;
+  SmcCallbacks callbacks;
+  callbacks.stage = [&](const SmcState& s) {
+    states.push_back(s);
+    return true;
+  };
+  const SmcResult full = run(target.prior, target, options, callbacks);
+  REQUIRE(full.converged());
+  REQUIRE(states.size() == full.stages().size());
+  for (std::size_t k : {std::size_t{0}, std::size_t{3}, states.size() - 2}) {
+    CAPTURE(k);
+    const SmcResult resumed = resume(states[k], target.prior, target, options);
+    REQUIRE(resumed.converged());
+    check_identical(full, resumed);
+  }
+  // Resuming a finished state is a no-op that reports convergence.
+  const SmcResult done = resume(full.state, target.prior, target, options);
+  CHECK(done.converged());
+  check_identical(full, done);
+}
+
+TEST_CASE("a stage callback stops the run; resume continues it bit for bit") {
+  const Gaussian5 target;
+  SmcOptions options = small_options(2000, 31);
+  SmcCallbacks stop;
+  stop.stage = [](const SmcState& s) { return s.stage < 4; };
+  const SmcResult stopped = run(target.prior, target, options, stop);
+  CHECK(stopped.status == SmcStatus::kStopped);
+  CHECK(stopped.state.stage == 4);
+  options.threads = 2;  // a resumed run may use another thread count
+  const SmcResult resumed = resume(stopped.state, target.prior, target, options);
+  options.threads = 1;
+  const SmcResult full = run(target.prior, target, options);
+  check_identical(full, resumed);
+}
+
+TEST_CASE("resume refuses a state that does not fit") {
+  const Gaussian5 target;
+  SmcOptions options = small_options(1000, 3);
+  SmcCallbacks stop;
+  stop.stage = [](const SmcState& s) { return s.stage < 2; };
+  const SmcResult stopped = run(target.prior, target, options, stop);
+  REQUIRE(stopped.status == SmcStatus::kStopped);
+  SmcOptions other = options;
+  other.seed = 4;
+  SmcResult r = resume(stopped.state, target.prior, target, other);
+  CHECK(r.status == SmcStatus::kInvalidState);
+  CHECK(r.message.find("seed") != std::string::npos);
+  other = options;
+  other.particles = 999;
+  r = resume(stopped.state, target.prior, target, other);
+  CHECK(r.status == SmcStatus::kInvalidState);
+  SmcState bad = stopped.state;
+  bad.stream_version += 1;
+  CHECK(resume(bad, target.prior, target, options).status == SmcStatus::kInvalidState);
+  bad = stopped.state;
+  bad.records.pop_back();
+  CHECK(resume(bad, target.prior, target, options).status == SmcStatus::kInvalidState);
+}
+
+TEST_CASE("invalid options are reported with the field, nothing runs") {
+  const Gaussian5 target;
+  SmcOptions options;
+  options.ess_target = 2.0;
+  const SmcResult r = run(target.prior, target, options);
+  CHECK(r.status == SmcStatus::kInvalidOptions);
+  CHECK(r.message.find("ess_target") != std::string::npos);
+  CHECK(r.stages().empty());
+}
+
+TEST_CASE("max_stages ends the run with its own status") {
+  const Gaussian5 target;
+  SmcOptions options = small_options(1000, 3);
+  options.max_stages = 2;
+  const SmcResult r = run(target.prior, target, options);
+  CHECK(r.status == SmcStatus::kMaxStages);
+  CHECK(r.state.stage == 2);
+  CHECK(r.state.zeta < 1.0);
+}
+
+// Records every batch and checks that no evaluated point lies outside the prior; overrides
+// evaluate_batch() as an MPI layer would.
+struct RecordingLikelihood final : LogLikelihood {
+  const LogLikelihood& inner;
+  const Prior& prior;
+  mutable std::vector<BatchContext> batches;
+  mutable long columns = 0;
+  mutable long outside = 0;
+  RecordingLikelihood(const LogLikelihood& l, const Prior& p) : inner(l), prior(p) {}
+  double evaluate(const double* theta, int d, int thread) const override {
+    return inner.evaluate(theta, d, thread);
+  }
+  void evaluate_batch(const Eigen::Ref<const Eigen::MatrixXd>& theta,
+                      Eigen::Ref<Eigen::VectorXd> loglik, const BatchContext& ctx) const override {
+    batches.push_back(ctx);
+    columns += theta.cols();
+    for (Eigen::Index j = 0; j < theta.cols(); ++j) outside += !prior.in_support(theta.col(j).data());
+    LogLikelihood::evaluate_batch(theta, loglik, ctx);
+  }
+};
+
+TEST_CASE("one batch per stage and move; proposals outside the prior are never evaluated") {
+  const Gaussian5 target;
+  const RecordingLikelihood recording(target, target.prior);
+  SmcOptions options = small_options(2000, 12);
+  options.threads = 2;
+  const SmcResult r = run(target.prior, recording, options);
+  REQUIRE(r.converged());
+  CHECK(recording.outside == 0);
+  CHECK(recording.columns == r.state.evaluations());
+  CHECK(r.state.outside_support() > 0);  // the early stages do propose outside
+  std::size_t expected_batches = 1;
+  for (const StageRecord& s : r.stages()) expected_batches += static_cast<std::size_t>(s.mcmc_steps);
+  REQUIRE(recording.batches.size() == expected_batches);
+  CHECK(recording.batches[0].stage == 0);
+  CHECK(recording.batches[0].move == -1);
+  CHECK(recording.batches[1].stage == 1);
+  CHECK(recording.batches[1].move == 0);
+  for (const BatchContext& b : recording.batches) CHECK(b.threads == 2);
+}
+
+TEST_CASE("a fixed number of MCMC steps, every kernel and every resampling scheme") {
+  const Gaussian5 target;
+  for (KernelType kernel : {KernelType::kRandomWalk, KernelType::kIndependent, KernelType::kMixture}) {
+    for (ResamplingScheme scheme : {ResamplingScheme::kSystematic, ResamplingScheme::kStratified,
+                                    ResamplingScheme::kMultinomial, ResamplingScheme::kResidual}) {
+      CAPTURE(to_string(kernel));
+      CAPTURE(to_string(scheme));
+      SmcOptions options = small_options(2000, 21);
+      options.kernel = kernel;
+      options.resampling = scheme;
+      options.mcmc_steps = kernel == KernelType::kRandomWalk ? 8 : 3;
+      const SmcResult r = run(target.prior, target, options);
+      REQUIRE(r.converged());
+      for (std::size_t s = 1; s < r.stages().size(); ++s) {
+        CHECK(r.stages()[s].mcmc_steps == options.mcmc_steps);
+      }
+      if (kernel == KernelType::kRandomWalk) CHECK(r.stages().back().imh_share == 0.0);
+      if (kernel == KernelType::kIndependent) CHECK(r.stages().back().imh_share == 1.0);
+      const Eigen::VectorXd mean = r.particles().mean();
+      const Eigen::VectorXd sd = r.particles().covariance().diagonal().cwiseSqrt();
+      for (int a = 0; a < 5; ++a) {
+        CHECK(std::fabs(mean[a] - target.mu[a]) < 0.2 * target.sd[a]);
+        CHECK(std::fabs(sd[a] / target.sd[a] - 1.0) < 0.15);
+      }
+      CHECK(std::fabs(r.log_evidence() - target.log_z) < 0.5);
+    }
+  }
+}
+
+TEST_CASE("random-walk scale adapts towards its target acceptance") {
+  const Gaussian5 target;
+  SmcOptions options = small_options(2000, 8);
+  options.kernel = KernelType::kRandomWalk;
+  const SmcResult r = run(target.prior, target, options);
+  REQUIRE(r.converged());
+  // After the first stages the acceptance settles near rw_target_acceptance = 0.3.
+  for (std::size_t s = 3; s < r.stages().size(); ++s) {
+    CHECK(r.stages()[s].rw_acceptance == doctest::Approx(0.3).epsilon(0.35));
+  }
+}
+
+TEST_CASE("the progress callback sees every stage record") {
+  const Gaussian5 target;
+  std::vector<StageRecord> seen;
+  std::vector<std::string> lines;
+  SmcCallbacks callbacks;
+  callbacks.progress = [&](const StageRecord& rec) {
+    seen.push_back(rec);
+    lines.push_back(SmcResult::stage_line(rec));
+  };
+  const SmcResult r = run(target.prior, target, small_options(1000, 2), callbacks);
+  REQUIRE(r.converged());
+  REQUIRE(seen.size() == r.stages().size());
+  double log_z = 0.0;
+  for (std::size_t s = 0; s < seen.size(); ++s) {
+    CHECK(seen[s].stage == static_cast<int>(s));
+    CHECK(same_bits(seen[s].zeta, r.stages()[s].zeta));
+    log_z += seen[s].log_evidence_increment;
+    CHECK(lines[s].find("stage") == 0);
+  }
+  CHECK(log_z == doctest::Approx(r.log_evidence()).epsilon(1e-12));
+  CHECK(seen.back().zeta == 1.0);
+}
