@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 namespace kessel::lpn {
 
@@ -20,6 +21,32 @@ EvalContext element_context(const EvalContext& ctx, const Workspace& ws, int i) 
   return local;
 }
 
+// The nonzeros of [E F] (values on the CSC pattern) by rows; F's columns shifted by n.
+void compress_matrices(const Model& model, Workspace& ws) {
+  const CscPattern& A = model.pattern();
+  const int n = A.n();
+  Workspace::Rows& rows = ws.M_rows;
+  std::vector<int>& ptr = rows.ptr;
+  std::fill(ptr.begin(), ptr.end(), 0);
+  for (int k = 0; k < A.nnz(); ++k)
+    ptr[A.row_index()[k] + 1] += (ws.E[k] != 0.0) + (ws.F[k] != 0.0);
+  for (int i = 0; i < n; ++i) ptr[i + 1] += ptr[i];
+  rows.col.resize(static_cast<std::size_t>(ptr[n]));
+  rows.val.resize(static_cast<std::size_t>(ptr[n]));
+  auto put = [&](int row, int col, double v) {
+    const int slot = ptr[row]++;
+    rows.col[slot] = col;
+    rows.val[slot] = v;
+  };
+  for (int c = 0; c < n; ++c)
+    for (int k = A.col_ptr()[c]; k < A.col_ptr()[c + 1]; ++k) {
+      if (ws.E[k] != 0.0) put(A.row_index()[k], c, ws.E[k]);
+      if (ws.F[k] != 0.0) put(A.row_index()[k], n + c, ws.F[k]);
+    }
+  for (int i = n; i > 0; --i) ptr[i] = ptr[i - 1];  // undo the fill offsets
+  ptr[0] = 0;
+}
+
 }  // namespace
 
 void assemble_matrices(const Model& model, const double* params, const EvalContext& ctx,
@@ -34,6 +61,7 @@ void assemble_matrices(const Model& model, const double* params, const EvalConte
     e.stamp_matrices(p, element_context(ctx, ws, i), stamp_of(model, i, ws, ws.c_time.data()));
     if (e.nonlinear(p)) ws.nonlinear.push_back(i);
   }
+  compress_matrices(model, ws);
   ws.factor_current = false;
 }
 
@@ -44,7 +72,10 @@ void assemble_time(const Model& model, const double* params, const EvalContext& 
     e.stamp_time(params + e.first_parameter(), element_context(ctx, ws, i),
                  stamp_of(model, i, ws, ws.c_time.data()));
   }
-  if (model.time_varying_matrix()) ws.factor_current = false;
+  if (model.time_varying_matrix()) {
+    compress_matrices(model, ws);
+    ws.factor_current = false;
+  }
 }
 
 void assemble_solution(const Model& model, const double* params, const double* y,
@@ -61,27 +92,26 @@ void assemble_solution(const Model& model, const double* params, const double* y
   }
 }
 
-double assemble_residual(const Model& model, const double* y, const double* ydot,
-                         Workspace& ws) {
-  const CscPattern& A = model.pattern();
-  const int n = A.n();
-  double* r = ws.r.data();
-  for (int i = 0; i < n; ++i) r[i] = ws.c_time[i] + ws.c_solution[i];
-  const int* cp = A.col_ptr().data();
-  const int* ri = A.row_index().data();
-  const double* E = ws.E.data();
-  const double* F = ws.F.data();
-  for (int c = 0; c < n; ++c) {
-    const double yc = y[c], dyc = ydot[c];
-    for (int k = cp[c]; k < cp[c + 1]; ++k) r[ri[k]] += E[k] * dyc + F[k] * yc;
-  }
+double assemble_residual(const Model& model, const double* z, Workspace& ws) {
+  const int n = model.num_variables();
+  const int* ptr = ws.M_rows.ptr.data();
+  const int* col = ws.M_rows.col.data();
+  const double* val = ws.M_rows.val.data();
   double max_abs = 0.0;
   for (int i = 0; i < n; ++i) {
-    r[i] = -r[i];
-    const double a = std::fabs(r[i]);
-    if (!(a <= max_abs)) max_abs = std::isnan(a) ? a : std::max(max_abs, a);
+    double s = ws.c_time[i] + ws.c_solution[i];
+    for (int k = ptr[i]; k < ptr[i + 1]; ++k) s += val[k] * z[col[k]];
+    ws.r[i] = -s;
+    max_abs = std::max(max_abs, std::fabs(s));
   }
-  return max_abs;
+  return std::isfinite(max_abs) ? max_abs : std::numeric_limits<double>::quiet_NaN();
+}
+
+double assemble_residual(const Model& model, const double* y, const double* ydot, Workspace& ws) {
+  const int n = model.num_variables();
+  std::copy(ydot, ydot + n, ws.z.begin());
+  std::copy(y, y + n, ws.z.begin() + n);
+  return assemble_residual(model, ws.z.data(), ws);
 }
 
 void compute_state_constants(const Model& model, const double* params, const EvalContext& ctx,

@@ -18,6 +18,8 @@ void assemble_solution(const Model& model, const double* params, const double* y
                        const double* ydot, Workspace& ws);
 // r = −(E·ẏ + F·y + c_time + c_solution); returns max_i |r_i| (NaN if any entry is not finite).
 double assemble_residual(const Model& model, const double* y, const double* ydot, Workspace& ws);
+// The same with z = [ẏ; y] stacked (the integrator's layout, no copies).
+double assemble_residual(const Model& model, const double* z, Workspace& ws);
 // Initial-state constants of every element that has them (coronary BCs).
 void compute_state_constants(const Model& model, const double* params, const EvalContext& ctx,
                              Workspace& ws);

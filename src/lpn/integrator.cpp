@@ -1,15 +1,11 @@
 #include "lpn/integrator.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 #include "lpn/assembly.hpp"
 
 namespace kessel::lpn {
-
-namespace {
-// A reused factorization is kept while each iteration shrinks max|r| at least this much.
-constexpr double kChordContraction = 0.1;
-}  // namespace
 
 GeneralizedAlpha::GeneralizedAlpha(const Model& model, IntegratorSettings settings)
     : model_(model), settings_(settings) {
@@ -41,43 +37,47 @@ SolveStatus GeneralizedAlpha::step(const double* params, double t_n, const EvalC
   const double* yd = ws.ydot.data();
   double* y1 = ws.y_next.data();
   double* yd1 = ws.ydot_next.data();
+  // Predictor: constant ẏ (y⁰ = yₙ + Δt·ẏₙ, consistent with the Newmark relation). Closer to
+  // the solution than the paper's ẏ⁰ = ẏₙ(γ−1)/γ, y⁰ = yₙ; the converged step is the same.
   for (int i = 0; i < n; ++i) {
-    y1[i] = y[i];
-    yd1[i] = yd[i] * (gamma_ - 1.0) / gamma_;
+    y1[i] = y[i] + dt * yd[i];
+    yd1[i] = yd[i];
   }
   EvalContext at = ctx;
   at.t = t_n + alpha_f_ * dt;
   assemble_time(model_, params, at, ws);
   const bool nonlinear = !ws.nonlinear.empty();
-  double previous = 0.0;
+  double* yd_am = ws.z.data();
+  double* y_af = ws.z.data() + n;
+  for (int i = 0; i < n; ++i) {
+    yd_am[i] = yd[i] + alpha_m_ * (yd1[i] - yd[i]);
+    y_af[i] = y[i] + alpha_f_ * (y1[i] - y[i]);
+  }
+  const double dy_step = gamma_ * dt, dyaf_step = alpha_f_ * gamma_ * dt;
   for (int k = 0; k < settings_.maximum_nonlinear_iterations; ++k) {
-    for (int i = 0; i < n; ++i) {
-      ws.y_af[i] = y[i] + alpha_f_ * (y1[i] - y[i]);
-      ws.ydot_am[i] = yd[i] + alpha_m_ * (yd1[i] - yd[i]);
-    }
-    if (nonlinear) assemble_solution(model_, params, ws.y_af.data(), ws.ydot_am.data(), ws);
-    const double res = assemble_residual(model_, ws.y_af.data(), ws.ydot_am.data(), ws);
+    if (nonlinear) assemble_solution(model_, params, y_af, yd_am, ws);
+    const double res = assemble_residual(model_, ws.z.data(), ws);
     if (std::isnan(res) || std::isinf(res)) return SolveStatus::kNonFinite;
     if (res < settings_.absolute_tolerance) {
-      for (int i = 0; i < n; ++i) {
-        ws.y[i] = y1[i];
-        ws.ydot[i] = yd1[i];
-      }
+      std::copy(y1, y1 + n, ws.y.begin());
+      std::copy(yd1, yd1 + n, ws.ydot.begin());
       ++ws.counters.steps;
       return SolveStatus::kOk;
     }
     if (k + 1 == settings_.maximum_nonlinear_iterations) break;
-    const bool slow = nonlinear && k > 0 && res > kChordContraction * previous;
-    if (!ws.factor_current || slow) {
+    // The first correction reuses the last factorization (K changes little between steps);
+    // a nonlinear network then refactors at the current iterate: exact Newton from there on.
+    if (!ws.factor_current || (nonlinear && k > 0)) {
       if (!refactor(ws)) return SolveStatus::kSingularMatrix;
     }
-    previous = res;
     ++ws.counters.newton_iterations;
-    if (!ws.lu.solve(model_.symbolic_lu(), ws.r.data())) return SolveStatus::kSingularMatrix;
+    if (!ws.lu.solve(ws.r.data())) return SolveStatus::kSingularMatrix;
     const double* d = ws.r.data();
-    for (int i = 0; i < n; ++i) {
+    for (int i = 0; i < n; ++i) {  // appendix B.1 update, and the α-level iterate with it
       yd1[i] += d[i];
-      y1[i] += gamma_ * dt * d[i];
+      y1[i] += dy_step * d[i];
+      yd_am[i] += alpha_m_ * d[i];
+      y_af[i] += dyaf_step * d[i];
     }
   }
   return SolveStatus::kNewtonDidNotConverge;

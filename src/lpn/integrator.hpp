@@ -5,9 +5,10 @@
 //   predictor ẏ⁰ = ẏₙ(γ − 1)/γ, y⁰ = yₙ; iterate at (y_{n+α_f}, ẏ_{n+α_m}), time tₙ + α_f·Δt:
 //   r = −(E·ẏ + F·y + c) and stop when max|r| < tol (checked before each solve), else
 //   K·Δẏ = r with K = α_m(E + ∂c/∂ẏ) + α_f·γ·Δt(F + ∂c/∂y);  ẏ += Δẏ, y += γΔt·Δẏ.
-// The LU of K is reused while it still contracts the residual well (chord Newton): a linear
-// network factors once per run, a stenosed one only when the iteration slows down. The
-// converged step satisfies the same tolerance as exact Newton.
+// A linear network's K is constant for fixed Δt: it is factored once per run. With stenosis,
+// each step's first correction reuses the previous factorization and later ones refactor at
+// the current iterate (numeric refactorization only, see sparse_lu.hpp). Every accepted step
+// satisfies the same max|r| < tol as the peer's exact Newton.
 #include "lpn/model.hpp"
 #include "lpn/workspace.hpp"
 

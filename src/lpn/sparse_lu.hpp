@@ -1,8 +1,15 @@
 #pragma once
-// Sparse LU of the Newton matrix with SuiteSparse KLU, the solver circuit simulators use:
-// the symbolic analysis (ordering, block triangular form) is done once per pattern and shared
-// read-only (SymbolicLu); each thread owns a NumericLu that refactorizes values in place.
+// Sparse LU of the Newton matrix K, built for many refactorizations of one pattern.
+//
+// SymbolicLu (shared, read-only): KLU's fill-reducing analysis of the pattern (AMD ordering).
+// NumericLu (one per thread): the first factorization is KLU's, with partial pivoting; its row
+// and column permutations and the structure of L and U are then frozen into a flat elimination
+// schedule, so every later refactorization replays only the multiply-adds of a left-looking
+// (Gilbert–Peierls) LU on that structure: no symbolic work, no allocation. If a replayed pivot
+// degrades (|u_jj| small relative to its column, or not finite), KLU pivots afresh and the
+// schedule is rebuilt. Triangular solves use the same flat arrays.
 #include <memory>
+#include <vector>
 
 #include "lpn/sparse.hpp"
 
@@ -24,24 +31,28 @@ class SymbolicLu {
 
 class NumericLu {
  public:
-  NumericLu();
-  ~NumericLu();
-  NumericLu(NumericLu&& other) noexcept;
-  NumericLu& operator=(NumericLu&& other) noexcept;
-  NumericLu(const NumericLu&) = delete;
-  NumericLu& operator=(const NumericLu&) = delete;
-
-  // Factorizes values on pattern; false if singular or ill-conditioned (status, never throws).
+  NumericLu() = default;
+  // Factorizes K given by values on pattern; false if singular (a status, never throws).
   bool factor(const CscPattern& pattern, const SymbolicLu& symbolic, const double* values);
-  // Solves in place: rhs <- K^{-1} rhs with the last successful factorization.
-  bool solve(const SymbolicLu& symbolic, double* rhs);
-  bool has_factor() const { return numeric_ != nullptr; }
+  // rhs <- K⁻¹·rhs with the last successful factorization.
+  bool solve(double* rhs);
+  bool has_factor() const { return ready_; }
+  long pivot_rebuilds() const { return rebuilds_; }
 
  private:
-  void release();
-  std::unique_ptr<struct KluCommonBox> common_;
-  void* numeric_ = nullptr;
-  void* numeric_symbolic_ = nullptr;  // the symbolic the numeric belongs to
+  bool pivot_with_klu(const CscPattern& pattern, const SymbolicLu& symbolic, const double* values);
+  bool replay(const double* values);
+
+  int n_ = 0;
+  bool ready_ = false, scheduled_ = false;
+  long rebuilds_ = 0;
+  std::vector<int> P_, Q_;  // permuted row k is row P_[k]; permuted column k is column Q_[k]
+  // Column j of A(P, Q): entries A.values[a_src] land in permuted row a_row.
+  std::vector<int> a_ptr_, a_src_, a_row_;
+  // L (unit lower, diagonal not stored) and U (upper, diagonal apart), column-wise; U rows
+  // of each column in increasing order (the left-looking update order).
+  std::vector<int> l_ptr_, l_row_, u_ptr_, u_row_;
+  std::vector<double> l_val_, u_val_, u_diag_, work_;
 };
 
 }  // namespace kessel::lpn

@@ -16,8 +16,12 @@ Workspace::Workspace(const Model& model) {
   const auto nnz = static_cast<std::size_t>(model.pattern().nnz());
   const auto n = static_cast<std::size_t>(model.num_variables());
   for (auto* v : {&E, &F, &dc_dy, &dc_dydot, &K}) v->assign(nnz, 0.0);
-  for (auto* v : {&c_time, &c_solution, &r, &y, &ydot, &y_next, &ydot_next, &y_af, &ydot_am})
+  for (auto* v : {&c_time, &c_solution, &r, &y, &ydot, &y_next, &ydot_next})
     v->assign(n, 0.0);
+  z.assign(2 * n, 0.0);
+  M_rows.ptr.assign(n + 1, 0);
+  M_rows.col.reserve(2 * nnz);
+  M_rows.val.reserve(2 * nnz);
   int offset = 0;
   std::size_t max_local = 0;
   for (int i = 0; i < model.num_elements(); ++i) {

@@ -28,7 +28,14 @@ class Workspace {
   // Value arrays on the model's pattern.
   std::vector<double> E, F, dc_dy, dc_dydot, K;
   // Length num_variables(): residual parts and the states of one generalized-α step.
-  std::vector<double> c_time, c_solution, r, y, ydot, y_next, ydot_next, y_af, ydot_am;
+  std::vector<double> c_time, c_solution, r, y, ydot, y_next, ydot_next;
+  // The generalized-α iterate, stacked: z = [ẏ_{n+α_m}; y_{n+α_f}] (length 2n).
+  std::vector<double> z;
+  // The nonzeros of [E F] by rows (rebuilt when the matrices change): residual = M·z + c.
+  struct Rows {
+    std::vector<int> ptr, col;
+    std::vector<double> val;
+  } M_rows;
   std::vector<double> state_constants;  // per element, at state_offset[i]
   std::vector<int> state_offset;
   std::vector<int> nonlinear;  // elements with a solution-dependent part for the current α

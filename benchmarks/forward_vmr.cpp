@@ -1,0 +1,100 @@
+// Forward-solver speed on the three VMR models (svZeroDSolver inputs, file settings), one
+// thread, in-process: time per cardiac cycle and per time step (median of repeats), Newton
+// iterations and LU factorizations, growth with the number of unknowns, peak memory.
+// Last output line: one JSON object with the figures.
+#include <sys/resource.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "io/svzerod_model.hpp"
+#include "lpn/simulation.hpp"
+#include "lpn/workspace.hpp"
+
+namespace {
+
+using namespace kessel;
+namespace fs = std::filesystem;
+
+class NullObserver final : public lpn::StateObserver {
+ public:
+  void record(double, const double*, const double*) override {}
+};
+
+fs::path model_path(const std::string& name) {
+  const std::string rel = "svzerod/vmr/reference/" + name + "_optimal_from_0d.json";
+  const fs::path shared = fs::path(KESSEL_SHARED_CASES) / rel;
+  return fs::exists(shared) ? shared : fs::path(KESSEL_TEST_DATA) / rel;
+}
+
+struct Row {
+  std::string name;
+  int unknowns, nnz, steps_per_cycle, cycles;
+  double ms_per_cycle, us_per_step, newton_per_step, factorizations, peer_ms, target_ms;
+};
+
+Row measure(const std::string& name, double peer_ms, double target_ms, int repeats) {
+  const io::LoadedModel m = io::load_model_file(model_path(name).string());
+  const auto& s = m.settings;
+  std::vector<double> seconds;
+  lpn::SolveCounters counters;
+  for (int r = 0; r < repeats; ++r) {
+    lpn::Workspace ws(*m.model);
+    NullObserver none;
+    const auto t0 = std::chrono::steady_clock::now();
+    const auto summary = lpn::simulate(*m.model, s, m.model->default_parameters().data(), ws, none);
+    seconds.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+    if (summary.status != lpn::SolveStatus::kOk) std::fprintf(stderr, "%s failed\n", name.c_str());
+    counters = ws.counters;
+  }
+  std::sort(seconds.begin(), seconds.end());
+  const double median = seconds[seconds.size() / 2];
+  const int steps = (s.number_of_time_pts_per_cardiac_cycle - 1) * s.number_of_cardiac_cycles;
+  const double total_steps = steps + 31.0;  // plus the steady pre-run
+  return {name, m.model->num_variables(), m.model->pattern().nnz(),
+          s.number_of_time_pts_per_cardiac_cycle - 1, s.number_of_cardiac_cycles,
+          1e3 * median / s.number_of_cardiac_cycles, 1e6 * median / total_steps,
+          counters.newton_iterations / static_cast<double>(counters.steps),
+          static_cast<double>(counters.factorizations), peer_ms, target_ms};
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  int repeats = 7;
+  std::string only;
+  for (int i = 1; i + 1 < argc; ++i) {
+    if (std::string(argv[i]) == "--repeats") repeats = std::stoi(argv[i + 1]);
+    if (std::string(argv[i]) == "--only") only = argv[i + 1];
+  }
+  // Peer figures: svZeroDSolver Release, in-process, same machine type (issue 2).
+  struct Case {
+    const char* name;
+    double peer_ms, target_ms;
+  };
+  std::vector<Row> rows;
+  for (const Case& c : {Case{"0104_0001", 29.0, 3.0}, Case{"0140_2001", 64.0, 6.0},
+                        Case{"0080_0001", 247.0, 25.0}})
+    if (only.empty() || only == c.name) rows.push_back(measure(c.name, c.peer_ms, c.target_ms, repeats));
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  std::printf("%-10s %8s %6s %11s %12s %11s %9s %8s %10s %9s\n", "model", "unknowns", "nnz",
+              "steps/cyc", "ms/cycle", "us/step", "newton/st", "LU/run", "peer ms", "target");
+  for (const Row& r : rows)
+    std::printf("%-10s %8d %6d %11d %12.3f %11.3f %9.2f %8.0f %10.1f %9.1f\n", r.name.c_str(),
+                r.unknowns, r.nnz, r.steps_per_cycle, r.ms_per_cycle, r.us_per_step,
+                r.newton_per_step, r.factorizations, r.peer_ms, r.target_ms);
+  std::printf("peak RSS of this process: %.1f MiB; per-step cost per unknown: ", usage.ru_maxrss / 1024.0);
+  for (const Row& r : rows) std::printf("%s %.1f ns  ", r.name.c_str(), 1e3 * r.us_per_step / r.unknowns);
+  std::printf("\n{");
+  for (const Row& r : rows)
+    std::printf("\"%s_ms_per_cycle\": %.4f, \"%s_us_per_step\": %.4f, \"%s_unknowns\": %d, ",
+                r.name.c_str(), r.ms_per_cycle, r.name.c_str(), r.us_per_step, r.name.c_str(),
+                r.unknowns);
+  std::printf("\"peak_rss_mib\": %.1f, \"repeats\": %d}\n", usage.ru_maxrss / 1024.0, repeats);
+  return 0;
+}
