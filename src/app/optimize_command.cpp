@@ -1,0 +1,500 @@
+#include "app/optimize_command.hpp"
+
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <iostream>
+#include <limits>
+#include <set>
+
+#include "app/cli.hpp"
+#include "app/lpn_least_squares.hpp"
+#include "io/csv_output.hpp"
+#include "io/input_error.hpp"
+#include "io/svzerod_model.hpp"
+#include "lpn/check.hpp"
+#include "lpn/registry.hpp"
+#include "optim/periodic_spline.hpp"
+
+namespace kessel::app {
+
+using nlohmann::json;
+
+namespace {
+
+const std::set<std::string> kParameterNames = {"R_poiseuille", "C", "L", "stenosis_coefficient"};
+
+std::string fmt(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.15g", v);
+  if (std::strtod(buf, nullptr) != v) std::snprintf(buf, sizeof buf, "%.17g", v);
+  return buf;
+}
+
+// Everything calibration_parameters selects, with svZeroDCalibrator's defaults.
+struct Config {
+  optim::LmOptions lm;
+  bool calibrate_stenosis = true;
+  bool capacitance_zero = false;
+  std::set<std::string> calibrate;  // empty: all
+  bool row_scaling = false;
+  std::set<std::string> nonnegative;
+  int number_of_samples = 100;
+  bool closed_layout = true;
+};
+
+class Input {
+ public:
+  explicit Input(std::string file) : file_(std::move(file)) {}
+  [[noreturn]] void fail(const std::string& path, const std::string& problem) const {
+    throw io::InputError(file_, path, problem);
+  }
+  double number(const json& v, const std::string& path, double min) const {
+    if (!v.is_number()) fail(path, "must be a number");
+    const double x = v.get<double>();
+    if (!std::isfinite(x)) fail(path, "must be finite");
+    if (x < min) fail(path, "must be >= " + fmt(min) + " (got " + fmt(x) + ")");
+    return x;
+  }
+  int integer(const json& v, const std::string& path, int min) const {
+    const double x = number(v, path, min);
+    if (std::floor(x) != x || x > 1e9) fail(path, "must be an integer");
+    return static_cast<int>(x);
+  }
+  bool boolean(const json& v, const std::string& path) const {
+    if (!v.is_boolean()) fail(path, "must be true or false");
+    return v.get<bool>();
+  }
+  std::string choice(const json& v, const std::string& path,
+                     const std::set<std::string>& allowed) const {
+    std::string list;
+    for (const auto& a : allowed) list += (list.empty() ? "" : ", ") + a;
+    if (!v.is_string() || !allowed.count(v.get<std::string>()))
+      fail(path, "must be one of " + list);
+    return v.get<std::string>();
+  }
+  std::set<std::string> names(const json& v, const std::string& path) const {
+    if (!v.is_array()) fail(path, "must be an array of parameter names");
+    std::set<std::string> out;
+    for (std::size_t k = 0; k < v.size(); ++k)
+      out.insert(choice(v[k], path + "[" + std::to_string(k) + "]", kParameterNames));
+    return out;
+  }
+  const std::string& file() const { return file_; }
+
+ private:
+  std::string file_;
+};
+
+Config read_config(const Input& in, const json& doc) {
+  Config c;
+  if (!doc.contains("calibration_parameters")) return c;
+  const json& cp = doc.at("calibration_parameters");
+  const std::string base = "calibration_parameters";
+  if (!cp.is_object()) in.fail(base, "must be an object");
+  for (const auto& [key, v] : cp.items()) {
+    const std::string path = base + "." + key;
+    if (!key.empty() && key[0] == '_') continue;
+    if (key == "tolerance_gradient") c.lm.gradient_tolerance = in.number(v, path, 0.0);
+    else if (key == "tolerance_increment") c.lm.increment_tolerance = in.number(v, path, 0.0);
+    else if (key == "maximum_iterations") c.lm.max_iterations = in.integer(v, path, 1);
+    else if (key == "initial_damping_factor") c.lm.initial_damping = in.number(v, path, 0.0);
+    else if (key == "calibrate_stenosis_coefficient") c.calibrate_stenosis = in.boolean(v, path);
+    else if (key == "set_capacitance_to_zero") c.capacitance_zero = in.boolean(v, path);
+    else if (key == "calibrate") c.calibrate = in.names(v, path);
+    else if (key == "step_control")
+      c.lm.step_control = in.choice(v, path, {"gradient_ratio", "accept_reject"}) == "accept_reject"
+                              ? optim::StepControl::kAcceptReject
+                              : optim::StepControl::kGradientRatio;
+    else if (key == "column_scaling") c.lm.scale_columns = in.boolean(v, path);
+    else if (key == "row_scaling") c.row_scaling = in.boolean(v, path);
+    else if (key == "nonnegative") c.nonnegative = in.names(v, path);
+    else if (key == "number_of_samples") c.number_of_samples = in.integer(v, path, 3);
+    else if (key == "sample_layout") c.closed_layout = in.choice(v, path, {"closed", "open"}) == "closed";
+    else in.fail(path, "unknown calibration parameter");
+  }
+  // The peer's Eigen::LLT behaviour only in the peer's configuration; any robust extra also
+  // holds parameters without information (zero columns) instead.
+  c.lm.cholesky = c.lm.step_control == optim::StepControl::kGradientRatio && !c.lm.scale_columns
+                      ? optim::CholeskyMode::kEigenLlt
+                      : optim::CholeskyMode::kFixZeroColumns;
+  std::string why;
+  if (!c.lm.validate(&why)) in.fail(base, why);
+  return c;
+}
+
+std::size_t list_size(const json& j, const char* by_id, const char* by_name) {
+  if (j.contains(by_id) && j.at(by_id).is_array()) return j.at(by_id).size();
+  if (j.contains(by_name) && j.at(by_name).is_array()) return j.at(by_name).size();
+  return 0;
+}
+
+// The model the fit works on: junctions with ≥ 2 outlets as BloodVesselJunction (from zero
+// unless they already are one), missing vessel values from zero, as svZeroDCalibrator builds
+// it. Paths and indices stay those of the input.
+json fit_document(const Input& in, const json& input) {
+  json fit = json::object();
+  for (const char* key : {"vessels", "junctions", "boundary_conditions", "simulation_parameters",
+                          "chambers", "valves", "closed_loop_blocks",
+                          "external_solver_coupling_blocks"})
+    if (input.contains(key)) fit[key] = input.at(key);
+  // The loader needs simulation settings; the fit does not use them.
+  if (!fit.contains("simulation_parameters"))
+    fit["simulation_parameters"] = {{"number_of_cardiac_cycles", 1},
+                                    {"number_of_time_pts_per_cardiac_cycle", 2}};
+  if (fit.contains("vessels") && fit["vessels"].is_array())
+    for (json& v : fit["vessels"])
+      if (v.is_object() && v.contains("zero_d_element_values") &&
+          v["zero_d_element_values"].is_object() &&
+          !v["zero_d_element_values"].contains("R_poiseuille"))
+        v["zero_d_element_values"]["R_poiseuille"] = 0.0;
+  if (!fit.contains("junctions") || !fit["junctions"].is_array()) return fit;
+  json& junctions = fit["junctions"];
+  for (std::size_t i = 0; i < junctions.size(); ++i) {
+    json& j = junctions[i];
+    if (!j.is_object() || !j.contains("junction_type") || !j["junction_type"].is_string()) continue;
+    const std::string type = j["junction_type"].get<std::string>();
+    if (type != "NORMAL_JUNCTION" && type != "BloodVesselJunction") continue;
+    const std::size_t n_in = list_size(j, "inlet_vessels", "inlet_blocks");
+    const std::size_t n_out = list_size(j, "outlet_vessels", "outlet_blocks");
+    if (n_out < 2) continue;
+    const std::string path = "junctions[" + std::to_string(i) + "]";
+    if (n_in != 1)
+      in.fail(path, "junction '" + j.value("junction_name", std::string("?")) + "' has " +
+                        std::to_string(n_in) + " inlets and " + std::to_string(n_out) +
+                        " outlets: it cannot be optimized (a BloodVesselJunction has exactly "
+                        "one inlet)");
+    if (type == "NORMAL_JUNCTION" || !j.contains("junction_values")) {
+      const json zeros(std::vector<double>(n_out, 0.0));
+      j["junction_values"] = {{"R_poiseuille", zeros}, {"L", zeros}, {"stenosis_coefficient", zeros}};
+    }
+    j["junction_type"] = "BloodVesselJunction";
+  }
+  return fit;
+}
+
+// Where element i of the loaded model sits in the input.
+struct BlockPlace {
+  bool vessel = false;
+  int index = 0;  // in vessels[] or junctions[]
+  std::string path() const {
+    return std::string(vessel ? "vessels[" : "junctions[") + std::to_string(index) + "]";
+  }
+};
+
+std::string base_name(const std::string& flattened) {
+  return flattened.substr(0, flattened.find('['));
+}
+
+// One series y.<name> (or dy.<name>): present, an array of n finite numbers.
+void read_series(const Input& in, const json& obj, const char* key, const std::string& name,
+                 const std::string& user, int& n_obs, std::string& first_path, double* out,
+                 std::size_t stride) {
+  const std::string path = std::string(key) + "." + name;
+  auto it = obj.find(name);
+  if (it == obj.end())
+    in.fail(key, "missing samples for variable '" + name + "' (needed by block '" + user + "')");
+  if (!it->is_array() || it->empty()) in.fail(path, "must be a non-empty array of numbers");
+  const int n = static_cast<int>(it->size());
+  if (n_obs < 0) {
+    n_obs = n;
+    first_path = path;
+  } else if (n != n_obs) {
+    in.fail(path, "has " + std::to_string(n) + " samples but " + first_path + " has " +
+                      std::to_string(n_obs) + " (every series needs the same length)");
+  }
+  if (out == nullptr) return;
+  for (int k = 0; k < n; ++k) {
+    const json& v = (*it)[static_cast<std::size_t>(k)];
+    if (!v.is_number()) in.fail(path + "[" + std::to_string(k) + "]", "must be a number");
+    const double x = v.get<double>();
+    if (!std::isfinite(x)) in.fail(path + "[" + std::to_string(k) + "]", "must be finite");
+    out[static_cast<std::size_t>(k) * stride] = x;
+  }
+}
+
+json summary_json(const OptimizeOutcome& o, const Config& c, std::size_t n_free) {
+  const auto& s = o.summary;
+  json history = json::array();
+  for (const auto& it : s.history)
+    history.push_back({{"iteration", it.iteration},
+                       {"cost", it.cost},
+                       {"lambda", it.lambda},
+                       {"gradient_norm", it.gradient_norm},
+                       {"step_norm", it.step_norm},
+                       {"rejected_before", it.rejected},
+                       {"held_on_bounds", it.held}});
+  json nonneg = json::array();
+  for (const auto& n : c.nonnegative) nonneg.push_back(n);
+  return {
+      {"solver", std::string("kessel ") + KESSEL_VERSION + " optimize (Levenberg-Marquardt)"},
+      {"termination", optim::to_string(s.termination)},
+      {"message", s.message},
+      {"report", s.brief_report()},
+      {"iterations", s.iterations},
+      {"rejected_steps", s.rejected_steps},
+      {"residual_evaluations", s.residual_evaluations},
+      {"jacobian_evaluations", s.jacobian_evaluations},
+      {"initial_cost", s.initial_cost},
+      {"final_cost", s.final_cost},
+      {"cost_definition", c.row_scaling ? "sum of squared row-scaled residuals"
+                                        : "sum of squared residuals"},
+      {"final_gradient_norm", s.gradient_norm},
+      {"final_step_norm", s.step_norm},
+      {"final_damping", s.lambda},
+      {"eigen_llt_pivot_failures", s.eigen_llt_pivot_failures},
+      {"fitted_parameters", n_free},
+      {"residuals", s.residuals},
+      {"samples", o.samples},
+      {"derivatives", o.resampled ? "periodic cubic spline of y" : "dy as given"},
+      {"options",
+       {{"tolerance_gradient", c.lm.gradient_tolerance},
+        {"tolerance_increment", c.lm.increment_tolerance},
+        {"maximum_iterations", c.lm.max_iterations},
+        {"initial_damping_factor", c.lm.initial_damping},
+        {"calibrate_stenosis_coefficient", c.calibrate_stenosis},
+        {"set_capacitance_to_zero", c.capacitance_zero},
+        {"step_control", c.lm.step_control == optim::StepControl::kAcceptReject
+                             ? "accept_reject"
+                             : "gradient_ratio"},
+        {"column_scaling", c.lm.scale_columns},
+        {"row_scaling", c.row_scaling},
+        {"nonnegative", nonneg},
+        {"linear_solver", c.lm.cholesky == optim::CholeskyMode::kEigenLlt
+                              ? "Eigen LLT semantics (svZeroDCalibrator)"
+                              : "Cholesky, zero columns held"}}},
+      {"warnings", o.warnings},
+      {"history", history}};
+}
+
+}  // namespace
+
+OptimizeOutcome optimize_document(const json& input, const std::string& file,
+                                  const optim::IterationCallback& progress) {
+  const Input in(file);
+  if (!input.is_object()) in.fail("", "the top level must be a JSON object");
+  const Config config = read_config(in, input);
+  if (!input.contains("y")) in.fail("", "missing required field 'y' (samples of every variable)");
+  const json& ys = input.at("y");
+  if (!ys.is_object()) in.fail("y", "must be an object (variable name -> samples)");
+  const json* dys = nullptr;
+  if (input.contains("dy")) {
+    dys = &input.at("dy");
+    if (!dys->is_object()) in.fail("dy", "must be an object (variable name -> samples)");
+  }
+
+  io::LoadedModel loaded = io::load_model(fit_document(in, input), file);
+  const lpn::Model& model = *loaded.model;
+  OptimizeOutcome outcome;
+  outcome.warnings = loaded.warnings;
+
+  // The elements whose equations are fitted, and where each sits in the input.
+  const std::size_t n_vessels = input.contains("vessels") ? input.at("vessels").size() : 0;
+  const std::size_t n_bcs = input.at("boundary_conditions").size();
+  std::vector<int> elements;
+  std::vector<BlockPlace> places(model.num_elements());
+  for (int i = 0; i < model.num_elements(); ++i) {
+    if (model.category(i) == lpn::Category::kBoundaryCondition) continue;
+    BlockPlace& place = places[i];
+    place.vessel = model.category(i) == lpn::Category::kVessel;
+    place.index = place.vessel ? i : i - static_cast<int>(n_vessels + n_bcs);
+    const lpn::Element& el = model.element(i);
+    const std::string type_key = place.vessel ? ".zero_d_element_type" : ".junction_type";
+    bool constant = !el.time_dependent();
+    for (int k = 0; k < el.num_parameters(); ++k)
+      constant = constant && el.parameter_function(k).is_constant();
+    std::vector<double> p0(el.num_parameters() + 1), y0(el.variables().size() + 1),
+        j0(static_cast<std::size_t>(el.num_equations()) * el.num_parameters() + 1);
+    const bool has_jacobian = el.parameter_jacobian(
+        p0.data(), y0.data(), y0.data(), lpn::ParameterJacobian{j0.data(), el.num_parameters()});
+    KESSEL_CHECK(place.vessel ? input.at("vessels").at(place.index).value("vessel_name", "") ==
+                                    el.name()
+                              : input.at("junctions").at(place.index).value("junction_name", "") ==
+                                    el.name());
+    if (!has_jacobian)
+      in.fail(place.path() + type_key, "block '" + el.name() + "' of type " + el.type() +
+                                           " cannot be optimized (it has no parameter Jacobian)");
+    if (!constant)
+      in.fail(place.path(), "block '" + el.name() + "' has time-dependent parameters and cannot "
+                            "be optimized");
+    elements.push_back(i);
+  }
+
+  // Free parameters, held values, bounds.
+  std::vector<double> parameters = model.default_parameters();
+  std::vector<FreeParameter> free;
+  std::vector<double> lower;
+  bool any_bound = false;
+  for (int i : elements) {
+    const lpn::Element& el = model.element(i);
+    const auto names = lpn::flattened_parameter_names(*lpn::find_element_spec(el.type()),
+                                                      loaded.network.blocks[i]);
+    for (int k = 0; k < el.num_parameters(); ++k) {
+      const std::string base = base_name(names[k]);
+      double& value = parameters[el.first_parameter() + k];
+      if (base == "stenosis_coefficient" && !config.calibrate_stenosis) {
+        value = 0.0;
+        continue;
+      }
+      if (base == "C" && config.capacitance_zero) {
+        value = 0.0;
+        continue;
+      }
+      if (!config.calibrate.empty() && !config.calibrate.count(base)) continue;
+      free.push_back({i, k});
+      const bool bounded = config.nonnegative.count(base) > 0;
+      any_bound = any_bound || bounded;
+      lower.push_back(bounded ? 0.0 : -std::numeric_limits<double>::infinity());
+    }
+  }
+
+  // Samples of every variable the fitted equations use.
+  const int n_vars = model.num_variables();
+  std::vector<int> user(n_vars, -1);
+  for (int i : elements)
+    for (int v : model.element(i).variables())
+      if (user[v] < 0) user[v] = i;
+  int n_obs = -1;
+  std::string first_path;
+  for (int v = 0; v < n_vars; ++v)
+    if (user[v] >= 0)
+      read_series(in, ys, "y", model.variable_names()[v], model.element(user[v]).name(), n_obs,
+                  first_path, nullptr, 0);
+  if (n_obs < 0) in.fail("", "the model has no vessel or junction to optimize");
+  Trajectories data;
+  data.n_vars = n_vars;
+  const double period = loaded.settings.cardiac_period;
+  std::vector<double> raw_y(static_cast<std::size_t>(n_obs) * n_vars, 0.0);
+  std::vector<double> raw_dy(dys ? raw_y.size() : 0, 0.0);
+  for (int v = 0; v < n_vars; ++v) {
+    if (user[v] < 0) continue;
+    const std::string& name = model.variable_names()[v];
+    const std::string& block = model.element(user[v]).name();
+    read_series(in, ys, "y", name, block, n_obs, first_path, raw_y.data() + v, n_vars);
+    if (dys) read_series(in, *dys, "dy", name, block, n_obs, first_path, raw_dy.data() + v, n_vars);
+  }
+  if (dys) {
+    data.n_obs = n_obs;
+    data.y = std::move(raw_y);
+    data.ydot = std::move(raw_dy);
+  } else {
+    // ẏ from a periodic cubic spline through y over the cardiac period, y and ẏ resampled at
+    // number_of_samples instants j·T/m.
+    const int knots = config.closed_layout ? n_obs - 1 : n_obs;
+    if (knots < 3)
+      in.fail(first_path, "needs at least " + std::to_string(config.closed_layout ? 4 : 3) +
+                              " samples to fit a periodic spline (no 'dy' given)");
+    std::vector<double> t(knots), at(config.number_of_samples);
+    for (int k = 0; k < knots; ++k) t[k] = period * k / knots;
+    for (int j = 0; j < config.number_of_samples; ++j) at[j] = period * j / config.number_of_samples;
+    const optim::PeriodicSpline spline(t, period);
+    data.n_obs = config.number_of_samples;
+    data.y.assign(static_cast<std::size_t>(data.n_obs) * n_vars, 0.0);
+    data.ydot.assign(data.y.size(), 0.0);
+    std::vector<double> series(knots), value(data.n_obs), slope(data.n_obs);
+    for (int v = 0; v < n_vars; ++v) {
+      if (user[v] < 0) continue;
+      for (int k = 0; k < knots; ++k) series[k] = raw_y[static_cast<std::size_t>(k) * n_vars + v];
+      spline.resample(series.data(), at, value.data(), slope.data());
+      for (int j = 0; j < data.n_obs; ++j) {
+        data.y[static_cast<std::size_t>(j) * n_vars + v] = value[j];
+        data.ydot[static_cast<std::size_t>(j) * n_vars + v] = slope[j];
+      }
+    }
+    outcome.resampled = true;
+  }
+  outcome.samples = data.n_obs;
+
+  const LpnLeastSquares problem(model, elements, free, parameters, std::move(data),
+                                config.row_scaling, period);
+  optim::LmOptions options = config.lm;
+  if (any_bound) options.lower_bounds = lower;
+  std::vector<double> x = problem.initial_x();
+  outcome.summary = optim::minimize(problem, options, x.data(), progress);
+  if (!outcome.summary.usable()) return outcome;
+
+  // The optimized model: the input without y, dy, calibration_parameters, with every fitted
+  // block's values replaced (C and L written as max(·, 0), as svZeroDCalibrator does).
+  const std::vector<double> fitted = problem.model_parameters(x.data());
+  json out = json::object();
+  for (const auto& [key, v] : input.items())
+    if (key != "y" && key != "dy" && key != "calibration_parameters" &&
+        key != kOptimizationSummaryKey)
+      out[key] = v;
+  int clamped = 0, negative_R = 0;
+  for (int i : elements) {
+    const lpn::Element& el = model.element(i);
+    if (el.num_parameters() == 0) continue;
+    const lpn::ElementSpec& spec = *lpn::find_element_spec(el.type());
+    json values = json::object();
+    int k = el.first_parameter();
+    for (const auto& p : spec.parameters) {
+      const bool list = p.multiplicity != lpn::Multiplicity::kScalar;
+      const int count = list ? static_cast<int>(loaded.network.blocks[i].outlet_nodes.size()) : 1;
+      json vs = json::array();
+      for (int q = 0; q < count; ++q, ++k) {
+        double value = fitted[k];
+        if ((p.name == "C" || p.name == "L") && value < 0.0) {
+          value = 0.0;
+          ++clamped;
+        }
+        if (p.name == "R_poiseuille" && value < 0.0) ++negative_R;
+        vs.push_back(value);
+      }
+      values[p.name] = list ? vs : vs[0];
+    }
+    const BlockPlace& place = places[i];
+    json& block = out[place.vessel ? "vessels" : "junctions"][static_cast<std::size_t>(place.index)];
+    if (place.vessel) {
+      block["zero_d_element_values"] = values;
+    } else {
+      block["junction_type"] = el.type();
+      block["junction_values"] = values;
+    }
+  }
+  if (clamped > 0)
+    outcome.warnings.push_back(std::to_string(clamped) +
+                               " negative C or L values written as 0 (svZeroDCalibrator's rule; "
+                               "add them to calibration_parameters.nonnegative to fit with the "
+                               "bound instead)");
+  if (negative_R > 0)
+    outcome.warnings.push_back(std::to_string(negative_R) +
+                               " fitted R_poiseuille values are negative; kessel simulate refuses "
+                               "negative resistances (add R_poiseuille to "
+                               "calibration_parameters.nonnegative)");
+  out[kOptimizationSummaryKey] = summary_json(outcome, config, free.size());
+  outcome.output = std::move(out);
+  return outcome;
+}
+
+int optimize_command(int argc, char** argv) {
+  if (argc != 4) {
+    std::cerr << "usage: kessel optimize INPUT.json OUTPUT.json\n";
+    return kExitBadInput;
+  }
+  const json input = io::read_json_file(argv[2]);
+  const auto progress = [](const optim::LmIteration& it) {
+    std::printf("Iteration %d | lambda: %.1e | norm inc: %.1e | norm grad: %.1e | cost: %.3e\n",
+                it.iteration, it.lambda, it.step_norm, it.gradient_norm, it.cost);
+  };
+  const OptimizeOutcome outcome = optimize_document(input, argv[2], progress);
+  constexpr std::size_t kShown = 3;
+  for (std::size_t i = 0; i < outcome.warnings.size() && i < kShown; ++i)
+    std::cerr << "kessel: warning: " << outcome.warnings[i] << "\n";
+  if (outcome.warnings.size() > kShown)
+    std::cerr << "kessel: warning: ... and " << outcome.warnings.size() - kShown
+              << " more like these\n";
+  std::cout << outcome.summary.brief_report() << "\n";
+  std::cout.flush();
+  if (!outcome.summary.usable()) {
+    std::cerr << "kessel: " << argv[2] << ": optimization failed: " << outcome.summary.message
+              << " (nothing written)\n";
+    return kExitNumerical;
+  }
+  if (outcome.summary.termination == optim::Termination::kMaxIterations)
+    std::cerr << "kessel: warning: " << argv[2] << ": " << outcome.summary.message << "\n";
+  io::write_file_atomically(argv[3], outcome.output.dump(4) + "\n");
+  return kExitOk;
+}
+
+}  // namespace kessel::app

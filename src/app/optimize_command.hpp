@@ -1,0 +1,48 @@
+#pragma once
+// `kessel optimize INPUT.json OUTPUT.json`: 0D model optimization from trajectories (paper
+// section 2.4, appendix B), reading svZeroDSolver's calibrator input unchanged and writing the
+// optimized model as a complete svZeroDSolver input, with the optimizer's summary under the
+// top-level key "_kessel_optimization" (which the forward reader ignores).
+//
+// Input: a model (vessels, junctions, boundary_conditions, simulation_parameters), `y` and
+// optionally `dy` (variable name → samples), and `calibration_parameters`:
+//   svZeroDCalibrator's keys   tolerance_gradient 1e-5, tolerance_increment 1e-10,
+//                              maximum_iterations 100, calibrate_stenosis_coefficient true,
+//                              set_capacitance_to_zero false, initial_damping_factor 1,
+//                              calibrate (list of R_poiseuille, C, L, stenosis_coefficient; all)
+//   kessel's additions         step_control "gradient_ratio" | "accept_reject",
+//                              column_scaling false, row_scaling false,
+//                              nonnegative [] (parameter names bounded below by 0),
+//                              number_of_samples 100, sample_layout "closed" | "open"
+// Junctions with ≥ 2 outlets become BloodVesselJunction (starting from zero unless already
+// one); every vessel and junction must be of a type that has a parameter Jacobian.
+// Bad input throws io::InputError naming the JSON path (the CLI prints it, exit 2).
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "optim/levenberg_marquardt.hpp"
+
+namespace kessel::app {
+
+inline constexpr const char* kOptimizationSummaryKey = "_kessel_optimization";
+
+struct OptimizeOutcome {
+  optim::LmSummary summary;
+  nlohmann::json output;              // the optimized model; null unless summary.usable()
+  std::vector<std::string> warnings;  // loader warnings and notes on the written values
+  int samples = 0;                    // observations used (after resampling)
+  bool resampled = false;             // ẏ from the periodic spline (no `dy` given)
+};
+
+// The whole optimization of one parsed input document (`file` names it in messages).
+// Throws io::InputError on bad input; numerical failure is summary.termination.
+OptimizeOutcome optimize_document(const nlohmann::json& input, const std::string& file,
+                                  const optim::IterationCallback& progress = {});
+
+// argv[1] == "optimize", argv[2] = INPUT, argv[3] = OUTPUT. Returns kExitOk, kExitNumerical
+// (nothing written) or kExitBadInput (usage); throws io::InputError for bad input.
+int optimize_command(int argc, char** argv);
+
+}  // namespace kessel::app
