@@ -20,6 +20,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <string>
+#include <ctime>
 #include <vector>
 
 #include "smc/likelihood.hpp"
@@ -81,6 +82,14 @@ class GaussianLogLikelihood final : public kessel::smc::LogLikelihood {
                "[--ess-target A] [--resampling R] [--verbose]\n",
                why);
   std::exit(2);
+}
+
+// CPU time of the calling thread: with --threads 1 the sampler runs on it, and unlike wall time it
+// does not count the time the thread waits for a core on a loaded machine.
+double thread_cpu_seconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
 
 double median(std::vector<double> v) {
@@ -151,17 +160,20 @@ int main(int argc, char** argv) {
               std::string(kessel::smc::to_string(options.resampling)).c_str(),
               kessel::smc::resolve_threads(options.threads), first_seed,
               first_seed + static_cast<unsigned long>(seeds) - 1);
-  std::printf("%6s %7s %9s %11s %11s %10s %9s %9s %10s\n", "seed", "stages", "evals",
-              "max|dmu|/sd", "max|dsd|/sd", "logZ err", "moves", "total s", "overhead s");
+  std::printf("%6s %7s %9s %11s %11s %10s %6s %9s %10s %9s\n", "seed", "stages", "evals",
+              "max|dmu|/sd", "max|dsd|/sd", "logZ err", "moves", "total s", "overhead s",
+              "cpu s");
 
   double sum_mean_err2 = 0.0, max_mean_err = 0.0, sum_sd_err2 = 0.0;
-  std::vector<double> logz_err, seconds, overhead, evals;
+  std::vector<double> logz_err, seconds, overhead, evals, cpu;
   for (int k = 0; k < seeds; ++k) {
     options.seed = first_seed + static_cast<unsigned long>(k);
+    const double cpu_start = thread_cpu_seconds();
     const auto start = std::chrono::steady_clock::now();
     const kessel::smc::SmcResult result = kessel::smc::run(prior, loglik, options);
     const double wall =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    cpu.push_back(thread_cpu_seconds() - cpu_start);
     if (!result.converged()) {
       std::fprintf(stderr, "seed %lu: %s\n", options.seed, result.brief_report().c_str());
       return 1;
@@ -186,9 +198,9 @@ int main(int argc, char** argv) {
     seconds.push_back(wall);
     overhead.push_back(wall - result.state.likelihood_seconds());
     evals.push_back(static_cast<double>(result.state.evaluations()));
-    std::printf("%6lu %7d %9ld %11.4f %11.4f %+10.4f %9d %9.4f %10.4f\n", options.seed,
+    std::printf("%6lu %7d %9ld %11.4f %11.4f %+10.4f %6d %9.4f %10.4f %9.4f\n", options.seed,
                 result.state.stage, result.state.evaluations(), run_max_mean, run_max_sd,
-                logz_err.back(), moves, wall, overhead.back());
+                logz_err.back(), moves, wall, overhead.back(), cpu.back());
   }
 
   const double n = seeds;
@@ -206,10 +218,18 @@ int main(int argc, char** argv) {
   const double rms_mean = std::sqrt(sum_mean_err2 / (n * kDim));
   const double rms_sd = std::sqrt(sum_sd_err2 / (n * kDim));
   std::printf("\nRMS mean error %.4f sd (max %.4f), RMS sd rel. error %.4f, log Z bias %+.4f "
-              "sd %.4f, %.0f evaluations/run, %.4f s/run (median %.4f), overhead %.4f s/run "
-              "(median %.4f)\n",
+              "sd %.4f, %.0f evaluations/run\n"
+              "wall %.4f s/run (median %.4f, min %.4f), overhead %.4f s/run (median %.4f, min "
+              "%.4f), thread CPU %.4f s/run (median %.4f)\n",
               rms_mean, max_mean_err, rms_sd, bias, logz_sd, mean_evals, mean_seconds,
-              median(seconds), mean_overhead, median(overhead));
+              median(seconds), *std::min_element(seconds.begin(), seconds.end()), mean_overhead,
+              median(overhead), *std::min_element(overhead.begin(), overhead.end()),
+              [&] {
+                double m = 0.0;
+                for (double c : cpu) m += c / n;
+                return m;
+              }(),
+              median(cpu));
   std::printf("{\"rms_mean_err_sigma\": %.6f, \"max_mean_err_sigma\": %.6f, \"rms_sd_rel_err\": "
               "%.6f, \"logz_bias\": %.6f, \"logz_sd\": %.6f, \"evals_per_run\": %.1f, "
               "\"seconds_per_run\": %.6f, \"overhead_seconds_per_run\": %.6f, \"seeds\": %d}\n",

@@ -115,44 +115,56 @@ struct ProposalSlot {
   const double* w_cur;   // z of the current particle
 };
 
-// One particle's proposal. flatten inlines Boost's ziggurat and the engine into the loop so that
-// the engine state stays in registers (measured: half the instructions per normal draw).
+// One particle's proposal; returns whether it lies in the prior support. flatten inlines
+// Boost's ziggurat and the engine into the loop so that the engine state stays in registers
+// (measured: half the instructions per normal draw).
+//
+// The independent proposal is N(m, h²S) truncated to the prior support, drawn by retrying up to
+// kIndependentTries times: q(θ') ∝ N(θ'; m, h²S) 1_support(θ'), whose normalization cancels in
+// the MH ratio. The chance that all tries fail does not depend on the current particle, so the
+// kernel stays a π-invariant mixture of "independent MH" and "stay".
+constexpr int kIndependentTries = 8;
+
 template <int D>
 [[gnu::flatten]] inline bool propose_one(Rng& rng, int d, const ProposalSlot& slot,
-                                         double imh_share, double h, double rw_scale,
-                                         const double* m, const double* hl, double& jump2,
-                                         double& norm2) {
+                                         bool independent, const Prior& prior, double h,
+                                         double rw_scale, const double* m, const double* hl,
+                                         double& jump2, double& norm2) {
   boost::random::normal_distribution<double> normal;
-  const bool independent = imh_share >= 1.0 || (imh_share > 0.0 && uniform01(rng) < imh_share);
   double* w = slot.w;
-  jump2 = 0.0;  // ‖L⁻¹(θ' − θ)‖²
-  norm2 = 0.0;  // ‖z'‖²
-  if (independent) {
-    for (int a = 0; a < d; ++a) {
-      w[a] = normal(rng);
-      const double step = w[a] - slot.w_cur[a];
-      jump2 += step * step;
-      norm2 += w[a] * w[a];
+  const int tries = independent ? kIndependentTries : 1;
+  for (int t = 0; t < tries; ++t) {
+    jump2 = 0.0;  // ‖L⁻¹(θ' − θ)‖²
+    norm2 = 0.0;  // ‖z'‖²
+    if (independent) {
+      for (int a = 0; a < d; ++a) {
+        w[a] = normal(rng);
+        const double step = w[a] - slot.w_cur[a];
+        jump2 += step * step;
+        norm2 += w[a] * w[a];
+      }
+      jump2 *= h * h;
+    } else {
+      const double rw_white = rw_scale / h;  // a random-walk step λ L z is (λ/h) z when whitened
+      for (int a = 0; a < d; ++a) {
+        const double z = normal(rng);
+        w[a] = slot.w_cur[a] + rw_white * z;
+        jump2 += z * z;
+        norm2 += w[a] * w[a];
+      }
+      jump2 *= rw_scale * rw_scale;
     }
-    jump2 *= h * h;
-  } else {
-    const double rw_white = rw_scale / h;  // a random-walk step λ L z is (λ/h) z when whitened
-    for (int a = 0; a < d; ++a) {
-      const double z = normal(rng);
-      w[a] = slot.w_cur[a] + rw_white * z;
-      jump2 += z * z;
-      norm2 += w[a] * w[a];
+    // θ' = m + (hL) z': the whitened coordinates determine the proposal for both kernels.
+    const double* row = hl;
+    for (int r = 0; r < d; ++r) {
+      double s = m[r];
+      for (int c = 0; c <= r; ++c) s += row[c] * w[c];
+      row += r + 1;
+      slot.x[r] = s;
     }
-    jump2 *= rw_scale * rw_scale;
+    if (prior.in_support(slot.x)) return true;
   }
-  // θ' = m + (hL) z': the whitened coordinates determine the proposal for both kernels.
-  for (int r = 0; r < d; ++r) {
-    double s = m[r];
-    for (int c = 0; c <= r; ++c) s += hl[c] * w[c];
-    hl += r + 1;
-    slot.x[r] = s;
-  }
-  return independent;
+  return false;
 }
 
 }  // namespace
@@ -168,14 +180,15 @@ void Rejuvenator::propose(double imh_share, double rw_scale, std::uint64_t prefi
     Rng rng(stream_key(prefix, static_cast<std::uint64_t>(i)));
     const ProposalSlot slot{proposal_.col(i).data(), white_proposal_.col(i).data(),
                             white_.col(i).data()};
+    const bool independent = imh_share >= 1.0 || (imh_share > 0.0 && uniform01(rng) < imh_share);
     double jump2, norm2;
-    const bool independent =
-        propose_one<D>(rng, d, slot, imh_share, h, rw_scale, m, hl, jump2, norm2);
+    const bool inside =
+        propose_one<D>(rng, d, slot, independent, prior_, h, rw_scale, m, hl, jump2, norm2);
     white_proposal_norm2_[i] = norm2;
     u_[i] = uniform01(rng);
     jump_[i] = jump2 / (2.0 * d);
     independent_[i] = independent ? 1 : 0;
-    inside_[i] = prior_.in_support(slot.x) ? 1 : 0;
+    inside_[i] = inside ? 1 : 0;
     accepted_[i] = 0;
   }
 }

@@ -8,7 +8,9 @@
 // options.hpp (KernelType).
 //
 // Randomness: particle i in stage s, move m draws, in this order, the kernel choice (mixture
-// only), d standard normals and the acceptance uniform from the stream (seed, kMove, s, m, i).
+// only), d standard normals per try (one try for the random walk, up to 8 for the independent
+// proposal, which is truncated to the prior support) and the acceptance uniform from the stream
+// (seed, kMove, s, m, i).
 // Proposals and acceptances run in an OpenMP parallel for over particles; every per-particle
 // result lands in its own slot, and the move statistics are summed afterwards on one thread in
 // particle order, so the outcome does not depend on the thread count.
@@ -29,7 +31,7 @@ namespace kessel::smc {
 // Kernel parameters carried from move to move and stage to stage (part of the checkpoint).
 struct KernelAdaptation {
   double rw_scale = 0.0;   // λ; 0 = not yet set (the first move uses 2.38/√d)
-  double imh_share = 0.5;  // mixture: probability of an independent-MH proposal
+  double imh_share = 0.8;  // mixture: probability of an independent-MH proposal (start value)
 };
 
 // Sums over the particles of one move (or, added up, of a stage).
@@ -37,7 +39,7 @@ struct MoveStats {
   long proposals_rw = 0, proposals_imh = 0;
   long accepted_rw = 0, accepted_imh = 0;
   long evaluations_rw = 0, evaluations_imh = 0;
-  long outside_support = 0;
+  long outside_support = 0;  // proposals rejected for lack of an in-support point (no call)
   double jump_rw = 0.0, jump_imh = 0.0;  // Σ_i J_i, J_i = ‖L⁻¹(θ' − θ)‖² / (2d) if accepted
 
   MoveStats& operator+=(const MoveStats& o);

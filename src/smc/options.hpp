@@ -16,8 +16,8 @@ enum class KernelType {
   // Gaussian random walk θ' = θ + λ L z, L Lᵀ = weighted cloud covariance, z ~ N(0, I); the
   // scale λ starts at 2.38/√d and is adapted towards rw_target_acceptance.
   kRandomWalk,
-  // Independent MH: θ' ~ N(m, h² S) with (m, S) the weighted cloud mean and covariance, h =
-  // imh_inflation.
+  // Independent MH: θ' ~ N(m, h² S) truncated to the prior support (by up to 8 tries), with
+  // (m, S) the weighted cloud mean and covariance, h = imh_inflation.
   kIndependent,
   // Per particle and move, independent MH with probability p, else random walk (a mixture of
   // π-invariant kernels with state-independent weights is π-invariant). p is adapted after
@@ -49,7 +49,7 @@ struct SmcOptions {
   // weighted cloud covariance; an independent fresh draw has E[J] = 1). The stage stops moving
   // when D ≥ decorrelation_target (or final_decorrelation_target at ζ = 1, whose particles are
   // the output), after at least min_mcmc_steps and at most max_mcmc_steps moves.
-  double decorrelation_target = 0.75;
+  double decorrelation_target = 0.5;
   double final_decorrelation_target = 1.5;
   int min_mcmc_steps = 1;
   int max_mcmc_steps = 20;
