@@ -7,6 +7,7 @@
 #include "io/csv_output.hpp"
 #include "io/input_error.hpp"
 #include "io/svzerod_model.hpp"
+#include "app/optimize_command.hpp"
 #include "lpn/workspace.hpp"
 
 namespace kessel::app {
@@ -16,6 +17,8 @@ constexpr const char* kUsage = R"(kessel — Bayesian Windkessel calibration eng
 
 usage:
   kessel simulate MODEL.json OUT.csv     forward 0D simulation (svZeroDSolver-compatible)
+  kessel optimize INPUT.json OUT.json    fit all 0D element parameters to trajectories
+                                         (Levenberg-Marquardt, svZeroDCalibrator-compatible)
   kessel --help | --version
 
 exit codes: 0 done, 1 numerical failure, 2 bad input or config, 75 stopped and resumable
@@ -63,6 +66,7 @@ int run_cli(int argc, char** argv) {
   const std::string command = argv[1];
   try {
     if (command == "simulate") return simulate_command(argc, argv);
+    if (command == "optimize") return optimize_command(argc, argv);
   } catch (const io::InputError& e) {
     std::cerr << "kessel: " << e.what() << "\n";
     return kExitBadInput;
