@@ -197,14 +197,101 @@ class ParameterReader {
 
 }  // namespace
 
+namespace {
+
+// nlohmann's DOM builder, plus the JSON path of the value being read: a syntax error or a
+// number that does not fit a double (1e999, which nlohmann refuses instead of reading inf)
+// is then reported where it occurs, not only by line and column.
+class PathTrackingSax {
+ public:
+  explicit PathTrackingSax(json& root) : dom_(root, false) {}
+  bool null() { return value(dom_.null()); }
+  bool boolean(bool v) { return value(dom_.boolean(v)); }
+  bool number_integer(json::number_integer_t v) { return value(dom_.number_integer(v)); }
+  bool number_unsigned(json::number_unsigned_t v) { return value(dom_.number_unsigned(v)); }
+  bool number_float(json::number_float_t v, const std::string& s) {
+    return value(dom_.number_float(v, s));
+  }
+  bool string(std::string& v) { return value(dom_.string(v)); }
+  bool binary(json::binary_t& v) { return value(dom_.binary(v)); }
+  bool start_object(std::size_t n) {
+    frames_.push_back({false, "", 0});
+    return dom_.start_object(n);
+  }
+  bool key(std::string& k) {
+    frames_.back().key = k;
+    return dom_.key(k);
+  }
+  bool end_object() {
+    frames_.pop_back();
+    return value(dom_.end_object());
+  }
+  bool start_array(std::size_t n) {
+    frames_.push_back({true, "", 0});
+    return dom_.start_array(n);
+  }
+  bool end_array() {
+    frames_.pop_back();
+    return value(dom_.end_array());
+  }
+  bool parse_error(std::size_t position, const std::string& token,
+                   const nlohmann::detail::exception& e) {
+    path_ = current_path();
+    if (e.id == 406) {  // out_of_range: number overflow
+      problem_ = "number " + token + " is out of range (not a finite double)";
+    } else {
+      problem_ = std::string("malformed JSON: ") + e.what();
+    }
+    return dom_.parse_error(position, token, e);
+  }
+  const std::string& path() const { return path_; }
+  const std::string& problem() const { return problem_; }
+
+ private:
+  struct Frame {
+    bool array;
+    std::string key;
+    std::size_t index;
+  };
+  // A value was completed: the next one in an array has the next index, an object member
+  // is over until the next key.
+  bool value(bool ok) {
+    if (frames_.empty()) return ok;
+    if (frames_.back().array) {
+      ++frames_.back().index;
+    } else {
+      frames_.back().key.clear();
+    }
+    return ok;
+  }
+  std::string current_path() const {
+    std::string p;
+    for (const Frame& f : frames_) {
+      if (f.array) {
+        p += '[';
+        p += std::to_string(f.index);
+        p += ']';
+      } else if (!f.key.empty()) {
+        if (!p.empty()) p += '.';
+        p += f.key;
+      }
+    }
+    return p;
+  }
+  nlohmann::detail::json_sax_dom_parser<json> dom_;
+  std::vector<Frame> frames_;
+  std::string path_, problem_;
+};
+
+}  // namespace
+
 json read_json_file(const std::string& path) {
   std::ifstream in(path);
   if (!in) throw InputError(path, "", "cannot open file");
-  try {
-    return json::parse(in);
-  } catch (const json::parse_error& e) {
-    throw InputError(path, "", std::string("malformed JSON: ") + e.what());
-  }
+  json doc;
+  PathTrackingSax sax(doc);
+  if (!json::sax_parse(in, &sax)) throw InputError(path, sax.path(), sax.problem());
+  return doc;
 }
 
 LoadedModel load_model_file(const std::string& path) { return load_model(read_json_file(path), path); }

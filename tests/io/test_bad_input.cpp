@@ -1,0 +1,622 @@
+// Bad input (issue 2): every kind of invalid svZeroDSolver file is refused with an InputError
+// whose json_path() and problem() name the offending value, and end to end `kessel simulate`
+// prints exactly one line naming the file, the JSON path and the problem, exits with 2, does
+// not crash and leaves no output file. Inputs are generated from a small valid model by editing
+// its nlohmann::json (or, for text-level errors, written as text).
+#include <doctest/doctest.h>
+#include <unistd.h>
+
+#include <sys/wait.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <initializer_list>
+#include <limits>
+#include <optional>
+#include <set>
+#include <sstream>
+#include <string>
+
+#include "app/cli.hpp"
+#include "io/input_error.hpp"
+#include "io/svzerod_model.hpp"
+
+namespace {
+
+using nlohmann::json;
+namespace fs = std::filesystem;
+using namespace kessel;
+
+fs::path cases_root() {
+  const fs::path shared = fs::path(KESSEL_SHARED_CASES) / "svzerod";
+  if (fs::exists(shared / "manifest.json")) return shared;
+  return fs::path(KESSEL_TEST_DATA) / "svzerod";
+}
+
+// FLOW → V0 → J0 (NORMAL_JUNCTION) → V1 → RCR OUT1
+//                                   → V2 → RESISTANCE OUT2
+json good_model() {
+  return json::parse(R"({
+    "simulation_parameters": {"number_of_cardiac_cycles": 2,
+                              "number_of_time_pts_per_cardiac_cycle": 11},
+    "boundary_conditions": [
+      {"bc_name": "INFLOW", "bc_type": "FLOW",
+       "bc_values": {"Q": [5.0, 7.0, 5.0], "t": [0.0, 0.5, 1.0]}},
+      {"bc_name": "OUT1", "bc_type": "RCR",
+       "bc_values": {"Rp": 100.0, "C": 1e-4, "Rd": 1000.0, "Pd": 0.0}},
+      {"bc_name": "OUT2", "bc_type": "RESISTANCE", "bc_values": {"R": 500.0, "Pd": 10.0}}
+    ],
+    "vessels": [
+      {"vessel_id": 0, "vessel_name": "V0", "boundary_conditions": {"inlet": "INFLOW"},
+       "zero_d_element_type": "BloodVessel",
+       "zero_d_element_values": {"R_poiseuille": 10.0, "C": 1e-5, "L": 0.5}},
+      {"vessel_id": 1, "vessel_name": "V1", "boundary_conditions": {"outlet": "OUT1"},
+       "zero_d_element_values": {"R_poiseuille": 20.0}},
+      {"vessel_id": 2, "vessel_name": "V2", "boundary_conditions": {"outlet": "OUT2"},
+       "zero_d_element_values": {"R_poiseuille": 30.0, "stenosis_coefficient": 0.1}}
+    ],
+    "junctions": [
+      {"junction_name": "J0", "junction_type": "NORMAL_JUNCTION",
+       "inlet_vessels": [0], "outlet_vessels": [1, 2]}
+    ]
+  })");
+}
+
+// The same network with a BloodVesselJunction (per-outlet R, L, stenosis lists).
+json good_bvj_model() {
+  json doc = good_model();
+  doc["junctions"][0]["junction_type"] = "BloodVesselJunction";
+  doc["junctions"][0]["junction_values"] = {
+      {"R_poiseuille", {1.0, 2.0}}, {"L", {0.1, 0.2}}, {"stenosis_coefficient", {0.0, 0.0}}};
+  return doc;
+}
+
+std::optional<io::InputError> load_error(const json& doc) {
+  try {
+    io::load_model(doc, "model.json");
+  } catch (const io::InputError& e) {
+    return e;
+  }
+  return std::nullopt;
+}
+
+std::string slurp(const fs::path& p) {
+  std::ifstream f(p, std::ios::binary);
+  std::ostringstream ss;
+  if (f) ss << f.rdbuf();
+  return ss.str();
+}
+
+bool contains(const std::string& s, const std::string& part) {
+  return s.find(part) != std::string::npos;
+}
+
+// A scratch directory per test process, removed at the end.
+struct Scratch {
+  explicit Scratch(const std::string& tag)
+      : dir(fs::temp_directory_path() /
+            ("kessel_test_" + tag + "_" + std::to_string(::getpid()))) {
+    fs::create_directories(dir);
+  }
+  ~Scratch() {
+    std::error_code ec;
+    fs::remove_all(dir, ec);
+  }
+  fs::path dir;
+};
+
+struct CliResult {
+  int exit_code = -1;  // -1: did not exit normally (crash, signal)
+  std::string err;
+  bool output_exists = false;
+};
+
+// Runs `kessel simulate <stem>.json <stem>.csv` on the text, stderr captured.
+CliResult run_cli(const std::string& text, const std::string& stem) {
+  static const Scratch scratch("bad_input");
+  const fs::path in = scratch.dir / (stem + ".json"), out = scratch.dir / (stem + ".csv"),
+                 err = scratch.dir / (stem + ".err");
+  std::ofstream(in, std::ios::binary) << text;
+  fs::remove(out);
+  const std::string cmd = std::string("'") + KESSEL_BINARY + "' simulate '" + in.string() +
+                          "' '" + out.string() + "' >/dev/null 2>'" + err.string() + "'";
+  const int status = std::system(cmd.c_str());
+  CliResult r;
+  if (status != -1 && WIFEXITED(status)) r.exit_code = WEXITSTATUS(status);
+  r.err = slurp(err);
+  r.output_exists = fs::exists(out) || fs::exists(out.string() + ".tmp");
+  return r;
+}
+
+// The CLI contract for bad input: exit 2, one line naming file, path and problem, no output.
+void check_cli_refuses(const std::string& text, const std::string& stem,
+                       const std::string& json_path, std::initializer_list<std::string> problem) {
+  const CliResult r = run_cli(text, stem);
+  INFO("stderr: " << r.err);
+  CHECK(r.exit_code == app::kExitBadInput);
+  CHECK_FALSE(r.output_exists);
+  REQUIRE_FALSE(r.err.empty());
+  CHECK(r.err.back() == '\n');
+  CHECK(std::count(r.err.begin(), r.err.end(), '\n') == 1);
+  CHECK(contains(r.err, "kessel: "));
+  CHECK(contains(r.err, stem + ".json"));
+  if (!json_path.empty()) CHECK(contains(r.err, ": " + json_path + ": "));
+  for (const auto& p : problem) CHECK(contains(r.err, p));
+}
+
+// Library and CLI on one edited model: the InputError's path is exactly json_path and its
+// problem contains every string of `problem`.
+void check_refused(const json& doc, const std::string& stem, const std::string& json_path,
+                   std::initializer_list<std::string> problem) {
+  CAPTURE(stem);
+  const auto e = load_error(doc);
+  REQUIRE_MESSAGE(e.has_value(), "accepted: " << doc.dump());
+  CHECK(e->file() == "model.json");
+  CHECK(e->json_path() == json_path);
+  for (const auto& p : problem) {
+    INFO("problem: " << e->problem());
+    CHECK(contains(e->problem(), p));
+  }
+  check_cli_refuses(doc.dump(2), stem, json_path, problem);
+}
+
+json edited(const std::function<void(json&)>& edit, json doc = good_model()) {
+  edit(doc);
+  return doc;
+}
+
+}  // namespace
+
+TEST_CASE("bad input: the base models are valid (so each refusal below is due to its edit)") {
+  for (const json& doc : {good_model(), good_bvj_model()}) {
+    const io::LoadedModel m = io::load_model(doc, "model.json");
+    CHECK(m.warnings.empty());
+    CHECK(m.model->num_elements() == 7);
+    const CliResult r = run_cli(doc.dump(), "good");
+    INFO("stderr: " << r.err);
+    CHECK(r.exit_code == app::kExitOk);
+    CHECK(r.err.empty());
+    CHECK(r.output_exists);
+  }
+}
+
+TEST_CASE("bad input: malformed JSON, empty file, missing file, non-object top level") {
+  const std::string text = good_model().dump(2);
+  SUBCASE("syntax error inside a value: path of the value, line and column") {
+    std::string bad = text;
+    const auto at = bad.find("\"Rp\": 100.0");
+    REQUIRE(at != std::string::npos);
+    bad.replace(at, 11, "\"Rp\": tru");
+    check_cli_refuses(bad, "syntax", "boundary_conditions[1].bc_values.Rp",
+                      {"malformed JSON", "line"});
+  }
+  SUBCASE("truncated file") {
+    check_cli_refuses(text.substr(0, text.size() / 2), "truncated", "",
+                      {"malformed JSON", "unexpected end of input"});
+  }
+  SUBCASE("empty file") { check_cli_refuses("", "empty", "", {"malformed JSON"}); }
+  SUBCASE("NaN is not JSON") {
+    std::string bad = text;
+    const auto at = bad.find("10.0");
+    bad.replace(at, 4, "NaN");
+    check_cli_refuses(bad, "nan", "", {"malformed JSON"});
+  }
+  SUBCASE("library: read_json_file names the file") {
+    const fs::path p = fs::temp_directory_path() / ("kessel_truncated_" + std::to_string(::getpid()) + ".json");
+    std::ofstream(p) << "{\"simulation_parameters\": {\"number_of_cardiac_cycles\": 2,, }}";
+    try {
+      io::load_model_file(p.string());
+      FAIL("accepted");
+    } catch (const io::InputError& e) {
+      CHECK(e.file() == p.string());
+      CHECK(e.json_path() == "simulation_parameters");
+      CHECK(contains(e.problem(), "malformed JSON"));
+      CHECK(contains(e.problem(), "line 1"));
+    }
+    fs::remove(p);
+  }
+  SUBCASE("missing input file") {
+    const std::string missing = "/nonexistent/kessel/model.json";
+    try {
+      io::load_model_file(missing);
+      FAIL("accepted");
+    } catch (const io::InputError& e) {
+      CHECK(e.file() == missing);
+      CHECK(contains(e.problem(), "cannot open"));
+    }
+    const std::string cmd = std::string("'") + KESSEL_BINARY + "' simulate " + missing +
+                            " /nonexistent/out.csv 2>/dev/null";
+    const int status = std::system(cmd.c_str());
+    CHECK(WIFEXITED(status));
+    CHECK(WEXITSTATUS(status) == app::kExitBadInput);
+  }
+  SUBCASE("top level is not an object") {
+    check_cli_refuses("[1, 2, 3]", "array_top", "", {"top level must be a JSON object"});
+  }
+}
+
+TEST_CASE("bad input: missing required fields") {
+  check_refused(edited([](json& d) { d["simulation_parameters"].erase("number_of_cardiac_cycles"); }),
+                "no_cycles", "simulation_parameters", {"number_of_cardiac_cycles", "missing"});
+  check_refused(edited([](json& d) {
+                  d["simulation_parameters"].erase("number_of_time_pts_per_cardiac_cycle");
+                }),
+                "no_points", "simulation_parameters", {"number_of_time_pts_per_cardiac_cycle"});
+  check_refused(edited([](json& d) { d.erase("simulation_parameters"); }), "no_sim", "",
+                {"simulation_parameters"});
+  check_refused(edited([](json& d) { d.erase("boundary_conditions"); }), "no_bcs", "",
+                {"boundary_conditions"});
+  check_refused(edited([](json& d) { d["vessels"][1].erase("vessel_name"); }), "no_vessel_name",
+                "vessels[1]", {"vessel_name", "missing"});
+  check_refused(edited([](json& d) { d["vessels"][0].erase("zero_d_element_values"); }),
+                "no_values", "vessels[0]", {"zero_d_element_values"});
+  check_refused(edited([](json& d) { d["vessels"][2]["zero_d_element_values"].erase("R_poiseuille"); }),
+                "no_R", "vessels[2].zero_d_element_values", {"R_poiseuille", "missing"});
+  check_refused(edited([](json& d) { d["boundary_conditions"][1]["bc_values"].erase("Rd"); }),
+                "no_Rd", "boundary_conditions[1].bc_values", {"'Rd'"});
+  check_refused(edited([](json& d) { d["boundary_conditions"][2]["bc_values"].erase("Pd"); }),
+                "no_Pd", "boundary_conditions[2].bc_values", {"'Pd'"});
+  check_refused(edited([](json& d) { d["boundary_conditions"][0]["bc_values"].erase("t"); }),
+                "no_t", "boundary_conditions[0].bc_values", {"'t'"});
+  check_refused(edited([](json& d) { d["boundary_conditions"][1].erase("bc_type"); }), "no_bc_type",
+                "boundary_conditions[1]", {"bc_type"});
+  check_refused(edited([](json& d) { d["junctions"][0].erase("junction_type"); }),
+                "no_junction_type", "junctions[0]", {"junction_type"});
+  check_refused(edited([](json& d) { d["junctions"][0].erase("outlet_vessels"); }),
+                "no_outlets", "junctions[0]", {"outlet_vessels"});
+  check_refused(edited([](json& d) { d["junctions"][0]["junction_values"].erase("R_poiseuille"); },
+                       good_bvj_model()),
+                "no_bvj_R", "junctions[0].junction_values", {"R_poiseuille"});
+}
+
+TEST_CASE("bad input: unknown block, BC and junction types") {
+  check_refused(edited([](json& d) { d["boundary_conditions"][1]["bc_type"] = "WINDKESSEL"; }),
+                "unknown_bc", "boundary_conditions[1].bc_type",
+                {"unknown block type 'WINDKESSEL'", "RCR", "RESISTANCE"});
+  check_refused(edited([](json& d) { d["vessels"][0]["zero_d_element_type"] = "Pipe"; }),
+                "unknown_vessel", "vessels[0].zero_d_element_type",
+                {"unknown block type 'Pipe'", "BloodVessel"});
+  // A type of another category is unknown here too.
+  check_refused(edited([](json& d) { d["vessels"][0]["zero_d_element_type"] = "RCR"; }),
+                "bc_as_vessel", "vessels[0].zero_d_element_type", {"unknown block type 'RCR'"});
+  check_refused(edited([](json& d) { d["junctions"][0]["junction_type"] = "T_JUNCTION"; }),
+                "unknown_junction", "junctions[0].junction_type",
+                {"unknown block type 'T_JUNCTION'", "NORMAL_JUNCTION", "resistive_junction"});
+}
+
+TEST_CASE("bad input: heart, valve, chamber and closed-loop blocks name the unsupported type") {
+  check_refused(edited([](json& d) {
+                  d["chambers"] = json::array({{{"type", "ChamberElastanceInductor"},
+                                                {"name", "ventricle"},
+                                                {"values", json::object()}}});
+                }),
+                "chamber", "chambers[0]", {"unsupported block type 'ChamberElastanceInductor'"});
+  check_refused(edited([](json& d) {
+                  d["valves"] = json::array({{{"type", "ValveTanh"}, {"name", "mitral"},
+                                              {"params", json::object()}}});
+                }),
+                "valve", "valves[0]", {"unsupported block type 'ValveTanh'"});
+  check_refused(edited([](json& d) {
+                  d["closed_loop_blocks"] = json::array(
+                      {{{"closed_loop_type", "ClosedLoopHeartAndPulmonary"},
+                        {"cardiac_cycle_period", 1.0}}});
+                }),
+                "clh", "closed_loop_blocks[0]",
+                {"unsupported block type 'ClosedLoopHeartAndPulmonary'"});
+  check_refused(edited([](json& d) { d["boundary_conditions"][1]["bc_type"] = "ClosedLoopRCR"; }),
+                "clrcr", "boundary_conditions[1].bc_type",
+                {"unsupported block type 'ClosedLoopRCR'"});
+  check_refused(edited([](json& d) { d["vessels"][1]["zero_d_element_type"] = "BloodVesselRC"; }),
+                "bvrc", "vessels[1].zero_d_element_type", {"unsupported block type 'BloodVesselRC'"});
+
+  // The peer's own heart cases: each refused, naming one of the non-core types it contains.
+  const std::set<std::string> core = {"BloodVessel", "BloodVesselCRL", "NORMAL_JUNCTION",
+                                      "BloodVesselJunction", "resistive_junction", "FLOW",
+                                      "PRESSURE", "RESISTANCE", "RCR", "CORONARY",
+                                      "CORONARY_VAR_RES"};
+  for (const char* name :
+       {"chamber_elastance_inductor", "chamber_sphere", "closedLoopHeart_singleVessel",
+        "closedLoopHeart_singleVessel_decomposed", "closedLoopHeart_withCoronaries",
+        "closed_loop_two_hill", "coupledBlock_closedLoopHeart_singleVessel",
+        "coupledBlock_closedLoopHeart_withCoronaries", "piecewise_Chamber_and_Valve",
+        "valve_tanh"}) {
+    CAPTURE(name);
+    const fs::path file = cases_root() / (std::string(name) + ".json");
+    const json doc = io::read_json_file(file.string());
+    std::set<std::string> heart_types;
+    auto collect = [&](const char* list, const char* key) {
+      if (!doc.contains(list)) return;
+      for (const auto& b : doc.at(list))
+        if (b.contains(key) && !core.count(b.at(key).get<std::string>()))
+          heart_types.insert(b.at(key).get<std::string>());
+    };
+    collect("chambers", "type");
+    collect("valves", "type");
+    collect("closed_loop_blocks", "closed_loop_type");
+    collect("boundary_conditions", "bc_type");
+    collect("vessels", "zero_d_element_type");
+    REQUIRE_FALSE(heart_types.empty());
+    const auto e = load_error(doc);
+    REQUIRE(e.has_value());
+    bool named = false;
+    for (const auto& t : heart_types) named = named || contains(e->problem(), "'" + t + "'");
+    INFO("problem: " << e->problem());
+    CHECK(named);
+    CHECK(contains(e->problem(), "unsupported block type"));
+    const CliResult r = run_cli(doc.dump(), name);
+    CHECK(r.exit_code == app::kExitBadInput);
+    CHECK_FALSE(r.output_exists);
+    CHECK(std::count(r.err.begin(), r.err.end(), '\n') == 1);
+  }
+}
+
+TEST_CASE("bad input: dangling references (BC, vessel id, block name)") {
+  check_refused(edited([](json& d) { d["vessels"][2]["boundary_conditions"]["outlet"] = "NOPE"; }),
+                "missing_bc", "vessels[2].boundary_conditions.outlet",
+                {"no boundary condition named 'NOPE'"});
+  // A vessel's name is not a boundary condition.
+  check_refused(edited([](json& d) { d["vessels"][2]["boundary_conditions"]["outlet"] = "V1"; }),
+                "vessel_as_bc", "vessels[2].boundary_conditions.outlet",
+                {"no boundary condition named 'V1'"});
+  check_refused(edited([](json& d) { d["junctions"][0]["outlet_vessels"] = {1, 7}; }),
+                "missing_vessel_id", "junctions[0].outlet_vessels[1]", {"no vessel with vessel_id 7"});
+  check_refused(edited([](json& d) {
+                  auto& j = d["junctions"][0];
+                  j.erase("inlet_vessels");
+                  j.erase("outlet_vessels");
+                  j["inlet_blocks"] = {"V0"};
+                  j["outlet_blocks"] = {"V1", "V9"};
+                }),
+                "missing_block", "junctions[0].outlet_blocks[1]", {"no block named 'V9'"});
+}
+
+TEST_CASE("bad input: disconnected or incompletely connected networks") {
+  // A second, separate chain FLOW → V3 → RESISTANCE.
+  check_refused(edited([](json& d) {
+                  d["boundary_conditions"].push_back(
+                      {{"bc_name", "IN2"}, {"bc_type", "FLOW"},
+                       {"bc_values", {{"Q", {1.0, 1.0}}, {"t", {0.0, 1.0}}}}});
+                  d["boundary_conditions"].push_back(
+                      {{"bc_name", "OUT3"}, {"bc_type", "RESISTANCE"},
+                       {"bc_values", {{"R", 100.0}, {"Pd", 0.0}}}});
+                  d["vessels"].push_back({{"vessel_id", 3}, {"vessel_name", "V3"},
+                                          {"boundary_conditions", {{"inlet", "IN2"}, {"outlet", "OUT3"}}},
+                                          {"zero_d_element_values", {{"R_poiseuille", 1.0}}}});
+                }),
+                "disconnected", "vessels[3]", {"disconnected", "'V3'"});
+  check_refused(edited([](json& d) { d["vessels"][1].erase("boundary_conditions"); }),
+                "open_end", "vessels[1]", {"'V1'", "0 outlet connections"});
+  check_refused(edited([](json& d) {
+                  d["boundary_conditions"].push_back(
+                      {{"bc_name", "SPARE"}, {"bc_type", "RESISTANCE"},
+                       {"bc_values", {{"R", 100.0}, {"Pd", 0.0}}}});
+                }),
+                "unused_bc", "boundary_conditions[3]", {"'SPARE'", "used by 0"});
+  check_refused(edited([](json& d) { d["vessels"][2]["vessel_name"] = "V1"; }), "duplicate_name",
+                "vessels[2]", {"duplicate block name 'V1'"});
+}
+
+TEST_CASE("bad input: negative R, C, L are refused, a negative stenosis coefficient is a warning") {
+  check_refused(edited([](json& d) { d["vessels"][0]["zero_d_element_values"]["R_poiseuille"] = -1.0; }),
+                "neg_R", "vessels[0].zero_d_element_values.R_poiseuille", {">= 0", "-1"});
+  check_refused(edited([](json& d) { d["vessels"][0]["zero_d_element_values"]["C"] = -1e-6; }),
+                "neg_C", "vessels[0].zero_d_element_values.C", {">= 0", "-1e-06"});
+  check_refused(edited([](json& d) { d["vessels"][0]["zero_d_element_values"]["L"] = -0.5; }),
+                "neg_L", "vessels[0].zero_d_element_values.L", {">= 0", "-0.5"});
+  check_refused(edited([](json& d) { d["boundary_conditions"][1]["bc_values"]["Rd"] = -1000.0; }),
+                "neg_Rd", "boundary_conditions[1].bc_values.Rd", {">= 0"});
+  check_refused(edited([](json& d) { d["boundary_conditions"][1]["bc_values"]["C"] = -1e-4; }),
+                "neg_rcr_C", "boundary_conditions[1].bc_values.C", {">= 0"});
+  check_refused(edited([](json& d) { d["boundary_conditions"][2]["bc_values"]["R"] = -5.0; }),
+                "neg_res_R", "boundary_conditions[2].bc_values.R", {">= 0"});
+  check_refused(edited([](json& d) { d["junctions"][0]["junction_values"]["R_poiseuille"][1] = -2.0; },
+                       good_bvj_model()),
+                "neg_bvj_R", "junctions[0].junction_values.R_poiseuille[1]", {">= 0"});
+  check_refused(edited([](json& d) { d["junctions"][0]["junction_values"]["L"][0] = -0.1; },
+                       good_bvj_model()),
+                "neg_bvj_L", "junctions[0].junction_values.L[0]", {">= 0"});
+
+  SUBCASE("negative stenosis coefficient: accepted, one warning naming it, exit 0") {
+    const json doc = edited(
+        [](json& d) { d["vessels"][2]["zero_d_element_values"]["stenosis_coefficient"] = -0.25; });
+    const io::LoadedModel m = io::load_model(doc, "model.json");
+    REQUIRE(m.warnings.size() == 1);
+    CHECK(contains(m.warnings[0], "vessels[2].zero_d_element_values.stenosis_coefficient"));
+    CHECK(contains(m.warnings[0], "-0.25"));
+    const int k = m.model->element(m.model->element_index("V2")).first_parameter() + 3;
+    CHECK(m.model->default_parameters()[k] == -0.25);  // used as given
+    const CliResult r = run_cli(doc.dump(), "neg_stenosis");
+    INFO("stderr: " << r.err);
+    CHECK(r.exit_code == app::kExitOk);
+    CHECK(r.output_exists);
+    CHECK(std::count(r.err.begin(), r.err.end(), '\n') == 1);
+    CHECK(contains(r.err, "warning"));
+    CHECK(contains(r.err, "stenosis_coefficient"));
+  }
+  SUBCASE("negative junction stenosis coefficients warn too") {
+    const json doc = edited(
+        [](json& d) { d["junctions"][0]["junction_values"]["stenosis_coefficient"] = {-0.1, 0.2}; },
+        good_bvj_model());
+    const io::LoadedModel m = io::load_model(doc, "model.json");
+    REQUIRE(m.warnings.size() == 1);
+    CHECK(contains(m.warnings[0], "junctions[0].junction_values.stenosis_coefficient[0]"));
+  }
+}
+
+TEST_CASE("bad input: non-finite and non-numeric values") {
+  const double inf = std::numeric_limits<double>::infinity();
+  // In a parsed document (a caller building JSON in memory) inf and NaN are refused by value.
+  for (const double bad : {inf, -inf, std::nan("")}) {
+    CAPTURE(bad);
+    const auto e = load_error(edited([&](json& d) { d["vessels"][0]["zero_d_element_values"]["R_poiseuille"] = bad; }));
+    REQUIRE(e.has_value());
+    CHECK(e->json_path() == "vessels[0].zero_d_element_values.R_poiseuille");
+    CHECK(contains(e->problem(), "finite"));
+    const auto f = load_error(edited([&](json& d) { d["boundary_conditions"][0]["bc_values"]["Q"][1] = bad; }));
+    REQUIRE(f.has_value());
+    CHECK(f->json_path() == "boundary_conditions[0].bc_values.Q[1]");
+  }
+  // In a file, 1e999 does not fit a double: nlohmann refuses it while parsing; kessel reports
+  // it at its JSON path.
+  for (const char* literal : {"1e999", "-1e999"}) {
+    CAPTURE(literal);
+    std::string text = good_model().dump(2);
+    const std::string key = "\"R_poiseuille\": 20.0";
+    const auto at = text.find(key);
+    REQUIRE(at != std::string::npos);
+    text.replace(at, key.size(), std::string("\"R_poiseuille\": ") + literal);
+    check_cli_refuses(text, std::string("overflow") + (literal[0] == '-' ? "_neg" : ""),
+                      "vessels[1].zero_d_element_values.R_poiseuille", {"out of range", literal});
+  }
+  SUBCASE("1e999 inside an array") {
+    std::string text = good_model().dump();
+    const auto at = text.find("[5.0,7.0,5.0]");
+    REQUIRE(at != std::string::npos);
+    text.replace(at, 13, "[5.0,1e999,5.0]");
+    check_cli_refuses(text, "overflow_array", "boundary_conditions[0].bc_values.Q[1]",
+                      {"out of range"});
+  }
+  check_refused(edited([](json& d) { d["vessels"][0]["zero_d_element_values"]["R_poiseuille"] = "100"; }),
+                "string_R", "vessels[0].zero_d_element_values.R_poiseuille", {"must be a number"});
+  check_refused(edited([](json& d) { d["vessels"][0]["zero_d_element_values"]["C"] = nullptr; }),
+                "null_C", "vessels[0].zero_d_element_values.C", {"must be a number"});
+  check_refused(edited([](json& d) { d["boundary_conditions"][0]["bc_values"]["Q"][2] = "x"; }),
+                "string_Q", "boundary_conditions[0].bc_values.Q[2]", {"must be a number"});
+}
+
+TEST_CASE("bad input: time-varying arrays (t/Q length, order, shape)") {
+  check_refused(edited([](json& d) { d["boundary_conditions"][0]["bc_values"]["Q"] = {5.0, 7.0, 6.0, 5.0}; }),
+                "t_q_lengths", "boundary_conditions[0].bc_values.Q",
+                {"has 4 values", "boundary_conditions[0].bc_values.t has 3"});
+  check_refused(edited([](json& d) { d["boundary_conditions"][0]["bc_values"]["t"] = {0.0, 1.0}; }),
+                "t_short", "boundary_conditions[0].bc_values.Q", {"has 3 values", "has 2"});
+  check_refused(edited([](json& d) { d["boundary_conditions"][0]["bc_values"]["t"] = {0.0, 0.7, 0.5}; }),
+                "t_order", "boundary_conditions[0].bc_values.t", {"strictly increasing"});
+  check_refused(edited([](json& d) { d["boundary_conditions"][0]["bc_values"]["Q"] = json::array(); }),
+                "empty_Q", "boundary_conditions[0].bc_values.Q", {"non-empty array"});
+  check_refused(edited([](json& d) { d["junctions"][0]["junction_values"]["L"] = {0.1, 0.2, 0.3}; },
+                       good_bvj_model()),
+                "bvj_list_length", "junctions[0].junction_values.L", {"needs 2 values", "got 3"});
+  // resistive_junction: R is a scalar or one value per port.
+  check_refused(edited([](json& d) {
+                  d["junctions"][0]["junction_type"] = "resistive_junction";
+                  d["junctions"][0]["junction_values"] = {{"R", {1.0, 2.0}}};
+                }),
+                "rj_ports", "junctions[0].junction_values.R", {"needs 3 values", "port"});
+}
+
+TEST_CASE("bad input: unknown parameter keys ('_' keys are comments)") {
+  check_refused(edited([](json& d) { d["vessels"][0]["zero_d_element_values"]["R"] = 1.0; }),
+                "unknown_key", "vessels[0].zero_d_element_values.R",
+                {"unknown parameter", "BloodVessel"});
+  check_refused(edited([](json& d) { d["boundary_conditions"][1]["bc_values"]["Cp"] = 1.0; }),
+                "unknown_bc_key", "boundary_conditions[1].bc_values.Cp", {"unknown parameter", "RCR"});
+  check_refused(edited([](json& d) { d["junctions"][0]["junction_values"] = {{"R_poiseuille", {1.0, 1.0}}}; }),
+                "normal_junction_values", "junctions[0].junction_values.R_poiseuille",
+                {"unknown parameter", "NORMAL_JUNCTION"});
+  const json commented = edited([](json& d) {
+    d["vessels"][0]["zero_d_element_values"]["_note"] = "from the 3D model";
+  });
+  CHECK_FALSE(load_error(commented).has_value());
+}
+
+TEST_CASE("bad input: invalid simulation parameters") {
+  auto sim = [](const char* key, json value) {
+    return edited([&](json& d) { d["simulation_parameters"][key] = value; });
+  };
+  check_refused(sim("number_of_cardiac_cycles", 0), "zero_cycles",
+                "simulation_parameters.number_of_cardiac_cycles", {">= 1"});
+  check_refused(sim("number_of_cardiac_cycles", 2.5), "frac_cycles",
+                "simulation_parameters.number_of_cardiac_cycles", {"integer"});
+  check_refused(sim("number_of_cardiac_cycles", "two"), "string_cycles",
+                "simulation_parameters.number_of_cardiac_cycles", {"integer"});
+  check_refused(sim("number_of_time_pts_per_cardiac_cycle", 1), "one_point",
+                "simulation_parameters.number_of_time_pts_per_cardiac_cycle", {">= 2"});
+  check_refused(sim("rho_infty", 1.5), "rho", "simulation_parameters.rho_infty", {"[0, 1]"});
+  check_refused(sim("absolute_tolerance", 0.0), "tol", "simulation_parameters.absolute_tolerance",
+                {"> 0"});
+  check_refused(sim("steady_initial", "yes"), "steady", "simulation_parameters.steady_initial",
+                {"true or false"});
+  check_refused(sim("cardiac_period", -2.0), "neg_period", "simulation_parameters.cardiac_period",
+                {"> 0"});
+  check_refused(edited([](json& d) { d["initial_condition"] = {{"pressure:nowhere", 1.0}}; }),
+                "ic_name", "initial_condition.pressure:nowhere", {"no variable named"});
+}
+
+TEST_CASE("bad input: the two must_fail inputs are refused naming both conflicting periods") {
+  struct Case {
+    const char* file;
+    const char* period_a;
+    const char* period_b;
+  };
+  for (const Case& c : {Case{"pulsatileFlow_R_RCR_mismatchPeriod.json", "cardiac_period is 1.2",
+                             "has period 1"},
+                        Case{"closedLoopHeart_singleVessel_mistmatchPeriod.json",
+                             "cardiac_period is 0.67", "1.0169"}}) {
+    CAPTURE(c.file);
+    const fs::path file = cases_root() / c.file;
+    try {
+      io::load_model_file(file.string());
+      FAIL("accepted");
+    } catch (const io::InputError& e) {
+      CHECK(e.file() == file.string());
+      CHECK(e.json_path() == "simulation_parameters.cardiac_period");
+      CHECK(contains(e.problem(), "inconsistent cardiac periods"));
+      CHECK(contains(e.problem(), c.period_a));
+      CHECK(contains(e.problem(), c.period_b));
+    }
+    const std::string text = slurp(file);
+    const std::string stem = fs::path(c.file).stem().string();
+    check_cli_refuses(text, stem, "simulation_parameters.cardiac_period",
+                      {"inconsistent cardiac periods", c.period_a, c.period_b});
+  }
+  // A signal whose period disagrees with another signal's.
+  check_refused(edited([](json& d) {
+                  d["boundary_conditions"][2]["bc_values"]["Pd"] = {10.0, 20.0, 10.0};
+                  d["boundary_conditions"][2]["bc_values"]["t"] = {0.0, 0.6, 1.2};
+                }),
+                "signal_periods", "boundary_conditions[2].bc_values.Pd",
+                {"inconsistent cardiac periods", "1.2", "has period 1"});
+}
+
+TEST_CASE("CLI: usage errors, an unwritable output and a numerical failure leave no output") {
+  SUBCASE("wrong argument count: exit 2") {
+    const int status = std::system((std::string("'") + KESSEL_BINARY + "' simulate only_one.json 2>/dev/null").c_str());
+    CHECK(WIFEXITED(status));
+    CHECK(WEXITSTATUS(status) == app::kExitBadInput);
+  }
+  SUBCASE("output directory does not exist: exit 2 naming the output file") {
+    const Scratch s("unwritable");
+    const fs::path in = s.dir / "model.json", err = s.dir / "err.txt";
+    std::ofstream(in) << good_model().dump();
+    const std::string out = (s.dir / "no_such_dir" / "out.csv").string();
+    const int status = std::system((std::string("'") + KESSEL_BINARY + "' simulate '" + in.string() +
+                                    "' '" + out + "' 2>'" + err.string() + "'")
+                                       .c_str());
+    CHECK(WIFEXITED(status));
+    CHECK(WEXITSTATUS(status) == app::kExitBadInput);
+    const std::string msg = slurp(err);
+    CHECK(contains(msg, out));
+    CHECK(std::count(msg.begin(), msg.end(), '\n') == 1);
+    CHECK_FALSE(fs::exists(out));
+  }
+  SUBCASE("a singular network (pressure undetermined between two FLOW ends): exit 1") {
+    json doc = good_model();
+    doc["boundary_conditions"][1] = {{"bc_name", "OUT1"}, {"bc_type", "FLOW"},
+                                     {"bc_values", {{"Q", {2.0, 2.0}}, {"t", {0.0, 1.0}}}}};
+    doc["boundary_conditions"][2] = {{"bc_name", "OUT2"}, {"bc_type", "FLOW"},
+                                     {"bc_values", {{"Q", {3.0, 3.0}}, {"t", {0.0, 1.0}}}}};
+    for (auto& v : doc["vessels"]) v["zero_d_element_values"] = {{"R_poiseuille", 1.0}};
+    CHECK_FALSE(load_error(doc).has_value());  // valid input, numerically impossible
+    const CliResult r = run_cli(doc.dump(), "singular");
+    INFO("stderr: " << r.err);
+    CHECK(r.exit_code == app::kExitNumerical);
+    CHECK_FALSE(r.output_exists);
+    CHECK(std::count(r.err.begin(), r.err.end(), '\n') == 1);
+    CHECK(contains(r.err, "singular.json"));
+  }
+}

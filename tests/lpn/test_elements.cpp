@@ -1,0 +1,681 @@
+// Every element's local E, F, c (and dc/dy, dc/dẏ) against the formulas of the paper's
+// appendix B and of the element headers, for random parameter values; the solution-dependent
+// derivatives and the parameter Jacobians against central differences; TimeFunction against
+// svZeroDSolver's periodic interpolation rules.
+//
+// Each element is stamped through a tiny square Model (the element under test first, then the
+// boundary conditions that close the system), so the DOF map and the pattern are exercised too.
+#include <doctest/doctest.h>
+
+#include <cmath>
+#include <numbers>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "lpn/assembly.hpp"
+#include "lpn/model.hpp"
+#include "lpn/workspace.hpp"
+
+namespace {
+
+using namespace kessel::lpn;
+using Vec = std::vector<double>;
+
+// A dense local view (rows = the element's equations, cols = its local variables).
+struct Local {
+  int n_eq = 0, n_var = 0;
+  Vec E, F, dc_dy, dc_dydot, c;
+  double at(const Vec& m, int i, int j) const { return m[static_cast<std::size_t>(i * n_var + j)]; }
+  // E·ẏ + F·y + c for local vectors.
+  Vec residual(const Vec& y, const Vec& ydot) const {
+    Vec r(c);
+    for (int i = 0; i < n_eq; ++i)
+      for (int j = 0; j < n_var; ++j) r[i] += at(E, i, j) * ydot[j] + at(F, i, j) * y[j];
+    return r;
+  }
+};
+
+// Builds a NetworkDescription by hand.
+struct Net {
+  NetworkDescription d;
+  int node(const std::string& name) {
+    d.node_names.push_back(name);
+    return static_cast<int>(d.node_names.size()) - 1;
+  }
+  void block(const std::string& type, const std::string& name, std::vector<int> in,
+             std::vector<int> out, std::vector<TimeFunction> params) {
+    d.blocks.push_back({type, name, std::move(in), std::move(out), std::move(params)});
+  }
+};
+
+std::vector<TimeFunction> constants(std::size_t n, double v = 1.0) {
+  return std::vector<TimeFunction>(n, TimeFunction(v));
+}
+
+// Stamps the whole model at (y, ẏ) in context ctx and returns element `elem`'s local view.
+// `state_constants`, if given, replaces the workspace's initial-state constants.
+Local stamp_local(const Model& m, int elem, const Vec& params, const EvalContext& ctx,
+                  const Vec& y, const Vec& ydot, const Vec& state_constants = {}) {
+  Workspace ws(m);
+  if (!state_constants.empty()) {
+    REQUIRE(state_constants.size() == ws.state_constants.size());
+    ws.state_constants = state_constants;
+  }
+  assemble_matrices(m, params.data(), ctx, ws);
+  assemble_time(m, params.data(), ctx, ws);
+  assemble_solution(m, params.data(), y.data(), ydot.data(), ws);
+  const Element& e = m.element(elem);
+  Local l;
+  l.n_eq = e.num_equations();
+  l.n_var = static_cast<int>(e.variables().size());
+  for (Vec* v : {&l.E, &l.F, &l.dc_dy, &l.dc_dydot})
+    v->assign(static_cast<std::size_t>(l.n_eq * l.n_var), 0.0);
+  for (int i = 0; i < l.n_eq; ++i) {
+    for (int j = 0; j < l.n_var; ++j) {
+      const int k = m.pattern().slot(e.first_equation() + i, e.variables()[j]);
+      if (k < 0) continue;
+      const auto ij = static_cast<std::size_t>(i * l.n_var + j);
+      l.E[ij] = ws.E[k];
+      l.F[ij] = ws.F[k];
+      l.dc_dy[ij] = ws.dc_dy[k];
+      l.dc_dydot[ij] = ws.dc_dydot[k];
+    }
+    l.c.push_back(ws.c_time[e.first_equation() + i] + ws.c_solution[e.first_equation() + i]);
+  }
+  return l;
+}
+
+// Expected matrix as rows of values; every entry of the stamp is compared (zeros too).
+using Rows = std::vector<Vec>;
+
+void check_matrix(const Local& l, const Vec& got, const Rows& want, const char* what) {
+  REQUIRE(static_cast<int>(want.size()) == l.n_eq);
+  for (int i = 0; i < l.n_eq; ++i) {
+    REQUIRE(static_cast<int>(want[i].size()) == l.n_var);
+    for (int j = 0; j < l.n_var; ++j) {
+      INFO(what << "(" << i << ", " << j << ")");
+      CHECK(l.at(got, i, j) == doctest::Approx(want[i][j]).epsilon(1e-13));
+    }
+  }
+}
+
+void check_vector(const Vec& got, const Vec& want, const char* what) {
+  REQUIRE(got.size() == want.size());
+  for (std::size_t i = 0; i < got.size(); ++i) {
+    INFO(what << "[" << i << "]");
+    CHECK(got[i] == doctest::Approx(want[i]).epsilon(1e-13));
+  }
+}
+
+Rows zeros(int n_eq, int n_var) { return Rows(static_cast<std::size_t>(n_eq), Vec(static_cast<std::size_t>(n_var), 0.0)); }
+
+// The element's parameters inside a full parameter vector.
+Vec with_element_params(const Model& m, int elem, const Vec& p) {
+  Vec all = m.default_parameters();
+  const Element& e = m.element(elem);
+  REQUIRE(static_cast<int>(p.size()) == e.num_parameters());
+  for (std::size_t k = 0; k < p.size(); ++k) all[e.first_parameter() + k] = p[k];
+  return all;
+}
+
+// Local vector of an element from a global one.
+Vec local_of(const Model& m, int elem, const Vec& global) {
+  Vec out;
+  for (int v : m.element(elem).variables()) out.push_back(global[v]);
+  return out;
+}
+
+struct Random {
+  std::mt19937_64 gen{20240611};
+  double uniform(double a, double b) { return std::uniform_real_distribution<double>(a, b)(gen); }
+  // A value bounded away from zero, random sign (|Q| terms are smooth there).
+  double signed_away(double a, double b) { return (uniform(0, 1) < 0.5 ? -1.0 : 1.0) * uniform(a, b); }
+  Vec state(int n) {
+    Vec v(static_cast<std::size_t>(n));
+    for (double& x : v) x = signed_away(0.5, 5.0);
+    return v;
+  }
+};
+
+double sgn(double x) { return x > 0 ? 1.0 : (x < 0 ? -1.0 : 0.0); }
+
+const EvalContext kUnsteady{0.37, false, 1.0, nullptr};
+const EvalContext kSteady{0.37, true, 1.0, nullptr};
+
+// FLOW → <vessel type> → RESISTANCE, the vessel first.
+Net vessel_network(const std::string& type) {
+  Net n;
+  const int a = n.node("IN:V"), b = n.node("V:OUT");
+  n.block(type, "V", {a}, {b}, constants(4));
+  n.block("FLOW", "IN", {}, {a}, constants(1));
+  n.block("RESISTANCE", "OUT", {b}, {}, constants(2));
+  return n;
+}
+
+// FLOW → BloodVesselJunction (n outlets) → n × RESISTANCE.
+Net junction_network(const std::string& type, int n_out, std::size_t n_params) {
+  Net n;
+  const int in = n.node("IN:J");
+  std::vector<int> outs;
+  // (std::string += avoids a GCC 12 -Wrestrict false positive on operator+.)
+  auto name = [](std::string prefix, int i) { return prefix += std::to_string(i); };
+  for (int i = 0; i < n_out; ++i) outs.push_back(n.node(name("J:O", i)));
+  n.block(type, "J", {in}, outs, constants(n_params));
+  n.block("FLOW", "IN", {}, {in}, constants(1));
+  for (int i = 0; i < n_out; ++i)
+    n.block("RESISTANCE", name("O", i), {outs[i]}, {}, constants(2));
+  return n;
+}
+
+// Central differences of the local residual E·ẏ + F·y + c w.r.t. each element parameter,
+// against Element::parameter_jacobian.
+void check_parameter_jacobian(const Model& m, int elem, const Vec& p, const Vec& y,
+                              const Vec& ydot) {
+  const Element& e = m.element(elem);
+  const int n_p = e.num_parameters(), n_eq = e.num_equations();
+  Vec J(static_cast<std::size_t>(n_eq * n_p), -999.0);
+  const Vec yl = local_of(m, elem, y), ydl = local_of(m, elem, ydot);
+  REQUIRE(e.parameter_jacobian(p.data(), yl.data(), ydl.data(), ParameterJacobian{J.data(), n_p}));
+  for (int k = 0; k < n_p; ++k) {
+    const double h = 1e-6 * std::max(1.0, std::fabs(p[k]));
+    Vec plus = p, minus = p;
+    plus[k] += h;
+    minus[k] -= h;
+    const Vec rp = stamp_local(m, elem, with_element_params(m, elem, plus), kUnsteady, y, ydot)
+                       .residual(yl, ydl);
+    const Vec rm = stamp_local(m, elem, with_element_params(m, elem, minus), kUnsteady, y, ydot)
+                       .residual(yl, ydl);
+    for (int i = 0; i < n_eq; ++i) {
+      INFO("dr" << i << "/dα" << k << " (" << m.parameter_names()[e.first_parameter() + k] << ")");
+      const double fd = (rp[i] - rm[i]) / (2 * h);
+      CHECK(J[static_cast<std::size_t>(i * n_p + k)] == doctest::Approx(fd).epsilon(1e-6));
+    }
+  }
+}
+
+// Central differences of c w.r.t. each local y and ẏ, against the stamped dc/dy and dc/dẏ.
+void check_solution_derivatives(const Model& m, int elem, const Vec& params, const Vec& y,
+                                const Vec& ydot) {
+  const Local l = stamp_local(m, elem, params, kUnsteady, y, ydot);
+  const auto& vars = m.element(elem).variables();
+  for (int j = 0; j < l.n_var; ++j) {
+    for (int which = 0; which < 2; ++which) {
+      Vec yp = y, ym = y, dp = ydot, dm = ydot;
+      Vec& xp = which == 0 ? yp : dp;
+      Vec& xm = which == 0 ? ym : dm;
+      const double h = 1e-6 * std::max(1.0, std::fabs(xp[vars[j]]));
+      xp[vars[j]] += h;
+      xm[vars[j]] -= h;
+      const Vec cp = stamp_local(m, elem, params, kUnsteady, yp, dp).c;
+      const Vec cm = stamp_local(m, elem, params, kUnsteady, ym, dm).c;
+      for (int i = 0; i < l.n_eq; ++i) {
+        INFO((which == 0 ? "dc/dy(" : "dc/dydot(") << i << ", " << j << ")");
+        const double fd = (cp[i] - cm[i]) / (2 * h);
+        const double analytic = l.at(which == 0 ? l.dc_dy : l.dc_dydot, i, j);
+        CHECK(analytic == doctest::Approx(fd).epsilon(1e-6));
+      }
+    }
+  }
+}
+
+}  // namespace
+
+TEST_CASE("BloodVessel: E, F, c and their linearizations match paper appendix B.2") {
+  const Model m(vessel_network("BloodVessel").d);
+  REQUIRE(m.element(0).type() == std::string("BloodVessel"));
+  Random rnd;
+  for (int trial = 0; trial < 5; ++trial) {
+    const double R = rnd.uniform(0.1, 10), C = rnd.uniform(1e-3, 1), L = rnd.uniform(0.1, 5),
+                 S = rnd.uniform(0.1, 3);
+    const Vec params = with_element_params(m, 0, {R, C, L, S});
+    const Vec y = rnd.state(m.num_variables()), ydot = rnd.state(m.num_variables());
+    const Local l = stamp_local(m, 0, params, kUnsteady, y, ydot);
+    const Vec yl = local_of(m, 0, y), ydl = local_of(m, 0, ydot);
+    const double Qin = yl[1], dQin = ydl[1];
+    check_matrix(l, l.E, {{0, 0, 0, -L}, {-C, C * R, 0, 0}}, "E");
+    check_matrix(l, l.F, {{1, -R, -1, 0}, {0, 1, 0, -1}}, "F");
+    check_vector(l.c, {-S * std::fabs(Qin) * Qin, S * std::fabs(Qin) * 2 * C * dQin}, "c");
+    check_matrix(l, l.dc_dydot, {{0, 0, 0, 0}, {0, S * std::fabs(Qin) * 2 * C, 0, 0}}, "dc/dydot");
+    check_matrix(l, l.dc_dy,
+                 {{0, S * sgn(Qin) * -2 * Qin, 0, 0}, {0, S * sgn(Qin) * 2 * C * dQin, 0, 0}},
+                 "dc/dy");
+    // The governing equations (B.2) with ΔP = P_out − P_in, ΔQ = Q_out − Q_in.
+    const Vec r = l.residual(yl, ydl);
+    const double dP = yl[2] - yl[0], dQ = yl[3] - yl[1];
+    CHECK(r[0] == doctest::Approx(-(R + S * std::fabs(Qin)) * Qin - L * ydl[3] - dP));
+    CHECK(r[1] == doctest::Approx(C * (R + 2 * S * std::fabs(Qin)) * dQin - C * ydl[0] - dQ));
+  }
+}
+
+TEST_CASE("BloodVessel: without stenosis the element is linear (no solution-dependent part)") {
+  const Model m(vessel_network("BloodVessel").d);
+  const Vec params = with_element_params(m, 0, {2.0, 0.5, 1.5, 0.0});
+  Random rnd;
+  const Vec y = rnd.state(m.num_variables()), ydot = rnd.state(m.num_variables());
+  const Local l = stamp_local(m, 0, params, kUnsteady, y, ydot);
+  check_vector(l.c, {0.0, 0.0}, "c");
+  CHECK(m.nonlinear_elements(params.data()).empty());
+  const Vec stenosed = with_element_params(m, 0, {2.0, 0.5, 1.5, 0.1});
+  CHECK(m.nonlinear_elements(stenosed.data()) == std::vector<int>{0});
+}
+
+TEST_CASE("BloodVessel: dc/dy and dc/dydot of the stenosis term match central differences") {
+  const Model m(vessel_network("BloodVessel").d);
+  Random rnd;
+  for (int trial = 0; trial < 4; ++trial) {
+    const Vec params = with_element_params(
+        m, 0, {rnd.uniform(0.1, 10), rnd.uniform(1e-3, 1), rnd.uniform(0.1, 5),
+               rnd.signed_away(0.1, 3)});
+    check_solution_derivatives(m, 0, params, rnd.state(m.num_variables()),
+                               rnd.state(m.num_variables()));
+  }
+}
+
+TEST_CASE("BloodVessel: parameter Jacobian matches appendix B.2.2 and central differences") {
+  const Model m(vessel_network("BloodVessel").d);
+  Random rnd;
+  for (int trial = 0; trial < 4; ++trial) {
+    const double R = rnd.uniform(0.1, 10), C = rnd.uniform(1e-3, 1), L = rnd.uniform(0.1, 5),
+                 S = rnd.signed_away(0.1, 3);
+    const Vec p{R, C, L, S};
+    const Vec y = rnd.state(m.num_variables()), ydot = rnd.state(m.num_variables());
+    check_parameter_jacobian(m, 0, p, y, ydot);
+    // The paper's matrix, entry by entry.
+    const Vec yl = local_of(m, 0, y), yd = local_of(m, 0, ydot);
+    Vec J(8);
+    REQUIRE(m.element(0).parameter_jacobian(p.data(), yl.data(), yd.data(), {J.data(), 4}));
+    const double Q = yl[1], aQ = std::fabs(Q);
+    const Vec want{-Q, 0, -yd[3], -aQ * Q, C * yd[1], -yd[0] + (R + 2 * S * aQ) * yd[1], 0,
+                   2 * C * aQ * yd[1]};
+    check_vector(J, want, "J");
+  }
+}
+
+TEST_CASE("BloodVesselCRL: capacitor at the inlet, stenosis on Q_out; derivatives by FD") {
+  const Model m(vessel_network("BloodVesselCRL").d);
+  REQUIRE(m.element(0).type() == std::string("BloodVesselCRL"));
+  Random rnd;
+  for (int trial = 0; trial < 4; ++trial) {
+    const double R = rnd.uniform(0.1, 10), C = rnd.uniform(1e-3, 1), L = rnd.uniform(0.1, 5),
+                 S = rnd.signed_away(0.1, 3);
+    const Vec params = with_element_params(m, 0, {R, C, L, S});
+    const Vec y = rnd.state(m.num_variables()), ydot = rnd.state(m.num_variables());
+    const Local l = stamp_local(m, 0, params, kUnsteady, y, ydot);
+    const double Qout = local_of(m, 0, y)[3];
+    check_matrix(l, l.E, {{0, 0, 0, -L}, {-C, 0, 0, 0}}, "E");
+    check_matrix(l, l.F, {{1, 0, -1, -R}, {0, 1, 0, -1}}, "F");
+    check_vector(l.c, {-S * std::fabs(Qout) * Qout, 0.0}, "c");
+    check_matrix(l, l.dc_dydot, zeros(2, 4), "dc/dydot");
+    check_matrix(l, l.dc_dy, {{0, 0, 0, -2 * S * std::fabs(Qout)}, {0, 0, 0, 0}}, "dc/dy");
+    check_solution_derivatives(m, 0, params, y, ydot);
+  }
+}
+
+TEST_CASE("NORMAL_JUNCTION (2 inlets, 2 outlets): equal pressures and mass conservation") {
+  Net n;
+  const int a = n.node("A:J"), b = n.node("B:J"), c = n.node("J:C"), d = n.node("J:D");
+  n.block("NORMAL_JUNCTION", "J", {a, b}, {c, d}, {});
+  n.block("FLOW", "A", {}, {a}, constants(1));
+  n.block("FLOW", "B", {}, {b}, constants(1));
+  n.block("RESISTANCE", "C", {c}, {}, constants(2));
+  n.block("RESISTANCE", "D", {d}, {}, constants(2));
+  const Model m(n.d);
+  Random rnd;
+  const Vec y = rnd.state(m.num_variables()), ydot = rnd.state(m.num_variables());
+  const Local l = stamp_local(m, 0, m.default_parameters(), kUnsteady, y, ydot);
+  // Local variables: P0 Q0 P1 Q1 (inlets) P2 Q2 P3 Q3 (outlets).
+  check_matrix(l, l.F,
+               {{1, 0, -1, 0, 0, 0, 0, 0},
+                {1, 0, 0, 0, -1, 0, 0, 0},
+                {1, 0, 0, 0, 0, 0, -1, 0},
+                {0, 1, 0, 1, 0, -1, 0, -1}},
+               "F");
+  check_matrix(l, l.E, zeros(4, 8), "E");
+  check_vector(l.c, {0, 0, 0, 0}, "c");
+  Vec J;
+  CHECK(m.element(0).parameter_jacobian(nullptr, nullptr, nullptr, {J.data(), 0}));
+}
+
+TEST_CASE("BloodVesselJunction (3 outlets): matrices of appendix B.3, FD derivatives") {
+  const Model m(junction_network("BloodVesselJunction", 3, 9).d);
+  const Element& e = m.element(0);
+  REQUIRE(e.type() == std::string("BloodVesselJunction"));
+  REQUIRE(e.num_parameters() == 9);
+  // Parameter order: all R, then all L, then all stenosis coefficients.
+  CHECK(m.parameter_names()[0] == "J.R_poiseuille[0]");
+  CHECK(m.parameter_names()[2] == "J.R_poiseuille[2]");
+  CHECK(m.parameter_names()[3] == "J.L[0]");
+  CHECK(m.parameter_names()[8] == "J.stenosis_coefficient[2]");
+  Random rnd;
+  for (int trial = 0; trial < 4; ++trial) {
+    Vec p(9);
+    for (int i = 0; i < 3; ++i) {
+      p[i] = rnd.uniform(0.1, 10);
+      p[3 + i] = rnd.uniform(0.1, 5);
+      p[6 + i] = rnd.signed_away(0.1, 3);
+    }
+    const Vec params = with_element_params(m, 0, p);
+    const Vec y = rnd.state(m.num_variables()), ydot = rnd.state(m.num_variables());
+    const Local l = stamp_local(m, 0, params, kUnsteady, y, ydot);
+    const Vec yl = local_of(m, 0, y);
+    Rows E = zeros(4, 8), F = zeros(4, 8), dcdy = zeros(4, 8);
+    Vec c(4, 0.0);
+    F[0][1] = 1;
+    for (int i = 0; i < 3; ++i) {
+      const int Pi = 2 + 2 * i, Qi = 3 + 2 * i;
+      const double Q = yl[Qi];
+      F[0][Qi] = -1;
+      F[1 + i][0] = 1;
+      F[1 + i][Pi] = -1;
+      F[1 + i][Qi] = -p[i];
+      E[1 + i][Qi] = -p[3 + i];
+      c[1 + i] = -p[6 + i] * std::fabs(Q) * Q;
+      dcdy[1 + i][Qi] = 2 * -p[6 + i] * std::fabs(Q);
+    }
+    check_matrix(l, l.E, E, "E");
+    check_matrix(l, l.F, F, "F");
+    check_vector(l.c, c, "c");
+    check_matrix(l, l.dc_dy, dcdy, "dc/dy");
+    check_matrix(l, l.dc_dydot, zeros(4, 8), "dc/dydot");
+    check_solution_derivatives(m, 0, params, y, ydot);
+    check_parameter_jacobian(m, 0, p, y, ydot);
+  }
+}
+
+TEST_CASE("resistive_junction (2 inlets, 3 outlets): one resistance per port to P_c") {
+  Net n;
+  std::vector<int> ins, outs;
+  for (const char* s : {"A", "B"}) ins.push_back(n.node(std::string(s) + ":RJ"));
+  for (const char* s : {"C", "D", "E"}) outs.push_back(n.node(std::string("RJ:") + s));
+  n.block("resistive_junction", "RJ", ins, outs, constants(5));
+  n.block("FLOW", "A", {}, {ins[0]}, constants(1));
+  n.block("FLOW", "B", {}, {ins[1]}, constants(1));
+  for (int i = 0; i < 3; ++i)
+    n.block("RESISTANCE", std::string(1, static_cast<char>('C' + i)), {outs[i]}, {}, constants(2));
+  const Model m(n.d);
+  REQUIRE(m.num_variables() == 11);
+  CHECK(m.variable_names()[10] == "pressure_c:RJ");
+  Random rnd;
+  Vec R(5);
+  for (double& r : R) r = rnd.uniform(0.1, 10);
+  const Vec y = rnd.state(11), ydot = rnd.state(11);
+  const Local l = stamp_local(m, 0, with_element_params(m, 0, R), kUnsteady, y, ydot);
+  Rows F = zeros(6, 11);
+  for (int k = 0; k < 5; ++k) {
+    const bool inlet = k < 2;
+    F[k][2 * k] = inlet ? 1 : -1;        // P_in,k − R_k·Q − P_c   /   P_c − R_k·Q − P_out,k
+    F[k][2 * k + 1] = -R[k];
+    F[k][10] = inlet ? -1 : 1;
+    F[5][2 * k + 1] = inlet ? 1 : -1;  // Σ Q_in − Σ Q_out
+  }
+  check_matrix(l, l.F, F, "F");
+  check_matrix(l, l.E, zeros(6, 11), "E");
+  check_vector(l.c, Vec(6, 0.0), "c");
+}
+
+TEST_CASE("FLOW, PRESSURE, RESISTANCE: prescribed values at t, sample means when steady") {
+  const TimeFunction q({0.0, 0.3, 1.0}, {1.0, 4.0, 2.0});
+  const TimeFunction pd({0.0, 0.5, 1.0}, {10.0, 30.0, 10.0});
+  const double t = kUnsteady.t;  // 0.37: between the 2nd and 3rd sample of q
+  const double q_t = 4.0 + (2.0 - 4.0) / 0.7 * (t - 0.3), pd_t = 10.0 + 20.0 / 0.5 * t;
+  Random rnd;
+
+  SUBCASE("FLOW and RESISTANCE") {
+    Net n;
+    const int a = n.node("IN:V"), b = n.node("V:OUT");
+    n.block("FLOW", "IN", {}, {a}, {q});
+    n.block("RESISTANCE", "OUT", {b}, {}, {TimeFunction(1.0), pd});
+    n.block("BloodVessel", "V", {a}, {b}, constants(4));
+    const Model m(n.d);
+    const double R = rnd.uniform(1, 100);
+    Vec params = m.default_parameters();
+    params[m.element(1).first_parameter()] = R;
+    const Vec y = rnd.state(m.num_variables()), ydot = rnd.state(m.num_variables());
+    const Local flow = stamp_local(m, 0, params, kUnsteady, y, ydot);
+    check_matrix(flow, flow.F, {{0, 1}}, "F");
+    check_matrix(flow, flow.E, {{0, 0}}, "E");
+    check_vector(flow.c, {-q_t}, "c");
+    check_vector(stamp_local(m, 0, params, kSteady, y, ydot).c, {-(1.0 + 4.0 + 2.0) / 3.0},
+                 "c steady");
+    const Local res = stamp_local(m, 1, params, kUnsteady, y, ydot);
+    check_matrix(res, res.F, {{1, -R}}, "F");
+    check_matrix(res, res.E, {{0, 0}}, "E");
+    check_vector(res.c, {-pd_t}, "c");
+    check_vector(stamp_local(m, 1, params, kSteady, y, ydot).c, {-50.0 / 3.0}, "c steady");
+  }
+  SUBCASE("PRESSURE") {
+    Net n;
+    const int a = n.node("IN:V"), b = n.node("V:OUT");
+    n.block("PRESSURE", "IN", {}, {a}, {pd});
+    n.block("BloodVessel", "V", {a}, {b}, constants(4));
+    n.block("FLOW", "OUT", {b}, {}, constants(1));
+    const Model m(n.d);
+    const Vec y = rnd.state(m.num_variables()), ydot = rnd.state(m.num_variables());
+    const Local l = stamp_local(m, 0, m.default_parameters(), kUnsteady, y, ydot);
+    check_matrix(l, l.F, {{1, 0}}, "F");
+    check_vector(l.c, {-pd_t}, "c");
+  }
+}
+
+TEST_CASE("RCR: matrices with internal P_c; eliminating P_c gives the paper's eq. (B.4)") {
+  Net n;
+  const int a = n.node("IN:W");
+  n.block("RCR", "W", {a}, {}, {TimeFunction(1.0), TimeFunction(1.0), TimeFunction(1.0),
+                                 TimeFunction({0.0, 0.6, 1.0}, {5.0, 15.0, 5.0})});
+  n.block("FLOW", "IN", {}, {a}, constants(1));
+  const Model m(n.d);
+  REQUIRE(m.num_variables() == 3);
+  CHECK(m.variable_names()[2] == "pressure_c:W");
+  Random rnd;
+  const double Pd_t = 5.0 + 10.0 / 0.6 * kUnsteady.t;
+  for (int trial = 0; trial < 4; ++trial) {
+    const double Rp = rnd.uniform(10, 1000), C = rnd.uniform(1e-5, 1e-3), Rd = rnd.uniform(100, 1e4);
+    const Vec params = with_element_params(m, 0, {Rp, C, Rd, 0.0});
+    const Vec y = rnd.state(3), ydot = rnd.state(3);
+    const Local l = stamp_local(m, 0, params, kUnsteady, y, ydot);
+    check_matrix(l, l.E, {{0, 0, 0}, {0, 0, -Rd * C}}, "E");
+    check_matrix(l, l.F, {{1, -Rp, -1}, {0, Rd, -1}}, "F");
+    check_vector(l.c, {0.0, Pd_t}, "c");
+    // With P_c = P − Rp·Q (row 0) row 1 becomes (Rp + Rd)Q − P + P_d − Rd·C·Ṗ + Rp·Rd·C·Q̇
+    // (the paper's E prints Rp·Rd for the Q̇ coefficient; the capacitance belongs there).
+    const double P = rnd.uniform(1e3, 1e4), Q = rnd.uniform(-5, 5), dP = rnd.uniform(-1e4, 1e4),
+                 dQ = rnd.uniform(-50, 50);
+    const Vec r = l.residual({P, Q, P - Rp * Q}, {dP, dQ, dP - Rp * dQ});
+    CHECK(std::fabs(r[0]) <= 1e-12 * P);
+    CHECK(r[1] ==
+          doctest::Approx((Rp + Rd) * Q - P + Pd_t - Rd * C * dP + Rp * Rd * C * dQ).epsilon(1e-12));
+    // Steady pre-run: C = 0, i.e. P = (Rp + Rd)·Q + P_d with P_d at its sample mean.
+    const Local s = stamp_local(m, 0, params, kSteady, y, ydot);
+    check_matrix(s, s.E, {{0, 0, 0}, {0, 0, 0}}, "E steady");
+    check_matrix(s, s.F, {{1, -Rp, -1}, {0, Rd, -1}}, "F steady");
+    check_vector(s.c, {0.0, 25.0 / 3.0}, "c steady");
+  }
+}
+
+namespace {
+
+// FLOW → a coronary outlet: local variables P, Q, V_im.
+Model coronary_model(const std::string& type, std::size_t n_params, int pim_index) {
+  Net n;
+  const int a = n.node("IN:K");
+  auto params = constants(n_params);
+  params[static_cast<std::size_t>(pim_index)] = TimeFunction({0.0, 0.4, 1.0}, {2.0, 12.0, 2.0});
+  n.block(type, "K", {a}, {}, params);
+  n.block("FLOW", "IN", {}, {a}, constants(1));
+  return Model(n.d);
+}
+
+// P_im of coronary_model at t (and its sample mean, 16/3).
+double pim_at(double t) { return t <= 0.4 ? 2.0 + 25.0 * t : 12.0 - 10.0 / 0.6 * (t - 0.4); }
+
+struct CoronaryValues {
+  double Ra, Ram, Rv, Ca, Cim, Pim, Pv;
+};
+
+// The unsteady equations of coronary_bc.hpp.
+void check_coronary_unsteady(const Local& l, const CoronaryValues& v, double Pim0, double Pcim0) {
+  const double CR = v.Cim * v.Rv;
+  check_matrix(l, l.E, {{-v.Ca * CR, v.Ra * v.Ca * CR, -CR}, {0, 0, -CR * v.Ram}}, "E");
+  check_matrix(l, l.F, {{0, CR, -1}, {CR, -CR * v.Ra, -(v.Rv + v.Ram)}}, "F");
+  check_vector(l.c,
+               {v.Cim * (-v.Pim + v.Pv + Pim0 - Pcim0),
+                v.Ram * v.Cim * v.Pv - v.Cim * (v.Rv + v.Ram) * (v.Pim + Pcim0 - Pim0)},
+               "c");
+}
+
+}  // namespace
+
+TEST_CASE("CORONARY: unsteady and steady equations, initial-state constants") {
+  const Model m = coronary_model("CORONARY", 7, 5);
+  REQUIRE(m.variable_names()[2] == "volume_im:K");
+  Random rnd;
+  for (int trial = 0; trial < 4; ++trial) {
+    CoronaryValues v{rnd.uniform(10, 1e3), rnd.uniform(10, 1e3), rnd.uniform(10, 1e3),
+                     rnd.uniform(1e-5, 1e-3), rnd.uniform(1e-5, 1e-3), 0.0, rnd.uniform(0, 50)};
+    const Vec params = with_element_params(m, 0, {v.Ra, v.Ram, v.Rv, v.Ca, v.Cim, 0.0, v.Pv});
+    const Vec y = rnd.state(3), ydot = rnd.state(3);
+
+    // Initial-state constants: P_Ca = P − Ra·Q, Q_am = Q − Ca·(Ṗ − Ra·Q̇),
+    // P_cim,0 = P_Ca − Ram·Q_am, P_im,0 = P_im (its sample mean after a steady pre-run).
+    Workspace ws(m);
+    ws.y = y;
+    ws.ydot = ydot;
+    for (const bool steady : {false, true}) {
+      compute_state_constants(m, params.data(), EvalContext{0.0, steady, 1.0, nullptr}, ws);
+      const Vec yl = local_of(m, 0, y), yd = local_of(m, 0, ydot);
+      const double P_Ca = yl[0] - v.Ra * yl[1];
+      const double Q_am = yl[1] - v.Ca * (yd[0] - v.Ra * yd[1]);
+      CHECK(ws.state_constants[0] == doctest::Approx(steady ? 16.0 / 3.0 : pim_at(0.0)));
+      CHECK(ws.state_constants[1] == doctest::Approx(P_Ca - v.Ram * Q_am));
+    }
+    const double Pim0 = rnd.uniform(0, 20), Pcim0 = rnd.uniform(0, 100);
+    for (double t : {0.1, 0.37, 0.75, 1.2}) {
+      v.Pim = pim_at(std::fmod(t, 1.0));
+      const Local l = stamp_local(m, 0, params, EvalContext{t, false, 1.0, nullptr}, y, ydot,
+                                  {Pim0, Pcim0});
+      check_coronary_unsteady(l, v, Pim0, Pcim0);
+    }
+    const Local s = stamp_local(m, 0, params, kSteady, y, ydot, {Pim0, Pcim0});
+    check_matrix(s, s.E, zeros(2, 3), "E steady");
+    check_matrix(s, s.F, {{0, 0, 1}, {-1, v.Ra + v.Ram + v.Rv, 0}}, "F steady");
+    check_vector(s.c, {0.0, v.Pv}, "c steady");
+  }
+}
+
+TEST_CASE("CORONARY_VAR_RES: Ram(t) activation over the wrapped cycle, steady uses Ram_min") {
+  const Model m = coronary_model("CORONARY_VAR_RES", 10, 6);
+  Random rnd;
+  const double T = 0.8, Tvc = 0.3, Tvr = 0.35;
+  // e(τ) of the header, evaluated independently.
+  auto activation = [&](double tau) {
+    if (tau <= Tvc) return 0.5 * (1 - std::cos(std::numbers::pi * tau / Tvc));
+    if (tau <= Tvc + Tvr) return 0.5 * (1 + std::cos(std::numbers::pi * (tau - Tvc) / Tvr));
+    return 0.0;
+  };
+  for (int trial = 0; trial < 3; ++trial) {
+    const double Ra = rnd.uniform(10, 1e3), Rmin = rnd.uniform(10, 100), Rmax = rnd.uniform(200, 1e3),
+                 Rv = rnd.uniform(10, 1e3), Ca = rnd.uniform(1e-5, 1e-3), Cim = rnd.uniform(1e-5, 1e-3),
+                 Pv = rnd.uniform(0, 50);
+    const Vec params =
+        with_element_params(m, 0, {Ra, Rmin, Rmax, Rv, Ca, Cim, 0.0, Pv, Tvc, Tvr});
+    const Vec y = rnd.state(3), ydot = rnd.state(3);
+    const double Pim0 = rnd.uniform(0, 20), Pcim0 = rnd.uniform(0, 100);
+    // Contraction, relaxation, rest, and the same three after wrapping by T.
+    for (double t : {0.0, 0.1, 0.3, 0.5, 0.7, 0.9, 1.3, 1.55}) {
+      const double tau = std::fmod(t, T);
+      const double root = std::sqrt(Rmin) + (std::sqrt(Rmax) - std::sqrt(Rmin)) * activation(tau);
+      const CoronaryValues v{Ra, root * root, Rv, Ca, Cim, pim_at(std::fmod(t, 1.0)), Pv};
+      INFO("t = " << t);
+      const Local l = stamp_local(m, 0, params, EvalContext{t, false, T, nullptr}, y, ydot,
+                                  {Pim0, Pcim0});
+      check_coronary_unsteady(l, v, Pim0, Pcim0);
+    }
+    CHECK(m.time_varying_matrix());
+    const Local s = stamp_local(m, 0, params, EvalContext{0.5, true, T, nullptr}, y, ydot,
+                                {Pim0, Pcim0});
+    check_matrix(s, s.F, {{0, 0, 1}, {-1, Ra + Rmin + Rv, 0}}, "F steady");
+    // P_cim,0 uses Ram_min.
+    Workspace ws(m);
+    ws.y = y;
+    ws.ydot = ydot;
+    compute_state_constants(m, params.data(), EvalContext{0.0, false, T, nullptr}, ws);
+    const Vec yl = local_of(m, 0, y), yd = local_of(m, 0, ydot);
+    CHECK(ws.state_constants[1] ==
+          doctest::Approx(yl[0] - Ra * yl[1] - Rmin * (yl[1] - Ca * (yd[0] - Ra * yd[1]))));
+  }
+}
+
+TEST_CASE("assemble_residual is -(E·ydot + F·y + c) of the stamped rows") {
+  // FLOW → stenosed BloodVessel → RCR: linear, time-dependent and nonlinear rows together.
+  Net n;
+  const int a = n.node("IN:V"), b = n.node("V:OUT");
+  n.block("FLOW", "IN", {}, {a}, {TimeFunction({0.0, 0.5, 1.0}, {1.0, 3.0, 1.0})});
+  n.block("BloodVessel", "V", {a}, {b}, {TimeFunction(3.0), TimeFunction(0.2), TimeFunction(1.5),
+                                         TimeFunction(0.7)});
+  n.block("RCR", "OUT", {b}, {}, {TimeFunction(100.0), TimeFunction(1e-3), TimeFunction(1e3),
+                                  TimeFunction(4.0)});
+  const Model m(n.d);
+  Random rnd;
+  const Vec y = rnd.state(m.num_variables()), ydot = rnd.state(m.num_variables());
+  const Vec& p = m.default_parameters();
+  Workspace ws(m);
+  assemble_matrices(m, p.data(), kUnsteady, ws);
+  assemble_time(m, p.data(), kUnsteady, ws);
+  assemble_solution(m, p.data(), y.data(), ydot.data(), ws);
+  const double max_abs = assemble_residual(m, y.data(), ydot.data(), ws);
+  double want_max = 0.0;
+  for (int e = 0; e < m.num_elements(); ++e) {
+    const Local l = stamp_local(m, e, p, kUnsteady, y, ydot);
+    const Vec r = l.residual(local_of(m, e, y), local_of(m, e, ydot));
+    for (int i = 0; i < l.n_eq; ++i) {
+      CHECK(ws.r[m.element(e).first_equation() + i] == doctest::Approx(-r[i]).epsilon(1e-13));
+      want_max = std::max(want_max, std::fabs(r[i]));
+    }
+  }
+  CHECK(max_abs == doctest::Approx(want_max).epsilon(1e-13));
+}
+
+TEST_CASE("TimeFunction: periodic piecewise-linear interpolation as svZeroDSolver evaluates it") {
+  const std::vector<double> t{0.0, 0.25, 0.5, 1.0}, v{1.0, 3.0, -1.0, 5.0};
+  const TimeFunction f(t, v);
+  CHECK_FALSE(f.is_constant());
+  CHECK(f.period() == 1.0);
+  SUBCASE("exact samples") {
+    for (std::size_t k = 0; k + 1 < t.size(); ++k) CHECK(f(t[k]) == v[k]);
+  }
+  SUBCASE("linear between samples") {
+    CHECK(f(0.125) == doctest::Approx(2.0));
+    CHECK(f(0.3) == doctest::Approx(3.0 + (-4.0) * 0.05 / 0.25));
+    CHECK(f(0.75) == doctest::Approx(2.0));
+    CHECK(f(0.999) == doctest::Approx(-1.0 + 6.0 * 0.499 / 0.5));
+  }
+  SUBCASE("wrap at the period: fmod(t, T), so t = T gives the first sample, not the last") {
+    CHECK(f(1.0) == v[0]);
+    CHECK(f(2.0) == v[0]);
+    CHECK(f(1.25) == v[1]);
+    for (double s : {0.1, 0.3, 0.6, 0.9}) {
+      CHECK(f(s + 1.0) == doctest::Approx(f(s)).epsilon(1e-12));
+      CHECK(f(s + 7.0) == doctest::Approx(f(s)).epsilon(1e-12));
+    }
+  }
+  SUBCASE("mean is the plain sample average (duplicated end points count twice)") {
+    CHECK(f.mean() == doctest::Approx((1.0 + 3.0 - 1.0 + 5.0) / 4.0));
+    const TimeFunction g({0.0, 0.5, 1.0}, {1.0, 3.0, 1.0});
+    CHECK(g.mean() == doctest::Approx(5.0 / 3.0));  // the time average would be 2
+  }
+  SUBCASE("a first sample after 0 is wrapped relative to 0 and extrapolated on the first interval") {
+    const TimeFunction h({0.2, 0.6, 1.2}, {2.0, 4.0, 1.0});
+    CHECK(h.period() == doctest::Approx(1.0));
+    CHECK(h(0.1) == doctest::Approx(2.0 + (4.0 - 2.0) / 0.4 * (0.1 - 0.2)));
+    CHECK(h(1.1) == doctest::Approx(h(0.1)));
+  }
+  SUBCASE("constants") {
+    const TimeFunction c(4.5);
+    CHECK(c.is_constant());
+    CHECK(c(0.0) == 4.5);
+    CHECK(c(123.4) == 4.5);
+    CHECK(c.mean() == 4.5);
+    CHECK(c.period() == 0.0);
+  }
+}

@@ -1,0 +1,387 @@
+// The generalized-α integrator and the forward run against closed-form solutions:
+//  - an RCR Windkessel charged by a constant inflow (exponential approach to (Rd·Q + Pd)),
+//  - an RCR driven by a sinusoidal inflow (periodic solution from the complex impedance
+//    Z(ω) = Rp + Rd/(1 + iωRdC)), from a consistent initial state and from the steady pre-run,
+//  - second-order convergence in Δt for ρ∞ ∈ {0, 0.5, 1},
+//  - mass conservation (and equal pressures) at every junction at every stored step,
+//  - resistive_junction in a Y network against hand-computed pressures and flows.
+#include <doctest/doctest.h>
+
+#include <cmath>
+#include <complex>
+#include <numbers>
+#include <string>
+#include <vector>
+
+#include "io/svzerod_model.hpp"
+#include "lpn/model.hpp"
+#include "lpn/simulation.hpp"
+#include "lpn/workspace.hpp"
+
+namespace {
+
+using namespace kessel;
+using namespace kessel::lpn;
+using Vec = std::vector<double>;
+constexpr double kPi = std::numbers::pi;
+
+// Keeps every stored state.
+struct Recorder final : StateObserver {
+  explicit Recorder(int n_vars) : n(n_vars) {}
+  void record(double t, const double* y, const double* ydot) override {
+    times.push_back(t);
+    ys.insert(ys.end(), y, y + n);
+    ydots.insert(ydots.end(), ydot, ydot + n);
+  }
+  double y(std::size_t k, int var) const { return ys[k * static_cast<std::size_t>(n) + var]; }
+  std::size_t size() const { return times.size(); }
+  int n;
+  Vec times, ys, ydots;
+};
+
+// FLOW → BloodVessel (R only) → RCR. Variables: flow/pressure of IN:V and V:OUT, pressure_c:OUT.
+struct RcrCircuit {
+  double R = 50.0, Rp = 200.0, C = 4e-4, Rd = 1000.0, Pd = 10.0;
+  double tau() const { return Rd * C; }
+  NetworkDescription network(TimeFunction inflow) const {
+    NetworkDescription d;
+    d.node_names = {"IN:V", "V:OUT"};
+    d.blocks.push_back({"BloodVessel", "V", {0}, {1},
+                        {TimeFunction(R), TimeFunction(0.0), TimeFunction(0.0), TimeFunction(0.0)}});
+    d.blocks.push_back({"FLOW", "IN", {}, {0}, {std::move(inflow)}});
+    d.blocks.push_back({"RCR", "OUT", {1}, {},
+                        {TimeFunction(Rp), TimeFunction(C), TimeFunction(Rd), TimeFunction(Pd)}});
+    return d;
+  }
+};
+
+// State of the RCR circuit given Q, Q̇, P_c, Ṗ_c (all other variables follow algebraically).
+struct CircuitState {
+  Vec y, ydot;
+};
+CircuitState circuit_state(const Model& m, const RcrCircuit& c, double Q, double dQ, double Pc,
+                           double dPc) {
+  CircuitState s{Vec(static_cast<std::size_t>(m.num_variables())),
+                 Vec(static_cast<std::size_t>(m.num_variables()))};
+  auto set = [&](const char* name, double v, double dv) {
+    const int k = m.variable_index(name);
+    REQUIRE(k >= 0);
+    s.y[k] = v;
+    s.ydot[k] = dv;
+  };
+  const double Pout = c.Rp * Q + Pc, dPout = c.Rp * dQ + dPc;
+  set("flow:IN:V", Q, dQ);
+  set("flow:V:OUT", Q, dQ);
+  set("pressure:V:OUT", Pout, dPout);
+  set("pressure:IN:V", Pout + c.R * Q, dPout + c.R * dQ);
+  set("pressure_c:OUT", Pc, dPc);
+  return s;
+}
+
+// Periodic solution for Q(t) = Q0 + Q1·sin(ωt).
+struct SineSolution {
+  RcrCircuit c;
+  double Q0 = 3.0, Q1 = 2.0, T = 1.0;
+  double omega() const { return 2 * kPi / T; }
+  std::complex<double> capacitor_gain() const {  // P_c per unit oscillating flow
+    return c.Rd / std::complex<double>(1.0, omega() * c.tau());
+  }
+  double Q(double t) const { return Q0 + Q1 * std::sin(omega() * t); }
+  double dQ(double t) const { return Q1 * omega() * std::cos(omega() * t); }
+  double Pc(double t) const {
+    const auto e = std::exp(std::complex<double>(0.0, omega() * t));
+    return c.Rd * Q0 + c.Pd + std::imag(capacitor_gain() * Q1 * e);
+  }
+  double dPc(double t) const {
+    const auto e = std::exp(std::complex<double>(0.0, omega() * t));
+    return std::imag(std::complex<double>(0.0, omega()) * capacitor_gain() * Q1 * e);
+  }
+  // Inlet pressure P_in = (R + Z(ω))·Q in phasor form.
+  double P_in(double t) const { return (c.R + c.Rp) * Q(t) + Pc(t); }
+  TimeFunction inflow(int samples) const {
+    Vec t, v;
+    for (int k = 0; k < samples; ++k) {
+      t.push_back(T * k / (samples - 1));
+      v.push_back(Q(t.back()));
+    }
+    return TimeFunction(t, v);
+  }
+};
+
+SimulationSettings settings_for(int n_pc, int cycles, double T, double rho) {
+  SimulationSettings s;
+  s.number_of_cardiac_cycles = cycles;
+  s.number_of_time_pts_per_cardiac_cycle = n_pc;
+  s.cardiac_period = T;
+  s.rho_infty = rho;
+  s.absolute_tolerance = 1e-10;
+  s.output_all_cycles = true;
+  s.steady_initial = false;
+  return s;
+}
+
+// Max over stored steps of |P_c − exact| / scale, for a run from the exact initial state.
+template <class Exact>
+double run_error(const Model& m, SimulationSettings s, const CircuitState& init, Exact exact,
+                 double scale) {
+  s.initial_y = init.y;
+  s.initial_ydot = init.ydot;
+  Workspace ws(m);
+  Recorder rec(m.num_variables());
+  const auto summary = simulate(m, s, m.default_parameters().data(), ws, rec);
+  REQUIRE_MESSAGE(summary.status == SolveStatus::kOk, summary.message());
+  const int pc = m.variable_index("pressure_c:OUT");
+  REQUIRE(rec.size() == static_cast<std::size_t>((s.number_of_time_pts_per_cardiac_cycle - 1) *
+                                                     s.number_of_cardiac_cycles + 1));
+  double err = 0.0;
+  for (std::size_t k = 0; k < rec.size(); ++k)
+    err = std::max(err, std::fabs(rec.y(k, pc) - exact(rec.times[k])) / scale);
+  return err;
+}
+
+}  // namespace
+
+TEST_CASE("integrator: RCR charged by a constant inflow approaches Rd·Q + Pd exponentially") {
+  const RcrCircuit c;
+  const double Q0 = 5.0, T = 1.0, Pinf = c.Rd * Q0 + c.Pd, Pc0 = 0.0;
+  const Model m(c.network(TimeFunction(Q0)));
+  auto exact = [&](double t) { return Pinf + (Pc0 - Pinf) * std::exp(-t / c.tau()); };
+  const CircuitState init = circuit_state(m, c, Q0, 0.0, Pc0, (Pinf - Pc0) / c.tau());
+  const double err = run_error(m, settings_for(201, 1, T, 0.5), init, exact, Pinf);
+  CHECK(err < 2e-4);
+
+  // Every algebraic relation holds at every stored step: Q = Q0, P_out = Rp·Q + P_c,
+  // P_in = P_out + R·Q.
+  SimulationSettings s = settings_for(101, 1, T, 0.5);
+  s.initial_y = init.y;
+  s.initial_ydot = init.ydot;
+  Workspace ws(m);
+  Recorder rec(m.num_variables());
+  REQUIRE(simulate(m, s, m.default_parameters().data(), ws, rec).status == SolveStatus::kOk);
+  const int q_in = m.variable_index("flow:IN:V"), q_out = m.variable_index("flow:V:OUT"),
+            p_in = m.variable_index("pressure:IN:V"), p_out = m.variable_index("pressure:V:OUT"),
+            pc = m.variable_index("pressure_c:OUT");
+  for (std::size_t k = 0; k < rec.size(); ++k) {
+    CHECK(rec.y(k, q_in) == doctest::Approx(Q0).epsilon(1e-12));
+    CHECK(rec.y(k, q_out) == doctest::Approx(Q0).epsilon(1e-12));
+    CHECK(rec.y(k, p_out) == doctest::Approx(c.Rp * Q0 + rec.y(k, pc)).epsilon(1e-12));
+    CHECK(rec.y(k, p_in) == doctest::Approx(rec.y(k, p_out) + c.R * Q0).epsilon(1e-12));
+  }
+  CHECK(rec.y(rec.size() - 1, pc) == doctest::Approx(exact(T)).epsilon(1e-3));
+}
+
+TEST_CASE("integrator: generalized-alpha is second order (halving dt divides the error by 4)") {
+  const RcrCircuit c;
+  SUBCASE("constant inflow, exponential charge") {
+    const double Q0 = 5.0, Pinf = c.Rd * Q0 + c.Pd;
+    const Model m(c.network(TimeFunction(Q0)));
+    auto exact = [&](double t) { return Pinf * (1.0 - std::exp(-t / c.tau())); };
+    const CircuitState init = circuit_state(m, c, Q0, 0.0, 0.0, Pinf / c.tau());
+    for (double rho : {0.0, 0.5, 1.0}) {
+      Vec err;
+      // (With ρ∞ = 0 the ratio approaches 4 from below: 3.7 at 100 → 200 steps.)
+      for (int steps : {100, 200, 400, 800})
+        err.push_back(run_error(m, settings_for(steps + 1, 1, 1.0, rho), init, exact, Pinf));
+      for (std::size_t k = 0; k + 1 < err.size(); ++k) {
+        INFO("rho_infty = " << rho << ", refinement " << k << ": " << err[k] << " -> " << err[k + 1]);
+        CHECK(err[k] / err[k + 1] > 3.6);
+        CHECK(err[k] / err[k + 1] < 4.4);
+      }
+    }
+  }
+  SUBCASE("sinusoidal inflow on its periodic orbit") {
+    const SineSolution sol{c};
+    // Input sampled finely: its interpolation error (~(2π/20000)²/8) is far below the
+    // integrator's at the step sizes used.
+    const Model m(c.network(sol.inflow(20001)));
+    const CircuitState init = circuit_state(m, c, sol.Q(0), sol.dQ(0), sol.Pc(0), sol.dPc(0));
+    const double scale = std::abs(sol.capacitor_gain()) * sol.Q1;
+    for (double rho : {0.0, 0.5, 1.0}) {
+      Vec err;
+      for (int steps : {50, 100, 200, 400})
+        err.push_back(run_error(m, settings_for(steps + 1, 1, sol.T, rho), init,
+                                [&](double t) { return sol.Pc(t); }, scale));
+      for (std::size_t k = 0; k + 1 < err.size(); ++k) {
+        INFO("rho_infty = " << rho << ", refinement " << k << ": " << err[k] << " -> " << err[k + 1]);
+        CHECK(err[k] / err[k + 1] > 3.6);
+        CHECK(err[k] / err[k + 1] < 4.4);
+      }
+      CHECK(err.back() < 1e-3);
+    }
+  }
+}
+
+TEST_CASE("simulate: after the steady pre-run an RCR under sinusoidal inflow settles on Z(omega)") {
+  // The default path: steady_initial (mean inflow, C = 0), then several cycles; the transient
+  // decays like exp(−t/RdC), so the last cycle is the periodic solution up to the time error.
+  const RcrCircuit c;
+  const SineSolution sol{c};
+  const Model m(c.network(sol.inflow(20001)));
+  SimulationSettings s;
+  s.number_of_cardiac_cycles = 6;  // 15 time constants
+  s.number_of_time_pts_per_cardiac_cycle = 1001;
+  s.cardiac_period = sol.T;
+  s.absolute_tolerance = 1e-10;
+  Workspace ws(m);
+  Recorder rec(m.num_variables());
+  const auto summary = simulate(m, s, m.default_parameters().data(), ws, rec);
+  REQUIRE(summary.status == SolveStatus::kOk);
+  REQUIRE(rec.size() == 1001u);  // the last cycle only, times 0 … T
+  CHECK(rec.times.front() == 0.0);
+  CHECK(rec.times.back() == doctest::Approx(sol.T));
+  const int p_in = m.variable_index("pressure:IN:V"), q_in = m.variable_index("flow:IN:V");
+  const double scale = std::abs(c.R + c.Rp + sol.capacitor_gain()) * sol.Q1;
+  double worst_p = 0.0, worst_q = 0.0;
+  for (std::size_t k = 0; k < rec.size(); ++k) {
+    const double t = rec.times[k];  // the last cycle starts at a multiple of T
+    worst_p = std::max(worst_p, std::fabs(rec.y(k, p_in) - sol.P_in(t)) / scale);
+    worst_q = std::max(worst_q, std::fabs(rec.y(k, q_in) - sol.Q(t)) / sol.Q1);
+  }
+  CHECK(worst_p < 1e-4);
+  CHECK(worst_q < 1e-4);
+  // The mean pressure over a period is (R + Rp + Rd)·Q0 + Pd (the impedance at ω = 0).
+  double mean = 0.0;
+  for (std::size_t k = 0; k + 1 < rec.size(); ++k) mean += rec.y(k, p_in);
+  mean /= static_cast<double>(rec.size() - 1);
+  CHECK(mean == doctest::Approx((c.R + c.Rp + c.Rd) * sol.Q0 + c.Pd).epsilon(1e-5));
+}
+
+namespace {
+
+// Σ inlet flows − Σ outlet flows and max pressure spread of every junction, over all states.
+struct JunctionCheck {
+  double worst_mass = 0.0, worst_pressure = 0.0;
+  int junctions = 0;
+};
+
+JunctionCheck check_junctions(const Model& m, const Recorder& rec) {
+  JunctionCheck out;
+  for (int e = 0; e < m.num_elements(); ++e) {
+    if (m.category(e) != Category::kJunction) continue;
+    ++out.junctions;
+    const Element& el = m.element(e);
+    const bool normal = el.type() == std::string("NORMAL_JUNCTION");
+    for (std::size_t k = 0; k < rec.size(); ++k) {
+      double sum = 0.0, scale = 1.0;
+      for (int node : el.inlet_nodes()) {
+        sum += rec.y(k, m.node_flow(node));
+        scale = std::max(scale, std::fabs(rec.y(k, m.node_flow(node))));
+      }
+      for (int node : el.outlet_nodes()) sum -= rec.y(k, m.node_flow(node));
+      out.worst_mass = std::max(out.worst_mass, std::fabs(sum) / scale);
+      if (!normal) continue;
+      const double p0 = rec.y(k, m.node_pressure(el.inlet_nodes()[0]));
+      for (int node : el.outlet_nodes())
+        out.worst_pressure = std::max(out.worst_pressure,
+                                      std::fabs(rec.y(k, m.node_pressure(node)) - p0) /
+                                          std::max(1.0, std::fabs(p0)));
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
+TEST_CASE("simulate: flow is conserved at every junction at every stored step") {
+  SUBCASE("0104_0001: 13 BloodVesselJunctions, stenosed vessels") {
+    io::LoadedModel lm = io::load_model_file(std::string(KESSEL_TEST_DATA) +
+                                             "/svzerod/vmr/reference/0104_0001_optimal_from_0d.json");
+    lm.settings.number_of_cardiac_cycles = 1;
+    lm.settings.output_all_cycles = true;
+    const Model& m = *lm.model;
+    Workspace ws(m);
+    Recorder rec(m.num_variables());
+    REQUIRE(simulate(m, lm.settings, m.default_parameters().data(), ws, rec).status ==
+            SolveStatus::kOk);
+    REQUIRE(rec.size() == 968u);
+    const JunctionCheck j = check_junctions(m, rec);
+    CHECK(j.junctions == 13);
+    CHECK(j.worst_mass < 1e-12);
+  }
+  SUBCASE("bifurcation with a NORMAL_JUNCTION: conserved flow and equal pressures") {
+    io::LoadedModel lm = io::load_model_file(
+        std::string(KESSEL_TEST_DATA) + "/svzerod/pulsatileFlow_bifurcationR_RCR_cycle_error.json");
+    lm.settings.use_cycle_to_cycle_error = false;
+    lm.settings.number_of_cardiac_cycles = 3;
+    lm.settings.number_of_time_pts_per_cardiac_cycle = 101;
+    const Model& m = *lm.model;
+    Workspace ws(m);
+    Recorder rec(m.num_variables());
+    REQUIRE(simulate(m, lm.settings, m.default_parameters().data(), ws, rec).status ==
+            SolveStatus::kOk);
+    REQUIRE(rec.size() == 301u);
+    const JunctionCheck j = check_junctions(m, rec);
+    CHECK(j.junctions == 1);
+    CHECK(j.worst_mass < 1e-12);
+    CHECK(j.worst_pressure < 1e-12);
+  }
+}
+
+TEST_CASE("resistive_junction: a Y network under steady flow matches the hand-computed solution") {
+  // FLOW Q0 → V0 (R = 10) → J → V1 (R = 20) → RESISTANCE (R = 300, Pd = 50)
+  //                           → V2 (R = 30) → RESISTANCE (R = 600, Pd = 20)
+  // J: resistive_junction with port resistances R_J = [5, 7, 11] (inlet, outlet 1, outlet 2)
+  // or one scalar R for every port.
+  const double Q0 = 6.0, Rv0 = 10, Rv1 = 20, Rv2 = 30, Ra = 300, Pda = 50, Rb = 600, Pdb = 20;
+  auto vessel = [](int id, const char* name, double R, nlohmann::json bcs) {
+    return nlohmann::json{{"vessel_id", id}, {"vessel_name", name}, {"boundary_conditions", bcs},
+                          {"zero_d_element_values", {{"R_poiseuille", R}}}};
+  };
+  auto make = [&](nlohmann::json R) {
+    return nlohmann::json{
+        // A tight tolerance: generalized-α reaches the algebraic steady state geometrically
+        // (the end-of-step error shrinks by (1 − α_f)/α_f per step) and stops iterating once
+        // the residual is below it.
+        {"simulation_parameters",
+         {{"number_of_cardiac_cycles", 3}, {"number_of_time_pts_per_cardiac_cycle", 11},
+          {"absolute_tolerance", 1e-11}}},
+        {"boundary_conditions",
+         {{{"bc_name", "INFLOW"}, {"bc_type", "FLOW"}, {"bc_values", {{"Q", {Q0, Q0}}, {"t", {0.0, 1.0}}}}},
+          {{"bc_name", "OUT1"}, {"bc_type", "RESISTANCE"}, {"bc_values", {{"R", Ra}, {"Pd", Pda}}}},
+          {{"bc_name", "OUT2"}, {"bc_type", "RESISTANCE"}, {"bc_values", {{"R", Rb}, {"Pd", Pdb}}}}}},
+        {"vessels",
+         {vessel(0, "V0", Rv0, {{"inlet", "INFLOW"}}), vessel(1, "V1", Rv1, {{"outlet", "OUT1"}}),
+          vessel(2, "V2", Rv2, {{"outlet", "OUT2"}})}},
+        {"junctions",
+         {{{"junction_name", "J"}, {"junction_type", "resistive_junction"},
+           {"inlet_vessels", {0}}, {"outlet_vessels", {1, 2}}, {"junction_values", {{"R", R}}}}}}};
+  };
+  for (const bool per_port : {true, false}) {
+    CAPTURE(per_port);
+    const double RJ0 = per_port ? 5 : 8, RJ1 = per_port ? 7 : 8, RJ2 = per_port ? 11 : 8;
+    const io::LoadedModel lm = io::load_model(
+        make(per_port ? nlohmann::json{RJ0, RJ1, RJ2} : nlohmann::json(8.0)), "y_network.json");
+    const Model& m = *lm.model;
+    // By hand: P_c drives two branches of total resistance G_k⁻¹ to Pd_k, and Q1 + Q2 = Q0.
+    const double G1 = 1.0 / (RJ1 + Rv1 + Ra), G2 = 1.0 / (RJ2 + Rv2 + Rb);
+    const double Pc = (Q0 + G1 * Pda + G2 * Pdb) / (G1 + G2);
+    const double Q1 = G1 * (Pc - Pda), Q2 = G2 * (Pc - Pdb);
+    const std::vector<std::pair<std::string, double>> expected{
+        {"flow:INFLOW:V0", Q0},
+        {"pressure:INFLOW:V0", Pc + RJ0 * Q0 + Rv0 * Q0},
+        {"flow:V0:J", Q0},
+        {"pressure:V0:J", Pc + RJ0 * Q0},
+        {"flow:J:V1", Q1},
+        {"pressure:J:V1", Pc - RJ1 * Q1},
+        {"flow:J:V2", Q2},
+        {"pressure:J:V2", Pc - RJ2 * Q2},
+        {"flow:V1:OUT1", Q1},
+        {"pressure:V1:OUT1", Ra * Q1 + Pda},
+        {"flow:V2:OUT2", Q2},
+        {"pressure:V2:OUT2", Rb * Q2 + Pdb},
+        {"pressure_c:J", Pc}};
+    REQUIRE(m.num_variables() == static_cast<int>(expected.size()));
+    Workspace ws(m);
+    Recorder rec(m.num_variables());
+    const auto summary = simulate(m, lm.settings, m.default_parameters().data(), ws, rec);
+    REQUIRE_MESSAGE(summary.status == SolveStatus::kOk, summary.message());
+    REQUIRE(rec.size() == 11u);
+    for (std::size_t k = 0; k < rec.size(); ++k)
+      for (const auto& [name, value] : expected) {
+        const int v = m.variable_index(name);
+        REQUIRE_MESSAGE(v >= 0, name);
+        INFO(name << " at t = " << rec.times[k]);
+        CHECK(rec.y(k, v) == doctest::Approx(value).epsilon(1e-10));
+      }
+  }
+}
