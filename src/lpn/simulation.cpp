@@ -88,10 +88,38 @@ std::string SimulationSummary::message() const {
   return out.str();
 }
 
+SimulationSummary initialize_state(const Model& model, const SimulationSettings& s,
+                                   const double* params, Workspace& ws) {
+  SimulationSummary summary;
+  const int n = model.num_variables();
+  const double T = s.cardiac_period;
+  for (int i = 0; i < n; ++i) {
+    ws.y[i] = s.initial_y.empty() ? 0.0 : s.initial_y[i];
+    ws.ydot[i] = s.initial_ydot.empty() ? 0.0 : s.initial_ydot[i];
+  }
+  if (s.steady_initial) {
+    const IntegratorSettings is{s.rho_infty, T / 10.0, s.absolute_tolerance,
+                                s.maximum_nonlinear_iterations};
+    const EvalContext steady{0.0, true, T, nullptr};
+    GeneralizedAlpha pre(model, is);
+    pre.begin(params, steady, ws);
+    for (int i = 0; i < kSteadySteps; ++i) {
+      const SolveStatus st = pre.step(params, is.dt * i, steady, ws);
+      if (st != SolveStatus::kOk) {
+        summary.status = st;
+        summary.failed_at = is.dt * i;
+        summary.in_steady_pre_run = true;
+        return summary;
+      }
+    }
+  }
+  compute_state_constants(model, params, EvalContext{0.0, s.steady_initial, T, nullptr}, ws);
+  return summary;
+}
+
 SimulationSummary simulate(const Model& model, const SimulationSettings& s, const double* params,
                            Workspace& ws, StateObserver& observer) {
   SimulationSummary summary;
-  const int n = model.num_variables();
   const double T = s.cardiac_period;
   const int n_pc = s.number_of_time_pts_per_cardiac_cycle;
   const double eps = s.sim_cycle_to_cycle_percent_error / 100.0;
@@ -102,30 +130,15 @@ SimulationSummary simulate(const Model& model, const SimulationSettings& s, cons
   const int n_steps = (n_pc - 1) * n_cyc + 1;
   const double dt = T / (n_pc - 1);
 
-  for (int i = 0; i < n; ++i) {
-    ws.y[i] = s.initial_y.empty() ? 0.0 : s.initial_y[i];
-    ws.ydot[i] = s.initial_ydot.empty() ? 0.0 : s.initial_ydot[i];
-  }
-  IntegratorSettings is{s.rho_infty, T / 10.0, s.absolute_tolerance,
-                        s.maximum_nonlinear_iterations};
+  summary = initialize_state(model, s, params, ws);
+  if (summary.status != SolveStatus::kOk) return summary;
+  IntegratorSettings is{s.rho_infty, dt, s.absolute_tolerance, s.maximum_nonlinear_iterations};
   auto fail = [&](SolveStatus status, double t, bool steady) {
     summary.status = status;
     summary.failed_at = t;
     summary.in_steady_pre_run = steady;
     return summary;
   };
-  if (s.steady_initial) {
-    const EvalContext steady{0.0, true, T, nullptr};
-    GeneralizedAlpha pre(model, is);
-    pre.begin(params, steady, ws);
-    for (int i = 0; i < kSteadySteps; ++i) {
-      const SolveStatus st = pre.step(params, is.dt * i, steady, ws);
-      if (st != SolveStatus::kOk) return fail(st, is.dt * i, true);
-    }
-  }
-  compute_state_constants(model, params, EvalContext{0.0, s.steady_initial, T, nullptr}, ws);
-
-  is.dt = dt;
   const EvalContext unsteady{0.0, false, T, nullptr};
   GeneralizedAlpha integrator(model, is);
   integrator.begin(params, unsteady, ws);
@@ -157,7 +170,7 @@ SimulationSummary simulate(const Model& model, const SimulationSettings& s, cons
   if (!cap_rule) return summary;
 
   while (!caps_converged(buffer, caps.size(), n_pc, eps)) {
-    if (summary.extra_cycles == kMaxExtraCycles) return fail(SolveStatus::kNewtonDidNotConverge, time, false);
+    if (summary.extra_cycles == kMaxExtraCycles) return fail(SolveStatus::kNoPeriodicState, time, false);
     std::copy(buffer.begin() + static_cast<std::ptrdiff_t>((n_pc - 1) * caps.size()), buffer.end(),
               buffer.begin());
     for (int i = 1; i < n_pc; ++i) {

@@ -45,4 +45,9 @@ struct SimulationSummary {
 SimulationSummary simulate(const Model& model, const SimulationSettings& settings,
                            const double* params, Workspace& ws, StateObserver& observer);
 
+// The state the unsteady run starts from: the file's initial condition (or zeros), then the
+// steady pre-run if settings.steady_initial, then the elements' initial-state constants.
+SimulationSummary initialize_state(const Model& model, const SimulationSettings& settings,
+                                   const double* params, Workspace& ws);
+
 }  // namespace kessel::lpn

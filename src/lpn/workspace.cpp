@@ -8,6 +8,7 @@ const char* to_string(SolveStatus status) {
     case SolveStatus::kNewtonDidNotConverge: return "Newton iteration did not converge";
     case SolveStatus::kSingularMatrix: return "singular system matrix";
     case SolveStatus::kNonFinite: return "non-finite value in the solution";
+    case SolveStatus::kNoPeriodicState: return "no periodic state within the cycle limit";
   }
   return "unknown";
 }

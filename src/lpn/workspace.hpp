@@ -8,7 +8,7 @@
 
 namespace kessel::lpn {
 
-enum class SolveStatus { kOk, kNewtonDidNotConverge, kSingularMatrix, kNonFinite };
+enum class SolveStatus { kOk, kNewtonDidNotConverge, kSingularMatrix, kNonFinite, kNoPeriodicState };
 const char* to_string(SolveStatus status);
 
 struct SolveCounters {
