@@ -44,6 +44,7 @@ class Solver {
         n_(problem.num_parameters()), m_(problem.num_residuals()),
         ne_(problem.jacobian_pattern()),
         r_(m_), r_trial_(m_), J_(problem.jacobian_pattern().nnz()), delta_(n_), x_trial_(n_),
+        x_previous_(n_),
         step_(n_), Ah_(n_), rhs_(n_), scale2_(n_, 0.0), fixed_(n_, 0) {
     s_.parameters = n_;
     s_.residuals = m_;
@@ -65,6 +66,7 @@ class Solver {
         for (int j = 0; j < n_; ++j) scale2_[j] = std::max(scale2_[j], ne_.diagonal(j));
       const double* damping = o_.scale_columns ? scale2_.data() : nullptr;
 
+      std::copy(x, x + n_, x_previous_.begin());
       if (o_.step_control == StepControl::kGradientRatio) {
         if (it > 0 && previous_gnorm > 0.0) lambda *= gnorm / previous_gnorm;
         previous_gnorm = gnorm;
@@ -76,7 +78,22 @@ class Solver {
           const bool ok = trial_step(x, lambda, damping, rec);
           double trial_cost = std::numeric_limits<double>::infinity();
           if (ok) trial_cost = evaluate_cost(x_trial_.data());
-          if (ok && trial_cost < cost_) {
+          if (ok && gnorm < o_.gradient_tolerance && rec.step_norm < o_.increment_tolerance) {
+            // Converged whether or not this last tiny step lowers S at working precision.
+            if (trial_cost <= cost_) std::copy(x_trial_.begin(), x_trial_.end(), x);
+            ++s_.iterations;
+            s_.gradient_norm = gnorm;
+            s_.step_norm = rec.step_norm;
+            s_.lambda = lambda;
+            s_.final_cost = std::min(trial_cost, cost_);
+            finish_history(rec, true);
+            return stop(Termination::kConverged,
+                        "|g| = " + num(gnorm) + " < " + num(o_.gradient_tolerance) +
+                            " and |dx| = " + num(rec.step_norm) + " < " +
+                            num(o_.increment_tolerance));
+          }
+          double predicted = 0.0;
+          if (ok) {
             // Predicted decrease S − ‖r + J·h‖² = −2gᵀh − hᵀJᵀJh with h = x_trial − x.
             ne_.multiply(step_.data(), Ah_.data());
             double gh = 0.0, hAh = 0.0;
@@ -84,8 +101,16 @@ class Solver {
               gh += ne_.gradient()[j] * step_[j];
               hAh += step_[j] * Ah_[j];
             }
-            const double predicted = -2.0 * gh - hAh;
-            const double rho = predicted > 0.0 ? (cost_ - trial_cost) / predicted : 1.0;
+            predicted = -2.0 * gh - hAh;
+          }
+          // Near the optimum the decrease a step can make falls below what comparing two
+          // rounded values of S resolves; such a step is taken on the model's prediction
+          // unless S grows by more than that.
+          const double noise = o_.cost_resolution * cost_;
+          const bool negligible = predicted <= noise && trial_cost <= cost_ + noise;
+          if (ok && (trial_cost < cost_ || negligible)) {
+            const double rho =
+                predicted > noise && trial_cost < cost_ ? (cost_ - trial_cost) / predicted : 1.0;
             rec.lambda = lambda;
             lambda *= std::max(1.0 / 3.0, 1.0 - std::pow(2.0 * rho - 1.0, 3));
             nu = 2.0;
@@ -98,6 +123,7 @@ class Solver {
             nu *= 2.0;
             if (!(lambda <= o_.max_damping)) {
               s_.lambda = lambda;
+              s_.final_cost = cost_;
               finish_history(rec, false);
               return stop(Termination::kNoFurtherDecrease,
                           "no step lowers the cost (damping " + num(lambda) + " after " +
@@ -126,7 +152,7 @@ class Solver {
       }
       if (!linearize(x)) {
         // Keep the last point with finite values.
-        for (int j = 0; j < n_; ++j) x[j] -= step_[j];
+        std::copy(x_previous_.begin(), x_previous_.end(), x);
         s_.final_cost = evaluate_cost(x);
         return fail_non_finite("after step " + std::to_string(it + 1));
       }
@@ -218,7 +244,7 @@ class Solver {
   const IterationCallback& callback_;
   int n_, m_;
   NormalEquations ne_;
-  std::vector<double> r_, r_trial_, J_, delta_, x_trial_, step_, Ah_, rhs_, scale2_;
+  std::vector<double> r_, r_trial_, J_, delta_, x_trial_, x_previous_, step_, Ah_, rhs_, scale2_;
   std::vector<char> fixed_;
   double cost_ = 0.0;
 };
@@ -242,6 +268,8 @@ bool LmOptions::validate(std::string* why) const {
   if (step_control == StepControl::kAcceptReject && !(initial_damping > 0.0))
     return fail("initial_damping = " + exact(initial_damping) +
                 ": must be > 0 with accept/reject step control");
+  if (!(cost_resolution >= 0.0 && cost_resolution < 1e-3))
+    return fail("cost_resolution = " + exact(cost_resolution) + ": must be in [0, 1e-3)");
   if (!(max_damping > initial_damping))
     return fail("max_damping = " + exact(max_damping) + ": must be > initial_damping");
   if (!lower_bounds.empty() && !upper_bounds.empty()) {

@@ -10,8 +10,10 @@
 //   kAcceptReject — a trial point is kept only if it lowers S; the damping follows the gain
 //     ratio ρ = (S − S_trial)/(S − ‖r + J·h‖²) (Nielsen 1999): accepted, λ ← λ·max(1/3,
 //     1 − (2ρ − 1)³), ν ← 2; rejected, λ ← λ·ν, ν ← 2ν, and the step is recomputed from the
-//     same linearization. Ends with kNoFurtherDecrease when λ exceeds max_damping (no step can
-//     lower S at working precision, the stagnation the paper reports for three coronary models).
+//     same linearization. A step whose predicted decrease is below cost_resolution·S (beyond
+//     what comparing two rounded values of S can resolve) is taken unless S grows by more
+//     than that. Ends with kNoFurtherDecrease when λ exceeds max_damping (no step can lower S
+//     at working precision, the stagnation the paper reports for three coronary models).
 // Both stop when, after a step, ‖g‖₂ < gradient_tolerance and ‖δ‖₂ < increment_tolerance
 // (eq. B.2, g taken where the step was computed), or after max_iterations steps.
 // Bounds: a parameter on a bound whose gradient points outwards is held (δ = 0) for that step
@@ -47,6 +49,8 @@ struct LmOptions {
   std::vector<double> lower_bounds, upper_bounds;
   // kAcceptReject gives up (kNoFurtherDecrease) once λ exceeds this; > initial_damping.
   double max_damping = 1e32;
+  // kAcceptReject: relative resolution of S comparisons (see above); in [0, 1e-3).
+  double cost_resolution = 1e-12;
 
   // True iff every field is in range; otherwise writes "field = value: rule" to *why.
   bool validate(std::string* why) const;
