@@ -396,6 +396,11 @@ TEST_CASE("bad input: disconnected or incompletely connected networks") {
                        {"bc_values", {{"R", 100.0}, {"Pd", 0.0}}}});
                 }),
                 "unused_bc", "boundary_conditions[3]", {"'SPARE'", "used by 0"});
+  check_refused(edited([](json& d) {
+                  d["vessels"][2]["boundary_conditions"]["outlet"] = "OUT1";
+                  d["boundary_conditions"].erase(2);
+                }),
+                "shared_bc", "boundary_conditions[1]", {"'OUT1'", "used by 2"});
   check_refused(edited([](json& d) { d["vessels"][2]["vessel_name"] = "V1"; }), "duplicate_name",
                 "vessels[2]", {"duplicate block name 'V1'"});
 }

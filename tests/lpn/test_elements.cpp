@@ -292,7 +292,7 @@ TEST_CASE("BloodVessel: parameter Jacobian matches appendix B.2.2 and central di
   }
 }
 
-TEST_CASE("BloodVesselCRL: capacitor at the inlet, stenosis on Q_out; derivatives by FD") {
+TEST_CASE("BloodVesselCRL: capacitor at the inlet, stenosis on Q_out, derivatives by FD") {
   const Model m(vessel_network("BloodVesselCRL").d);
   REQUIRE(m.element(0).type() == std::string("BloodVesselCRL"));
   Random rnd;
@@ -458,7 +458,7 @@ TEST_CASE("FLOW, PRESSURE, RESISTANCE: prescribed values at t, sample means when
   }
 }
 
-TEST_CASE("RCR: matrices with internal P_c; eliminating P_c gives the paper's eq. (B.4)") {
+TEST_CASE("RCR: matrices with internal P_c, eliminating P_c gives the paper's eq. (B.4)") {
   Net n;
   const int a = n.node("IN:W");
   n.block("RCR", "W", {a}, {}, {TimeFunction(1.0), TimeFunction(1.0), TimeFunction(1.0),

@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "io/svzerod_model.hpp"
+#include "lpn/integrator.hpp"
 #include "lpn/model.hpp"
 #include "lpn/simulation.hpp"
 #include "lpn/workspace.hpp"
@@ -383,5 +384,42 @@ TEST_CASE("resistive_junction: a Y network under steady flow matches the hand-co
         INFO(name << " at t = " << rec.times[k]);
         CHECK(rec.y(k, v) == doctest::Approx(value).epsilon(1e-10));
       }
+  }
+}
+
+TEST_CASE("integrator: alpha_m, alpha_f, gamma from rho_infty (Jansen et al. 2000)") {
+  const RcrCircuit c;
+  const Model m(c.network(TimeFunction(1.0)));
+  for (double rho : {0.0, 0.25, 0.5, 1.0}) {
+    CAPTURE(rho);
+    const GeneralizedAlpha ga(m, IntegratorSettings{rho, 0.01, 1e-8, 30});
+    CHECK(ga.alpha_m() == doctest::Approx((3 - rho) / (2 * (1 + rho))));
+    CHECK(ga.alpha_f() == doctest::Approx(1 / (1 + rho)));
+    // Second order needs γ = ½ + α_m − α_f; unconditional stability α_m ≥ α_f ≥ ½.
+    CHECK(ga.gamma() == doctest::Approx(0.5 + ga.alpha_m() - ga.alpha_f()));
+    CHECK(ga.alpha_m() >= ga.alpha_f());
+    CHECK(ga.alpha_f() >= 0.5);
+  }
+  const GeneralizedAlpha half(m, IntegratorSettings{});
+  CHECK(half.alpha_m() == doctest::Approx(5.0 / 6.0));
+  CHECK(half.alpha_f() == doctest::Approx(2.0 / 3.0));
+  CHECK(half.gamma() == doctest::Approx(2.0 / 3.0));
+}
+
+TEST_CASE("integrator: a linear network's Newton matrix is factored once per phase") {
+  // K = α_m·E + α_f·γ·Δt·F is constant for a fixed Δt when nothing depends on the solution.
+  const RcrCircuit c;
+  const SineSolution sol{c};
+  const Model m(c.network(sol.inflow(101)));
+  for (const bool steady : {false, true}) {
+    CAPTURE(steady);
+    SimulationSettings s = settings_for(101, 3, sol.T, 0.5);
+    s.steady_initial = steady;
+    Workspace ws(m);
+    Recorder rec(m.num_variables());
+    REQUIRE(simulate(m, s, m.default_parameters().data(), ws, rec).status == SolveStatus::kOk);
+    CHECK(ws.counters.steps == 300 + (steady ? 31 : 0));
+    CHECK(ws.counters.newton_iterations >= 300);
+    CHECK(ws.counters.factorizations == (steady ? 2 : 1));  // the pre-run has its own Δt and C = 0
   }
 }

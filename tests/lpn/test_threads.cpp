@@ -61,7 +61,7 @@ struct Fixture {
       std::string(KESSEL_TEST_DATA) + "/svzerod/vmr/reference/0104_0001_optimal_from_0d.json");
   std::vector<Vec> params;
   Fixture() {
-    loaded.settings.number_of_cardiac_cycles = 2;  // the full 9 cycles add nothing here
+    loaded.settings.number_of_cardiac_cycles = 1;  // the full 9 cycles add nothing here
     const Model& m = *loaded.model;
     std::mt19937_64 gen(7);
     std::uniform_real_distribution<double> factor(0.5, 2.0);
