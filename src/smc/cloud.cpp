@@ -2,8 +2,10 @@
 
 #include <cmath>
 #include <limits>
+#include <vector>
 
 #include "smc/check.hpp"
+#include "smc/dimension.hpp"
 #include "smc/weights.hpp"
 
 namespace kessel::smc {
@@ -42,31 +44,56 @@ int ParticleCloud::map_index() const {
   return best;
 }
 
+namespace {
+
+// Σ W_i θ_i, then Σ W_i (θ_i − m)(θ_i − m)ᵀ (two passes: the centred form does not lose digits
+// to cancellation), for a compile-time dimension D (0 = run-time).
+template <int D>
+void weighted_moments(const Eigen::Ref<const Eigen::MatrixXd>& theta,
+                      const Eigen::Ref<const Eigen::VectorXd>& W, double* mean,
+                      Eigen::MatrixXd& covariance) {
+  const int d = D > 0 ? D : static_cast<int>(theta.rows());
+  const Eigen::Index n = theta.cols();
+  const Eigen::Index stride = theta.outerStride();
+  const double* x = theta.data();
+  for (Eigen::Index i = 0; i < n; ++i, x += stride) {
+    const double wi = W[i];
+    for (int a = 0; a < d; ++a) mean[a] += wi * x[a];
+  }
+  // Lower triangle packed by columns.
+  std::vector<double> packed(static_cast<std::size_t>(d * (d + 1) / 2), 0.0);
+  std::vector<double> diff(static_cast<std::size_t>(d));
+  x = theta.data();
+  for (Eigen::Index i = 0; i < n; ++i, x += stride) {
+    const double wi = W[i];
+    for (int a = 0; a < d; ++a) diff[a] = x[a] - mean[a];
+    double* p = packed.data();
+    for (int b = 0; b < d; ++b) {
+      const double wb = wi * diff[b];
+      for (int a = b; a < d; ++a) *p++ += wb * diff[a];
+    }
+  }
+  const double* p = packed.data();
+  for (int b = 0; b < d; ++b) {
+    for (int a = b; a < d; ++a) covariance(a, b) = covariance(b, a) = *p++;
+  }
+}
+
+}  // namespace
+
 CloudMoments cloud_moments(const Eigen::Ref<const Eigen::MatrixXd>& theta,
                            const Eigen::Ref<const Eigen::VectorXd>& W) {
   const Eigen::Index d = theta.rows();
   const Eigen::Index n = theta.cols();
   KESSEL_SMC_CHECK(W.size() == n && d > 0, "cloud_moments: sizes differ");
   CloudMoments m;
-  // Coefficient-wise reductions rather than a matrix product: Eigen may split a large product
-  // over OpenMP threads, which would make the rounding depend on the thread count.
-  // Particles along contiguous columns (N × d), so that every sum below is one vectorized Eigen
-  // reduction over particles, whose order depends only on N.
-  const Eigen::MatrixXd xt = theta.transpose();
-  const Eigen::ArrayXd w = W.array();
-  m.mean.resize(d);
-  for (Eigen::Index a = 0; a < d; ++a) m.mean[a] = (w * xt.col(a).array()).sum();
-  Eigen::MatrixXd centered(n, d);
-  for (Eigen::Index a = 0; a < d; ++a) {
-    centered.col(a) = (xt.col(a).array() - m.mean[a]).matrix();
-  }
+  // Explicit loops in particle order rather than a matrix product: Eigen may split a large
+  // product over OpenMP threads, which would make the rounding depend on the thread count.
+  m.mean = Eigen::VectorXd::Zero(d);
   m.covariance.resize(d, d);
-  for (Eigen::Index b = 0; b < d; ++b) {
-    const Eigen::ArrayXd wb = w * centered.col(b).array();
-    for (Eigen::Index a = b; a < d; ++a) {
-      m.covariance(a, b) = m.covariance(b, a) = (wb * centered.col(a).array()).sum();
-    }
-  }
+  detail::with_dimension(static_cast<int>(d), [&](auto dim) {
+    weighted_moments<decltype(dim)::value>(theta, W, m.mean.data(), m.covariance);
+  });
 
   Eigen::LLT<Eigen::MatrixXd> llt(m.covariance);
   if (llt.info() != Eigen::Success) {

@@ -16,7 +16,9 @@
 //
 // Thread safety: evaluate() is called concurrently with distinct thread_id in [0, threads) where
 // threads = BatchContext::threads = resolve_threads(SmcOptions::threads); an implementation keeps
-// per-thread scratch space indexed by thread_id and must not write shared state otherwise.
+// per-thread scratch space indexed by thread_id and must not write shared state otherwise. The
+// ids are those of the run's own OpenMP team: do not run two samplers that share a likelihood's
+// workspaces concurrently (e.g. from an enclosing parallel region, where every id would be 0).
 
 #include <Eigen/Core>
 #include <functional>

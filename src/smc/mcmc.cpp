@@ -4,32 +4,13 @@
 #include <boost/random/normal_distribution.hpp>
 #include <cmath>
 #include <limits>
-#include <type_traits>
 
 #include "smc/check.hpp"
+#include "smc/dimension.hpp"
 
 namespace kessel::smc {
 
-namespace {
-
-// Calls f(std::integral_constant<int, d>) for d ≤ 8, else f(std::integral_constant<int, 0>): the
-// per-particle loops over d unroll for the small dimensions of Windkessel calibration.
-template <class F>
-void with_dimension(int d, F&& f) {
-  switch (d) {
-    case 1: return f(std::integral_constant<int, 1>{});
-    case 2: return f(std::integral_constant<int, 2>{});
-    case 3: return f(std::integral_constant<int, 3>{});
-    case 4: return f(std::integral_constant<int, 4>{});
-    case 5: return f(std::integral_constant<int, 5>{});
-    case 6: return f(std::integral_constant<int, 6>{});
-    case 7: return f(std::integral_constant<int, 7>{});
-    case 8: return f(std::integral_constant<int, 8>{});
-    default: return f(std::integral_constant<int, 0>{});
-  }
-}
-
-}  // namespace
+using detail::with_dimension;
 
 MoveStats& MoveStats::operator+=(const MoveStats& o) {
   proposals_rw += o.proposals_rw;

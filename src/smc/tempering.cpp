@@ -11,11 +11,12 @@ namespace {
 
 // Sums of the surviving particles for one δ, in particle order on one thread.
 struct CessSums {
-  double A, B, A1, B1;  // Σ w u, Σ w u², Σ w u ℓ̃, Σ w u² ℓ̃  with u = exp(δ ℓ̃)
+  // Σ w u, Σ w u², Σ w u ℓ̃, Σ w u² ℓ̃, Σ w u ℓ̃², Σ w u² ℓ̃²  with u = exp(δ ℓ̃)
+  double A, B, A1, B1, A2, B2;
 };
 
 CessSums cess_sums(const Eigen::ArrayXd& w, const Eigen::ArrayXd& l, double delta) {
-  CessSums s{0.0, 0.0, 0.0, 0.0};
+  CessSums s{0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
   for (Eigen::Index i = 0; i < w.size(); ++i) {
     // std::exp: glibc's is faster here than Eigen's SSE2 packet exp (3.3 against 5.1 ns).
     const double ui = std::exp(delta * l[i]);
@@ -25,8 +26,21 @@ CessSums cess_sums(const Eigen::ArrayXd& w, const Eigen::ArrayXd& l, double delt
     s.B += wuu;
     s.A1 += wu * l[i];
     s.B1 += wuu * l[i];
+    s.A2 += wu * l[i] * l[i];
+    s.B2 += wuu * l[i] * l[i];
   }
   return s;
+}
+
+// Small-δ expansion CESS/(sN) ≈ 1/(1 + δ² Var ℓ) (W/s-weighted variance) set to α, clamped to
+// (0, max_delta]. ℓ over prior draws is heavy-tailed, so this can be off by a factor ~3; Halley's
+// method recovers from that in two passes.
+double initial_guess(const Eigen::ArrayXd& w, const Eigen::ArrayXd& l, double s, double alpha,
+                     double max_delta) {
+  const double mean = (w * l).sum() / s;
+  const double var = (w * (l - mean).square()).sum() / s;
+  if (!(var > 0.0)) return max_delta;
+  return std::min(std::sqrt((1.0 / alpha - 1.0) / var), max_delta);
 }
 
 }  // namespace
@@ -78,13 +92,11 @@ TemperingStep next_tempering_step(const Eigen::Ref<const Eigen::VectorXd>& W,
     return step;
   };
 
-  // Newton from the small-δ guess; δ = max_delta is tried only when Newton heads there, which
-  // saves a pass in every stage that cannot jump to the end.
+  // Halley's method from the small-δ guess; δ = max_delta is tried only when the
+  // iteration heads there, which saves a pass in every stage that cannot jump to the end.
   double lo = 0.0;
   double hi = max_delta;
-  const double mean = (w * l).sum() / s;
-  const double var = (w * (l - mean).square()).sum() / s;
-  double x = var > 0.0 ? std::min(std::sqrt((1.0 / alpha - 1.0) / var), max_delta) : max_delta;
+  double x = initial_guess(w, l, s, alpha, max_delta);
   double best = x;
   double f_best = std::numeric_limits<double>::infinity();
   bool max_tested = false;
@@ -101,15 +113,24 @@ TemperingStep next_tempering_step(const Eigen::Ref<const Eigen::VectorXd>& W,
       best = x;
       f_best = fx;
     }
-    if (std::fabs(fx) <= 1e-10) break;
+    if (std::fabs(fx) <= 1e-6) break;
     if (fx > 0.0) {
       lo = x;
     } else {
       hi = x;
     }
     if (hi - lo <= 1e-15 * hi) break;
-    const double dfx = 2.0 * sums.A1 / sums.A - 2.0 * sums.B1 / sums.B;
-    double next = dfx < 0.0 ? x - fx / dfx : lo - 1.0;  // Newton, else force bisection
+    // g = 2 log A − log B: g' = 2A'/A − B'/B, g'' = 2(A''/A − (A'/A)²) − (B''/B − (B'/B)²),
+    // with A' = A1, A'' = A2, B' = 2 B1, B'' = 4 B2.
+    const double a1 = sums.A1 / sums.A, b1 = 2.0 * sums.B1 / sums.B;
+    const double dfx = 2.0 * a1 - b1;
+    const double d2fx =
+        2.0 * (sums.A2 / sums.A - a1 * a1) - (4.0 * sums.B2 / sums.B - b1 * b1);
+    const double halley_denominator = 2.0 * dfx * dfx - fx * d2fx;
+    double next = lo - 1.0;  // forces bisection unless a step below applies
+    if (dfx < 0.0) {
+      next = halley_denominator > 0.0 ? x - 2.0 * fx * dfx / halley_denominator : x - fx / dfx;
+    }
     if (next >= hi && !max_tested) {
       next = max_delta;  // the root may lie beyond: test the jump
     } else if (!(next > lo && next < hi)) {

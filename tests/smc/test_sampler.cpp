@@ -90,7 +90,7 @@ TEST_CASE("5-D Gaussian posterior: moments and log-evidence") {
   // Each intermediate stage ends exactly on the ESS target; the last one at or above it.
   const auto& st = r.stages();
   for (std::size_t s = 1; s + 1 < st.size(); ++s) {
-    CHECK(st[s].ess == doctest::Approx(0.5 * options.particles).epsilon(1e-7));
+    CHECK(st[s].ess == doctest::Approx(0.5 * options.particles).epsilon(1e-6));
   }
   CHECK(st.back().ess >= 0.5 * options.particles * (1.0 - 1e-9));
   CHECK(r.brief_report().find("converged") != std::string::npos);
@@ -356,4 +356,32 @@ TEST_CASE("the progress callback sees every stage record") {
   }
   CHECK(log_z == doctest::Approx(r.log_evidence()).epsilon(1e-12));
   CHECK(seen.back().zeta == 1.0);
+}
+
+TEST_CASE("dimension 1 and 10 (the run-time-dimension code path) recover an isotropic Gaussian") {
+  for (int d : {1, 10}) {
+    CAPTURE(d);
+    // ℓ = log N(θ; c, s² I), prior U[−4, 4]^d: posterior N(c, s² I), log Z = −d log 8.
+    const double s = 0.3;
+    const FunctionLogLikelihood loglik([s](const double* theta, int dim, int) {
+      double q = 0.0;
+      for (int a = 0; a < dim; ++a) {
+        const double z = (theta[a] - 0.1 * a) / s;
+        q += z * z;
+      }
+      return -0.5 * q - dim * std::log(s * std::sqrt(2.0 * M_PI));
+    });
+    const UniformBoxPrior prior(Eigen::VectorXd::Constant(d, -4.0), Eigen::VectorXd::Constant(d, 4.0));
+    SmcOptions options = small_options(3000, 4);
+    options.threads = 2;
+    const SmcResult r = run(prior, loglik, options);
+    REQUIRE_MESSAGE(r.converged(), r.brief_report());
+    const Eigen::VectorXd mean = r.particles().mean();
+    const Eigen::MatrixXd cov = r.particles().covariance();
+    for (int a = 0; a < d; ++a) {
+      CHECK(std::fabs(mean[a] - 0.1 * a) < 0.1 * s);
+      CHECK(std::sqrt(cov(a, a)) == doctest::Approx(s).epsilon(0.08));
+    }
+    CHECK(std::fabs(r.log_evidence() + d * std::log(8.0)) < 0.3);
+  }
 }

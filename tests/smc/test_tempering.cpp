@@ -54,9 +54,9 @@ TEST_CASE("the achieved ESS equals the target alpha N") {
       CHECK_FALSE(step.reached_max);
       CHECK(step.delta > 0.0);
       CHECK(step.delta < 1.0);
-      CHECK(step.cess_fraction == doctest::Approx(alpha).epsilon(1e-8));
-      CHECK(ess_after(W, l, step.delta) / n == doctest::Approx(alpha).epsilon(1e-8));
-      CHECK(step.iterations <= 12);
+      CHECK(step.cess_fraction == doctest::Approx(alpha).epsilon(1e-6));
+      CHECK(ess_after(W, l, step.delta) / n == doctest::Approx(alpha).epsilon(1e-6));
+      CHECK(step.iterations <= 6);
       // Log-evidence increment: log of the mean incremental weight.
       double mean = 0.0;
       for (int i = 0; i < n; ++i) mean += std::exp(step.delta * l[i]) / n;
@@ -81,8 +81,8 @@ TEST_CASE("conditional ESS with unequal weights hits the target") {
     a += W[i] * u;
     b += W[i] * u * u;
   }
-  CHECK(a * a / b == doctest::Approx(0.5).epsilon(1e-8));
-  CHECK(step.cess_fraction == doctest::Approx(0.5).epsilon(1e-8));
+  CHECK(a * a / b == doctest::Approx(0.5).epsilon(1e-6));
+  CHECK(step.cess_fraction == doctest::Approx(0.5).epsilon(1e-6));
 }
 
 TEST_CASE("a step that keeps the ESS above target jumps straight to the end") {
@@ -108,8 +108,8 @@ TEST_CASE("failed particles: the target applies to the surviving weight") {
   const Eigen::VectorXd W = Eigen::VectorXd::Constant(n, 1.0 / n);
   const TemperingStep step = next_tempering_step(W, l, 1.0, 0.5);
   REQUIRE(step.ok);
-  CHECK(step.cess_fraction == doctest::Approx(0.5 * 0.8).epsilon(1e-8));
-  CHECK(ess_after(W, l, step.delta) / n == doctest::Approx(0.4).epsilon(1e-8));
+  CHECK(step.cess_fraction == doctest::Approx(0.5 * 0.8).epsilon(1e-6));
+  CHECK(ess_after(W, l, step.delta) / n == doctest::Approx(0.4).epsilon(1e-6));
   // The increment counts the failures as zero likelihood.
   double mean = 0.0;
   for (int i = 0; i < n; ++i) mean += std::isfinite(l[i]) ? std::exp(step.delta * l[i]) / n : 0.0;
