@@ -30,7 +30,7 @@ using Clock = std::chrono::steady_clock;
 
 std::string case_file(const std::string& relative) {
   for (const std::string& root : {std::string(KESSEL_SHARED_CASES) + "/svzerod/",
-                                 std::string(KESSEL_TEST_DATA) + "/svzerod/"})
+                                  std::string(KESSEL_TEST_DATA) + "/svzerod/"})
     if (std::filesystem::exists(root + relative)) return root + relative;
   std::fprintf(stderr, "optimize_vmr: %s not found\n", relative.c_str());
   std::exit(2);
@@ -53,7 +53,8 @@ double deviation(const json& out, const json& ref) {
   double cmax = 0.0, smax = 0.0;
   for (const auto& v : ref["vessels"]) {
     cmax = std::max(cmax, std::fabs(v["zero_d_element_values"]["C"].get<double>()));
-    smax = std::max(smax, std::fabs(v["zero_d_element_values"]["stenosis_coefficient"].get<double>()));
+    smax =
+        std::max(smax, std::fabs(v["zero_d_element_values"]["stenosis_coefficient"].get<double>()));
   }
   for (std::size_t i = 0; i < ref["vessels"].size(); ++i) {
     const json& a = out["vessels"][i]["zero_d_element_values"];
@@ -64,7 +65,8 @@ double deviation(const json& out, const json& ref) {
     }
     worst = std::max(worst, std::fabs(a["C"].get<double>() - b["C"].get<double>()) / cmax);
     worst = std::max(worst, std::fabs(a["stenosis_coefficient"].get<double>() -
-                                      b["stenosis_coefficient"].get<double>()) / smax);
+                                      b["stenosis_coefficient"].get<double>()) /
+                                smax);
   }
   return worst;
 }
@@ -75,8 +77,10 @@ int main(int argc, char** argv) {
   int repeats = 0;
   std::string only;
   for (int i = 1; i < argc; ++i) {
-    if (std::strcmp(argv[i], "--repeats") == 0 && i + 1 < argc) repeats = std::atoi(argv[++i]);
-    else if (std::strcmp(argv[i], "--case") == 0 && i + 1 < argc) only = argv[++i];
+    if (std::strcmp(argv[i], "--repeats") == 0 && i + 1 < argc)
+      repeats = std::atoi(argv[++i]);
+    else if (std::strcmp(argv[i], "--case") == 0 && i + 1 < argc)
+      only = argv[++i];
     else {
       std::fprintf(stderr, "usage: optimize_vmr [--repeats R] [--case NAME]\n");
       return 2;
@@ -94,8 +98,8 @@ int main(int argc, char** argv) {
   for (const auto& [name, target] : cases) {
     if (!only.empty() && name != only) continue;
     const std::string input = case_file("vmr/input/" + name + "_calibrate_from_0d.json");
-    const json ref = kessel::io::read_json_file(
-        case_file("vmr/reference/" + name + "_optimal_from_0d.json"));
+    const json ref =
+        kessel::io::read_json_file(case_file("vmr/reference/" + name + "_optimal_from_0d.json"));
     std::vector<double> t_opt, t_e2e, t_parse;
     Row row{name, target, 0, 0, 0, 0, 0, 0, 0, ""};
     const auto start = Clock::now();
@@ -130,8 +134,8 @@ int main(int argc, char** argv) {
               "termination");
   for (const auto& r : rows)
     std::printf("%-10s %6d %6d %11.2f %9.2f %13.2f %9.0f %10d %12.2e  %s\n", r.name.c_str(),
-                r.parameters, r.iterations, r.optimize_ms, r.parse_ms, r.end_to_end_ms,
-                r.target_ms, r.runs, r.deviation, r.termination.c_str());
+                r.parameters, r.iterations, r.optimize_ms, r.parse_ms, r.end_to_end_ms, r.target_ms,
+                r.runs, r.deviation, r.termination.c_str());
   json j = json::object();
   j["benchmark"] = "optimize_vmr";
   for (const auto& r : rows)

@@ -10,8 +10,11 @@ namespace kessel::app {
 LpnLeastSquares::LpnLeastSquares(const lpn::Model& model, std::vector<int> elements,
                                  std::vector<FreeParameter> free, std::vector<double> parameters,
                                  Trajectories data, bool scale_rows, double period)
-    : model_(model), free_(std::move(free)), parameters_(std::move(parameters)),
-      data_(std::move(data)), period_(period) {
+    : model_(model),
+      free_(std::move(free)),
+      parameters_(std::move(parameters)),
+      data_(std::move(data)),
+      period_(period) {
   KESSEL_CHECK(static_cast<int>(parameters_.size()) ==
                static_cast<int>(model.default_parameters().size()));
   KESSEL_CHECK(data_.n_vars == model.num_variables());

@@ -56,12 +56,12 @@ class LpnLeastSquares final : public optim::LeastSquaresProblem {
  private:
   struct ElementData {
     int index = 0;
-    int first_row = 0;      // within one observation
+    int first_row = 0;  // within one observation
     int n_eq = 0, n_vars = 0, n_params = 0;
     int first_free = 0, n_free = 0;  // its free parameters: x[first_free … first_free + n_free)
     std::vector<int> free_local;     // local parameter index of each
     std::vector<std::pair<int, int>> structure;
-    std::vector<int> slots;          // eq * n_vars + var -> index into structure, or -1
+    std::vector<int> slots;  // eq * n_vars + var -> index into structure, or -1
   };
   const lpn::Model& model_;
   std::vector<ElementData> elements_;

@@ -41,6 +41,7 @@ struct Config {
   std::set<std::string> nonnegative;
   int number_of_samples = 100;
   bool closed_layout = true;
+  bool resampling_keys = false;  // number_of_samples or sample_layout given
 };
 
 class Input {
@@ -95,23 +96,39 @@ Config read_config(const Input& in, const json& doc) {
   for (const auto& [key, v] : cp.items()) {
     const std::string path = base + "." + key;
     if (!key.empty() && key[0] == '_') continue;
-    if (key == "tolerance_gradient") c.lm.gradient_tolerance = in.number(v, path, 0.0);
-    else if (key == "tolerance_increment") c.lm.increment_tolerance = in.number(v, path, 0.0);
-    else if (key == "maximum_iterations") c.lm.max_iterations = in.integer(v, path, 1);
-    else if (key == "initial_damping_factor") c.lm.initial_damping = in.number(v, path, 0.0);
-    else if (key == "calibrate_stenosis_coefficient") c.calibrate_stenosis = in.boolean(v, path);
-    else if (key == "set_capacitance_to_zero") c.capacitance_zero = in.boolean(v, path);
-    else if (key == "calibrate") c.calibrate = in.names(v, path);
+    if (key == "tolerance_gradient")
+      c.lm.gradient_tolerance = in.number(v, path, 0.0);
+    else if (key == "tolerance_increment")
+      c.lm.increment_tolerance = in.number(v, path, 0.0);
+    else if (key == "maximum_iterations")
+      c.lm.max_iterations = in.integer(v, path, 1);
+    else if (key == "initial_damping_factor")
+      c.lm.initial_damping = in.number(v, path, 0.0);
+    else if (key == "calibrate_stenosis_coefficient")
+      c.calibrate_stenosis = in.boolean(v, path);
+    else if (key == "set_capacitance_to_zero")
+      c.capacitance_zero = in.boolean(v, path);
+    else if (key == "calibrate")
+      c.calibrate = in.names(v, path);
     else if (key == "step_control")
       c.lm.step_control = in.choice(v, path, {"gradient_ratio", "accept_reject"}) == "accept_reject"
                               ? optim::StepControl::kAcceptReject
                               : optim::StepControl::kGradientRatio;
-    else if (key == "column_scaling") c.lm.scale_columns = in.boolean(v, path);
-    else if (key == "row_scaling") c.row_scaling = in.boolean(v, path);
-    else if (key == "nonnegative") c.nonnegative = in.names(v, path);
-    else if (key == "number_of_samples") c.number_of_samples = in.integer(v, path, 3);
-    else if (key == "sample_layout") c.closed_layout = in.choice(v, path, {"closed", "open"}) == "closed";
-    else in.fail(path, "unknown calibration parameter");
+    else if (key == "column_scaling")
+      c.lm.scale_columns = in.boolean(v, path);
+    else if (key == "row_scaling")
+      c.row_scaling = in.boolean(v, path);
+    else if (key == "nonnegative")
+      c.nonnegative = in.names(v, path);
+    else if (key == "number_of_samples") {
+      c.number_of_samples = in.integer(v, path, 3);
+      c.resampling_keys = true;
+    } else if (key == "sample_layout") {
+      c.closed_layout = in.choice(v, path, {"closed", "open"}) == "closed";
+      c.resampling_keys = true;
+    } else {
+      in.fail(path, "unknown calibration parameter");
+    }
   }
   // The peer's Eigen::LLT behaviour only in the peer's configuration; any robust extra also
   // holds parameters without information (zero columns) instead.
@@ -134,9 +151,9 @@ std::size_t list_size(const json& j, const char* by_id, const char* by_name) {
 // it. Paths and indices stay those of the input.
 json fit_document(const Input& in, const json& input) {
   json fit = json::object();
-  for (const char* key : {"vessels", "junctions", "boundary_conditions", "simulation_parameters",
-                          "chambers", "valves", "closed_loop_blocks",
-                          "external_solver_coupling_blocks"})
+  for (const char* key :
+       {"vessels", "junctions", "boundary_conditions", "simulation_parameters", "chambers",
+        "valves", "closed_loop_blocks", "external_solver_coupling_blocks"})
     if (input.contains(key)) fit[key] = input.at(key);
   // The loader needs simulation settings; the fit does not use them.
   if (!fit.contains("simulation_parameters"))
@@ -166,7 +183,8 @@ json fit_document(const Input& in, const json& input) {
                         "one inlet)");
     if (type == "NORMAL_JUNCTION" || !j.contains("junction_values")) {
       const json zeros(std::vector<double>(n_out, 0.0));
-      j["junction_values"] = {{"R_poiseuille", zeros}, {"L", zeros}, {"stenosis_coefficient", zeros}};
+      j["junction_values"] = {
+          {"R_poiseuille", zeros}, {"L", zeros}, {"stenosis_coefficient", zeros}};
     }
     j["junction_type"] = "BloodVesselJunction";
   }
@@ -237,8 +255,8 @@ json summary_json(const OptimizeOutcome& o, const Config& c, std::size_t n_free)
       {"jacobian_evaluations", s.jacobian_evaluations},
       {"initial_cost", s.initial_cost},
       {"final_cost", s.final_cost},
-      {"cost_definition", c.row_scaling ? "sum of squared row-scaled residuals"
-                                        : "sum of squared residuals"},
+      {"cost_definition",
+       c.row_scaling ? "sum of squared row-scaled residuals" : "sum of squared residuals"},
       {"final_gradient_norm", s.gradient_norm},
       {"final_step_norm", s.step_norm},
       {"final_damping", s.lambda},
@@ -254,9 +272,8 @@ json summary_json(const OptimizeOutcome& o, const Config& c, std::size_t n_free)
         {"initial_damping_factor", c.lm.initial_damping},
         {"calibrate_stenosis_coefficient", c.calibrate_stenosis},
         {"set_capacitance_to_zero", c.capacitance_zero},
-        {"step_control", c.lm.step_control == optim::StepControl::kAcceptReject
-                             ? "accept_reject"
-                             : "gradient_ratio"},
+        {"step_control", c.lm.step_control == optim::StepControl::kAcceptReject ? "accept_reject"
+                                                                                : "gradient_ratio"},
         {"column_scaling", c.lm.scale_columns},
         {"row_scaling", c.row_scaling},
         {"nonnegative", nonneg},
@@ -307,16 +324,17 @@ OptimizeOutcome optimize_document(const json& input, const std::string& file,
         j0(static_cast<std::size_t>(el.num_equations()) * el.num_parameters() + 1);
     const bool has_jacobian = el.parameter_jacobian(
         p0.data(), y0.data(), y0.data(), lpn::ParameterJacobian{j0.data(), el.num_parameters()});
-    KESSEL_CHECK(place.vessel ? input.at("vessels").at(place.index).value("vessel_name", "") ==
-                                    el.name()
-                              : input.at("junctions").at(place.index).value("junction_name", "") ==
-                                    el.name());
+    KESSEL_CHECK(place.vessel
+                     ? input.at("vessels").at(place.index).value("vessel_name", "") == el.name()
+                     : input.at("junctions").at(place.index).value("junction_name", "") ==
+                           el.name());
     if (!has_jacobian)
       in.fail(place.path() + type_key, "block '" + el.name() + "' of type " + el.type() +
                                            " cannot be optimized (it has no parameter Jacobian)");
     if (!constant)
-      in.fail(place.path(), "block '" + el.name() + "' has time-dependent parameters and cannot "
-                            "be optimized");
+      in.fail(place.path(), "block '" + el.name() +
+                                "' has time-dependent parameters and cannot "
+                                "be optimized");
     elements.push_back(i);
   }
 
@@ -374,6 +392,11 @@ OptimizeOutcome optimize_document(const json& input, const std::string& file,
     if (dys) read_series(in, *dys, "dy", name, block, n_obs, first_path, raw_dy.data() + v, n_vars);
   }
   if (dys) {
+    if (config.resampling_keys)
+      outcome.warnings.push_back(file +
+                                 ": calibration_parameters: number_of_samples and "
+                                 "sample_layout apply only without 'dy'; the given samples are "
+                                 "used as they are");
     data.n_obs = n_obs;
     data.y = std::move(raw_y);
     data.ydot = std::move(raw_dy);
@@ -386,7 +409,8 @@ OptimizeOutcome optimize_document(const json& input, const std::string& file,
                               " samples to fit a periodic spline (no 'dy' given)");
     std::vector<double> t(knots), at(config.number_of_samples);
     for (int k = 0; k < knots; ++k) t[k] = period * k / knots;
-    for (int j = 0; j < config.number_of_samples; ++j) at[j] = period * j / config.number_of_samples;
+    for (int j = 0; j < config.number_of_samples; ++j)
+      at[j] = period * j / config.number_of_samples;
     const optim::PeriodicSpline spline(t, period);
     data.n_obs = config.number_of_samples;
     data.y.assign(static_cast<std::size_t>(data.n_obs) * n_vars, 0.0);
@@ -444,7 +468,8 @@ OptimizeOutcome optimize_document(const json& input, const std::string& file,
       values[p.name] = list ? vs : vs[0];
     }
     const BlockPlace& place = places[i];
-    json& block = out[place.vessel ? "vessels" : "junctions"][static_cast<std::size_t>(place.index)];
+    json& block =
+        out[place.vessel ? "vessels" : "junctions"][static_cast<std::size_t>(place.index)];
     if (place.vessel) {
       block["zero_d_element_values"] = values;
     } else {

@@ -17,10 +17,9 @@
 // Junctions with ≥ 2 outlets become BloodVesselJunction (starting from zero unless already
 // one); every vessel and junction must be of a type that has a parameter Jacobian.
 // Bad input throws io::InputError naming the JSON path (the CLI prints it, exit 2).
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 #include "optim/levenberg_marquardt.hpp"
 

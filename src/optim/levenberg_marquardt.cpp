@@ -40,12 +40,24 @@ class Solver {
  public:
   Solver(const LeastSquaresProblem& problem, const LmOptions& options, LmSummary& summary,
          const IterationCallback& callback)
-      : problem_(problem), o_(options), s_(summary), callback_(callback),
-        n_(problem.num_parameters()), m_(problem.num_residuals()),
+      : problem_(problem),
+        o_(options),
+        s_(summary),
+        callback_(callback),
+        n_(problem.num_parameters()),
+        m_(problem.num_residuals()),
         ne_(problem.jacobian_pattern()),
-        r_(m_), r_trial_(m_), J_(problem.jacobian_pattern().nnz()), delta_(n_), x_trial_(n_),
+        r_(m_),
+        r_trial_(m_),
+        J_(problem.jacobian_pattern().nnz()),
+        delta_(n_),
+        x_trial_(n_),
         x_previous_(n_),
-        step_(n_), Ah_(n_), rhs_(n_), scale2_(n_, 0.0), fixed_(n_, 0) {
+        step_(n_),
+        Ah_(n_),
+        rhs_(n_),
+        scale2_(n_, 0.0),
+        fixed_(n_, 0) {
     s_.parameters = n_;
     s_.residuals = m_;
     s_.largest_group = ne_.largest_group();
@@ -87,10 +99,10 @@ class Solver {
             s_.lambda = lambda;
             s_.final_cost = std::min(trial_cost, cost_);
             finish_history(rec, true);
-            return stop(Termination::kConverged,
-                        "|g| = " + num(gnorm) + " < " + num(o_.gradient_tolerance) +
-                            " and |dx| = " + num(rec.step_norm) + " < " +
-                            num(o_.increment_tolerance));
+            return stop(Termination::kConverged, "|g| = " + num(gnorm) + " < " +
+                                                     num(o_.gradient_tolerance) +
+                                                     " and |dx| = " + num(rec.step_norm) + " < " +
+                                                     num(o_.increment_tolerance));
           }
           double predicted = 0.0;
           if (ok) {
@@ -140,8 +152,8 @@ class Solver {
       if (gnorm < o_.gradient_tolerance && rec.step_norm < o_.increment_tolerance) {
         s_.final_cost = evaluate_cost(x);
         return stop(Termination::kConverged,
-                    "|g| = " + num(gnorm) + " < " + num(o_.gradient_tolerance) + " and |dx| = " +
-                        num(rec.step_norm) + " < " + num(o_.increment_tolerance));
+                    "|g| = " + num(gnorm) + " < " + num(o_.gradient_tolerance) +
+                        " and |dx| = " + num(rec.step_norm) + " < " + num(o_.increment_tolerance));
       }
       if (it + 1 == o_.max_iterations) {
         s_.final_cost = evaluate_cost(x);
@@ -278,8 +290,8 @@ bool LmOptions::validate(std::string* why) const {
     for (std::size_t j = 0; j < lower_bounds.size(); ++j)
       if (!(lower_bounds[j] <= upper_bounds[j]))
         return fail("lower_bounds[" + std::to_string(j) + "] = " + exact(lower_bounds[j]) +
-                    ": must be <= upper_bounds[" + std::to_string(j) + "] = " +
-                    exact(upper_bounds[j]));
+                    ": must be <= upper_bounds[" + std::to_string(j) +
+                    "] = " + exact(upper_bounds[j]));
   }
   for (const auto* b : {&lower_bounds, &upper_bounds})
     for (double v : *b)
@@ -289,11 +301,16 @@ bool LmOptions::validate(std::string* why) const {
 
 const char* to_string(Termination t) {
   switch (t) {
-    case Termination::kConverged: return "converged";
-    case Termination::kNoFurtherDecrease: return "no further decrease";
-    case Termination::kMaxIterations: return "maximum iterations";
-    case Termination::kNonFinite: return "non-finite values";
-    case Termination::kInvalidOptions: return "invalid options";
+    case Termination::kConverged:
+      return "converged";
+    case Termination::kNoFurtherDecrease:
+      return "no further decrease";
+    case Termination::kMaxIterations:
+      return "maximum iterations";
+    case Termination::kNonFinite:
+      return "non-finite values";
+    case Termination::kInvalidOptions:
+      return "invalid options";
   }
   return "?";
 }

@@ -57,30 +57,30 @@ struct LmOptions {
 };
 
 enum class Termination {
-  kConverged,           // ‖g‖ < gradient_tolerance and ‖δ‖ < increment_tolerance
-  kNoFurtherDecrease,   // kAcceptReject: no step lowers S (λ > max_damping)
-  kMaxIterations,       // max_iterations steps taken without meeting the tolerances
-  kNonFinite,           // r, J or δ not finite (or evaluate() failed): x is the last good one
-  kInvalidOptions,      // validate() failed or bounds of the wrong size; x untouched
+  kConverged,          // ‖g‖ < gradient_tolerance and ‖δ‖ < increment_tolerance
+  kNoFurtherDecrease,  // kAcceptReject: no step lowers S (λ > max_damping)
+  kMaxIterations,      // max_iterations steps taken without meeting the tolerances
+  kNonFinite,          // r, J or δ not finite (or evaluate() failed): x is the last good one
+  kInvalidOptions,     // validate() failed or bounds of the wrong size; x untouched
 };
 const char* to_string(Termination t);
 
 struct LmIteration {
-  int iteration = 0;         // 1-based
-  double cost = 0.0;         // S where the step was computed
-  double lambda = 0.0;       // damping used for the (accepted) step
+  int iteration = 0;    // 1-based
+  double cost = 0.0;    // S where the step was computed
+  double lambda = 0.0;  // damping used for the (accepted) step
   double gradient_norm = 0.0;
-  double step_norm = 0.0;    // ‖x_new − x‖₂
-  int rejected = 0;          // trial steps rejected before this one (kAcceptReject)
-  int held = 0;              // parameters held on a bound
+  double step_norm = 0.0;                // ‖x_new − x‖₂
+  int rejected = 0;                      // trial steps rejected before this one (kAcceptReject)
+  int held = 0;                          // parameters held on a bound
   bool eigen_llt_pivot_failure = false;  // the factorization stopped early (kEigenLlt)
 };
 using IterationCallback = std::function<void(const LmIteration&)>;
 
 struct LmSummary {
   Termination termination = Termination::kInvalidOptions;
-  std::string message;       // why it stopped, with the numbers
-  int iterations = 0;        // steps taken
+  std::string message;  // why it stopped, with the numbers
+  int iterations = 0;   // steps taken
   int rejected_steps = 0;
   int residual_evaluations = 0;
   int jacobian_evaluations = 0;

@@ -96,16 +96,14 @@ void NormalEquations::multiply(const double* v, double* out) const {
     const int* cols = cols_by_group_.data() + group_first_col_[g];
     for (int a = 0; a < m; ++a) {
       double s = 0.0;
-      for (int b = 0; b < m; ++b)
-        s += (a >= b ? block[b * m + a] : block[a * m + b]) * v[cols[b]];
+      for (int b = 0; b < m; ++b) s += (a >= b ? block[b * m + a] : block[a * m + b]) * v[cols[b]];
       out[cols[a]] = s;
     }
   }
 }
 
-SolveStatus NormalEquations::solve(double lambda, const double* damping_diagonal,
-                                   const char* fixed, CholeskyMode mode, const double* rhs,
-                                   double* delta) {
+SolveStatus NormalEquations::solve(double lambda, const double* damping_diagonal, const char* fixed,
+                                   CholeskyMode mode, const double* rhs, double* delta) {
   // Damped lower triangles, with fixed (and, in kFixZeroColumns, empty) columns replaced by
   // identity rows/columns and a zero right-hand side.
   for (int g = 0; g < num_groups(); ++g) {
@@ -120,8 +118,8 @@ SolveStatus NormalEquations::solve(double lambda, const double* damping_diagonal
       const double d = a[c * m + c];
       f[c * m + c] = d + lambda * (damping_diagonal ? damping_diagonal[j] : d);
       work_[j] = rhs[j];
-      const bool hold = (fixed && fixed[j]) ||
-                        (mode == CholeskyMode::kFixZeroColumns && f[c * m + c] == 0.0);
+      const bool hold =
+          (fixed && fixed[j]) || (mode == CholeskyMode::kFixZeroColumns && f[c * m + c] == 0.0);
       if (!hold) continue;
       for (int r = c; r < m; ++r) f[c * m + r] = 0.0;
       for (int k = 0; k < c; ++k) f[k * m + c] = 0.0;

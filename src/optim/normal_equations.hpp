@@ -58,12 +58,12 @@ class NormalEquations {
 
  private:
   int n_ = 0;
-  std::vector<int> row_start_, col_;                 // the pattern
-  std::vector<int> group_of_, local_of_;             // per column
-  std::vector<int> group_size_, group_offset_;       // per group: m, start of its m×m block
-  std::vector<int> group_first_col_;                 // per group: start in cols_by_group_
-  std::vector<int> cols_by_group_;                   // global columns, grouped, increasing
-  std::vector<int> diag_slot_;                       // per column: index of A_jj in jtj_
+  std::vector<int> row_start_, col_;            // the pattern
+  std::vector<int> group_of_, local_of_;        // per column
+  std::vector<int> group_size_, group_offset_;  // per group: m, start of its m×m block
+  std::vector<int> group_first_col_;            // per group: start in cols_by_group_
+  std::vector<int> cols_by_group_;              // global columns, grouped, increasing
+  std::vector<int> diag_slot_;                  // per column: index of A_jj in jtj_
   std::vector<double> jtj_, factor_, gradient_, work_;
 };
 

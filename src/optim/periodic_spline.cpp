@@ -64,8 +64,8 @@ void PeriodicSpline::moments(const double* v, double* M) const {
     M[k] = 6.0 * ((v[kp] - v[k]) / h_[k] - (v[k] - v[km]) / h_[km]);
   }
   thomas_solve(lower_, diag_, upper_, M);
-  const double f = (M[0] + corner_ * M[n - 1] / gamma_) /
-                   (1.0 + z_[0] + corner_ * z_[n - 1] / gamma_);
+  const double f =
+      (M[0] + corner_ * M[n - 1] / gamma_) / (1.0 + z_[0] + corner_ * z_[n - 1] / gamma_);
   for (int k = 0; k < n; ++k) M[k] -= f * z_[k];
 }
 
@@ -78,14 +78,14 @@ void PeriodicSpline::resample(const double* v, const std::vector<double>& at, do
     double t = t_.front() + std::fmod(at[p] - t_.front(), period_);
     if (t < t_.front()) t += period_;
     // Interval k: [t_k, t_k + h_k), the last one wrapping to t_0 + T.
-    const int k = std::max(
-        0, static_cast<int>(std::upper_bound(t_.begin(), t_.end(), t) - t_.begin()) - 1);
+    const int k =
+        std::max(0, static_cast<int>(std::upper_bound(t_.begin(), t_.end(), t) - t_.begin()) - 1);
     const int kp = (k + 1) % n;
     const double h = h_[k];
     const double B = (t - t_[k]) / h, A = 1.0 - B;
     if (value_out)
-      value_out[p] = A * v[k] + B * v[kp] +
-                     ((A * A * A - A) * M[k] + (B * B * B - B) * M[kp]) * h * h / 6.0;
+      value_out[p] =
+          A * v[k] + B * v[kp] + ((A * A * A - A) * M[k] + (B * B * B - B) * M[kp]) * h * h / 6.0;
     if (derivative_out)
       derivative_out[p] = (v[kp] - v[k]) / h - (3.0 * A * A - 1.0) / 6.0 * h * M[k] +
                           (3.0 * B * B - 1.0) / 6.0 * h * M[kp];

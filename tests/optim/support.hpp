@@ -5,10 +5,9 @@
 
 #include <cmath>
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 #include "io/csv_output.hpp"
 #include "io/svzerod_model.hpp"
@@ -21,8 +20,8 @@ using nlohmann::json;
 
 inline std::string case_path(const std::string& relative) {
   namespace fs = std::filesystem;
-  for (const fs::path& root : {fs::path(KESSEL_SHARED_CASES) / "svzerod",
-                              fs::path(KESSEL_TEST_DATA) / "svzerod"})
+  for (const fs::path& root :
+       {fs::path(KESSEL_SHARED_CASES) / "svzerod", fs::path(KESSEL_TEST_DATA) / "svzerod"})
     if (fs::exists(root / relative)) return (root / relative).string();
   FAIL("case file not found: " << relative);
   return "";
@@ -47,7 +46,8 @@ inline io::StateRecorder simulate(const io::LoadedModel& m) {
 // One parameter kind of every vessel, in file order.
 inline std::vector<double> vessel_values(const json& model, const char* key) {
   std::vector<double> out;
-  for (const auto& v : model.at("vessels")) out.push_back(v.at("zero_d_element_values").at(key).get<double>());
+  for (const auto& v : model.at("vessels"))
+    out.push_back(v.at("zero_d_element_values").at(key).get<double>());
   return out;
 }
 

@@ -81,8 +81,10 @@ TEST_CASE("identifiability: 0080_0001 parameters recovered from its own simulati
 
 TEST_CASE("identifiability: accept/reject with row and column scaling recovers them too") {
   // Consistent data have a zero-residual optimum, which no weighting of the rows moves.
-  const json robust = {{"step_control", "accept_reject"}, {"column_scaling", true},
-                       {"row_scaling", true}, {"maximum_iterations", 200}};
+  const json robust = {{"step_control", "accept_reject"},
+                       {"column_scaling", true},
+                       {"row_scaling", true},
+                       {"maximum_iterations", 200}};
   check_identifiable("0104_0001", robust);
   check_identifiable("0080_0001", robust);
 }

@@ -190,7 +190,8 @@ TEST_CASE("levenberg-marquardt: gradient-ratio damping as the paper's eq. B.1") 
   LmOptions o;
   o.initial_damping = 1.0;
   std::vector<LmIteration> seen;
-  const LmSummary s = minimize(problem, o, x.data(), [&](const LmIteration& it) { seen.push_back(it); });
+  const LmSummary s =
+      minimize(problem, o, x.data(), [&](const LmIteration& it) { seen.push_back(it); });
   REQUIRE(seen.size() >= 2);
   // Step 1: (5 + 5)δ = g = −10 → x = 1; g₁ = −5 → λ₁ = 0.5; (5 + 2.5)δ = −5 → x = 5/3.
   CHECK(seen[0].lambda == 1.0);

@@ -69,8 +69,7 @@ std::vector<double> kessel_step(const Problem& p, double lambda, CholeskyMode mo
   NormalEquations ne(p.pattern);
   ne.accumulate(p.values.data(), p.r.data());
   std::vector<double> delta(static_cast<std::size_t>(p.pattern.cols));
-  const SolveStatus s =
-      ne.solve(lambda, nullptr, fixed, mode, ne.gradient().data(), delta.data());
+  const SolveStatus s = ne.solve(lambda, nullptr, fixed, mode, ne.gradient().data(), delta.data());
   if (status) *status = s;
   return delta;
 }
@@ -140,8 +139,8 @@ TEST_CASE("normal equations: kEigenLlt reproduces Eigen::LLT after a failed pivo
   // groups) and solves with the unfactored rest. The peer's steadyFlow_calibration relies on
   // the exact zeros this gives.
   const std::vector<std::vector<std::vector<int>>> layouts = {
-      {{0, 1, 2, 3}},                      // one BloodVessel: R, C, L, S
-      {{0, 2, 4}, {1, 3, 5}},              // interleaved groups
+      {{0, 1, 2, 3}},          // one BloodVessel: R, C, L, S
+      {{0, 2, 4}, {1, 3, 5}},  // interleaved groups
       {{0, 1, 2, 3}, {4, 5, 6, 7}, {8, 9}},
   };
   const std::vector<std::vector<int>> zeros = {{1, 2}, {1}, {2, 9}, {0}, {5}};
@@ -189,8 +188,7 @@ TEST_CASE("normal equations: kFixZeroColumns holds empty and fixed columns, solv
   CHECK(got[1] == 0.0);
   CHECK(got[2] == 0.0);
   CHECK(got[4] == 0.0);
-  for (int k = 0; k < 3; ++k)
-    CHECK(got[keep[k]] == doctest::Approx(ref(k)).epsilon(1e-10));
+  for (int k = 0; k < 3; ++k) CHECK(got[keep[k]] == doctest::Approx(ref(k)).epsilon(1e-10));
 }
 
 TEST_CASE("normal equations: a genuinely singular system is reported in kFixZeroColumns") {

@@ -160,7 +160,8 @@ TEST_CASE("optimize: robust variants reach the peer's optimum on 0104_0001") {
   const auto r = test::vessel_values(rows.output, "R_poiseuille");
   const auto r_ref = test::vessel_values(ref, "R_poiseuille");
   double worst = 0.0;
-  for (std::size_t i = 0; i < r.size(); ++i) worst = std::max(worst, std::fabs(r[i] / r_ref[i] - 1));
+  for (std::size_t i = 0; i < r.size(); ++i)
+    worst = std::max(worst, std::fabs(r[i] / r_ref[i] - 1));
   MESSAGE("row-scaled R vs the peer's: worst relative difference " << worst);
   CHECK(worst > 1e-4);
   CHECK(worst < 5e-2);
@@ -190,8 +191,8 @@ TEST_CASE("optimize: set_capacitance_to_zero holds C = 0 during the fit") {
   peer_style["calibration_parameters"] = in["calibration_parameters"];
   peer_style["calibration_parameters"]["maximum_iterations"] = 1;
   const double peer_cost = app::optimize_document(peer_style, "peer.json").summary.initial_cost;
-  MESSAGE("S(peer's answer, C := 0) = " << peer_cost << ", S(C held at 0) = "
-                                        << zero_c.summary.final_cost);
+  MESSAGE("S(peer's answer, C := 0) = " << peer_cost
+                                        << ", S(C held at 0) = " << zero_c.summary.final_cost);
   CHECK(zero_c.summary.final_cost < peer_cost);
 }
 

@@ -4,8 +4,8 @@
 // io::InputError into the message and exit 2); the installed binary is checked too once
 // `kessel optimize` is wired into it.
 #include <doctest/doctest.h>
-
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cstdlib>
@@ -13,7 +13,6 @@
 #include <fstream>
 #include <sstream>
 #include <string>
-#include <unistd.h>
 
 #include "app/cli.hpp"
 #include "app/optimize_command.hpp"
@@ -27,14 +26,13 @@ using nlohmann::json;
 namespace fs = std::filesystem;
 
 fs::path scratch() {
-  const fs::path dir = fs::temp_directory_path() / ("kessel_test_optim_" + std::to_string(getpid()));
+  const fs::path dir =
+      fs::temp_directory_path() / ("kessel_test_optim_" + std::to_string(getpid()));
   fs::create_directories(dir);
   return dir;
 }
 
-void write(const fs::path& p, const std::string& text) {
-  std::ofstream(p) << text;
-}
+void write(const fs::path& p, const std::string& text) { std::ofstream(p) << text; }
 
 // optimize_command with the CLI's handling of bad input.
 int run(const fs::path& in, const fs::path& out, std::string& message) {
@@ -64,7 +62,9 @@ std::string bad(const std::string& label, const std::string& text) {
   return message;
 }
 
-bool contains(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
+bool contains(const std::string& s, const std::string& part) {
+  return s.find(part) != std::string::npos;
+}
 
 json steady() { return test::read_case("steadyFlow_calibration.json"); }
 
@@ -176,8 +176,8 @@ TEST_CASE("optimize command: the written model runs in the forward solver and ke
   CHECK(text.str().rfind("{\n    \"", 0) == 0);
   // Through the binary.
   const std::string csv = (dir / "0104_optimized.csv").string();
-  const std::string cmd = std::string(KESSEL_BINARY) + " simulate " + out.string() + " " + csv +
-                          " 2>/dev/null";
+  const std::string cmd =
+      std::string(KESSEL_BINARY) + " simulate " + out.string() + " " + csv + " 2>/dev/null";
   CHECK(WEXITSTATUS(std::system(cmd.c_str())) == 0);
   CHECK(fs::exists(csv));
 }
@@ -204,4 +204,21 @@ TEST_CASE("optimize command: the kessel binary, once wired, exits 2 with one lin
   CHECK(contains(text, "'flow:branch0_seg0:OUT'"));
   CHECK(std::count(text.begin(), text.end(), '\n') == 1);
   CHECK(!fs::exists(out));
+}
+
+TEST_CASE("optimize command: a numerical failure exits 1 and writes nothing") {
+  // Samples of 1e200 are finite, but their squared residuals overflow: S(x₀) = inf.
+  json doc = steady();
+  for (auto& [name, series] : doc["y"].items())
+    for (auto& v : series) v = v.get<double>() * 1e198;
+  const fs::path dir = scratch(), in = dir / "overflow.json", out = dir / "overflow.out.json";
+  write(in, doc.dump());
+  fs::remove(out);
+  std::string message;
+  CHECK(run(in, out, message) == app::kExitNumerical);
+  CHECK(message.empty());
+  CHECK(!fs::exists(out));
+  const app::OptimizeOutcome o = app::optimize_document(doc, "overflow.json");
+  CHECK(o.summary.termination == optim::Termination::kNonFinite);
+  CHECK(o.output.is_null());
 }

@@ -85,8 +85,8 @@ TEST_CASE("parameter jacobian: every element type that has one matches finite di
   std::mt19937 rng(42);
   std::uniform_real_distribution<double> u(0.5, 2.0), s(-2.0, 2.0);
   std::set<std::string> checked;
-  for (auto category : {lpn::Category::kVessel, lpn::Category::kJunction,
-                        lpn::Category::kBoundaryCondition})
+  for (auto category :
+       {lpn::Category::kVessel, lpn::Category::kJunction, lpn::Category::kBoundaryCondition})
     for (const std::string& type : lpn::registered_types(category)) {
       CAPTURE(type);
       const lpn::ElementSpec& spec = *lpn::find_element_spec(type);
@@ -211,8 +211,8 @@ TEST_CASE("parameter jacobian: the assembled LPN residual and Jacobian match fin
         const double* y1 = data.y.data() + data.n_vars;
         const double* yd1 = data.ydot.data() + data.n_vars;
         const double Q = y1[vars[1]];
-        const double expect = y1[vars[0]] - y1[vars[2]] - (1.5 + 0.2 * std::fabs(Q)) * Q -
-                              0.7 * yd1[vars[3]];
+        const double expect =
+            y1[vars[0]] - y1[vars[2]] - (1.5 + 0.2 * std::fabs(Q)) * Q - 0.7 * yd1[vars[3]];
         CHECK(r[13] == doctest::Approx(expect).epsilon(1e-14));
       }
     }
