@@ -20,7 +20,7 @@ include(KesselModule)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(Boost 1.74 REQUIRED)            # Boost.Random is header-only
 find_package(nlohmann_json 3.10 REQUIRED)
-find_package(HDF5 REQUIRED COMPONENTS C)
+find_package(HDF5 REQUIRED COMPONENTS C HL)
 find_package(OpenMP REQUIRED COMPONENTS CXX)
 find_package(KLU REQUIRED)                   # cmake/FindKLU.cmake (SuiteSparse)
 
