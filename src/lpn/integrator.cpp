@@ -17,6 +17,7 @@ GeneralizedAlpha::GeneralizedAlpha(const Model& model, IntegratorSettings settin
 
 void GeneralizedAlpha::begin(const double* params, const EvalContext& ctx, Workspace& ws) const {
   assemble_matrices(model_, params, ctx, ws);
+  ws.lu.reset();
 }
 
 bool GeneralizedAlpha::refactor(Workspace& ws) const {

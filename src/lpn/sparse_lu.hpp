@@ -37,6 +37,10 @@ class NumericLu {
   // rhs <- K⁻¹·rhs with the last successful factorization.
   bool solve(double* rhs);
   bool has_factor() const { return ready_; }
+  // Forgets the frozen pivot order: the next factor() pivots afresh with KLU. Called at the
+  // start of every solve phase, so a result never depends on what a Workspace solved before
+  // (which thread ran which particle), only on its own inputs.
+  void reset() { ready_ = scheduled_ = false; }
   long pivot_rebuilds() const { return rebuilds_; }
 
  private:
