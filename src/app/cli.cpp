@@ -8,6 +8,7 @@
 #include "io/input_error.hpp"
 #include "io/svzerod_model.hpp"
 #include "app/optimize_command.hpp"
+#include "app/calibrate_command.hpp"
 #include "lpn/workspace.hpp"
 
 namespace kessel::app {
@@ -19,6 +20,9 @@ usage:
   kessel simulate MODEL.json OUT.csv     forward 0D simulation (svZeroDSolver-compatible)
   kessel optimize INPUT.json OUT.json    fit all 0D element parameters to trajectories
                                          (Levenberg-Marquardt, svZeroDCalibrator-compatible)
+  kessel calibrate CONFIG.json [--threads N]
+                                         SMC calibration of Windkessel parameters ->
+                                         posterior HDF5 + MAP and posterior-mean models
   kessel --help | --version
 
 exit codes: 0 done, 1 numerical failure, 2 bad input or config, 75 stopped and resumable
@@ -67,6 +71,7 @@ int run_cli(int argc, char** argv) {
   try {
     if (command == "simulate") return simulate_command(argc, argv);
     if (command == "optimize") return optimize_command(argc, argv);
+    if (command == "calibrate") return calibrate_command(argc, argv);
   } catch (const io::InputError& e) {
     std::cerr << "kessel: " << e.what() << "\n";
     return kExitBadInput;

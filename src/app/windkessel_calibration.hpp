@@ -1,0 +1,90 @@
+#pragma once
+// One Bayesian Windkessel calibration (paper section 3.2): the `kessel calibrate` config, the
+// parameterization θ of the RCR outlets, the observables and the Gaussian likelihood that the
+// SMC engine samples. Blood-specific glue between lpn (forward model) and smc (sampler).
+//
+// θ per group (section 3.2.1): kind "log_total_resistance": θ = ln(Rp + Rd) of the group's one
+// outlet; kind "log_scale": R_k = R_k,file·e^θ for every outlet k of the group. Either way the
+// ratio Rd/Rp and the time constant τ = Rd·C stay at the file's values.
+// Likelihood: y_i ~ N(m_i(θ), σ_i²) independently, σ_i = |y_i|/√SNR (SNR_i = y_i²/σ_i²),
+// normalizing constant included; a failed forward solve is ℓ = −∞.
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "io/svzerod_model.hpp"
+#include "lpn/observables.hpp"
+#include "lpn/periodic.hpp"
+#include "smc/likelihood.hpp"
+#include "smc/options.hpp"
+
+namespace kessel::app {
+
+struct ParameterGroup {
+  std::string name;          // "RCR_0" or "RCR_0+RCR_1"
+  std::vector<int> outlets;  // indices into ForwardModel::windkessels()
+  double lower = 0.0, upper = 0.0;
+};
+
+struct ObservableSpec {
+  std::string variable;
+  std::string stat;  // "min" | "max" | "mean"
+  lpn::Observable observable;
+};
+
+struct CalibrationConfig {
+  std::string file;        // the config file (for messages and relative paths)
+  std::string model_path;  // resolved
+  std::string kind = "log_total_resistance";
+  std::vector<ParameterGroup> groups;
+  std::vector<ObservableSpec> quantities;
+  std::vector<double> values;  // observed y (given, or from the model when from_model)
+  bool from_model = false;
+  double snr = 100.0;
+  smc::SmcOptions smc;
+  std::string output = "posterior.h5";  // resolved
+  nlohmann::json resolved;               // the config with every default filled in
+};
+
+// The calibration problem: model, parameterization, observations, likelihood. Immutable after
+// construction and shared by all threads; per-thread scratch lives in `scratch_`.
+class WindkesselCalibration final : public smc::LogLikelihood {
+ public:
+  // Parses and validates the config (throws io::InputError naming file and key), loads the
+  // model, and computes synthetic data when from_model.
+  WindkesselCalibration(const nlohmann::json& config, const std::string& file, int threads);
+
+  const CalibrationConfig& config() const { return config_; }
+  const io::LoadedModel& model() const { return loaded_; }
+  int dimension() const { return static_cast<int>(config_.groups.size()); }
+  std::vector<std::string> parameter_names() const;
+  // θ at the model file's values (the truth for synthetic data).
+  std::vector<double> file_theta() const;
+  const std::vector<double>& sigma() const { return sigma_; }
+
+  // The model's parameter vector for θ.
+  void apply(const double* theta, std::vector<double>& params) const;
+  // Observables at θ with the periodic-steady-state solver; false if the solve failed.
+  bool observe(const double* theta, int thread_id, double* out) const;
+  double evaluate(const double* theta, int d, int thread_id) const override;
+  // The model file's JSON with the Windkessel values for θ (a ready-to-run svZeroDSolver input).
+  nlohmann::json model_json(const double* theta) const;
+
+ private:
+  struct Scratch {
+    std::unique_ptr<lpn::Workspace> ws;
+    std::vector<double> params, out;
+  };
+  CalibrationConfig config_;
+  io::LoadedModel loaded_;
+  std::unique_ptr<lpn::ForwardModel> forward_;
+  std::vector<lpn::Observable> observables_;
+  std::vector<double> sigma_;
+  double log_normalizer_ = 0.0;  // −Σ ln(σ_i √(2π))
+  lpn::PeriodicOptions periodic_;
+  mutable std::vector<Scratch> scratch_;
+};
+
+}  // namespace kessel::app

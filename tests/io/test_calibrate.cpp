@@ -1,0 +1,139 @@
+// `kessel calibrate` end to end on a small model (one RCR outlet, synthetic data): the posterior
+// recovers the file's value, the HDF5 file is byte-identical for 1 and 2 threads and opens in
+// xarray, and bad configs are refused with exit code 2 and no output.
+#include <doctest/doctest.h>
+
+#include <sys/wait.h>
+
+#include <cstdlib>
+#include <functional>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+fs::path case_file(const std::string& rel) {
+  const fs::path shared = fs::path(KESSEL_SHARED_CASES) / "svzerod" / rel;
+  return fs::exists(shared) ? shared : fs::path(KESSEL_TEST_DATA) / "svzerod" / rel;
+}
+
+fs::path scratch_dir(const std::string& name) {
+  const fs::path dir = fs::temp_directory_path() / ("kessel_test_calibrate_" + name);
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  return dir;
+}
+
+json small_config(const fs::path& out) {
+  return {{"model", case_file("pulsatileFlow_R_RCR.json").string()},
+          {"observations", {{"from_model", true}, {"snr", 100}}},
+          {"smc", {{"particles", 400}, {"seed", 7}}},
+          {"output", out.string()}};
+}
+
+int run(const fs::path& config, const std::string& extra, std::string* err = nullptr) {
+  const fs::path log = config.string() + ".stderr";
+  const std::string cmd = std::string(KESSEL_BINARY) + " calibrate " + config.string() + " " + extra +
+                          " > " + config.string() + ".stdout 2> " + log.string();
+  const int status = std::system(cmd.c_str());
+  if (err) {
+    std::ifstream in(log);
+    std::ostringstream text;
+    text << in.rdbuf();
+    *err = text.str();
+  }
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::ostringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
+void write(const fs::path& p, const json& j) { std::ofstream(p) << j.dump(2); }
+
+}  // namespace
+
+TEST_CASE("calibrate recovers the synthetic truth, reproducibly for any thread count") {
+  const fs::path dir = scratch_dir("run");
+  write(dir / "one.json", small_config(dir / "one.h5"));
+  REQUIRE(run(dir / "one.json", "--threads 1") == 0);
+  // Same bytes whatever the thread count (the output path is part of the stored config, so
+  // the second run writes under the same name).
+  fs::rename(dir / "one.h5", dir / "a.h5");
+  write(dir / "same.json", small_config(dir / "one.h5"));
+  REQUIRE(run(dir / "same.json", "--threads 2") == 0);
+  CHECK(slurp(dir / "a.h5") == slurp(dir / "one.h5"));
+  CHECK(fs::exists(dir / "one_map.json"));
+  CHECK(fs::exists(dir / "one_mean.json"));
+
+  // xarray (Debian's python3-xarray + h5netcdf) reads every group; the posterior of
+  // θ = ln(Rp + Rd) must cover the file's value ln(2000) within 3 posterior sd.
+  const fs::path script = dir / "check.py";
+  std::ofstream(script) << R"(import sys, math, xarray as xr
+p = sys.argv[1]
+post = xr.open_dataset(p, group="posterior", engine="h5netcdf")
+assert post.theta.dims == ("chain", "draw", "parameter"), post.theta.dims
+assert list(post.parameter.values) == ["OUT"], post.parameter.values
+th = post.theta.values.ravel()
+mu, sd = th.mean(), th.std()
+assert abs(mu - math.log(2000.0)) < 3 * sd + 1e-3, (mu, sd)
+stats = xr.open_dataset(p, group="sample_stats", engine="h5netcdf")
+assert stats.log_likelihood.shape == (1, 400)
+stages = xr.open_dataset(p, group="smc_stages", engine="h5netcdf")
+assert abs(float(stages.zeta.values[-1]) - 1.0) < 1e-12
+obs = xr.open_dataset(p, group="observed_data", engine="h5netcdf")
+assert obs.sizes["observable"] == 3
+pp = xr.open_dataset(p, group="posterior_predictive", engine="h5netcdf")
+assert pp.y.dims == ("chain", "draw", "observable")
+root = xr.open_dataset(p, engine="h5netcdf")
+assert "log_evidence" in root.attrs and "config" in root.attrs
+)";
+  const std::string cmd = "/usr/bin/python3 " + script.string() + " " + (dir / "one.h5").string();
+  CHECK(std::system(cmd.c_str()) == 0);
+}
+
+TEST_CASE("calibrate refuses bad configs with exit code 2 and writes nothing") {
+  const fs::path dir = scratch_dir("bad");
+  struct Case {
+    const char* what;
+    std::function<void(json&)> edit;
+    const char* expect;
+  };
+  const Case cases[] = {
+      {"unknown key", [](json& c) { c["smc"]["particle"] = 3; }, "smc.particle"},
+      {"not an RCR", [](json& c) { c["parameters"]["groups"] = json::array({json::array({"INFLOW"})}); },
+       "parameters.groups[0][0]"},
+      {"empty group", [](json& c) { c["parameters"]["groups"] = json::array({json::array()}); },
+       "parameters.groups[0]"},
+      {"bad prior", [](json& c) { c["parameters"]["prior"] = {{"lower", 3.0}, {"upper", 2.0}}; },
+       "parameters.prior"},
+      {"snr", [](json& c) { c["observations"]["snr"] = 0; }, "observations.snr"},
+      {"values count",
+       [](json& c) {
+         c["observations"]["from_model"] = false;
+         c["observations"]["values"] = {1.0, 2.0};
+       },
+       "observations.values"},
+  };
+  for (const Case& k : cases) {
+    CAPTURE(k.what);
+    json c = small_config(dir / "out.h5");
+    k.edit(c);
+    write(dir / "c.json", c);
+    std::string err;
+    CHECK(run(dir / "c.json", "", &err) == 2);
+    CHECK(err.find(k.expect) != std::string::npos);
+    CHECK(err.find("c.json") != std::string::npos);
+    CHECK(!fs::exists(dir / "out.h5"));
+  }
+}
