@@ -107,10 +107,11 @@ struct ProposalSlot {
 constexpr int kIndependentTries = 8;
 
 template <int D>
-[[gnu::flatten]] inline bool propose_one(Rng& rng, int d, const ProposalSlot& slot,
+[[gnu::flatten]] inline bool propose_one(Rng& rng, int run_time_d, const ProposalSlot& slot,
                                          bool independent, const Prior& prior, double h,
                                          double rw_scale, const double* m, const double* hl,
                                          double& jump2, double& norm2) {
+  const int d = D > 0 ? D : run_time_d;
   boost::random::normal_distribution<double> normal;
   double* w = slot.w;
   const int tries = independent ? kIndependentTries : 1;

@@ -62,8 +62,6 @@ class Engine {
         rejuvenator_(prior, loglik, n_, threads_),
         W_(n_) {}
 
-  int threads() const { return threads_; }
-
   SmcResult run(SmcState state) {
     SmcResult result;
     result.threads = threads_;
@@ -83,8 +81,13 @@ class Engine {
       if (!ok) {
         result.status = SmcStatus::kAllFailed;
         std::ostringstream msg;
-        msg << "the likelihood failed for all " << record.evaluations << " prior draws of stage "
-            << record.stage << "; check the model and the prior bounds";
+        if (record.stage == 0) {
+          msg << "the likelihood failed for all " << record.evaluations
+              << " prior draws; check the model and the prior bounds";
+        } else {
+          msg << "no particle with positive weight has a finite likelihood at stage "
+              << record.stage;
+        }
         result.message = msg.str();
         break;
       }
@@ -165,7 +168,7 @@ class Engine {
       next.resize(d_, n_);
       for (int i = 0; i < n_; ++i) {
         const int a = ancestors_[static_cast<std::size_t>(i)];
-        next.theta.col(i) = c.theta.col(a);
+        std::copy_n(c.theta.col(a).data(), d_, next.theta.col(i).data());
         next.log_likelihood[i] = c.log_likelihood[a];
         next.log_prior[i] = c.log_prior[a];
       }
