@@ -4,6 +4,8 @@
 // Last output line: one JSON object with the figures.
 #include <sys/resource.h>
 
+#include <time.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -19,6 +21,14 @@ namespace {
 
 using namespace kessel;
 namespace fs = std::filesystem;
+
+// CPU time of the calling thread: unlike wall time, not inflated when other processes share
+// the cores (both are reported).
+double thread_cpu_seconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
 
 class NullObserver final : public lpn::StateObserver {
  public:
@@ -40,19 +50,26 @@ struct Row {
 Row measure(const std::string& name, double peer_ms, double target_ms, int repeats) {
   const io::LoadedModel m = io::load_model_file(model_path(name).string());
   const auto& s = m.settings;
-  std::vector<double> seconds;
+  std::vector<double> seconds, cpu;
   lpn::SolveCounters counters;
   for (int r = 0; r < repeats; ++r) {
     lpn::Workspace ws(*m.model);
     NullObserver none;
     const auto t0 = std::chrono::steady_clock::now();
+    const double c0 = thread_cpu_seconds();
     const auto summary = lpn::simulate(*m.model, s, m.model->default_parameters().data(), ws, none);
+    cpu.push_back(thread_cpu_seconds() - c0);
     seconds.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
     if (summary.status != lpn::SolveStatus::kOk) std::fprintf(stderr, "%s failed\n", name.c_str());
     counters = ws.counters;
   }
   std::sort(seconds.begin(), seconds.end());
-  const double median = seconds[seconds.size() / 2];
+  std::sort(cpu.begin(), cpu.end());
+  // Figures below: the median thread CPU time of a repeat. Wall times are printed alongside.
+  const double median = cpu[cpu.size() / 2];
+  std::printf("%s: per run of %d cycles: CPU median %.3f ms; wall fastest %.3f ms, median %.3f ms\n",
+              name.c_str(), s.number_of_cardiac_cycles, 1e3 * median, 1e3 * seconds.front(),
+              1e3 * seconds[seconds.size() / 2]);
   const int steps = (s.number_of_time_pts_per_cardiac_cycle - 1) * s.number_of_cardiac_cycles;
   const double total_steps = steps + 31.0;  // plus the steady pre-run
   return {name, m.model->num_variables(), m.model->pattern().nnz(),
