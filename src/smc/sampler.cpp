@@ -60,7 +60,8 @@ class Engine {
         d_(prior.dimension()),
         threads_(resolve_threads(options.threads)),
         rejuvenator_(prior, loglik, n_, threads_),
-        W_(n_) {}
+        W_(n_),
+        W_next_(n_) {}
 
   SmcResult run(SmcState state) {
     SmcResult result;
@@ -141,8 +142,8 @@ class Engine {
 
     // 1. Tempering and reweighting.
     normalize_log_weights(c.log_weight, W_);
-    const TemperingStep step =
-        next_tempering_step(W_, c.log_likelihood, 1.0 - state.zeta, options_.ess_target);
+    const TemperingStep step = next_tempering_step(W_, c.log_likelihood, 1.0 - state.zeta,
+                                                   options_.ess_target, &W_next_);
     if (!step.ok) return false;
     const double zeta = step.reached_max ? 1.0 : std::min(state.zeta + step.delta, 1.0);
     for (int i = 0; i < n_; ++i) {
@@ -150,7 +151,7 @@ class Engine {
         c.log_weight[i] += step.delta * c.log_likelihood[i];
       }
     }
-    normalize_log_weights(c.log_weight, W_);
+    std::swap(W_, W_next_);  // = normalize_log_weights(c.log_weight), from the tempering's exps
     state.zeta = zeta;
     state.log_evidence += step.log_increment;
     record.zeta = zeta;
@@ -238,7 +239,8 @@ class Engine {
   int d_;
   int threads_;
   Rejuvenator rejuvenator_;
-  Eigen::VectorXd W_;
+  Eigen::VectorXd W_;       // normalized weights of the current cloud
+  Eigen::VectorXd W_next_;  // scratch for the reweighted ones
   ParticleCloud spare_;
   std::vector<int> counts_;
   std::vector<int> ancestors_;

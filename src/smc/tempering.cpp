@@ -15,11 +15,13 @@ struct CessSums {
   double A, B, A1, B1, A2, B2;
 };
 
-CessSums cess_sums(const Eigen::ArrayXd& w, const Eigen::ArrayXd& l, double delta) {
+CessSums cess_sums(const Eigen::ArrayXd& w, const Eigen::ArrayXd& l, double delta,
+                   Eigen::ArrayXd& u) {
   CessSums s{0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
   for (Eigen::Index i = 0; i < w.size(); ++i) {
     // std::exp: glibc's is faster here than Eigen's SSE2 packet exp (3.3 against 5.1 ns).
     const double ui = std::exp(delta * l[i]);
+    u[i] = ui;
     const double wu = w[i] * ui;
     const double wuu = wu * ui;
     s.A += wu;
@@ -47,7 +49,7 @@ double initial_guess(const Eigen::ArrayXd& w, const Eigen::ArrayXd& l, double s,
 
 TemperingStep next_tempering_step(const Eigen::Ref<const Eigen::VectorXd>& W,
                                   const Eigen::Ref<const Eigen::VectorXd>& loglik,
-                                  double max_delta, double alpha) {
+                                  double max_delta, double alpha, Eigen::VectorXd* W_next) {
   KESSEL_SMC_CHECK(W.size() == loglik.size(), "weights and log-likelihoods differ in size");
   KESSEL_SMC_CHECK(max_delta > 0.0 && alpha > 0.0 && alpha < 1.0, "bad tempering arguments");
   TemperingStep step;
@@ -63,7 +65,7 @@ TemperingStep next_tempering_step(const Eigen::Ref<const Eigen::VectorXd>& W,
     }
   }
   if (m == 0) return step;
-  Eigen::ArrayXd w(m), l(m);
+  Eigen::ArrayXd w(m), l(m), u(m);
   double s = 0.0;
   for (Eigen::Index i = 0, k = 0; i < n; ++i) {
     if (W[i] > 0.0 && std::isfinite(loglik[i])) {
@@ -80,7 +82,7 @@ TemperingStep next_tempering_step(const Eigen::Ref<const Eigen::VectorXd>& W,
   CessSums sums{};
   double sums_delta = -1.0;  // the δ that sums belong to
   auto f = [&](double delta) {
-    sums = cess_sums(w, l, delta);
+    sums = cess_sums(w, l, delta, u);
     sums_delta = delta;
     ++step.iterations;
     return 2.0 * std::log(sums.A) - std::log(sums.B) - log_target;
@@ -89,6 +91,16 @@ TemperingStep next_tempering_step(const Eigen::Ref<const Eigen::VectorXd>& W,
     step.delta = delta;
     step.cess_fraction = sums.A * sums.A / sums.B;
     step.log_increment = std::log(sums.A) + delta * l_max;
+    if (W_next != nullptr) {
+      W_next->setZero(n);
+      const double inv_a = 1.0 / sums.A;
+      for (Eigen::Index i = 0, k = 0; i < n; ++i) {
+        if (W[i] > 0.0 && std::isfinite(loglik[i])) {
+          (*W_next)[i] = w[k] * u[k] * inv_a;
+          ++k;
+        }
+      }
+    }
     return step;
   };
 

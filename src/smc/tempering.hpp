@@ -31,8 +31,11 @@ struct TemperingStep {
 };
 
 // W: normalized weights (Σ W = 1). loglik: ℓ_i (−∞ or NaN = failed). alpha ∈ (0, 1).
+// If W_next is non-null it receives the normalized weights after the step,
+// W_i L(θ_i)^δ / Σ_j W_j L(θ_j)^δ (0 for failed particles), from the last pass's exps.
 TemperingStep next_tempering_step(const Eigen::Ref<const Eigen::VectorXd>& W,
                                   const Eigen::Ref<const Eigen::VectorXd>& loglik,
-                                  double max_delta, double alpha);
+                                  double max_delta, double alpha,
+                                  Eigen::VectorXd* W_next = nullptr);
 
 }  // namespace kessel::smc

@@ -72,8 +72,15 @@ TEST_CASE("conditional ESS with unequal weights hits the target") {
   StreamEngine rng(9);
   for (int i = 0; i < n; ++i) W[i] = 0.5 + uniform01(rng);
   W /= W.sum();
-  const TemperingStep step = next_tempering_step(W, l, 1.0, 0.5);
+  Eigen::VectorXd W_next;
+  const TemperingStep step = next_tempering_step(W, l, 1.0, 0.5, &W_next);
   REQUIRE(step.ok);
+  // The reweighted normalized weights equal normalize(log W + δ ℓ).
+  Eigen::VectorXd log_w(n), expected(n);
+  for (int i = 0; i < n; ++i) log_w[i] = std::log(W[i]) + step.delta * l[i];
+  normalize_log_weights(log_w, expected);
+  CHECK((W_next - expected).cwiseAbs().maxCoeff() < 1e-15);
+  CHECK(W_next.sum() == doctest::Approx(1.0).epsilon(1e-14));
   // CESS = N (Σ W u)² / Σ W u², computed here directly.
   double a = 0.0, b = 0.0;
   for (int i = 0; i < n; ++i) {
@@ -106,9 +113,11 @@ TEST_CASE("failed particles: the target applies to the surviving weight") {
   for (int i = 0; i < n; i += 10) l[i] = -kInf;  // 10 % failed...
   for (int i = 1; i < n; i += 10) l[i] = -kInf;  // ...20 % failed
   const Eigen::VectorXd W = Eigen::VectorXd::Constant(n, 1.0 / n);
-  const TemperingStep step = next_tempering_step(W, l, 1.0, 0.5);
+  Eigen::VectorXd W_next;
+  const TemperingStep step = next_tempering_step(W, l, 1.0, 0.5, &W_next);
   REQUIRE(step.ok);
   CHECK(step.cess_fraction == doctest::Approx(0.5 * 0.8).epsilon(1e-6));
+  for (int i = 0; i < n; i += 10) CHECK(W_next[i] == 0.0);  // failed particles lose their weight
   CHECK(ess_after(W, l, step.delta) / n == doctest::Approx(0.4).epsilon(1e-6));
   // The increment counts the failures as zero likelihood.
   double mean = 0.0;
