@@ -1,5 +1,6 @@
 #include "smc/cloud.hpp"
 
+#include <array>
 #include <cmath>
 #include <limits>
 #include <vector>
@@ -47,33 +48,48 @@ int ParticleCloud::map_index() const {
 namespace {
 
 // Σ W_i θ_i, then Σ W_i (θ_i − m)(θ_i − m)ᵀ (two passes: the centred form does not lose digits
-// to cancellation), for a compile-time dimension D (0 = run-time).
+// to cancellation), in particle order, for a compile-time dimension D (0 = run-time).
 template <int D>
 void weighted_moments(const Eigen::Ref<const Eigen::MatrixXd>& theta,
-                      const Eigen::Ref<const Eigen::VectorXd>& W, double* mean,
+                      const Eigen::Ref<const Eigen::VectorXd>& W, double* mean_out,
                       Eigen::MatrixXd& covariance) {
   const int d = D > 0 ? D : static_cast<int>(theta.rows());
   const Eigen::Index n = theta.cols();
   const Eigen::Index stride = theta.outerStride();
+  // Local accumulators (fixed-size arrays for a compile-time D, so they live in registers
+  // instead of forming store-to-load chains through memory).
+  constexpr int kPacked = D > 0 ? D * (D + 1) / 2 : 1;
+  std::array<double, (D > 0 ? D : 1)> mean_fixed{}, diff_fixed{};
+  std::array<double, kPacked> packed_fixed{};
+  std::vector<double> mean_dyn, diff_dyn, packed_dyn;
+  double* mean = mean_fixed.data();
+  double* diff = diff_fixed.data();
+  double* packed = packed_fixed.data();
+  if constexpr (D == 0) {
+    mean_dyn.assign(static_cast<std::size_t>(d), 0.0);
+    diff_dyn.assign(static_cast<std::size_t>(d), 0.0);
+    packed_dyn.assign(static_cast<std::size_t>(d * (d + 1) / 2), 0.0);
+    mean = mean_dyn.data();
+    diff = diff_dyn.data();
+    packed = packed_dyn.data();
+  }
   const double* x = theta.data();
   for (Eigen::Index i = 0; i < n; ++i, x += stride) {
     const double wi = W[i];
     for (int a = 0; a < d; ++a) mean[a] += wi * x[a];
   }
-  // Lower triangle packed by columns.
-  std::vector<double> packed(static_cast<std::size_t>(d * (d + 1) / 2), 0.0);
-  std::vector<double> diff(static_cast<std::size_t>(d));
   x = theta.data();
   for (Eigen::Index i = 0; i < n; ++i, x += stride) {
     const double wi = W[i];
     for (int a = 0; a < d; ++a) diff[a] = x[a] - mean[a];
-    double* p = packed.data();
+    double* p = packed;
     for (int b = 0; b < d; ++b) {
       const double wb = wi * diff[b];
       for (int a = b; a < d; ++a) *p++ += wb * diff[a];
     }
   }
-  const double* p = packed.data();
+  for (int a = 0; a < d; ++a) mean_out[a] = mean[a];
+  const double* p = packed;
   for (int b = 0; b < d; ++b) {
     for (int a = b; a < d; ++a) covariance(a, b) = covariance(b, a) = *p++;
   }

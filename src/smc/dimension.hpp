@@ -1,7 +1,7 @@
 #pragma once
 // with_dimension(d, f): calls f(std::integral_constant<int, d>) for 1 ≤ d ≤ 8, else
 // f(std::integral_constant<int, 0>) (0 = "use the run-time d"), so that per-particle loops over
-// the d coordinates unroll for the small dimensions of Windkessel calibration. Internal helper.
+// the d coordinates unroll for the small dimensions of Windkessel calibration. Internal helpers.
 
 #include <type_traits>
 
@@ -20,6 +20,14 @@ decltype(auto) with_dimension(int d, F&& f) {
     case 8: return f(std::integral_constant<int, 8>{});
     default: return f(std::integral_constant<int, 0>{});
   }
+}
+
+// d doubles from src to dst; unrolled for a compile-time D (a run-time length makes GCC call
+// memmove, measured at 6 % of the sampler's time for d = 5).
+template <int D>
+inline void copy_coordinates(const double* src, double* dst, int run_time_d) {
+  const int d = D > 0 ? D : run_time_d;
+  for (int a = 0; a < d; ++a) dst[a] = src[a];
 }
 
 }  // namespace kessel::smc::detail

@@ -1,6 +1,5 @@
 #include "smc/mcmc.hpp"
 
-#include <algorithm>
 #include <boost/random/normal_distribution.hpp>
 #include <cmath>
 #include <limits>
@@ -10,6 +9,7 @@
 
 namespace kessel::smc {
 
+using detail::copy_coordinates;
 using detail::with_dimension;
 
 MoveStats& MoveStats::operator+=(const MoveStats& o) {
@@ -177,11 +177,21 @@ void Rejuvenator::propose(double imh_share, double rw_scale, std::uint64_t prefi
 
 MoveStats Rejuvenator::move(ParticleCloud& cloud, double zeta, double imh_share, double rw_scale,
                             std::uint64_t seed, int stage, int move, BatchTally& tally) {
+  return with_dimension(d_, [&](auto dim) {
+    return move_impl<decltype(dim)::value>(cloud, zeta, imh_share, rw_scale, seed, stage, move,
+                                           tally);
+  });
+}
+
+template <int D>
+MoveStats Rejuvenator::move_impl(ParticleCloud& cloud, double zeta, double imh_share,
+                                 double rw_scale, std::uint64_t seed, int stage, int move,
+                                 BatchTally& tally) {
   // 1. Proposals, one independent stream per particle.
   const std::uint64_t prefix = stream_prefix(seed, StreamPurpose::kMove,
                                              static_cast<std::uint64_t>(stage),
                                              static_cast<std::uint64_t>(move));
-  with_dimension(d_, [&](auto dim) { propose<decltype(dim)::value>(imh_share, rw_scale, prefix); });
+  propose<D>(imh_share, rw_scale, prefix);
 
   // 2. Compact the in-support proposals in place (columns only move left) and evaluate them in
   //    one batch.
@@ -189,8 +199,8 @@ MoveStats Rejuvenator::move(ParticleCloud& cloud, double zeta, double imh_share,
   for (int i = 0; i < n_; ++i) {
     if (!inside_[i]) continue;
     if (n_eval != i) {
-      std::copy_n(proposal_.col(i).data(), d_, proposal_.col(n_eval).data());
-      std::copy_n(white_proposal_.col(i).data(), d_, white_proposal_.col(n_eval).data());
+      copy_coordinates<D>(proposal_.col(i).data(), proposal_.col(n_eval).data(), d_);
+      copy_coordinates<D>(white_proposal_.col(i).data(), white_proposal_.col(n_eval).data(), d_);
       white_proposal_norm2_[n_eval] = white_proposal_norm2_[i];
     }
     eval_index_[n_eval++] = i;
@@ -212,8 +222,8 @@ MoveStats Rejuvenator::move(ParticleCloud& cloud, double zeta, double imh_share,
     }
     // Accept iff u < exp(log r); NaN rejects.
     if (!(log_ratio >= 0.0 || u_[i] < std::exp(log_ratio))) continue;
-    std::copy_n(x, d_, cloud.theta.col(i).data());
-    std::copy_n(white_proposal_.col(k).data(), d_, white_.col(i).data());
+    copy_coordinates<D>(x, cloud.theta.col(i).data(), d_);
+    copy_coordinates<D>(white_proposal_.col(k).data(), white_.col(i).data(), d_);
     white_norm2_[i] = white_proposal_norm2_[k];
     cloud.log_likelihood[i] = ll;
     cloud.log_prior[i] = lp;

@@ -65,6 +65,9 @@ class Rejuvenator {
   void whiten(const ParticleCloud& cloud, const std::vector<double>& inv_packed);
   template <int D>
   void propose(double imh_share, double rw_scale, std::uint64_t prefix);
+  template <int D>
+  MoveStats move_impl(ParticleCloud& cloud, double zeta, double imh_share, double rw_scale,
+                      std::uint64_t seed, int stage, int move, BatchTally& tally);
 
   const Prior& prior_;
   const LogLikelihood& loglik_;

@@ -88,8 +88,27 @@ bool parse_resampling_scheme(std::string_view name, ResamplingScheme* scheme) {
 
 void systematic_offspring(const Eigen::Ref<const Eigen::VectorXd>& W, int M, double u,
                           std::vector<int>& counts) {
-  const double inv_m = 1.0 / M;
-  count_points(W, M, [&](int k) { return (k + u) * inv_m; }, counts);
+  // Point k lands in cell j iff a_{j−1} ≤ k + u < a_j with a_j = M C_j / C_n (C the cumulative
+  // weights), so c_j = ⌈a_j − u⌉ − ⌈a_{j−1} − u⌉: no data-dependent branch (the search loop of
+  // count_points mispredicts about once per particle). A zero weight gives a_j = a_{j−1}, hence
+  // c_j = 0; the counts telescope to ⌈M − u⌉ − ⌈−u⌉ = M because C_n / C_n is exactly 1.
+  const Eigen::Index n = W.size();
+  double total = 0.0;
+  for (Eigen::Index j = 0; j < n; ++j) {
+    KESSEL_SMC_CHECK(W[j] >= 0.0, "resampling weights must be non-negative");
+    total += W[j];
+  }
+  KESSEL_SMC_CHECK(total > 0.0 && std::isfinite(total),
+                   "resampling needs a finite, positive weight sum");
+  counts.resize(static_cast<std::size_t>(n));
+  double cumulative = 0.0;
+  double previous = 0.0;  // ⌈a_{−1} − u⌉ = ⌈−u⌉ = 0
+  for (Eigen::Index j = 0; j < n; ++j) {
+    cumulative += W[j];
+    const double next = std::ceil(cumulative / total * M - u);
+    counts[static_cast<std::size_t>(j)] = static_cast<int>(next - previous);
+    previous = next;
+  }
 }
 
 void resample_offspring(ResamplingScheme scheme, const Eigen::Ref<const Eigen::VectorXd>& W,
@@ -148,12 +167,23 @@ void resample_offspring(ResamplingScheme scheme, const Eigen::Ref<const Eigen::V
 }
 
 void offspring_to_ancestors(const std::vector<int>& counts, std::vector<int>& ancestors) {
-  ancestors.clear();
+  // Particle j's copies start at offset o_j = Σ_{i<j} c_i. Writing j at ancestors[o_j] for every
+  // j in increasing order leaves, at each start, the particle whose copies start there (the last
+  // j with that offset; zero-count particles before it are overwritten), and a running maximum
+  // fills the rest of each block: no branch on the counts.
   int total = 0;
   for (int c : counts) total += c;
-  ancestors.reserve(static_cast<std::size_t>(total));
+  ancestors.assign(static_cast<std::size_t>(total) + 1, -1);
+  int offset = 0;
   for (std::size_t j = 0; j < counts.size(); ++j) {
-    for (int c = 0; c < counts[j]; ++c) ancestors.push_back(static_cast<int>(j));
+    ancestors[static_cast<std::size_t>(offset)] = static_cast<int>(j);
+    offset += counts[j];
+  }
+  ancestors.pop_back();  // the slot at offset = total only absorbed trailing zero counts
+  int running = 0;
+  for (int& a : ancestors) {
+    running = std::max(running, a);
+    a = running;
   }
 }
 

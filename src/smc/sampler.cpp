@@ -10,6 +10,7 @@
 #include <utility>
 #include <vector>
 
+#include "smc/dimension.hpp"
 #include "smc/resampling.hpp"
 #include "smc/tempering.hpp"
 #include "smc/weights.hpp"
@@ -167,12 +168,15 @@ class Engine {
       offspring_to_ancestors(counts_, ancestors_);
       ParticleCloud& next = spare_;
       next.resize(d_, n_);
-      for (int i = 0; i < n_; ++i) {
-        const int a = ancestors_[static_cast<std::size_t>(i)];
-        std::copy_n(c.theta.col(a).data(), d_, next.theta.col(i).data());
-        next.log_likelihood[i] = c.log_likelihood[a];
-        next.log_prior[i] = c.log_prior[a];
-      }
+      detail::with_dimension(d_, [&](auto dim) {
+        for (int i = 0; i < n_; ++i) {
+          const int a = ancestors_[static_cast<std::size_t>(i)];
+          detail::copy_coordinates<decltype(dim)::value>(c.theta.col(a).data(),
+                                                         next.theta.col(i).data(), d_);
+          next.log_likelihood[i] = c.log_likelihood[a];
+          next.log_prior[i] = c.log_prior[a];
+        }
+      });
       next.log_weight.setZero();
       std::swap(c, next);
       record.resampled = true;
