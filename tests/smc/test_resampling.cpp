@@ -124,3 +124,39 @@ TEST_CASE("resampling scheme names round-trip") {
   ResamplingScheme parsed;
   CHECK_FALSE(parse_resampling_scheme("Systematic", &parsed));
 }
+
+TEST_CASE("closed-form systematic counts equal the point-by-point definition") {
+  // Reference: point k = (k + u)/M · ΣW goes to the first cell whose cumulative weight exceeds it.
+  constexpr int n = 300;
+  Eigen::VectorXd W(n);
+  StreamEngine rng(21);
+  for (int r = 0; r < 200; ++r) {
+    for (int i = 0; i < n; ++i) W[i] = (i % 7 == 3) ? 0.0 : std::pow(uniform01(rng), 3.0);
+    const int M = 50 + r * 3;  // also M ≠ n
+    const double u = uniform01(rng);
+    std::vector<int> counts;
+    systematic_offspring(W, M, u, counts);
+    std::vector<int> reference(n, 0);
+    const double total = W.sum();
+    for (int k = 0; k < M; ++k) {
+      const double p = (k + u) / M * total;
+      double c = 0.0;
+      int j = 0;
+      while (j < n - 1 && c + W[j] <= p) c += W[j++];
+      reference[j] += 1;
+    }
+    REQUIRE(counts == reference);
+  }
+}
+
+TEST_CASE("ancestor expansion handles leading, inner and trailing zero counts") {
+  std::vector<int> ancestors;
+  offspring_to_ancestors({0, 2, 0, 0, 1, 3, 0}, ancestors);
+  CHECK(ancestors == std::vector<int>{1, 1, 4, 5, 5, 5});
+  offspring_to_ancestors({0, 0, 5}, ancestors);
+  CHECK(ancestors == std::vector<int>{2, 2, 2, 2, 2});
+  offspring_to_ancestors({1, 0, 0}, ancestors);
+  CHECK(ancestors == std::vector<int>{0});
+  offspring_to_ancestors({}, ancestors);
+  CHECK(ancestors.empty());
+}
