@@ -194,7 +194,7 @@ TEST_CASE("resuming from the state after stage k reproduces the uninterrupted ru
   check_identical(full, done);
 }
 
-TEST_CASE("a stage callback stops the run; resume continues it bit for bit") {
+TEST_CASE("a stage callback stops the run and resume continues it bit for bit") {
   const Gaussian5 target;
   SmcOptions options = small_options(2000, 31);
   SmcCallbacks stop;
@@ -274,7 +274,7 @@ struct RecordingLikelihood final : LogLikelihood {
   }
 };
 
-TEST_CASE("one batch per stage and move; proposals outside the prior are never evaluated") {
+TEST_CASE("one batch per stage and move, proposals outside the prior are never evaluated") {
   const Gaussian5 target;
   const RecordingLikelihood recording(target, target.prior);
   SmcOptions options = small_options(2000, 12);
