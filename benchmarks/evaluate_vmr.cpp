@@ -46,7 +46,10 @@ struct Row {
   int failures;
 };
 
-Row measure(const std::string& name, int draws, int repeats, double target_ms) {
+// With warm > 0: draw d's θ is a child of a parent at θ − warm·N(0, 1) per outlet, and the
+// child's evaluation starts from the parent's periodic P_c (lpn::PeriodicStart), as an MCMC
+// random-walk proposal does in the samplers.
+Row measure(const std::string& name, int draws, int repeats, double target_ms, double warm) {
   const io::LoadedModel m = io::load_model_file(model_path(name).string());
   const lpn::Model& model = *m.model;
   lpn::SimulationSettings long_run = m.settings;
@@ -58,24 +61,34 @@ Row measure(const std::string& name, int draws, int repeats, double target_ms) {
     obs.push_back({model.node_flow(model.element(o.element).inlet_nodes()[0]), lpn::Statistic::kMean});
   std::mt19937_64 gen(2026);
   std::uniform_real_distribution<double> uniform(-1.0, 1.0);
+  std::normal_distribution<double> normal(0.0, 1.0);
   lpn::Workspace ws(model);
   std::vector<double> per_draw;
   double worst_error = 0.0, cycles = 0.0;
   int failures = 0;
   for (int d = 0; d < draws; ++d) {
-    auto params = fm.defaults();
+    auto params = fm.defaults(), parent = fm.defaults();
     for (int k = 0; k < static_cast<int>(fm.windkessels().size()); ++k) {
       const auto& o = fm.windkessels()[static_cast<std::size_t>(k)];
-      const double s = std::exp(d == 0 ? 0.0 : uniform(gen));
+      const double theta = d == 0 ? 0.0 : uniform(gen);
+      const double s = std::exp(theta), sp = std::exp(theta - warm * normal(gen));
       fm.set_windkessel(params, k, params[o.Rp] * s, params[o.C] / s, params[o.Rd] * s);
+      fm.set_windkessel(parent, k, parent[o.Rp] * sp, parent[o.C] / sp, parent[o.Rd] * sp);
     }
     std::vector<double> reference(obs.size()), out(obs.size());
+    std::vector<double> payload(lpn::payload_size(model));
+    lpn::PeriodicStart start;
+    if (warm > 0.0) {
+      lpn::simulate_periodic(model, m.settings, parent.data(), {}, obs, ws, out.data(),
+                             {nullptr, payload.data()});
+      start.start = payload.data();
+    }
     if (fm.evaluate(params.data(), obs, ws, reference.data()).status != lpn::SolveStatus::kOk) ++failures;
     std::vector<double> seconds;
     lpn::PeriodicSummary summary;
     for (int r = 0; r < repeats; ++r) {
       const double c0 = thread_cpu_seconds();
-      summary = lpn::simulate_periodic(model, m.settings, params.data(), {}, obs, ws, out.data());
+      summary = lpn::simulate_periodic(model, m.settings, params.data(), {}, obs, ws, out.data(), start);
       seconds.push_back(thread_cpu_seconds() - c0);
     }
     if (summary.simulation.status != lpn::SolveStatus::kOk) ++failures;
@@ -97,11 +110,13 @@ Row measure(const std::string& name, int draws, int repeats, double target_ms) {
 
 int main(int argc, char** argv) {
   int repeats = 5, draws = 8;
+  double warm = 0.0;
   std::string only;
   for (int i = 1; i + 1 < argc; ++i) {
     if (std::string(argv[i]) == "--repeats") repeats = std::stoi(argv[i + 1]);
     if (std::string(argv[i]) == "--draws") draws = std::stoi(argv[i + 1]);
     if (std::string(argv[i]) == "--only") only = argv[i + 1];
+    if (std::string(argv[i]) == "--warm") warm = std::stod(argv[i + 1]);
   }
   struct Case {
     const char* name;
@@ -109,7 +124,7 @@ int main(int argc, char** argv) {
   };
   std::vector<Row> rows;
   for (const Case& c : {Case{"0104_0001", 5.0}, Case{"0140_2001", 0.0}, Case{"0080_0001", 0.0}})
-    if (only.empty() || only == c.name) rows.push_back(measure(c.name, draws, repeats, c.target_ms));
+    if (only.empty() || only == c.name) rows.push_back(measure(c.name, draws, repeats, c.target_ms, warm));
   std::printf("%-10s %8s %7s %13s %12s %10s %14s %9s %8s\n", "model", "unknowns", "outlets",
               "ms/eval (med)", "ms (slowest)", "cycles", "max rel. err", "failures", "target");
   for (const Row& r : rows)

@@ -142,6 +142,7 @@ bool GeneralizedAlpha::tangent(Workspace& ws, int m, double* dy, double* dydot) 
     default: tangent_rhs<0>(A, ws, m, cu, cw, dy, dydot, rhs); break;
   }
   if (!ws.lu.solve(rhs, m)) return false;
+  ++ws.counters.tangent_steps;
   const double c1 = (1.0 - gamma_) * dt, c2 = gamma_ * dt;
   for (std::size_t i = 0; i < size; ++i) {
     dy[i] += c1 * dydot[i] + c2 * rhs[i];

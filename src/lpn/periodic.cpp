@@ -2,6 +2,8 @@
 
 #include <Eigen/Dense>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 
 #include "lpn/assembly.hpp"
 #include "lpn/elements/rcr_bc.hpp"
@@ -50,6 +52,8 @@ struct CycleRunner {
   int steps;  // per cycle
   int first;  // phase (step index within the cycle) the run starts at
   PeriodicSummary& result;
+  const std::vector<int>& slow;  // P_c variables, copied into pc_at_first at phase `first`
+  double* pc_at_first = nullptr;
   long done = 0;
 
   // count steps; with m > 0 also propagates the m tangent columns ws.S_y, ws.S_ydot; records
@@ -72,6 +76,8 @@ struct CycleRunner {
       }
       ++done;
       if (acc != nullptr) acc->record(dt * i, ws.y.data(), ws.ydot.data());
+      if (acc != nullptr && pc_at_first != nullptr && done % steps == 0)
+        for (std::size_t j = 0; j < slow.size(); ++j) pc_at_first[j] = ws.y[slow[j]];
     }
     result.cycles = static_cast<int>((done + steps - 1) / steps);
     return true;
@@ -119,7 +125,8 @@ int quietest_phase(const Model& model, const double* params, const EvalContext& 
 // would shift P_c by (1−γ)Δt·Ṗ_c, an offset the shooting would take for a periodicity error.
 // Writes ws.y, ws.ydot, ws.S_y, ws.S_ydot (n×m).
 bool quasi_static_start(const Model& model, const double* params, const EvalContext& ctx,
-                        const std::vector<int>& rcr, double tolerance, Workspace& ws) {
+                        const std::vector<int>& rcr, double tolerance, const double* start_pc,
+                        Workspace& ws) {
   const int n = model.num_variables(), m = static_cast<int>(rcr.size());
   const CscPattern& A = model.pattern();
   std::vector<int> rows(static_cast<std::size_t>(m)), pc(static_cast<std::size_t>(m)),
@@ -129,7 +136,7 @@ bool quasi_static_start(const Model& model, const double* params, const EvalCont
     const Element& e = model.element(rcr[j]);
     rows[j] = e.first_equation() + 1;
     pc[j] = e.variables()[2];
-    target[j] = ws.y[pc[j]];
+    target[j] = start_pc != nullptr ? start_pc[j] : ws.y[pc[j]];
     which[static_cast<std::size_t>(rows[j])] = j;
   }
   auto E_cc = [&](int j) { return ws.E[static_cast<std::size_t>(A.slot(rows[j], pc[j]))]; };
@@ -193,10 +200,81 @@ std::vector<int> capacitor_pressures(const Model& model) {
   return out;
 }
 
+namespace {
+
+// Newton shooting on the k slow states P_c over the window [t₁, t₁ + T] (header, step 2): the
+// cycle map's Jacobian G and the correction directions M = S·A⁻¹ (rows of y, then of ẏ), either
+// from the window's own tangents or, warm, from a parent's payload.
+struct Shooting {
+  const std::vector<int>& slow;
+  std::size_t n;
+  int m;
+  Eigen::MatrixXd G;
+  Eigen::PartialPivLU<Eigen::MatrixXd> lu_G;
+  std::vector<double> M, p_start;
+  Eigen::VectorXd delta;
+
+  Shooting(const std::vector<int>& slow_states, std::size_t unknowns, int k)
+      : slow(slow_states), n(unknowns), m(k), G(k, k), M(2 * unknowns * k), p_start(slow_states.size()),
+        delta(k) {}
+  std::size_t nm() const { return n * static_cast<std::size_t>(m); }
+
+  void mark_start(const Workspace& ws) {
+    for (std::size_t j = 0; j < slow.size(); ++j) p_start[j] = ws.y[slow[j]];
+  }
+  // G = S_c(t₁+T)·A⁻¹ with A = S_c(t₁), the slow rows of the tangents; M = S(t₁+T)·A⁻¹.
+  void from_tangents(const Eigen::MatrixXd& A, const Workspace& ws) {
+    const Eigen::MatrixXd A_inv = A.inverse();
+    for (int i = 0; i < m; ++i)
+      for (int j = 0; j < m; ++j) G(i, j) = ws.S_y[static_cast<std::size_t>(slow[i] * m + j)];
+    G = G * A_inv;
+    const Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>
+        S_y(ws.S_y.data(), static_cast<Eigen::Index>(n), m), S_yd(ws.S_ydot.data(), static_cast<Eigen::Index>(n), m);
+    Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> M_y(
+        M.data(), static_cast<Eigen::Index>(n), m),
+        M_yd(M.data() + nm(), static_cast<Eigen::Index>(n), m);
+    M_y.noalias() = S_y * A_inv;
+    M_yd.noalias() = S_yd * A_inv;
+    lu_G.compute(Eigen::MatrixXd::Identity(m, m) - G);
+  }
+  void from_payload(const double* payload) {
+    G = Eigen::Map<const Eigen::MatrixXd>(payload + m, m, m);
+    std::copy(payload + m + m * m, payload + m + m * m + 2 * nm(), M.begin());
+    lu_G.compute(Eigen::MatrixXd::Identity(m, m) - G);
+  }
+  void to_payload(double* payload) const {
+    Eigen::Map<Eigen::MatrixXd>(payload + m, m, m) = G;
+    std::copy(M.begin(), M.end(), payload + m + m * m);
+  }
+  // δ = (I − G)⁻¹·(P_c(end) − P_c(start)); x ← x + M·δ if apply; returns max |δ_j|/|P_c,j|.
+  double shoot(bool apply, Workspace& ws) {
+    for (int j = 0; j < m; ++j) delta(j) = ws.y[slow[j]] - p_start[j];
+    delta = lu_G.solve(delta);
+    double worst = 0.0;
+    for (int j = 0; j < m; ++j)
+      worst = std::max(worst, std::fabs(delta(j)) / std::max(std::fabs(ws.y[slow[j]]), 1e-300));
+    if (!apply || !std::isfinite(worst)) return worst;
+    const std::size_t k = static_cast<std::size_t>(m);
+    for (std::size_t i = 0; i < n; ++i)
+      for (std::size_t j = 0; j < k; ++j) {
+        ws.y[i] += M[i * k + j] * delta(static_cast<Eigen::Index>(j));
+        ws.ydot[i] += M[nm() + i * k + j] * delta(static_cast<Eigen::Index>(j));
+      }
+    return worst;
+  }
+};
+
+}  // namespace
+
+std::size_t payload_size(const Model& model) {
+  const std::size_t m = capacitor_pressures(model).size();
+  return m + m * m + 2 * static_cast<std::size_t>(model.num_variables()) * m;
+}
+
 PeriodicSummary simulate_periodic(const Model& model, const SimulationSettings& s,
                                   const double* params, const PeriodicOptions& options,
                                   const std::vector<Observable>& observables, Workspace& ws,
-                                  double* out) {
+                                  double* out, const PeriodicStart& start) {
   PeriodicSummary result;
   result.simulation = initialize_state(model, s, params, ws);
   if (result.simulation.status != SolveStatus::kOk) return result;
@@ -219,64 +297,44 @@ PeriodicSummary simulate_periodic(const Model& model, const SimulationSettings& 
     return result;
   };
 
+  const bool warm = m > 0 && start.start != nullptr;
   int first = 0;
-  Eigen::MatrixXd G(m, m);
-  Eigen::PartialPivLU<Eigen::MatrixXd> lu_G;
-  std::vector<double> p_start(slow.size());
   if (m > 0) {
     first = quietest_phase(model, params, unsteady, steps, dt, ws);
     EvalContext at = unsteady;
     at.t = dt * first;
-    if (!quasi_static_start(model, params, at, rcr, s.absolute_tolerance, ws))
+    if (!quasi_static_start(model, params, at, rcr, s.absolute_tolerance,
+                            warm ? start.start : nullptr, ws))
       return fail(SolveStatus::kNewtonDidNotConverge);
   }
-  CycleRunner runner{integrator, params, unsteady, dt, steps, first, result};
-  Eigen::MatrixXd A(m, m);
-  Eigen::PartialPivLU<Eigen::MatrixXd> lu_A;
-  auto slow_rows = [&](Eigen::MatrixXd& rows) {
-    for (int i = 0; i < m; ++i)
-      for (int j = 0; j < m; ++j) rows(i, j) = ws.S_y[static_cast<std::size_t>(slow[i] * m + j)];
-  };
-  if (m > 0) {  // Newton shooting: the tangents over a·T to settle, then the window of one cycle
-    if (!runner.run(ws, static_cast<int>(std::lround(options.offset * steps)), nullptr, m))
+  CycleRunner runner{integrator, params, unsteady, dt, steps, first, result, slow,
+                     start.periodic};
+  Shooting shooting(slow, n, m);
+  if (m > 0) {  // the tangents (none if warm) over offset·T to settle, then the shooting window
+    const int tangents = warm ? 0 : m;
+    if (!runner.run(ws, static_cast<int>(std::lround(options.offset * steps)), nullptr, tangents))
       return result;
-    slow_rows(A);
-    lu_A.compute(A);
-    for (int j = 0; j < m; ++j) p_start[j] = ws.y[slow[j]];
-    if (!runner.run(ws, steps, nullptr, m)) return result;
-    slow_rows(G);
-    G = G * lu_A.inverse();  // ∂P_c(end)/∂P_c(window start)
-    lu_G.compute(Eigen::MatrixXd::Identity(m, m) - G);
+    Eigen::MatrixXd A(m, m);
+    for (int i = 0; i < m; ++i)
+      for (int j = 0; j < m; ++j) A(i, j) = ws.S_y[static_cast<std::size_t>(slow[i] * m + j)];
+    shooting.mark_start(ws);
+    if (!runner.run(ws, steps, nullptr, tangents)) return result;
+    if (warm) shooting.from_payload(start.start);
+    else shooting.from_tangents(A, ws);
+    if (start.periodic != nullptr) shooting.to_payload(start.periodic);
+    if (!std::isfinite(shooting.shoot(true, ws))) return fail(SolveStatus::kNonFinite);
   }
-  // δ = (I − G)⁻¹·(P_c(end) − P_c(start)); x ← x + S·δ if apply; returns max |δ_j|/|P_c,j|.
-  Eigen::VectorXd delta(m);
-  auto shoot = [&](bool apply) {
-    for (int j = 0; j < m; ++j) delta(j) = ws.y[slow[j]] - p_start[j];
-    delta = lu_G.solve(delta);
-    double worst = 0.0;
-    for (int j = 0; j < m; ++j)
-      worst = std::max(worst, std::fabs(delta(j)) / std::max(std::fabs(ws.y[slow[j]]), 1e-300));
-    if (apply && std::isfinite(worst)) {
-      const Eigen::VectorXd c = lu_A.solve(delta);  // in the tangents' own coordinates
-      for (std::size_t i = 0; i < n; ++i)
-        for (int j = 0; j < m; ++j) {
-          ws.y[i] += ws.S_y[i * m + j] * c(j);
-          ws.ydot[i] += ws.S_ydot[i * m + j] * c(j);
-        }
-    }
-    return worst;
-  };
-  if (m > 0 && !std::isfinite(shoot(true))) return fail(SolveStatus::kNonFinite);
+  result.warm = warm;
 
   std::vector<double> previous(n_obs), y0(n);
   while (result.cycles < options.max_cycles) {
-    for (std::size_t j = 0; j < slow.size(); ++j) p_start[j] = ws.y[slow[j]];
+    shooting.mark_start(ws);
     y0 = ws.y;
     if (!runner.run(ws, steps, &acc, 0)) return result;
     if (!finite_values(acc, n_obs, out)) return fail(SolveStatus::kNonFinite);
     double predicted = INFINITY;
     if (m > 0) {
-      predicted = std::max(shoot(false), observed_defect(observables, y0, ws.y, out));
+      predicted = std::max(shooting.shoot(false, ws), observed_defect(observables, y0, ws.y, out));
       if (!std::isfinite(predicted)) return fail(SolveStatus::kNonFinite);
     } else if (!slow.empty()) {  // plain cycling, assuming the slow decay λ ≤ 0.95 per cycle
       predicted = 0.0;
@@ -292,7 +350,13 @@ PeriodicSummary simulate_periodic(const Model& model, const SimulationSettings& 
       result.converged = true;
       return result;
     }
-    if (m > 0) shoot(true);  // chord step: the first cycle's G and S
+    if (warm && result.cycles >= options.warm_cycles) {  // the parent was too far: start cold
+      const PeriodicStart cold{nullptr, start.periodic};
+      result = simulate_periodic(model, s, params, options, observables, ws, out, cold);
+      result.warm_failed = true;
+      return result;
+    }
+    if (m > 0) shooting.shoot(true, ws);  // chord step: the window's G and M
   }
   return fail(SolveStatus::kNoPeriodicState);
 }

@@ -20,6 +20,12 @@
 //     estimate (I − G)⁻¹·(P_c(end) − P_c(start)) relative to P_c and the periodicity defect of
 //     the observed variables relative to their observables (this one sees ringing that the P_c
 //     do not). At or above the tolerance a chord step (same G, S) and another cycle follow.
+//  4. Warm start (samplers): an MCMC proposal lies near its parent particle. From the parent's
+//     payload — its periodic P_c at t₀, its G and M = S(t₁+T)·A⁻¹ — step 1 starts at the
+//     parent's P_c and step 2 runs without tangents (a tangent step costs as much as a plain
+//     one), shooting with the parent's G and M: ≈ 2.2 cycles instead of ≈ 3.4 cycle costs.
+//     The checked cycle and its tolerance are the same; a warm start that has not converged
+//     after warm_cycles gives way to a cold one.
 // Models without RCR outlets cycle until the observables change less than the tolerance.
 // Verified against 60-cycle runs in tests/lpn/test_periodic.cpp (≤ 1.4e-5 relative on the VMR
 // models over θ ∈ [−1, 1]).
@@ -37,13 +43,25 @@ struct PeriodicOptions {
   int max_cycles = 20;      // then the run fails (status kNoPeriodicState)
   bool shooting = true;     // false: plain cycling until the tolerance is met (reference)
   double offset = 0.2;      // tangents settle over offset·T before the shooting window
+  int warm_cycles = 4;      // a warm start gives up (and starts cold) after this many cycles
 };
+
+// Warm start (step 4 above). A payload is payload_size(model) doubles: P_c at t₀ (k), G (k×k,
+// column-major), M for y then ẏ (n×k each, row-major). The result depends only on (params,
+// start), never on what the workspace held before.
+struct PeriodicStart {
+  const double* start = nullptr;  // in: a parent's payload, or null: cold start
+  double* periodic = nullptr;     // out (if not null): this solve's payload
+};
+std::size_t payload_size(const Model& model);
 
 struct PeriodicSummary {
   SimulationSummary simulation;
   int cycles = 0;                // cardiac cycles integrated after the steady pre-run, rounded up
   double predicted_error = 0.0;  // error estimate of the last cycle (see above)
   bool converged = false;
+  bool warm = false;         // the observables come from a warm start (PeriodicStart)
+  bool warm_failed = false;  // a warm start did not converge in warm_cycles; cold result
 };
 
 // Runs cycles from the steady pre-run (or the file's initial state) until periodic and writes
@@ -52,7 +70,7 @@ struct PeriodicSummary {
 PeriodicSummary simulate_periodic(const Model& model, const SimulationSettings& settings,
                                   const double* params, const PeriodicOptions& options,
                                   const std::vector<Observable>& observables, Workspace& ws,
-                                  double* out);
+                                  double* out, const PeriodicStart& start = {});
 
 // The RCR capacitor pressure variables (the slow states), in element order.
 std::vector<int> capacitor_pressures(const Model& model);

@@ -16,6 +16,7 @@ struct SolveCounters {
   long steps = 0;
   long newton_iterations = 0;
   long factorizations = 0;
+  long tangent_steps = 0;  // GeneralizedAlpha::tangent calls
 };
 
 class Workspace {

@@ -83,6 +83,54 @@ TEST_CASE("periodic state of 0140_2001 matches a 60-cycle run to 1e-4 over theta
                          {{0.0}, {0.7, -1.0, 0.2}, {-0.8, 0.5, 1.0, -0.3}});
 }
 
+// Warm start (periodic.hpp, step 4): from a parent particle's payload, no tangent steps, the same
+// tolerance; a parent far away gives way to a cold start. Either way 1e-4 against 60 cycles, and
+// the result does not depend on what the workspace held before.
+TEST_CASE("periodic: a warm start from a nearby parent needs no tangents and matches a 60-cycle run") {
+  const io::LoadedModel m =
+      io::load_model_file(case_file("vmr/reference/0104_0001_optimal_from_0d.json").string());
+  lpn::SimulationSettings long_run = m.settings;
+  long_run.number_of_cardiac_cycles = 60;
+  const lpn::ForwardModel fm(*m.model, long_run);
+  const auto obs = observables_of(*m.model, fm);
+  lpn::Workspace ws(*m.model), other(*m.model);
+  const std::vector<double> child_theta{0.3, -0.2, 0.5, 0.1, -0.4};
+  const auto child = scaled_params(fm, child_theta);
+  std::vector<double> reference(obs.size()), out(obs.size()), again(obs.size());
+  REQUIRE(fm.evaluate(child.data(), obs, ws, reference.data()).status == lpn::SolveStatus::kOk);
+  std::vector<double> payload(lpn::payload_size(*m.model)), next(payload.size());
+  CHECK(payload.size() == 5 + 25 + 2 * 77 * 5);
+  for (const double step : {0.03, 0.1, 0.3, 2.0}) {
+    CAPTURE(step);
+    std::vector<double> parent_theta = child_theta;
+    for (std::size_t k = 0; k < parent_theta.size(); ++k) parent_theta[k] += (k % 2 ? step : -step);
+    const auto parent = scaled_params(fm, parent_theta);
+    REQUIRE(lpn::simulate_periodic(*m.model, m.settings, parent.data(), {}, obs, ws, out.data(),
+                                   {nullptr, payload.data()}).converged);
+    const long tangents = ws.counters.tangent_steps;
+    const auto warm = lpn::simulate_periodic(*m.model, m.settings, child.data(), {}, obs, ws,
+                                             out.data(), {payload.data(), next.data()});
+    REQUIRE(warm.simulation.status == lpn::SolveStatus::kOk);
+    CHECK(warm.converged);
+    MESSAGE("parent offset " << step << ": " << warm.cycles << " cycles, warm " << warm.warm
+                             << ", fell back " << warm.warm_failed);
+    if (step <= 0.3) {
+      CHECK(warm.warm);
+      CHECK(ws.counters.tangent_steps == tangents);
+      CHECK(warm.cycles <= 4);
+    }
+    for (std::size_t k = 0; k < obs.size(); ++k) {
+      CAPTURE(k);
+      CHECK(std::fabs(out[k] - reference[k]) <= 1e-4 * std::fabs(reference[k]));
+    }
+    // Same inputs from a workspace that last solved something else: the same bits.
+    lpn::simulate_periodic(*m.model, m.settings, parent.data(), {}, obs, other, again.data());
+    lpn::simulate_periodic(*m.model, m.settings, child.data(), {}, obs, other, again.data(),
+                           {payload.data(), nullptr});
+    CHECK(again == out);
+  }
+}
+
 // Plain cycling (no shooting) is the reference method the shooting replaces.
 TEST_CASE("periodic: plain cycling reaches the same observables, in many more cycles") {
   const io::LoadedModel m =
