@@ -237,6 +237,9 @@ CalibrationRunResult run_calibration(const WindkesselCalibration& problem,
   const std::vector<double> mean = summarize(problem, result.particles(), out, log);
   log.print("log-evidence %.4f, %ld likelihood evaluations (%ld failed), %.1f s\n", result.log_evidence(),
             run.evaluations, result.state.failed_evaluations(), seconds_since(t0));
+  if (problem.payload_size() > 0)
+    log.print("warm starts (this process): %ld evaluations from the parent's periodic state, %ld of them fell back to a cold start\n",
+              problem.warm_evaluations(), problem.warm_fallbacks());
   io::write_posterior_file(cfg.output, out);
   const int map = result.particles().map_index();
   run.map_model = map_model_path(cfg.output);

@@ -1,5 +1,6 @@
 #include "app/windkessel_calibration.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <numbers>
@@ -194,6 +195,10 @@ WindkesselCalibration::WindkesselCalibration(const json& cfg, const std::string&
     if (m.is_string() && m.get<std::string>() == "adaptive") o.mcmc_steps = 0;
     else o.mcmc_steps = static_cast<int>(r.number(m, "smc.mcmc_steps"));
   }
+  if (sm.contains("warm_start")) {
+    if (!sm.at("warm_start").is_boolean()) r.fail("smc.warm_start", "must be true or false");
+    config_.warm_start = sm.at("warm_start").get<bool>();
+  }
   if (sm.contains("seed")) o.seed = static_cast<std::uint64_t>(r.number(sm.at("seed"), "smc.seed"));
   o.threads = threads > 0 ? threads : 0;
   if (sm.contains("threads") && threads <= 0) o.threads = static_cast<int>(r.number(sm.at("threads"), "smc.threads"));
@@ -202,6 +207,12 @@ WindkesselCalibration::WindkesselCalibration(const json& cfg, const std::string&
   if (cfg.contains("output")) config_.output = r.string(cfg.at("output"), "output");
   config_.output_written = config_.output;
   config_.output = resolve_path(file, config_.output);
+
+  // Warm starts while a cloud's payloads stay small (≤ kMaxPayload doubles per particle).
+  constexpr std::size_t kMaxPayload = 4096;
+  const std::size_t lpn_payload = lpn::payload_size(model);
+  if (config_.warm_start && lpn_payload > 0 && lpn_payload <= kMaxPayload)
+    lpn_payload_ = static_cast<int>(lpn_payload);
 
   // Per-thread scratch, then the data (synthetic ones from the file's own values).
   const int n_threads = smc::resolve_threads(o.threads);
@@ -258,7 +269,7 @@ WindkesselCalibration::WindkesselCalibration(const json& cfg, const std::string&
                {"resampling", std::string(smc::to_string(o.resampling))},
                {"kernel", std::string(smc::to_string(o.kernel))},
                {"mcmc_steps", o.mcmc_steps == 0 ? json("adaptive") : json(o.mcmc_steps)},
-               {"seed", o.seed}}},
+               {"seed", o.seed}, {"warm_start", config_.warm_start}}},
       {"output", config_.output_written}};
 }
 
@@ -326,17 +337,46 @@ void WindkesselCalibration::apply(const double* theta, std::vector<double>& para
   }
 }
 
-bool WindkesselCalibration::observe(const double* theta, int thread_id, double* out) const {
+bool WindkesselCalibration::observe(const double* theta, int thread_id, double* out,
+                                    const lpn::PeriodicStart& start,
+                                    lpn::PeriodicSummary* summary) const {
   Scratch& s = scratch_[static_cast<std::size_t>(thread_id)];
   apply(theta, s.params);
-  const auto summary = lpn::simulate_periodic(*loaded_.model, loaded_.settings, s.params.data(),
-                                              periodic_, observables_, *s.ws, out);
-  return summary.simulation.status == lpn::SolveStatus::kOk;
+  const auto result = lpn::simulate_periodic(*loaded_.model, loaded_.settings, s.params.data(),
+                                             periodic_, observables_, *s.ws, out, start);
+  if (summary != nullptr) *summary = result;
+  return result.simulation.status == lpn::SolveStatus::kOk;
 }
 
-double WindkesselCalibration::evaluate(const double* theta, int /*d*/, int thread_id) const {
+int WindkesselCalibration::payload_size() const {
+  return lpn_payload_ > 0 ? 1 + dimension() + lpn_payload_ : 0;
+}
+
+double WindkesselCalibration::evaluate(const double* theta, int d, int thread_id) const {
+  return evaluate_warm(theta, d, thread_id, nullptr, nullptr);
+}
+
+double WindkesselCalibration::evaluate_warm(const double* theta, int d, int thread_id,
+                                            const double* parent, double* payload) const {
   Scratch& s = scratch_[static_cast<std::size_t>(thread_id)];
-  if (!observe(theta, thread_id, s.out.data())) return -INFINITY;
+  const bool has_payloads = lpn_payload_ > 0;
+  bool near = has_payloads && parent != nullptr && parent[0] == 1.0;
+  for (int k = 0; k < d && near; ++k) near = std::fabs(theta[k] - parent[1 + k]) <= kWarmReach;
+  const lpn::PeriodicStart start{near ? parent + 1 + d : nullptr,
+                                 has_payloads && payload != nullptr ? payload + 1 + d : nullptr};
+  lpn::PeriodicSummary summary;
+  const bool ok = observe(theta, thread_id, s.out.data(), start, &summary);
+  if (near) {
+    ++warm_evaluations_;
+    if (summary.warm_failed) ++warm_fallbacks_;
+  }
+  if (has_payloads && payload != nullptr) {
+    payload[0] = ok ? 1.0 : 0.0;
+    const double* ref = summary.warm ? parent + 1 : theta;  // where G and M come from
+    for (int k = 0; k < d; ++k) payload[1 + k] = ref[k];
+    if (!ok) std::fill(payload, payload + payload_size(), 0.0);
+  }
+  if (!ok) return -INFINITY;
   double ll = log_normalizer_;
   for (std::size_t k = 0; k < s.out.size(); ++k) {
     const double z = (config_.values[k] - s.out[k]) / sigma_[k];

@@ -8,6 +8,7 @@
 // ratio Rd/Rp and the time constant τ = Rd·C stay at the file's values.
 // Likelihood: y_i ~ N(m_i(θ), σ_i²) independently, σ_i = |y_i|/√SNR (SNR_i = y_i²/σ_i²),
 // normalizing constant included; a failed forward solve is ℓ = −∞.
+#include <atomic>
 #include <memory>
 #include <set>
 #include <string>
@@ -25,7 +26,7 @@ namespace kessel::app {
 
 // The keys of a config's "smc" object.
 inline const std::set<std::string> kSmcKeys = {"particles", "ess_target", "resampling", "kernel",
-                                               "mcmc_steps", "seed", "threads"};
+                                               "mcmc_steps", "seed", "threads", "warm_start"};
 
 struct ParameterGroup {
   std::string name;          // "RCR_0" or "RCR_0+RCR_1"
@@ -52,6 +53,7 @@ struct CalibrationConfig {
   bool from_model = false;
   double snr = 100.0;
   smc::SmcOptions smc;
+  bool warm_start = true;  // smc.warm_start: MCMC proposals start from their parent's periodic state
   std::string output = "posterior.h5";  // resolved
   std::string output_written;            // as written (or the default)
   nlohmann::json resolved;               // the config with every default filled in
@@ -79,8 +81,19 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   // The model's parameter vector for θ.
   void apply(const double* theta, std::vector<double>& params) const;
   // Observables at θ with the periodic-steady-state solver; false if the solve failed.
-  bool observe(const double* theta, int thread_id, double* out) const;
+  bool observe(const double* theta, int thread_id, double* out,
+               const lpn::PeriodicStart& start = {}, lpn::PeriodicSummary* summary = nullptr) const;
   double evaluate(const double* theta, int d, int thread_id) const override;
+  // Warm starts (smc::BatchPayloads): payload = [1 if valid, θ_ref (d), lpn payload], where
+  // θ_ref is where the payload's G and M were computed; a parent within kWarmReach of θ_ref in
+  // every θ_k starts the solve (lpn::PeriodicStart), else it starts cold.
+  int payload_size() const override;
+  double evaluate_warm(const double* theta, int d, int thread_id, const double* parent,
+                       double* payload) const override;
+  // Evaluations so far that started warm, and of those the ones that fell back to a cold start.
+  long warm_evaluations() const { return warm_evaluations_; }
+  long warm_fallbacks() const { return warm_fallbacks_; }
+  static constexpr double kWarmReach = 0.5;
   // The model file's JSON with the Windkessel values for θ (a ready-to-run svZeroDSolver input).
   nlohmann::json model_json(const double* theta) const;
 
@@ -98,6 +111,8 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   lpn::PeriodicOptions periodic_;
   std::vector<double> truth_;
   mutable std::vector<Scratch> scratch_;
+  int lpn_payload_ = 0;  // lpn::payload_size, 0 if warm starts are off
+  mutable std::atomic<long> warm_evaluations_{0}, warm_fallbacks_{0};
   void synthesize_from();
 };
 

@@ -15,7 +15,7 @@ namespace {
 
 static_assert(std::endian::native == std::endian::little, "checkpoints are little-endian");
 constexpr char kMagic[8] = {'K', 'S', 'L', 'C', 'K', 'P', 'T', '1'};
-constexpr std::uint32_t kFormatVersion = 1;
+constexpr std::uint32_t kFormatVersion = 2;  // 2: with the particles' warm-start payloads
 
 class Writer {
  public:
@@ -106,6 +106,8 @@ void write_smc_checkpoint(const std::string& path, const smc::SmcState& s, std::
   w.put(s.particles.log_weight);
   w.put(s.particles.log_likelihood);
   w.put(s.particles.log_prior);
+  w.put<std::int32_t>(static_cast<std::int32_t>(s.particles.payload.rows()));
+  w.put(s.particles.payload);
   w.put(s.adaptation.rw_scale);
   w.put(s.adaptation.imh_share);
   w.put(s.seed);
@@ -144,6 +146,11 @@ std::optional<SmcCheckpoint> read_smc_checkpoint(const std::string& path) {
   body.get(s.particles.log_weight);
   body.get(s.particles.log_likelihood);
   body.get(s.particles.log_prior);
+  const int p = body.get<std::int32_t>();
+  if (p < 0 || static_cast<double>(p) * n * 8.0 > static_cast<double>(bytes.size()))
+    in.fail("SMC checkpoint has an impossible payload size");
+  s.particles.payload.resize(p, n);
+  body.get(s.particles.payload);
   s.adaptation.rw_scale = body.get<double>();
   s.adaptation.imh_share = body.get<double>();
   s.seed = body.get<std::uint64_t>();

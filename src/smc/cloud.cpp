@@ -11,8 +11,9 @@
 
 namespace kessel::smc {
 
-void ParticleCloud::resize(int d, int n) {
+void ParticleCloud::resize(int d, int n, int p) {
   theta.resize(d, n);
+  payload.setZero(p, n);
   log_weight.resize(n);
   log_likelihood.resize(n);
   log_prior.resize(n);

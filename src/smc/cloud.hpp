@@ -16,10 +16,12 @@ struct ParticleCloud {
   Eigen::VectorXd log_weight;      // N
   Eigen::VectorXd log_likelihood;  // N, ℓ(θ_i)
   Eigen::VectorXd log_prior;       // N, log p(θ_i)
+  Eigen::MatrixXd payload;         // p × N warm-start payloads (likelihood.hpp), p = 0: none
 
   int size() const { return static_cast<int>(theta.cols()); }
   int dimension() const { return static_cast<int>(theta.rows()); }
-  void resize(int d, int n);
+  // Sizes every member for n particles of dimension d and payloads of p values (set to zero).
+  void resize(int d, int n, int p = 0);
 
   // W_i = w_i / Σ w_j.
   Eigen::VectorXd normalized_weights() const;

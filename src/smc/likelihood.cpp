@@ -2,6 +2,7 @@
 
 #include <omp.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -13,19 +14,31 @@ void LogLikelihood::evaluate_batch(const Eigen::Ref<const Eigen::MatrixXd>& thet
                                    const BatchContext& ctx) const {
   const int n = static_cast<int>(theta.cols());
   const int d = static_cast<int>(theta.rows());
+  const BatchPayloads& p = ctx.payloads;
   // Dynamic chunks: a forward solve's cost varies with θ (cycles to the periodic state, failed
   // solves), and resampled clouds keep similar θ next to each other, so equal static blocks
   // would leave one thread idle. The result does not depend on the schedule (one slot per j).
 #pragma omp parallel for schedule(dynamic, 16) num_threads(ctx.threads)
   for (int j = 0; j < n; ++j) {
+    const double* parent = p.parents != nullptr && p.parent != nullptr
+                               ? p.parents->col(p.parent[j]).data() : nullptr;
+    double* payload = p.out != nullptr ? p.out->col(j).data() : nullptr;
     double value;
     try {
-      value = evaluate(theta.col(j).data(), d, omp_get_thread_num());
+      value = evaluate_warm(theta.col(j).data(), d, omp_get_thread_num(), parent, payload);
     } catch (...) {
       value = std::numeric_limits<double>::quiet_NaN();
+      if (payload != nullptr) p.out->col(j).setZero();
     }
     loglik[j] = value;
   }
+}
+
+double LogLikelihood::evaluate_warm(const double* theta, int d, int thread_id,
+                                    const double* /*parent*/, double* payload) const {
+  if (payload != nullptr)
+    std::fill(payload, payload + payload_size(), 0.0);
+  return evaluate(theta, d, thread_id);
 }
 
 int resolve_threads(int requested) { return requested > 0 ? requested : omp_get_max_threads(); }

@@ -25,10 +25,23 @@
 
 namespace kessel::smc {
 
+// Warm-start payloads (optional). A likelihood whose evaluation is cheaper from a nearby earlier
+// one (a forward model's periodic state) declares payload_size() > 0. The engine then keeps one
+// payload per particle (ParticleCloud::payload, zeros = none), hands each MCMC proposal its
+// parent particle's, keeps the proposal's on acceptance, and copies payloads with resampling and
+// into checkpoints. ℓ may depend on the parent's payload only within the solver's tolerance; the
+// run stays reproducible because payloads travel with the particles, whatever the thread count.
+struct BatchPayloads {
+  const Eigen::MatrixXd* parents = nullptr;  // payload_size × N, the cloud's; null: no parents
+  const int* parent = nullptr;               // column j's parent particle: parents->col(parent[j])
+  Eigen::MatrixXd* out = nullptr;            // payload_size × n: column j writes its own; or null
+};
+
 struct BatchContext {
   int stage = 0;    // SMC stage (0 = the prior draws)
   int move = -1;    // MCMC move inside the stage, −1 for the prior draws
   int threads = 1;  // OpenMP threads the batch may use; thread_id < threads
+  BatchPayloads payloads = {};
 };
 
 class LogLikelihood {
@@ -37,6 +50,13 @@ class LogLikelihood {
 
   // ℓ(θ) for one parameter vector theta[0..d). Thread-safe (see above).
   virtual double evaluate(const double* theta, int d, int thread_id) const = 0;
+
+  // Warm starts (see BatchPayloads): values per payload, 0 = none.
+  virtual int payload_size() const { return 0; }
+  // ℓ(θ) started from `parent` (a payload, or null) that writes this evaluation's payload to
+  // `payload` (if not null; zeros when it has none to give). Default: evaluate().
+  virtual double evaluate_warm(const double* theta, int d, int thread_id, const double* parent,
+                               double* payload) const;
 
   // theta: d × n, column j is one parameter vector. Writes ℓ of column j to loglik[j].
   virtual void evaluate_batch(const Eigen::Ref<const Eigen::MatrixXd>& theta,

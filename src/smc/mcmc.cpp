@@ -37,6 +37,7 @@ Rejuvenator::Rejuvenator(const Prior& prior, const LogLikelihood& loglik, int pa
       white_proposal_norm2_(n_),
       proposal_(d_, n_),
       white_proposal_(d_, n_),
+      proposal_payload_(loglik.payload_size(), n_),
       batch_loglik_(n_),
       u_(n_),
       jump_(n_),
@@ -205,8 +206,9 @@ MoveStats Rejuvenator::move_impl(ParticleCloud& cloud, double zeta, double imh_s
     }
     eval_index_[n_eval++] = i;
   }
-  evaluate_counted(loglik_, proposal_.leftCols(n_eval), batch_loglik_.head(n_eval),
-                   {stage, move, threads_}, tally);
+  BatchContext ctx{stage, move, threads_};
+  if (proposal_payload_.rows() > 0) ctx.payloads = {&cloud.payload, eval_index_.data(), &proposal_payload_};
+  evaluate_counted(loglik_, proposal_.leftCols(n_eval), batch_loglik_.head(n_eval), ctx, tally);
 
   // 3. Accept or reject: log r = ζ(ℓ' − ℓ) + log p(θ') − log p(θ) [+ log q(θ) − log q(θ')].
 #pragma omp parallel for schedule(static) num_threads(threads_)
@@ -227,6 +229,7 @@ MoveStats Rejuvenator::move_impl(ParticleCloud& cloud, double zeta, double imh_s
     white_norm2_[i] = white_proposal_norm2_[k];
     cloud.log_likelihood[i] = ll;
     cloud.log_prior[i] = lp;
+    if (proposal_payload_.rows() > 0) cloud.payload.col(i) = proposal_payload_.col(k);
     accepted_[i] = 1;
   }
 

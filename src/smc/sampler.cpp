@@ -59,6 +59,7 @@ class Engine {
         callbacks_(callbacks),
         n_(options.particles),
         d_(prior.dimension()),
+        p_(loglik.payload_size()),
         threads_(resolve_threads(options.threads)),
         rejuvenator_(prior, loglik, n_, threads_),
         W_(n_),
@@ -68,6 +69,9 @@ class Engine {
     SmcResult result;
     result.threads = threads_;
     result.status = SmcStatus::kConverged;
+    ParticleCloud& cloud = state.particles;
+    if (state.stage >= 0 && (cloud.payload.rows() != p_ || cloud.payload.cols() != n_))
+      cloud.payload.setZero(p_, n_);  // a state without payloads: the next moves start cold
     while (!state.finished()) {
       if (state.stage >= options_.max_stages) {
         result.status = SmcStatus::kMaxStages;
@@ -112,7 +116,7 @@ class Engine {
   bool initialize(SmcState& state, StageRecord& record) {
     const auto start = Clock::now();
     ParticleCloud& c = state.particles;
-    c.resize(d_, n_);
+    c.resize(d_, n_, p_);
     const std::uint64_t prefix = stream_prefix(state.seed, StreamPurpose::kInit, 0, 0);
 #pragma omp parallel for schedule(static) num_threads(threads_)
     for (int i = 0; i < n_; ++i) {
@@ -122,7 +126,9 @@ class Engine {
     }
     c.log_weight.setZero();
     BatchTally tally;
-    evaluate_counted(loglik_, c.theta, c.log_likelihood, {0, -1, threads_}, tally);
+    BatchContext ctx{0, -1, threads_};
+    if (p_ > 0) ctx.payloads.out = &c.payload;
+    evaluate_counted(loglik_, c.theta, c.log_likelihood, ctx, tally);
     state.stage = 0;
     state.zeta = 0.0;
     state.log_evidence = 0.0;
@@ -167,7 +173,7 @@ class Engine {
       resample_offspring(options_.resampling, W_, n_, rng, counts_);
       offspring_to_ancestors(counts_, ancestors_);
       ParticleCloud& next = spare_;
-      next.resize(d_, n_);
+      next.resize(d_, n_, p_);
       detail::with_dimension(d_, [&](auto dim) {
         for (int i = 0; i < n_; ++i) {
           const int a = ancestors_[static_cast<std::size_t>(i)];
@@ -177,6 +183,7 @@ class Engine {
           next.log_prior[i] = c.log_prior[a];
         }
       });
+      for (int i = 0; i < n_ && p_ > 0; ++i) next.payload.col(i) = c.payload.col(ancestors_[static_cast<std::size_t>(i)]);
       next.log_weight.setZero();
       std::swap(c, next);
       record.resampled = true;
@@ -241,6 +248,7 @@ class Engine {
   const SmcCallbacks& callbacks_;
   int n_;
   int d_;
+  int p_;  // warm-start payload size (LogLikelihood::payload_size)
   int threads_;
   Rejuvenator rejuvenator_;
   Eigen::VectorXd W_;       // normalized weights of the current cloud

@@ -164,3 +164,35 @@ TEST_CASE("calibrate --checkpoint: a damaged checkpoint is set aside with a warn
   CHECK(fs::exists(ckpt.string() + ".corrupt"));
   CHECK(fs::exists(dir / "posterior.h5"));
 }
+
+// Warm starts (smc.warm_start, on by default): MCMC proposals start their periodic solve from the
+// parent particle's state. The log-likelihoods the sampler kept must be those of cold solves of
+// the same θ: the posterior predictive is re-solved cold, so ℓ recomputed from it must match.
+TEST_CASE("calibrate: warm-started likelihoods agree with cold solves of the same draws") {
+  const fs::path dir = scratch_dir("warm");
+  json cfg = small_config(dir / "warm.h5");  // two RCR outlets behind stenosed vessels
+  cfg["model"] = kessel::test::test_data("pipeline/geometric.json").string();
+  cfg["observations"]["from_model"] = kessel::test::test_data("pipeline/surrogate.json").string();
+  write(dir / "warm.json", cfg);
+  REQUIRE(run(dir / "warm.json", "--threads 2") == 0);
+  const std::string out = slurp(dir / "warm.json.stdout");
+  const auto at = out.find("warm starts (this process): ");
+  REQUIRE(at != std::string::npos);
+  const long warm = std::stol(out.substr(at + 28));
+  MESSAGE(out.substr(at, out.find('\n', at) - at));
+  CHECK(warm > 400);
+  const fs::path script = dir / "check.py";
+  std::ofstream(script) << R"(import sys, math, numpy as np, xarray as xr
+p = sys.argv[1]
+y_obs = xr.open_dataset(p, group="observed_data", engine="h5netcdf").y.values
+y = xr.open_dataset(p, group="posterior_predictive", engine="h5netcdf").y.values[0]
+ll = xr.open_dataset(p, group="sample_stats", engine="h5netcdf").log_likelihood.values[0]
+sigma = np.abs(y_obs) / math.sqrt(100.0)
+cold = -0.5 * (((y_obs - y) / sigma) ** 2).sum(axis=1) - np.log(sigma * math.sqrt(2 * math.pi)).sum()
+worst = np.abs(cold - ll).max()
+print("max |l_warm - l_cold| =", worst)
+assert worst < 1e-2, worst
+)";
+  const std::string cmd = "/usr/bin/python3 " + script.string() + " " + (dir / "warm.h5").string();
+  CHECK(std::system(cmd.c_str()) == 0);
+}

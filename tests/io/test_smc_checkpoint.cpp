@@ -45,6 +45,7 @@ void check_same_state(const smc::SmcState& a, const smc::SmcState& b) {
   CHECK(same_bits(a.particles.log_weight, b.particles.log_weight));
   CHECK(same_bits(a.particles.log_likelihood, b.particles.log_likelihood));
   CHECK(same_bits(a.particles.log_prior, b.particles.log_prior));
+  CHECK(same_bits(a.particles.payload, b.particles.payload));
   CHECK(a.adaptation.rw_scale == b.adaptation.rw_scale);
   CHECK(a.adaptation.imh_share == b.adaptation.imh_share);
   CHECK(a.seed == b.seed);
@@ -70,11 +71,13 @@ TEST_CASE("an SMC checkpoint stores the state bit for bit") {
   const smc::SmcResult stopped = smc::run(target.prior, target, small_options(), cb);
   REQUIRE(stopped.status == smc::SmcStatus::kStopped);
   const fs::path file = scratch("state.ckpt");
-  io::write_smc_checkpoint(file.string(), stopped.state, 0x1234abcdULL);
+  smc::SmcState state = stopped.state;  // with warm-start payloads (smc/likelihood.hpp)
+  state.particles.payload = Eigen::MatrixXd::Random(7, state.particles.size());
+  io::write_smc_checkpoint(file.string(), state, 0x1234abcdULL);
   const auto back = io::read_smc_checkpoint(file.string());
   REQUIRE(back.has_value());
   CHECK(back->identity == 0x1234abcdULL);
-  check_same_state(stopped.state, back->state);
+  check_same_state(state, back->state);
   CHECK_FALSE(fs::exists(file.string() + ".tmp"));
   CHECK_FALSE(io::read_smc_checkpoint(scratch("missing.ckpt").string()).has_value());
 }

@@ -385,3 +385,58 @@ TEST_CASE("dimension 1 and 10 (the run-time-dimension code path) recover an isot
     CHECK(std::fabs(r.log_evidence() + d * std::log(8.0)) < 0.3);
   }
 }
+
+namespace {
+
+// Gaussian5 with warm-start payloads [θ of the evaluation, its chain length]: ℓ depends on the
+// parent's payload by 1e-12·length, as a forward solve started from a parent depends on it within
+// its tolerance.
+struct WarmGaussian5 final : LogLikelihood {
+  Gaussian5 base;
+  mutable std::atomic<long> with_parent{0}, without_parent{0};
+  int payload_size() const override { return 6; }
+  double evaluate(const double* theta, int d, int t) const override { return base.evaluate(theta, d, t); }
+  double evaluate_warm(const double* theta, int d, int t, const double* parent,
+                       double* payload) const override {
+    ++(parent != nullptr ? with_parent : without_parent);
+    const double length = parent != nullptr ? parent[5] + 1.0 : 0.0;
+    std::copy(theta, theta + d, payload);
+    payload[5] = length;
+    return base.evaluate(theta, d, t) + 1e-12 * length;
+  }
+};
+
+}  // namespace
+
+TEST_CASE("warm-start payloads travel with their particles, on any thread count") {
+  const WarmGaussian5 one_thread, three_threads;
+  SmcOptions options = small_options(2000, 13);
+  const SmcResult a = run(one_thread.base.prior, one_thread, options);
+  options.threads = 3;
+  const SmcResult b = run(three_threads.base.prior, three_threads, options);
+  REQUIRE(a.converged());
+  check_identical(a, b);
+  CHECK(same_bits(a.particles().payload, b.particles().payload));
+  // Every particle's payload is the one its own θ produced (accepted moves and resampling copy
+  // it); every evaluation after the prior draws had a parent.
+  const ParticleCloud& c = a.particles();
+  REQUIRE(c.payload.rows() == 6);
+  CHECK(same_bits(Eigen::MatrixXd(c.payload.topRows(5)), c.theta));
+  CHECK(c.payload.row(5).maxCoeff() >= 1.0);
+  CHECK(one_thread.without_parent == options.particles);
+  CHECK(one_thread.with_parent == a.state.evaluations() - options.particles);
+  // A resumed run gets the payloads back from the state and ends with the same bytes.
+  std::vector<SmcState> states;
+  SmcCallbacks keep;
+  keep.stage = [&](const SmcState& s) {
+    states.push_back(s);
+    return true;
+  };
+  options.threads = 1;
+  const WarmGaussian5 again;
+  run(again.base.prior, again, options, keep);
+  REQUIRE(states.size() > 3);
+  const SmcResult resumed = resume(states[2], again.base.prior, again, options);
+  check_identical(a, resumed);
+  CHECK(same_bits(a.particles().payload, resumed.particles().payload));
+}
