@@ -93,7 +93,7 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   // Evaluations so far that started warm, and of those the ones that fell back to a cold start.
   long warm_evaluations() const { return warm_evaluations_; }
   long warm_fallbacks() const { return warm_fallbacks_; }
-  static constexpr double kWarmReach = 0.5;
+  static constexpr double kWarmReach = 1.0;
   // The model file's JSON with the Windkessel values for θ (a ready-to-run svZeroDSolver input).
   nlohmann::json model_json(const double* theta) const;
 

@@ -2,7 +2,6 @@
 
 #include <Eigen/Dense>
 #include <cmath>
-#include <cstdio>
 #include <cstdlib>
 
 #include "lpn/assembly.hpp"
@@ -264,6 +263,55 @@ struct Shooting {
   }
 };
 
+// Anderson(1) acceleration of the chord iteration x ← g(x) (checked cycle, then chord step): a
+// slow mode the P_c shooting does not hold (vessel capacitors behind large outlet resistances)
+// makes the chord converge only linearly; one secant step along the last two iterates removes
+// its dominant part. f = g(x) − x on the P_c and the observed variables, scaled by P_c and by
+// the observables (the error estimate's own scales).
+struct Anderson {
+  std::vector<int> vars;       // P_c, then the observed variables
+  std::vector<double> scale;   // per entry of vars
+  std::vector<double> g_prev, f_prev, f;  // g(x_{k−1}) (y then ẏ), f_{k−1}, f_k
+  bool have_prev = false;
+
+  Anderson(const std::vector<int>& slow, const std::vector<Observable>& observables) : vars(slow) {
+    for (const auto& o : observables) vars.push_back(o.variable);
+  }
+  // ws holds g(x_k); x0 is x_k. Replaces ws by the accelerated iterate.
+  void step(const std::vector<double>& x0, const double* out, std::size_t m, Workspace& ws) {
+    const std::size_t n = ws.y.size(), k = vars.size();
+    f.resize(k);
+    for (std::size_t i = 0; i < k; ++i) {
+      const auto v = static_cast<std::size_t>(vars[i]);
+      const double s = i < m ? std::fabs(ws.y[v]) : std::fabs(out[i - m]);
+      f[i] = (ws.y[v] - x0[v]) / std::max(s, 1e-300);
+    }
+    std::vector<double> g(2 * n);
+    std::copy(ws.y.begin(), ws.y.end(), g.begin());
+    std::copy(ws.ydot.begin(), ws.ydot.end(), g.begin() + static_cast<std::ptrdiff_t>(n));
+    if (have_prev) {
+      double num = 0.0, den = 0.0, ff = 0.0, fp = 0.0;
+      for (std::size_t i = 0; i < k; ++i) {
+        const double d = f[i] - f_prev[i];
+        num += f[i] * d;
+        den += d * d;
+        ff += f[i] * f[i];
+        fp += f_prev[i] * f_prev[i];
+      }
+      const double gamma = den > 0.0 ? num / den : 0.0;
+      if (ff > 0.01 * fp && std::isfinite(gamma) && std::fabs(gamma) <= 10.0) {
+        for (std::size_t i = 0; i < n; ++i) {
+          ws.y[i] -= gamma * (g[i] - g_prev[i]);
+          ws.ydot[i] -= gamma * (g[n + i] - g_prev[n + i]);
+        }
+      }
+    }
+    g_prev.swap(g);
+    f_prev = f;
+    have_prev = true;
+  }
+};
+
 }  // namespace
 
 std::size_t payload_size(const Model& model) {
@@ -327,6 +375,7 @@ PeriodicSummary simulate_periodic(const Model& model, const SimulationSettings& 
   result.warm = warm;
 
   std::vector<double> previous(n_obs), y0(n);
+  Anderson anderson(slow, observables);
   while (result.cycles < options.max_cycles) {
     shooting.mark_start(ws);
     y0 = ws.y;
@@ -356,7 +405,10 @@ PeriodicSummary simulate_periodic(const Model& model, const SimulationSettings& 
       result.warm_failed = true;
       return result;
     }
-    if (m > 0) shooting.shoot(true, ws);  // chord step: the window's G and M
+    if (m > 0) {
+      shooting.shoot(true, ws);  // chord step: the window's G and M
+      anderson.step(y0, out, static_cast<std::size_t>(m), ws);
+    }
   }
   return fail(SolveStatus::kNoPeriodicState);
 }

@@ -19,7 +19,10 @@
 //     one period are those of the period). Its error estimate is the larger of the Newton
 //     estimate (I − G)⁻¹·(P_c(end) − P_c(start)) relative to P_c and the periodicity defect of
 //     the observed variables relative to their observables (this one sees ringing that the P_c
-//     do not). At or above the tolerance a chord step (same G, S) and another cycle follow.
+//     do not). At or above the tolerance a chord step (same G, S) and another cycle follow,
+//     Anderson-accelerated (depth 1) over the successive iterates: behind large outlet
+//     resistances (the edges of the SMC's prior box) vessel capacitors become slow modes that
+//     the P_c shooting does not hold, and the plain chord then converges only linearly.
 //  4. Warm start (samplers): an MCMC proposal lies near its parent particle. From the parent's
 //     payload — its periodic P_c at t₀, its G and M = S(t₁+T)·A⁻¹ — step 1 starts at the
 //     parent's P_c and step 2 runs without tangents (a tangent step costs as much as a plain
@@ -27,8 +30,8 @@
 //     The checked cycle and its tolerance are the same; a warm start that has not converged
 //     after warm_cycles gives way to a cold one.
 // Models without RCR outlets cycle until the observables change less than the tolerance.
-// Verified against 60-cycle runs in tests/lpn/test_periodic.cpp (≤ 1.4e-5 relative on the VMR
-// models over θ ∈ [−1, 1]).
+// Verified against 60-cycle runs in tests/lpn/test_periodic.cpp (1e-4 relative on the VMR models
+// over θ ∈ [−1, 1], at the edges of the prior box, and from warm starts).
 #include <vector>
 
 #include "lpn/model.hpp"
@@ -43,7 +46,7 @@ struct PeriodicOptions {
   int max_cycles = 20;      // then the run fails (status kNoPeriodicState)
   bool shooting = true;     // false: plain cycling until the tolerance is met (reference)
   double offset = 0.2;      // tangents settle over offset·T before the shooting window
-  int warm_cycles = 4;      // a warm start gives up (and starts cold) after this many cycles
+  int warm_cycles = 12;     // a warm start not converged after this many cycles restarts cold
 };
 
 // Warm start (step 4 above). A payload is payload_size(model) doubles: P_c at t₀ (k), G (k×k,

@@ -44,7 +44,9 @@ std::vector<double> scaled_params(const lpn::ForwardModel& fm, const std::vector
   return params;
 }
 
-void check_against_long_run(const char* file, const std::vector<std::vector<double>>& thetas) {
+// max_cycles: 5 = 0.2 + 1 with tangents, then 1 to 3 checked cycles.
+void check_against_long_run(const char* file, const std::vector<std::vector<double>>& thetas,
+                            int max_cycles = 5) {
   const io::LoadedModel m = io::load_model_file(case_file(file).string());
   lpn::SimulationSettings long_run = m.settings;
   long_run.number_of_cardiac_cycles = 60;  // 0.61⁶⁰ ≈ 1e-13: periodic to round-off
@@ -61,7 +63,7 @@ void check_against_long_run(const char* file, const std::vector<std::vector<doub
     CHECK(summary.converged);
     MESSAGE(std::string(file) << " theta[0] " << theta[0] << ": " << summary.cycles << " cycles, estimate "
                  << summary.predicted_error);
-    CHECK(summary.cycles <= 5);  // 0.2 + 1 with tangents, then 1 to 3 checked cycles
+    CHECK(summary.cycles <= max_cycles);
     for (std::size_t k = 0; k < obs.size(); ++k) {
       CAPTURE(k);
       CHECK(std::fabs(fast[k] - reference[k]) <= 1e-4 * std::fabs(reference[k]));
@@ -76,6 +78,17 @@ TEST_CASE("periodic state of 0104_0001 matches a 60-cycle run to 1e-4 over theta
   check_against_long_run("vmr/reference/0104_0001_optimal_from_0d.json",
                          {{0.0}, {1.0}, {-1.0}, {-0.46, -0.80, 0.77, -0.21, -0.49},
                           {0.9, -0.9, 0.3, -0.6, 0.0}});
+}
+
+// The SMC's first stages sample the whole prior box [7, 13] (θ ≈ ±3 around the file's values).
+// Behind 10–20× outlet resistances the vessel capacitors become slow modes that the P_c shooting
+// does not hold, and the chord iteration converges only linearly; Anderson acceleration keeps it
+// to a few cycles (without it one of these needed more than 20).
+TEST_CASE("periodic state of 0104_0001 matches a 60-cycle run to 1e-4 at the edges of the prior box") {
+  check_against_long_run("vmr/reference/0104_0001_optimal_from_0d.json",
+                         {{2.5, -2.0, 1.5, 2.8, -1.2}, {-2.5, 2.0, 2.2, -1.9, 2.6},
+                          {2.9, 2.9, -2.9, 2.9, 2.9}, {-2.9}},
+                         9);
 }
 
 TEST_CASE("periodic state of 0140_2001 matches a 60-cycle run to 1e-4 over theta in [-1, 1]") {
