@@ -53,7 +53,7 @@ struct CalibrationConfig {
   bool from_model = false;
   double snr = 100.0;
   smc::SmcOptions smc;
-  bool warm_start = true;  // smc.warm_start: MCMC proposals start from their parent's periodic state
+  bool warm_start = false;  // smc.warm_start: MCMC proposals start from their parent's periodic state
   std::string output = "posterior.h5";  // resolved
   std::string output_written;            // as written (or the default)
   nlohmann::json resolved;               // the config with every default filled in

@@ -109,6 +109,7 @@ TEST_CASE("calibrate refuses bad configs with exit code 2 and writes nothing") {
       {"bad prior", [](json& c) { c["parameters"]["prior"] = {{"lower", 3.0}, {"upper", 2.0}}; },
        "parameters.prior"},
       {"snr", [](json& c) { c["observations"]["snr"] = 0; }, "observations.snr"},
+      {"warm_start", [](json& c) { c["smc"]["warm_start"] = "yes"; }, "smc.warm_start"},
       {"values count",
        [](json& c) {
          c["observations"]["from_model"] = false;
@@ -165,7 +166,7 @@ TEST_CASE("calibrate --checkpoint: a damaged checkpoint is set aside with a warn
   CHECK(fs::exists(dir / "posterior.h5"));
 }
 
-// Warm starts (smc.warm_start, on by default): MCMC proposals start their periodic solve from the
+// Warm starts (smc.warm_start): MCMC proposals start their periodic solve from the
 // parent particle's state. The log-likelihoods the sampler kept must be those of cold solves of
 // the same θ: the posterior predictive is re-solved cold, so ℓ recomputed from it must match.
 TEST_CASE("calibrate: warm-started likelihoods agree with cold solves of the same draws") {
@@ -173,6 +174,7 @@ TEST_CASE("calibrate: warm-started likelihoods agree with cold solves of the sam
   json cfg = small_config(dir / "warm.h5");  // two RCR outlets behind stenosed vessels
   cfg["model"] = kessel::test::test_data("pipeline/geometric.json").string();
   cfg["observations"]["from_model"] = kessel::test::test_data("pipeline/surrogate.json").string();
+  cfg["smc"]["warm_start"] = true;
   write(dir / "warm.json", cfg);
   REQUIRE(run(dir / "warm.json", "--threads 2") == 0);
   const std::string out = slurp(dir / "warm.json.stdout");
