@@ -5,7 +5,8 @@
 // Reports per scenario and start the median thread CPU time, mean cycles, fallbacks to a cold
 // start and the largest relative error on any observable against a 60-cycle plain run.
 // Machine-independent figures: run under callgrind with --collect-atstart=no; only the timed
-// child solves are collected (CALLGRIND_TOGGLE_COLLECT), and --mode cold|warm picks one start.
+// child solves are collected (CALLGRIND_TOGGLE_COLLECT), --mode cold|warm picks one start and
+// --scenario I (0–3) one scenario.
 // Last output line: one JSON object with the figures.
 #if __has_include(<valgrind/callgrind.h>)
 #include <valgrind/callgrind.h>
@@ -39,6 +40,7 @@ struct Scenario {
 };
 
 struct Row {
+  int id = 0;  // scenario index
   std::string scenario, start;
   double ms = 0.0, cycles = 0.0, max_error = 0.0;
   int fallbacks = 0, failures = 0;
@@ -60,11 +62,11 @@ class Bench {
       obs_.push_back({model.node_flow(model.element(o.element).inlet_nodes()[0]), lpn::Statistic::kMean});
   }
 
-  std::vector<Row> run(const Scenario& sc, int draws, bool cold, bool warm) {
+  std::vector<Row> run(int id, const Scenario& sc, int draws, bool cold, bool warm) {
     std::mt19937_64 gen(2026);
     std::uniform_real_distribution<double> uniform(-sc.half_width, sc.half_width);
     std::normal_distribution<double> normal(0.0, 1.0);
-    Row rc{sc.name, "cold"}, rw{sc.name, "warm"};
+    Row rc{id, sc.name, "cold"}, rw{id, sc.name, "warm"};
     std::vector<double> tc, tw;
     std::vector<double> payload(lpn::payload_size(*m_.model)), next(payload.size());
     std::vector<double> reference(obs_.size()), out(obs_.size());
@@ -127,11 +129,12 @@ class Bench {
 }  // namespace
 
 int main(int argc, char** argv) {
-  int draws = 10;
+  int draws = 10, only = -1;
   std::string mode = "both";
   for (int i = 1; i + 1 < argc; ++i) {
     if (std::string(argv[i]) == "--draws") draws = std::stoi(argv[i + 1]);
     if (std::string(argv[i]) == "--mode") mode = argv[i + 1];
+    if (std::string(argv[i]) == "--scenario") only = std::stoi(argv[i + 1]);
   }
   const std::string rel = "svzerod/vmr/reference/0104_0001_optimal_from_0d.json";
   const fs::path shared = fs::path(KESSEL_SHARED_CASES) / rel;
@@ -141,18 +144,19 @@ int main(int argc, char** argv) {
                                 {"posterior, large step", 0.2, 0.3},
                                 {"prior box edge", 2.0, 0.3}};
   std::vector<Row> rows;
-  for (const auto& sc : scenarios)
-    for (const Row& r : bench.run(sc, draws, mode != "warm", mode != "cold")) rows.push_back(r);
+  for (int i = 0; i < 4; ++i)
+    if (only < 0 || only == i)
+      for (const Row& r : bench.run(i, scenarios[i], draws, mode != "warm", mode != "cold")) rows.push_back(r);
   std::printf("%-24s %-5s %10s %8s %10s %14s %9s\n", "scenario", "start", "ms (med)", "cycles",
               "fallbacks", "max rel. err", "failures");
   for (const Row& r : rows)
     std::printf("%-24s %-5s %10.3f %8.2f %10d %14.2e %9d\n", r.scenario.c_str(), r.start.c_str(),
                 r.ms, r.cycles, r.fallbacks, r.max_error, r.failures);
   std::printf("{\"benchmark\": \"warm_start\", \"draws\": %d", draws);
-  for (std::size_t i = 0; i < rows.size(); ++i)
-    std::printf(", \"%zu_%s_ms\": %.4f, \"%zu_%s_cycles\": %.2f, \"%zu_%s_max_rel_error\": %.3e, \"%zu_%s_fallbacks\": %d",
-                i / 2, rows[i].start.c_str(), rows[i].ms, i / 2, rows[i].start.c_str(), rows[i].cycles,
-                i / 2, rows[i].start.c_str(), rows[i].max_error, i / 2, rows[i].start.c_str(), rows[i].fallbacks);
+  for (const Row& r : rows)
+    std::printf(", \"%d_%s_ms\": %.4f, \"%d_%s_cycles\": %.2f, \"%d_%s_max_rel_error\": %.3e, \"%d_%s_fallbacks\": %d",
+                r.id, r.start.c_str(), r.ms, r.id, r.start.c_str(), r.cycles, r.id, r.start.c_str(),
+                r.max_error, r.id, r.start.c_str(), r.fallbacks);
   std::printf("}\n");
   return 0;
 }
