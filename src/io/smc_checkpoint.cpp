@@ -30,6 +30,7 @@ class Writer {
 
  private:
   void raw(const double* p, Eigen::Index n) {
+    if (n == 0) return;  // an empty matrix's data() may be null
     bytes_.append(reinterpret_cast<const char*>(p), static_cast<std::size_t>(n) * sizeof(double));
   }
   std::string bytes_;
@@ -51,6 +52,7 @@ class Reader {
 
  private:
   void take(void* dst, std::size_t n) {
+    if (n == 0) return;  // an empty matrix's data() may be null
     if (bytes_.size() - pos_ < n) fail("SMC checkpoint is truncated");
     std::memcpy(dst, bytes_.data() + pos_, n);
     pos_ += n;

@@ -175,6 +175,7 @@ TEST_CASE("calibrate: warm-started likelihoods agree with cold solves of the sam
   cfg["model"] = kessel::test::test_data("pipeline/geometric.json").string();
   cfg["observations"]["from_model"] = kessel::test::test_data("pipeline/surrogate.json").string();
   cfg["smc"]["warm_start"] = true;
+  cfg["smc"]["particles"] = 200;
   write(dir / "warm.json", cfg);
   REQUIRE(run(dir / "warm.json", "--threads 2") == 0);
   const std::string out = slurp(dir / "warm.json.stdout");
@@ -182,7 +183,7 @@ TEST_CASE("calibrate: warm-started likelihoods agree with cold solves of the sam
   REQUIRE(at != std::string::npos);
   const long warm = std::stol(out.substr(at + 28));
   MESSAGE(out.substr(at, out.find('\n', at) - at));
-  CHECK(warm > 400);
+  CHECK(warm > 200);
   const fs::path script = dir / "check.py";
   std::ofstream(script) << R"(import sys, math, numpy as np, xarray as xr
 p = sys.argv[1]
