@@ -2,7 +2,6 @@
 
 #include <Eigen/Dense>
 #include <cmath>
-#include <cstdlib>
 
 #include "lpn/assembly.hpp"
 #include "lpn/elements/rcr_bc.hpp"
@@ -269,9 +268,8 @@ struct Shooting {
 // its dominant part. f = g(x) − x on the P_c and the observed variables, scaled by P_c and by
 // the observables (the error estimate's own scales).
 struct Anderson {
-  std::vector<int> vars;       // P_c, then the observed variables
-  std::vector<double> scale;   // per entry of vars
-  std::vector<double> g_prev, f_prev, f;  // g(x_{k−1}) (y then ẏ), f_{k−1}, f_k
+  std::vector<int> vars;  // P_c, then the observed variables
+  std::vector<double> g, g_prev, f, f_prev;  // g(x_k), g(x_{k−1}) (y then ẏ), f_k, f_{k−1}
   bool have_prev = false;
 
   Anderson(const std::vector<int>& slow, const std::vector<Observable>& observables) : vars(slow) {
@@ -286,7 +284,7 @@ struct Anderson {
       const double s = i < m ? std::fabs(ws.y[v]) : std::fabs(out[i - m]);
       f[i] = (ws.y[v] - x0[v]) / std::max(s, 1e-300);
     }
-    std::vector<double> g(2 * n);
+    g.resize(2 * n);
     std::copy(ws.y.begin(), ws.y.end(), g.begin());
     std::copy(ws.ydot.begin(), ws.ydot.end(), g.begin() + static_cast<std::ptrdiff_t>(n));
     if (have_prev) {
@@ -362,8 +360,8 @@ PeriodicSummary simulate_periodic(const Model& model, const SimulationSettings& 
     const int tangents = warm ? 0 : m;
     if (!runner.run(ws, static_cast<int>(std::lround(options.offset * steps)), nullptr, tangents))
       return result;
-    Eigen::MatrixXd A(m, m);
-    for (int i = 0; i < m; ++i)
+    Eigen::MatrixXd A(m, m);  // slow rows of the tangents at the window start (cold only)
+    for (int i = 0; i < m && !warm; ++i)
       for (int j = 0; j < m; ++j) A(i, j) = ws.S_y[static_cast<std::size_t>(slow[i] * m + j)];
     shooting.mark_start(ws);
     if (!runner.run(ws, steps, nullptr, tangents)) return result;
