@@ -2,6 +2,7 @@
 
 #include <bit>
 #include <cstring>
+#include <limits>
 #include <filesystem>
 #include <type_traits>
 
@@ -15,7 +16,8 @@ namespace {
 
 static_assert(std::endian::native == std::endian::little, "checkpoints are little-endian");
 constexpr char kMagic[8] = {'K', 'S', 'L', 'C', 'K', 'P', 'T', '1'};
-constexpr std::uint32_t kFormatVersion = 2;  // 2: with the particles' warm-start payloads
+// 2: with the particles' warm-start payloads; 3: with the surrogate ℓ̃ (delayed acceptance)
+constexpr std::uint32_t kFormatVersion = 3;
 
 class Writer {
  public:
@@ -71,7 +73,9 @@ void put_record(Writer& w, const smc::StageRecord& r) {
   for (double x : {r.acceptance_rate, r.rw_acceptance, r.imh_acceptance, r.imh_share, r.rw_scale,
                    r.decorrelation})
     w.put(x);
-  for (long x : {r.evaluations, r.failed_evaluations, r.outside_support}) w.put<std::int64_t>(x);
+  for (long x : {r.evaluations, r.failed_evaluations, r.outside_support, r.surrogate_evaluations,
+                 r.screened})
+    w.put<std::int64_t>(x);
   for (double x : {r.log_evidence_increment, r.log_evidence, r.seconds, r.likelihood_seconds}) w.put(x);
 }
 
@@ -85,7 +89,8 @@ smc::StageRecord get_record(Reader& in) {
   for (double* x : {&r.acceptance_rate, &r.rw_acceptance, &r.imh_acceptance, &r.imh_share,
                     &r.rw_scale, &r.decorrelation})
     *x = in.get<double>();
-  for (long* x : {&r.evaluations, &r.failed_evaluations, &r.outside_support})
+  for (long* x : {&r.evaluations, &r.failed_evaluations, &r.outside_support,
+                  &r.surrogate_evaluations, &r.screened})
     *x = static_cast<long>(in.get<std::int64_t>());
   for (double* x : {&r.log_evidence_increment, &r.log_evidence, &r.seconds, &r.likelihood_seconds})
     *x = in.get<double>();
@@ -108,6 +113,9 @@ void write_smc_checkpoint(const std::string& path, const smc::SmcState& s, std::
   w.put(s.particles.log_weight);
   w.put(s.particles.log_likelihood);
   w.put(s.particles.log_prior);
+  const Eigen::VectorXd& lt = s.particles.surrogate_log_likelihood;  // NaN: not evaluated
+  w.put(lt.size() == s.particles.size()
+            ? lt : Eigen::VectorXd::Constant(s.particles.size(), std::numeric_limits<double>::quiet_NaN()).eval());
   w.put<std::int32_t>(static_cast<std::int32_t>(s.particles.payload.rows()));
   w.put(s.particles.payload);
   w.put(s.adaptation.rw_scale);
@@ -148,6 +156,7 @@ std::optional<SmcCheckpoint> read_smc_checkpoint(const std::string& path) {
   body.get(s.particles.log_weight);
   body.get(s.particles.log_likelihood);
   body.get(s.particles.log_prior);
+  body.get(s.particles.surrogate_log_likelihood);
   const int p = body.get<std::int32_t>();
   if (p < 0 || static_cast<double>(p) * n * 8.0 > static_cast<double>(bytes.size()))
     in.fail("SMC checkpoint has an impossible payload size");

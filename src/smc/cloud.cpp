@@ -14,6 +14,7 @@ namespace kessel::smc {
 void ParticleCloud::resize(int d, int n, int p) {
   theta.resize(d, n);
   payload.setZero(p, n);
+  surrogate_log_likelihood.setConstant(n, std::numeric_limits<double>::quiet_NaN());
   log_weight.resize(n);
   log_likelihood.resize(n);
   log_prior.resize(n);

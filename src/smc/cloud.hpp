@@ -17,10 +17,14 @@ struct ParticleCloud {
   Eigen::VectorXd log_likelihood;  // N, ℓ(θ_i)
   Eigen::VectorXd log_prior;       // N, log p(θ_i)
   Eigen::MatrixXd payload;         // p × N warm-start payloads (likelihood.hpp), p = 0: none
+  // N, ℓ̃(θ_i) of the likelihood's surrogate (delayed acceptance, mcmc.hpp); NaN = not yet
+  // evaluated. Where ℓ̃ failed it holds ℓ (the surrogate is then defined as ℓ itself).
+  Eigen::VectorXd surrogate_log_likelihood;
 
   int size() const { return static_cast<int>(theta.cols()); }
   int dimension() const { return static_cast<int>(theta.rows()); }
-  // Sizes every member for n particles of dimension d and payloads of p values (set to zero).
+  // Sizes every member for n particles of dimension d and payloads of p values (set to zero;
+  // surrogate_log_likelihood to NaN).
   void resize(int d, int n, int p = 0);
 
   // W_i = w_i / Σ w_j.

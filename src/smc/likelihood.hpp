@@ -58,6 +58,15 @@ class LogLikelihood {
   virtual double evaluate_warm(const double* theta, int d, int thread_id, const double* parent,
                                double* payload) const;
 
+  // Delayed acceptance (optional; mcmc.hpp): a cheap approximation ℓ̃ of ℓ — any deterministic
+  // function of θ, e.g. the same forward model on a coarser time grid — that screens MCMC
+  // proposals before ℓ is computed. The posterior stays exact whatever ℓ̃'s error; a good ℓ̃ only
+  // makes the screening efficient. Null: none. The surrogate must outlive this object and is
+  // called with the same thread ids (never concurrently with this likelihood's own batches).
+  virtual const LogLikelihood* surrogate() const { return nullptr; }
+  // Cost of one ℓ̃ evaluation relative to one of ℓ (the mixture kernel's cost per jump).
+  virtual double surrogate_cost() const { return 1.0; }
+
   // theta: d × n, column j is one parameter vector. Writes ℓ of column j to loglik[j].
   virtual void evaluate_batch(const Eigen::Ref<const Eigen::MatrixXd>& theta,
                               Eigen::Ref<Eigen::VectorXd> loglik, const BatchContext& ctx) const;

@@ -20,6 +20,9 @@ MoveStats& MoveStats::operator+=(const MoveStats& o) {
   evaluations_rw += o.evaluations_rw;
   evaluations_imh += o.evaluations_imh;
   outside_support += o.outside_support;
+  surrogate_evaluations_rw += o.surrogate_evaluations_rw;
+  surrogate_evaluations_imh += o.surrogate_evaluations_imh;
+  screened += o.screened;
   jump_rw += o.jump_rw;
   jump_imh += o.jump_imh;
   return *this;
@@ -29,6 +32,7 @@ Rejuvenator::Rejuvenator(const Prior& prior, const LogLikelihood& loglik, int pa
                          int threads)
     : prior_(prior),
       loglik_(loglik),
+      surrogate_(loglik.surrogate()),
       d_(prior.dimension()),
       n_(particles),
       threads_(threads),
@@ -39,11 +43,14 @@ Rejuvenator::Rejuvenator(const Prior& prior, const LogLikelihood& loglik, int pa
       white_proposal_(d_, n_),
       proposal_payload_(loglik.payload_size(), n_),
       batch_loglik_(n_),
+      batch_surrogate_(n_),
       u_(n_),
+      u2_(n_),
       jump_(n_),
       independent_(static_cast<std::size_t>(n_)),
       inside_(static_cast<std::size_t>(n_)),
       accepted_(static_cast<std::size_t>(n_)),
+      screened_(static_cast<std::size_t>(n_)),
       eval_index_(static_cast<std::size_t>(n_)) {}
 
 void Rejuvenator::begin_stage(const ParticleCloud& cloud, const CloudMoments& moments,
@@ -169,25 +176,75 @@ void Rejuvenator::propose(double imh_share, double rw_scale, std::uint64_t prefi
         propose_one<D>(rng, d, slot, independent, prior_, h, rw_scale, m, hl, jump2, norm2);
     white_proposal_norm2_[i] = norm2;
     u_[i] = uniform01(rng);
+    if (surrogate_ != nullptr) u2_[i] = uniform01(rng);
     jump_[i] = jump2 / (2.0 * d);
     independent_[i] = independent ? 1 : 0;
     inside_[i] = inside ? 1 : 0;
     accepted_[i] = 0;
+    screened_[i] = 0;
   }
 }
 
 MoveStats Rejuvenator::move(ParticleCloud& cloud, double zeta, double imh_share, double rw_scale,
-                            std::uint64_t seed, int stage, int move, BatchTally& tally) {
+                            std::uint64_t seed, int stage, int move, BatchTally& tally,
+                            BatchTally& surrogate_tally) {
   return with_dimension(d_, [&](auto dim) {
     return move_impl<decltype(dim)::value>(cloud, zeta, imh_share, rw_scale, seed, stage, move,
-                                           tally);
+                                           tally, surrogate_tally);
   });
+}
+
+double Rejuvenator::log_prior_proposal_ratio(const ParticleCloud& cloud, int k, int i,
+                                             double* lp) const {
+  *lp = prior_.log_density(proposal_.col(k).data());
+  double log_ratio = *lp - cloud.log_prior[i];
+  if (independent_[i]) log_ratio += 0.5 * (white_proposal_norm2_[k] - white_norm2_[i]);
+  return log_ratio;
+}
+
+namespace {
+// Accept iff u < exp(log r); NaN rejects.
+bool accepts(double log_ratio, double u) { return log_ratio >= 0.0 || u < std::exp(log_ratio); }
+constexpr double kMinusInf = -std::numeric_limits<double>::infinity();
+}  // namespace
+
+template <int D>
+int Rejuvenator::screen(const ParticleCloud& cloud, double zeta, int n_eval,
+                        const BatchContext& ctx, BatchTally& tally) {
+  BatchContext plain = ctx;
+  plain.payloads = {};
+  evaluate_counted(*surrogate_, proposal_.leftCols(n_eval), batch_surrogate_.head(n_eval), plain,
+                   tally);
+#pragma omp parallel for schedule(static) num_threads(threads_)
+  for (int k = 0; k < n_eval; ++k) {
+    const int i = eval_index_[k];
+    const double lt = batch_surrogate_[k];
+    // ℓ̃' failed (then ℓ̃' := ℓ', tested in stage 2) or θ_i has zero density: straight on.
+    if (!(lt > kMinusInf) || !(cloud.log_likelihood[i] > kMinusInf)) continue;
+    double lp;
+    const double log_ratio = zeta * (lt - cloud.surrogate_log_likelihood[i]) +
+                             log_prior_proposal_ratio(cloud, k, i, &lp);
+    screened_[i] = accepts(log_ratio, u_[i]) ? 0 : 1;
+  }
+  int n_full = 0;  // columns only move left
+  for (int k = 0; k < n_eval; ++k) {
+    const int i = eval_index_[k];
+    if (screened_[i]) continue;
+    if (n_full != k) {
+      copy_coordinates<D>(proposal_.col(k).data(), proposal_.col(n_full).data(), d_);
+      copy_coordinates<D>(white_proposal_.col(k).data(), white_proposal_.col(n_full).data(), d_);
+      white_proposal_norm2_[n_full] = white_proposal_norm2_[k];
+      batch_surrogate_[n_full] = batch_surrogate_[k];
+    }
+    eval_index_[n_full++] = i;
+  }
+  return n_full;
 }
 
 template <int D>
 MoveStats Rejuvenator::move_impl(ParticleCloud& cloud, double zeta, double imh_share,
                                  double rw_scale, std::uint64_t seed, int stage, int move,
-                                 BatchTally& tally) {
+                                 BatchTally& tally, BatchTally& surrogate_tally) {
   // 1. Proposals, one independent stream per particle.
   const std::uint64_t prefix = stream_prefix(seed, StreamPurpose::kMove,
                                              static_cast<std::uint64_t>(stage),
@@ -207,23 +264,34 @@ MoveStats Rejuvenator::move_impl(ParticleCloud& cloud, double zeta, double imh_s
     eval_index_[n_eval++] = i;
   }
   BatchContext ctx{stage, move, threads_};
+  if (surrogate_ != nullptr) n_eval = screen<D>(cloud, zeta, n_eval, ctx, surrogate_tally);
   if (proposal_payload_.rows() > 0) ctx.payloads = {&cloud.payload, eval_index_.data(), &proposal_payload_};
   evaluate_counted(loglik_, proposal_.leftCols(n_eval), batch_loglik_.head(n_eval), ctx, tally);
 
-  // 3. Accept or reject: log r = ζ(ℓ' − ℓ) + log p(θ') − log p(θ) [+ log q(θ) − log q(θ')].
+  // 3. Accept or reject: log r = ζ(ℓ' − ℓ) + log p(θ') − log p(θ) [+ log q(θ) − log q(θ')];
+  //    with delayed acceptance stage 2, log r₂ = ζ[(ℓ' − ℓ̃') − (ℓ − ℓ̃)] (header).
 #pragma omp parallel for schedule(static) num_threads(threads_)
   for (int k = 0; k < n_eval; ++k) {
     const int i = eval_index_[k];
     const double ll = batch_loglik_[k];
-    if (!(ll > -std::numeric_limits<double>::infinity())) continue;
+    if (!(ll > kMinusInf)) continue;
     const double* x = proposal_.col(k).data();
-    const double lp = prior_.log_density(x);
-    double log_ratio = zeta * (ll - cloud.log_likelihood[i]) + (lp - cloud.log_prior[i]);
-    if (independent_[i]) {
-      log_ratio += 0.5 * (white_proposal_norm2_[k] - white_norm2_[i]);
+    double lp;
+    const double log_q = log_prior_proposal_ratio(cloud, k, i, &lp);
+    double lt = 0.0;  // ℓ̃'
+    if (surrogate_ == nullptr) {
+      if (!accepts(zeta * (ll - cloud.log_likelihood[i]) + log_q, u_[i])) continue;
+    } else {
+      lt = batch_surrogate_[k] > kMinusInf ? batch_surrogate_[k] : ll;
+      const double cur = cloud.log_likelihood[i], cur_t = cloud.surrogate_log_likelihood[i];
+      if (cur > kMinusInf) {
+        if (!(batch_surrogate_[k] > kMinusInf) &&  // stage 1, deferred (ℓ̃' := ℓ')
+            !accepts(zeta * (lt - cur_t) + log_q, u_[i]))
+          continue;
+        if (!accepts(zeta * ((ll - lt) - (cur - cur_t)), u2_[i])) continue;
+      }
+      cloud.surrogate_log_likelihood[i] = lt;
     }
-    // Accept iff u < exp(log r); NaN rejects.
-    if (!(log_ratio >= 0.0 || u_[i] < std::exp(log_ratio))) continue;
     copy_coordinates<D>(x, cloud.theta.col(i).data(), d_);
     copy_coordinates<D>(white_proposal_.col(k).data(), white_.col(i).data(), d_);
     white_norm2_[i] = white_proposal_norm2_[k];
@@ -237,18 +305,23 @@ MoveStats Rejuvenator::move_impl(ParticleCloud& cloud, double zeta, double imh_s
   MoveStats stats;
   for (int i = 0; i < n_; ++i) {
     const double jump = accepted_[i] ? jump_[i] : 0.0;
+    const long surrogate_calls = surrogate_ != nullptr ? inside_[i] : 0;
+    const long calls = inside_[i] - screened_[i];
     if (independent_[i]) {
       ++stats.proposals_imh;
-      stats.evaluations_imh += inside_[i];
+      stats.evaluations_imh += calls;
+      stats.surrogate_evaluations_imh += surrogate_calls;
       stats.accepted_imh += accepted_[i];
       stats.jump_imh += jump;
     } else {
       ++stats.proposals_rw;
-      stats.evaluations_rw += inside_[i];
+      stats.evaluations_rw += calls;
+      stats.surrogate_evaluations_rw += surrogate_calls;
       stats.accepted_rw += accepted_[i];
       stats.jump_rw += jump;
     }
     stats.outside_support += 1 - inside_[i];
+    stats.screened += screened_[i];
   }
   return stats;
 }

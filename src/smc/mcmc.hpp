@@ -7,10 +7,22 @@
 // evaluation (ℓ' = −∞) is rejected. The kernels and their adaptation are described in
 // options.hpp (KernelType).
 //
+// Delayed acceptance (Christen & Fox 2005, J. Comput. Graph. Stat. 14:795), when the likelihood
+// has a surrogate ℓ̃ (LogLikelihood::surrogate): stage 1 evaluates ℓ̃ for every in-support
+// proposal in one batch and lets a proposal go on with probability min(1, r̃),
+//     r̃ = ζ (ℓ̃' − ℓ̃) + log p(θ') − log p(θ) [+ log q(θ) − log q(θ')];
+// stage 2 evaluates ℓ for those (one batch) and accepts with probability min(1, r₂),
+//     r₂ = ζ [(ℓ' − ℓ̃') − (ℓ − ℓ̃)].
+// The composite kernel satisfies detailed balance with respect to π_ζ itself, so the
+// posterior does not depend on ℓ̃'s accuracy; proposals stage 1 rejects cost one ℓ̃ call only.
+// Where ℓ̃ fails (not finite) the surrogate is defined as ℓ: such a proposal goes to stage 2,
+// and its stage-1 test is made there with ℓ̃' = ℓ'. A particle whose ℓ is −∞ (zero density)
+// accepts any proposal with finite ℓ', as without a surrogate.
+//
 // Randomness: particle i in stage s, move m draws, in this order, the kernel choice (mixture
 // only), d standard normals per try (one try for the random walk, up to 8 for the independent
-// proposal, which is truncated to the prior support) and the acceptance uniform from the stream
-// (seed, kMove, s, m, i).
+// proposal, which is truncated to the prior support), the acceptance uniform and, with delayed
+// acceptance only, the stage-2 uniform from the stream (seed, kMove, s, m, i).
 // Proposals and acceptances run in an OpenMP parallel for over particles; every per-particle
 // result lands in its own slot, and the move statistics are summed afterwards on one thread in
 // particle order, so the outcome does not depend on the thread count.
@@ -40,6 +52,9 @@ struct MoveStats {
   long accepted_rw = 0, accepted_imh = 0;
   long evaluations_rw = 0, evaluations_imh = 0;
   long outside_support = 0;  // proposals rejected for lack of an in-support point (no call)
+  // Delayed acceptance: surrogate calls per kernel, and the proposals stage 1 rejected.
+  long surrogate_evaluations_rw = 0, surrogate_evaluations_imh = 0;
+  long screened = 0;
   double jump_rw = 0.0, jump_imh = 0.0;  // Σ_i J_i, J_i = ‖L⁻¹(θ' − θ)‖² / (2d) if accepted
 
   MoveStats& operator+=(const MoveStats& o);
@@ -56,8 +71,10 @@ class Rejuvenator {
   void begin_stage(const ParticleCloud& cloud, const CloudMoments& moments, double imh_inflation);
 
   // One move of every particle. imh_share ∈ [0, 1]: probability of an independent proposal.
+  // Likelihood calls are tallied in tally, surrogate calls in surrogate_tally.
   MoveStats move(ParticleCloud& cloud, double zeta, double imh_share, double rw_scale,
-                 std::uint64_t seed, int stage, int move, BatchTally& tally);
+                 std::uint64_t seed, int stage, int move, BatchTally& tally,
+                 BatchTally& surrogate_tally);
 
  private:
   // The per-particle loops, specialized for a compile-time dimension D (0 = d_ at run time).
@@ -67,10 +84,19 @@ class Rejuvenator {
   void propose(double imh_share, double rw_scale, std::uint64_t prefix);
   template <int D>
   MoveStats move_impl(ParticleCloud& cloud, double zeta, double imh_share, double rw_scale,
-                      std::uint64_t seed, int stage, int move, BatchTally& tally);
+                      std::uint64_t seed, int stage, int move, BatchTally& tally,
+                      BatchTally& surrogate_tally);
+  // Delayed acceptance, stage 1, on the first n_eval columns; compacts those that go on to the
+  // left and returns their count.
+  template <int D>
+  int screen(const ParticleCloud& cloud, double zeta, int n_eval, const BatchContext& ctx,
+             BatchTally& tally);
+  // log p(θ') − log p(θ_i) [+ log q(θ_i) − log q(θ')] for batch column k of particle i.
+  double log_prior_proposal_ratio(const ParticleCloud& cloud, int k, int i, double* lp) const;
 
   const Prior& prior_;
   const LogLikelihood& loglik_;
+  const LogLikelihood* surrogate_;  // delayed acceptance's ℓ̃, or null
   int d_;
   int n_;
   int threads_;
@@ -88,11 +114,14 @@ class Rejuvenator {
   Eigen::MatrixXd white_proposal_;  // d × N, whitened proposals (same compaction)
   Eigen::MatrixXd proposal_payload_;  // p × N, the batch's warm-start payloads (same compaction)
   Eigen::VectorXd batch_loglik_;    // N
-  Eigen::VectorXd u_;               // N, acceptance uniforms
+  Eigen::VectorXd batch_surrogate_;  // N, ℓ̃' of the batch (delayed acceptance)
+  Eigen::VectorXd u_;               // N, acceptance uniforms (stage 1 with delayed acceptance)
+  Eigen::VectorXd u2_;              // N, stage-2 uniforms (delayed acceptance)
   Eigen::VectorXd jump_;            // N, J_i of this move
   std::vector<unsigned char> independent_;  // N, 1 if particle i proposed from q
   std::vector<unsigned char> inside_;       // N, proposal in the prior support
   std::vector<unsigned char> accepted_;     // N
+  std::vector<unsigned char> screened_;     // N, rejected by delayed acceptance's stage 1
   std::vector<int> eval_index_;             // particle of each batch column
 };
 

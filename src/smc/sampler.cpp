@@ -37,13 +37,17 @@ double adapted_rw_scale(double scale, double acceptance, double target) {
   return scale * std::clamp(ratio, 0.5, 2.0);
 }
 
-// Mixture share of the independent kernel from the kernels' jump per likelihood evaluation e:
+// Mixture share of the independent kernel from the kernels' jump per unit of likelihood cost e
+// (a call of ℓ costs 1, one of the surrogate ℓ̃ surrogate_cost):
 // p = e_imh² / (e_imh² + e_rw²), so the better kernel takes nearly all particles while the other
 // keeps enough to be measured.
-double adapted_imh_share(double share, const MoveStats& s, double min_share) {
+double adapted_imh_share(double share, const MoveStats& s, double min_share, double surrogate_cost) {
   if (s.proposals_imh == 0 || s.proposals_rw == 0) return share;
-  const double e_imh = s.jump_imh / static_cast<double>(std::max(s.evaluations_imh, 1L));
-  const double e_rw = s.jump_rw / static_cast<double>(std::max(s.evaluations_rw, 1L));
+  auto cost = [&](long calls, long surrogate_calls) {
+    return std::max(static_cast<double>(calls) + surrogate_cost * static_cast<double>(surrogate_calls), 1.0);
+  };
+  const double e_imh = s.jump_imh / cost(s.evaluations_imh, s.surrogate_evaluations_imh);
+  const double e_rw = s.jump_rw / cost(s.evaluations_rw, s.surrogate_evaluations_rw);
   const double denom = e_imh * e_imh + e_rw * e_rw;
   if (!(denom > 0.0)) return share;
   return std::clamp(e_imh * e_imh / denom, min_share, 1.0 - min_share);
@@ -60,6 +64,7 @@ class Engine {
         n_(options.particles),
         d_(prior.dimension()),
         p_(loglik.payload_size()),
+        surrogate_(loglik.surrogate()),
         threads_(resolve_threads(options.threads)),
         rejuvenator_(prior, loglik, n_, threads_),
         W_(n_),
@@ -72,6 +77,10 @@ class Engine {
     ParticleCloud& cloud = state.particles;
     if (state.stage >= 0 && (cloud.payload.rows() != p_ || cloud.payload.cols() != n_))
       cloud.payload.setZero(p_, n_);  // a state without payloads: the next moves start cold
+    if (state.stage >= 0 && surrogate_ != nullptr) {  // a state without ℓ̃: evaluate it
+      BatchTally unused;
+      fill_surrogate(cloud, {state.stage, -1, threads_}, unused);
+    }
     while (!state.finished()) {
       if (state.stage >= options_.max_stages) {
         result.status = SmcStatus::kMaxStages;
@@ -129,6 +138,8 @@ class Engine {
     BatchContext ctx{0, -1, threads_};
     if (p_ > 0) ctx.payloads.out = &c.payload;
     evaluate_counted(loglik_, c.theta, c.log_likelihood, ctx, tally);
+    BatchTally surrogate_tally;
+    if (surrogate_ != nullptr) fill_surrogate(c, {0, -1, threads_}, surrogate_tally);
     state.stage = 0;
     state.zeta = 0.0;
     state.log_evidence = 0.0;
@@ -136,9 +147,30 @@ class Engine {
     record.ess = n_;
     record.evaluations = tally.evaluations;
     record.failed_evaluations = tally.failed;
-    record.likelihood_seconds = tally.seconds;
+    record.surrogate_evaluations = surrogate_tally.evaluations;
+    record.likelihood_seconds = tally.seconds + surrogate_tally.seconds;
     record.seconds = seconds_since(start);
     return tally.failed < tally.evaluations;
+  }
+
+  // ℓ̃ for the particles whose surrogate_log_likelihood is not known (NaN or missing), in one
+  // batch; where ℓ̃ fails it is ℓ (mcmc.hpp).
+  void fill_surrogate(ParticleCloud& c, const BatchContext& ctx, BatchTally& tally) {
+    if (c.surrogate_log_likelihood.size() != n_)
+      c.surrogate_log_likelihood.setConstant(n_, std::numeric_limits<double>::quiet_NaN());
+    std::vector<int> missing;
+    for (int i = 0; i < n_; ++i)
+      if (std::isnan(c.surrogate_log_likelihood[i])) missing.push_back(i);
+    if (missing.empty()) return;
+    Eigen::MatrixXd theta(d_, static_cast<Eigen::Index>(missing.size()));
+    for (std::size_t k = 0; k < missing.size(); ++k) theta.col(static_cast<Eigen::Index>(k)) = c.theta.col(missing[k]);
+    Eigen::VectorXd values(theta.cols());
+    evaluate_counted(*surrogate_, theta, values, ctx, tally);
+    for (std::size_t k = 0; k < missing.size(); ++k) {
+      const double v = values[static_cast<Eigen::Index>(k)];
+      const int i = missing[k];
+      c.surrogate_log_likelihood[i] = v > -std::numeric_limits<double>::infinity() ? v : c.log_likelihood[i];
+    }
   }
 
   bool advance(SmcState& state, StageRecord& record) {
@@ -181,6 +213,7 @@ class Engine {
                                                          next.theta.col(i).data(), d_);
           next.log_likelihood[i] = c.log_likelihood[a];
           next.log_prior[i] = c.log_prior[a];
+          next.surrogate_log_likelihood[i] = c.surrogate_log_likelihood[a];
         }
       });
       for (int i = 0; i < n_ && p_ > 0; ++i) next.payload.col(i) = c.payload.col(ancestors_[static_cast<std::size_t>(i)]);
@@ -196,7 +229,7 @@ class Engine {
     const double target =
         zeta >= 1.0 ? options_.final_decorrelation_target : options_.decorrelation_target;
     MoveStats total;
-    BatchTally tally;
+    BatchTally tally, surrogate_tally;
     double decorrelation = 0.0;
     int moves = 0;
     for (;;) {
@@ -205,7 +238,8 @@ class Engine {
       if (options_.kernel == KernelType::kIndependent) share = 1.0;
       record.rw_scale = adapt.rw_scale;
       const MoveStats m =
-          rejuvenator_.move(c, zeta, share, adapt.rw_scale, state.seed, s, moves, tally);
+          rejuvenator_.move(c, zeta, share, adapt.rw_scale, state.seed, s, moves, tally,
+                            surrogate_tally);
       ++moves;
       total += m;
       decorrelation += (m.jump_rw + m.jump_imh) / n_;
@@ -215,7 +249,8 @@ class Engine {
             options_.rw_target_acceptance);
       }
       if (options_.kernel == KernelType::kMixture) {
-        adapt.imh_share = adapted_imh_share(adapt.imh_share, m, options_.min_kernel_share);
+        adapt.imh_share = adapted_imh_share(adapt.imh_share, m, options_.min_kernel_share,
+                                            surrogate_ != nullptr ? loglik_.surrogate_cost() : 0.0);
       }
       const bool done = options_.mcmc_steps > 0
                             ? moves >= options_.mcmc_steps
@@ -236,7 +271,9 @@ class Engine {
     record.evaluations = tally.evaluations;
     record.failed_evaluations = tally.failed;
     record.outside_support = total.outside_support;
-    record.likelihood_seconds = tally.seconds;
+    record.surrogate_evaluations = surrogate_tally.evaluations;
+    record.screened = total.screened;
+    record.likelihood_seconds = tally.seconds + surrogate_tally.seconds;
     state.stage = s;
     record.seconds = seconds_since(start);
     return true;
@@ -249,6 +286,7 @@ class Engine {
   int n_;
   int d_;
   int p_;  // warm-start payload size (LogLikelihood::payload_size)
+  const LogLikelihood* surrogate_;  // delayed acceptance's ℓ̃, or null
   int threads_;
   Rejuvenator rejuvenator_;
   Eigen::VectorXd W_;       // normalized weights of the current cloud
@@ -294,20 +332,22 @@ std::string SmcResult::brief_report() const {
       << ", N = " << c.size() << ", d = " << c.dimension() << ", log Z = " << state.log_evidence
       << ", " << state.evaluations() << " likelihood evaluations (" << state.failed_evaluations()
       << " failed, " << state.outside_support() << " proposals outside the prior skipped), "
+      << state.surrogate_evaluations() << " surrogate evaluations, "
       << state.seconds() << " s of which " << state.likelihood_seconds() << " s in the likelihood, "
       << threads << " threads";
   return out.str();
 }
 
 std::string SmcResult::stage_line(const StageRecord& r) {
-  char line[320];
+  char line[400];
   std::snprintf(line, sizeof line,
                 "stage %3d  zeta %.4e  ESS %7.1f%s  moves %2d  acc %.3f (rw %.3f, imh %.3f, "
-                "imh share %.2f)  D %.2f  evals %ld (failed %ld, outside %ld)  dlogZ %+.4f  "
-                "logZ %+.4f  %.3f s",
+                "imh share %.2f)  D %.2f  evals %ld (failed %ld, outside %ld, surrogate %ld, "
+                "screened %ld)  dlogZ %+.4f  logZ %+.4f  %.3f s",
                 r.stage, r.zeta, r.ess, r.resampled ? " resampled" : "", r.mcmc_steps,
                 r.acceptance_rate, r.rw_acceptance, r.imh_acceptance, r.imh_share,
                 r.decorrelation, r.evaluations, r.failed_evaluations, r.outside_support,
+                r.surrogate_evaluations, r.screened,
                 r.log_evidence_increment, r.log_evidence, r.seconds);
   return line;
 }

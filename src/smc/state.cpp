@@ -20,6 +20,9 @@ long SmcState::failed_evaluations() const {
 long SmcState::outside_support() const {
   return sum_records<long>(records, [](const StageRecord& r) { return r.outside_support; });
 }
+long SmcState::surrogate_evaluations() const {
+  return sum_records<long>(records, [](const StageRecord& r) { return r.surrogate_evaluations; });
+}
 double SmcState::seconds() const {
   return sum_records<double>(records, [](const StageRecord& r) { return r.seconds; });
 }

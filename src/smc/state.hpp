@@ -28,6 +28,8 @@ struct StageRecord {
   long evaluations = 0;                // likelihood calls
   long failed_evaluations = 0;         // of which failed
   long outside_support = 0;            // proposals rejected without a call
+  long surrogate_evaluations = 0;      // delayed acceptance: calls of the surrogate ℓ̃
+  long screened = 0;                   // ... proposals it rejected (no call of ℓ)
   double log_evidence_increment = 0.0; // log of the mean incremental weight
   double log_evidence = 0.0;           // running log Z after this stage
   double seconds = 0.0;                // wall time of the stage
@@ -50,6 +52,7 @@ struct SmcState {
   long evaluations() const;
   long failed_evaluations() const;
   long outside_support() const;
+  long surrogate_evaluations() const;
   double seconds() const;
   double likelihood_seconds() const;
 };

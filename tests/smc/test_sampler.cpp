@@ -24,8 +24,9 @@ bool same_bits(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b) {
 }
 bool same_bits(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; }
 
-// Every double of the two runs, bit for bit (timings excepted).
-void check_identical(const SmcResult& a, const SmcResult& b) {
+// Every double of the two runs, bit for bit (timings excepted; likelihood call counts only if
+// same_calls).
+void check_identical(const SmcResult& a, const SmcResult& b, bool same_calls = true) {
   CHECK(a.status == b.status);
   CHECK(a.state.stage == b.state.stage);
   CHECK(same_bits(a.state.zeta, b.state.zeta));
@@ -52,7 +53,11 @@ void check_identical(const SmcResult& a, const SmcResult& b) {
     CHECK(same_bits(x.imh_share, y.imh_share));
     CHECK(same_bits(x.rw_scale, y.rw_scale));
     CHECK(same_bits(x.decorrelation, y.decorrelation));
-    CHECK(x.evaluations == y.evaluations);
+    if (same_calls) {
+      CHECK(x.evaluations == y.evaluations);
+      CHECK(x.surrogate_evaluations == y.surrogate_evaluations);
+      CHECK(x.screened == y.screened);
+    }
     CHECK(x.failed_evaluations == y.failed_evaluations);
     CHECK(x.outside_support == y.outside_support);
     CHECK(same_bits(x.log_evidence_increment, y.log_evidence_increment));
@@ -440,4 +445,124 @@ TEST_CASE("warm-start payloads travel with their particles, on any thread count"
   const SmcResult resumed = resume(states[2], again.base.prior, again, options);
   check_identical(a, resumed);
   CHECK(same_bits(a.particles().payload, resumed.particles().payload));
+}
+
+namespace {
+
+// Gaussian5 with a surrogate for delayed acceptance: `kind` 0 the exact ℓ (ℓ̃ = ℓ), 1 a
+// deliberately wrong one (mean shifted by half an sd, sds inflated by 30 %, offset 3), 2 that
+// wrong one failing (NaN) for θ₀ > 0.5.
+struct Surrogate5 final : LogLikelihood {
+  const Gaussian5& exact;
+  int kind;
+  mutable std::atomic<long> calls{0};
+  Surrogate5(const Gaussian5& g, int k) : exact(g), kind(k) {}
+  double evaluate(const double* theta, int d, int t) const override {
+    ++calls;
+    if (kind == 0) return exact.evaluate(theta, d, t);
+    if (kind == 2 && theta[0] > 0.5) return std::numeric_limits<double>::quiet_NaN();
+    const Eigen::Map<const Eigen::VectorXd> x(theta, d);
+    return 3.0 + exact.log_norm -
+           0.5 * (exact.inv_chol * (x - exact.mu - 0.5 * exact.sd)).squaredNorm() / (1.3 * 1.3);
+  }
+};
+
+struct DelayedGaussian5 final : LogLikelihood {
+  Gaussian5 base;
+  Surrogate5 approx;
+  mutable std::atomic<long> calls{0};
+  explicit DelayedGaussian5(int kind) : approx(base, kind) {}
+  double evaluate(const double* theta, int d, int t) const override {
+    ++calls;
+    return base.evaluate(theta, d, t);
+  }
+  const LogLikelihood* surrogate() const override { return &approx; }
+  double surrogate_cost() const override { return 0.1; }
+};
+
+}  // namespace
+
+TEST_CASE("delayed acceptance with an exact surrogate makes the plain run's moves") {
+  // ℓ̃ = ℓ: stage 1 is the plain MH test with the same uniform and stage 2 always accepts, so
+  // the particles are those of the run without a surrogate, bit for bit (the stage-2 uniform is
+  // drawn after every other number of the particle's stream). Kernels without the mixture's
+  // cost-based adaptation, whose costs differ by construction.
+  for (KernelType kernel : {KernelType::kRandomWalk, KernelType::kIndependent}) {
+    CAPTURE(to_string(kernel));
+    const Gaussian5 plain;
+    const DelayedGaussian5 delayed(0);
+    SmcOptions options = small_options(1500, 8);
+    options.kernel = kernel;
+    const SmcResult a = run(plain.prior, plain, options);
+    const SmcResult b = run(delayed.base.prior, delayed, options);
+    REQUIRE(a.converged());
+    check_identical(a, b, false);  // call counts differ, see below
+    long screened = 0, surrogate = 0;
+    for (const StageRecord& r : b.stages()) {
+      screened += r.screened;
+      surrogate += r.surrogate_evaluations;
+    }
+    CHECK(screened > 0);
+    CHECK(surrogate == delayed.approx.calls);
+    CHECK(b.state.evaluations() == delayed.calls);
+    CHECK(b.state.evaluations() + screened == a.state.evaluations());
+  }
+}
+
+TEST_CASE("delayed acceptance with a wrong or failing surrogate still samples the posterior") {
+  // The composite kernel is π-invariant whatever ℓ̃ is: moments and log Z as in the plain test
+  // (same bounds: ~5 Monte Carlo errors at N = 4000), with fewer calls of ℓ.
+  for (int kind : {1, 2}) {
+    CAPTURE(kind);
+    const DelayedGaussian5 target(kind);
+    const SmcOptions options = small_options(4000, 2024);
+    const SmcResult r = run(target.base.prior, target, options);
+    REQUIRE_MESSAGE(r.converged(), r.brief_report());
+    const Eigen::VectorXd mean = r.particles().mean();
+    const Eigen::VectorXd sd = r.particles().covariance().diagonal().cwiseSqrt();
+    for (int a = 0; a < 5; ++a) {
+      CAPTURE(a);
+      CHECK(std::fabs(mean[a] - target.base.mu[a]) < 0.08 * target.base.sd[a]);
+      CHECK(std::fabs(sd[a] / target.base.sd[a] - 1.0) < 0.06);
+    }
+    CHECK(std::fabs(r.log_evidence() - target.base.log_z) < 0.3);
+    // Stored ℓ̃ is the surrogate's value, or ℓ where it failed.
+    const ParticleCloud& c = r.particles();
+    for (int i = 0; i < c.size(); ++i) {
+      const double expect = kind == 2 && c.theta(0, i) > 0.5 ? c.log_likelihood[i]
+                                                             : target.approx.evaluate(c.theta.col(i).data(), 5, 0);
+      CHECK(same_bits(c.surrogate_log_likelihood[i], expect));
+    }
+    long screened = 0;
+    for (const StageRecord& s : r.stages()) screened += s.screened;
+    CHECK(screened > 0);
+    CHECK(r.state.surrogate_evaluations() > r.state.evaluations() - options.particles);
+  }
+}
+
+TEST_CASE("delayed acceptance: bit-identical on 1 and 3 threads and on resume") {
+  const DelayedGaussian5 target(2);
+  SmcOptions options = small_options(2000, 41);
+  std::vector<SmcState> states;
+  SmcCallbacks keep;
+  keep.stage = [&](const SmcState& s) {
+    states.push_back(s);
+    return true;
+  };
+  const SmcResult one = run(target.base.prior, target, options, keep);
+  options.threads = 3;
+  const SmcResult three = run(target.base.prior, target, options);
+  REQUIRE(one.converged());
+  check_identical(one, three);
+  CHECK(same_bits(one.particles().surrogate_log_likelihood, three.particles().surrogate_log_likelihood));
+  REQUIRE(states.size() > 3);
+  const SmcResult resumed = resume(states[2], target.base.prior, target, options);
+  check_identical(one, resumed);
+  // A state without ℓ̃ (a checkpoint of a run without delayed acceptance): the engine evaluates
+  // it, deterministically, and the run continues as before.
+  SmcState bare = states[2];
+  bare.particles.surrogate_log_likelihood.resize(0);
+  const SmcResult refilled = resume(bare, target.base.prior, target, options);
+  check_identical(one, refilled, false);
+  CHECK(same_bits(one.particles().theta, refilled.particles().theta));
 }
