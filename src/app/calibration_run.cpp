@@ -72,6 +72,12 @@ std::string stem_of(const std::string& output) {
   return (p.parent_path() / p.stem()).string();
 }
 
+long screened(const smc::SmcResult& result) {
+  long n = 0;
+  for (const auto& r : result.stages()) n += r.screened;
+  return n;
+}
+
 double seconds_since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
@@ -123,7 +129,8 @@ io::PosteriorData posterior_data(const WindkesselCalibration& problem, const smc
   out.sigma = Eigen::Map<const Eigen::VectorXd>(problem.sigma().data(), static_cast<int>(m));
   for (const auto& r : result.stages())
     out.stages.push_back({r.zeta, r.ess, r.acceptance_rate, r.mcmc_steps, r.evaluations,
-                          r.failed_evaluations, r.log_evidence_increment});
+                          r.failed_evaluations, r.log_evidence_increment, r.surrogate_evaluations,
+                          r.screened});
   out.particle_theta = cloud.theta;
   out.particle_log_weight = cloud.log_weight;
   out.particle_log_likelihood = cloud.log_likelihood;
@@ -210,9 +217,12 @@ CalibrationRunResult run_calibration(const WindkesselCalibration& problem,
   run.resumed_stage = start.stage;
   smc::SmcCallbacks callbacks;
   callbacks.progress = [&](const smc::StageRecord& r) {
-    log.print("  stage %3d  zeta %.4f  ESS %7.0f  acceptance %.2f  steps %2d  evaluations %7ld (failed %ld)  %7.1f s\n",
+    log.print("  stage %3d  zeta %.4f  ESS %7.0f  acceptance %.2f  steps %2d  evaluations %7ld (failed %ld)",
               r.stage, r.zeta, r.ess, r.acceptance_rate, r.mcmc_steps, r.evaluations,
-              r.failed_evaluations, seconds_since(t0));
+              r.failed_evaluations);
+    if (r.surrogate_evaluations > 0)
+      log.print("  surrogate %7ld (screened out %ld)", r.surrogate_evaluations, r.screened);
+    log.print("  %7.1f s\n", seconds_since(t0));
   };
   callbacks.stage = [&](const smc::SmcState& state) {
     if (!options.checkpoint.empty()) io::write_smc_checkpoint(options.checkpoint, state, options.identity);
@@ -237,6 +247,9 @@ CalibrationRunResult run_calibration(const WindkesselCalibration& problem,
   const std::vector<double> mean = summarize(problem, result.particles(), out, log);
   log.print("log-evidence %.4f, %ld likelihood evaluations (%ld failed), %.1f s\n", result.log_evidence(),
             run.evaluations, result.state.failed_evaluations(), seconds_since(t0));
+  if (cfg.delayed_acceptance > 0)
+    log.print("delayed acceptance: %ld surrogate evaluations on every %d-th time step screened out %ld proposals\n",
+              result.state.surrogate_evaluations(), cfg.delayed_acceptance, screened(result));
   if (problem.payload_size() > 0)
     log.print("warm starts (this process): %ld evaluations from the parent's periodic state, %ld of them fell back to a cold start\n",
               problem.warm_evaluations(), problem.warm_fallbacks());

@@ -199,6 +199,7 @@ WindkesselCalibration::WindkesselCalibration(const json& cfg, const std::string&
     if (!sm.at("warm_start").is_boolean()) r.fail("smc.warm_start", "must be true or false");
     config_.warm_start = sm.at("warm_start").get<bool>();
   }
+  read_delayed_acceptance(sm);
   if (sm.contains("seed")) o.seed = static_cast<std::uint64_t>(r.number(sm.at("seed"), "smc.seed"));
   o.threads = threads > 0 ? threads : 0;
   if (sm.contains("threads") && threads <= 0) o.threads = static_cast<int>(r.number(sm.at("threads"), "smc.threads"));
@@ -269,8 +270,54 @@ WindkesselCalibration::WindkesselCalibration(const json& cfg, const std::string&
                {"resampling", std::string(smc::to_string(o.resampling))},
                {"kernel", std::string(smc::to_string(o.kernel))},
                {"mcmc_steps", o.mcmc_steps == 0 ? json("adaptive") : json(o.mcmc_steps)},
-               {"seed", o.seed}, {"warm_start", config_.warm_start}}},
+               {"seed", o.seed}, {"warm_start", config_.warm_start},
+               {"delayed_acceptance", config_.delayed_acceptance}}},
       {"output", config_.output_written}};
+}
+
+// The surrogate ℓ̃ of delayed acceptance: the calibration's own likelihood on the coarse grid.
+class WindkesselCalibration::Coarse final : public smc::LogLikelihood {
+ public:
+  explicit Coarse(const WindkesselCalibration& full) : full_(full) {}
+  double evaluate(const double* theta, int /*d*/, int thread_id) const override {
+    std::vector<double>& out = full_.scratch_[static_cast<std::size_t>(thread_id)].out;
+    if (!full_.observe_with(full_.coarse_settings_, theta, thread_id, out.data())) return -INFINITY;
+    return full_.log_likelihood_of(out.data());
+  }
+
+ private:
+  const WindkesselCalibration& full_;
+};
+
+// smc.delayed_acceptance: "auto", false/0 (off) or k ≥ 2, the coarse grid keeping ≥ 10 steps.
+void WindkesselCalibration::read_delayed_acceptance(const json& sm) {
+  const ConfigReader r(config_.file);
+  const int steps = loaded_.settings.number_of_time_pts_per_cardiac_cycle - 1;
+  constexpr int kAutoFactor = 8, kAutoMinSteps = 50, kMinSteps = 10;
+  int k = std::min(kAutoFactor, steps / kAutoMinSteps);
+  if (sm.contains("delayed_acceptance")) {
+    const json& v = sm.at("delayed_acceptance");
+    const std::string path = "smc.delayed_acceptance";
+    if (v.is_boolean() && !v.get<bool>()) k = 0;
+    else if (!(v.is_string() && v.get<std::string>() == "auto")) {
+      if (!v.is_number_integer() || v.get<long>() < 0 || v.get<long>() == 1)
+        r.fail(path, "must be \"auto\", false, 0 (off) or a step factor k >= 2");
+      k = static_cast<int>(std::min<long>(v.get<long>(), steps + 1));
+      if (k > 0 && steps / k < kMinSteps)
+        r.fail(path, "k = " + std::to_string(k) + " leaves " + std::to_string(steps / k) +
+                         " time steps per cardiac cycle (the model has " + std::to_string(steps) +
+                         "); at least " + std::to_string(kMinSteps) + " are needed");
+    }
+  }
+  config_.delayed_acceptance = k >= 2 ? k : 0;
+  if (config_.delayed_acceptance == 0) return;
+  coarse_settings_ = loaded_.settings;
+  coarse_settings_.number_of_time_pts_per_cardiac_cycle = steps / config_.delayed_acceptance + 1;
+  coarse_ = std::make_unique<Coarse>(*this);
+}
+
+double WindkesselCalibration::surrogate_cost() const {
+  return config_.delayed_acceptance > 0 ? 1.0 / config_.delayed_acceptance : 1.0;
 }
 
 // Synthetic data from another model file (e.g. a higher-fidelity surrogate): its observables at
@@ -348,6 +395,24 @@ bool WindkesselCalibration::observe(const double* theta, int thread_id, double* 
   return result.simulation.status == lpn::SolveStatus::kOk;
 }
 
+bool WindkesselCalibration::observe_with(const lpn::SimulationSettings& settings,
+                                         const double* theta, int thread_id, double* out) const {
+  Scratch& s = scratch_[static_cast<std::size_t>(thread_id)];
+  apply(theta, s.params);
+  return lpn::simulate_periodic(*loaded_.model, settings, s.params.data(), periodic_,
+                                observables_, *s.ws, out)
+             .simulation.status == lpn::SolveStatus::kOk;
+}
+
+double WindkesselCalibration::log_likelihood_of(const double* out) const {
+  double ll = log_normalizer_;
+  for (std::size_t k = 0; k < config_.values.size(); ++k) {
+    const double z = (config_.values[k] - out[k]) / sigma_[k];
+    ll -= 0.5 * z * z;
+  }
+  return ll;
+}
+
 int WindkesselCalibration::payload_size() const {
   return lpn_payload_ > 0 ? 1 + dimension() + lpn_payload_ : 0;
 }
@@ -377,12 +442,7 @@ double WindkesselCalibration::evaluate_warm(const double* theta, int d, int thre
     if (!ok) std::fill(payload, payload + payload_size(), 0.0);
   }
   if (!ok) return -INFINITY;
-  double ll = log_normalizer_;
-  for (std::size_t k = 0; k < s.out.size(); ++k) {
-    const double z = (config_.values[k] - s.out[k]) / sigma_[k];
-    ll -= 0.5 * z * z;
-  }
-  return ll;
+  return log_likelihood_of(s.out.data());
 }
 
 json WindkesselCalibration::model_json(const double* theta) const {

@@ -26,7 +26,8 @@ namespace kessel::app {
 
 // The keys of a config's "smc" object.
 inline const std::set<std::string> kSmcKeys = {"particles", "ess_target", "resampling", "kernel",
-                                               "mcmc_steps", "seed", "threads", "warm_start"};
+                                               "mcmc_steps", "seed", "threads", "warm_start",
+                                               "delayed_acceptance"};
 
 struct ParameterGroup {
   std::string name;          // "RCR_0" or "RCR_0+RCR_1"
@@ -54,6 +55,9 @@ struct CalibrationConfig {
   double snr = 100.0;
   smc::SmcOptions smc;
   bool warm_start = false;  // smc.warm_start: MCMC proposals start from their parent's periodic state
+  // smc.delayed_acceptance: the surrogate ℓ̃ takes every k-th time step of the file's grid; 0 =
+  // off. "auto" (default): k = min(8, steps per cycle / 50), off below 2.
+  int delayed_acceptance = 0;
   std::string output = "posterior.h5";  // resolved
   std::string output_written;            // as written (or the default)
   nlohmann::json resolved;               // the config with every default filled in
@@ -83,6 +87,11 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   // Observables at θ with the periodic-steady-state solver; false if the solve failed.
   bool observe(const double* theta, int thread_id, double* out,
                const lpn::PeriodicStart& start = {}, lpn::PeriodicSummary* summary = nullptr) const;
+  // The same on another time grid (the delayed-acceptance surrogate's), cold.
+  bool observe_with(const lpn::SimulationSettings& settings, const double* theta, int thread_id,
+                    double* out) const;
+  // ℓ of the observables out (Gaussian, normalizing constant included).
+  double log_likelihood_of(const double* out) const;
   double evaluate(const double* theta, int d, int thread_id) const override;
   // Warm starts (smc::BatchPayloads): payload = [1 if valid, θ_ref (d), lpn payload], where
   // θ_ref is where the payload's G and M were computed; a parent within kWarmReach of θ_ref in
@@ -90,6 +99,10 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   int payload_size() const override;
   double evaluate_warm(const double* theta, int d, int thread_id, const double* parent,
                        double* payload) const override;
+  // Delayed acceptance (smc/mcmc.hpp): the same likelihood on a grid of every k-th time step
+  // (config().delayed_acceptance = k), or null when off.
+  const smc::LogLikelihood* surrogate() const override { return coarse_.get(); }
+  double surrogate_cost() const override;
   // Evaluations so far that started warm, and of those the ones that fell back to a cold start.
   long warm_evaluations() const { return warm_evaluations_; }
   long warm_fallbacks() const { return warm_fallbacks_; }
@@ -98,6 +111,7 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   nlohmann::json model_json(const double* theta) const;
 
  private:
+  class Coarse;
   struct Scratch {
     std::unique_ptr<lpn::Workspace> ws;
     std::vector<double> params, out;
@@ -113,7 +127,10 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   mutable std::vector<Scratch> scratch_;
   int lpn_payload_ = 0;  // lpn::payload_size, 0 if warm starts are off
   mutable std::atomic<long> warm_evaluations_{0}, warm_fallbacks_{0};
+  std::unique_ptr<smc::LogLikelihood> coarse_;  // the delayed-acceptance surrogate, or null
+  lpn::SimulationSettings coarse_settings_;
   void synthesize_from();
+  void read_delayed_acceptance(const nlohmann::json& smc_config);
 };
 
 }  // namespace kessel::app

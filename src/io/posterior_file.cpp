@@ -74,6 +74,9 @@ void write_layout(netcdf::Group& root, const PosteriorData& data) {
                    stage_column(s, &PosteriorStage::failed_evaluations));
     g.add_variable("log_evidence_increment", {"stage"},
                    stage_values(s, &PosteriorStage::log_evidence_increment));
+    g.add_variable("surrogate_evaluations", {"stage"},
+                   stage_column(s, &PosteriorStage::surrogate_evaluations));
+    g.add_variable("screened", {"stage"}, stage_column(s, &PosteriorStage::screened));
   }
   {
     netcdf::Group g = root.create_group("smc_particles");

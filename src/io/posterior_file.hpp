@@ -48,6 +48,8 @@ struct PosteriorStage {
   std::int64_t evaluations = 0;         // likelihood calls
   std::int64_t failed_evaluations = 0;  // of which failed
   double log_evidence_increment = 0.0;
+  std::int64_t surrogate_evaluations = 0;  // delayed acceptance: calls of the surrogate ℓ̃
+  std::int64_t screened = 0;               // ... proposals it rejected
 };
 
 struct PosteriorData {

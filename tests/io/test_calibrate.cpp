@@ -110,6 +110,13 @@ TEST_CASE("calibrate refuses bad configs with exit code 2 and writes nothing") {
        "parameters.prior"},
       {"snr", [](json& c) { c["observations"]["snr"] = 0; }, "observations.snr"},
       {"warm_start", [](json& c) { c["smc"]["warm_start"] = "yes"; }, "smc.warm_start"},
+      {"delayed_acceptance 1", [](json& c) { c["smc"]["delayed_acceptance"] = 1; }, "smc.delayed_acceptance"},
+      {"delayed_acceptance text", [](json& c) { c["smc"]["delayed_acceptance"] = "yes"; },
+       "smc.delayed_acceptance"},
+      {"delayed_acceptance negative", [](json& c) { c["smc"]["delayed_acceptance"] = -4; },
+       "smc.delayed_acceptance"},
+      {"delayed_acceptance too coarse", [](json& c) { c["smc"]["delayed_acceptance"] = 50; },
+       "leaves 4 time steps per cardiac cycle"},
       {"values count",
        [](json& c) {
          c["observations"]["from_model"] = false;
@@ -197,5 +204,57 @@ print("max |l_warm - l_cold| =", worst)
 assert worst < 1e-2, worst
 )";
   const std::string cmd = "/usr/bin/python3 " + script.string() + " " + (dir / "warm.h5").string();
+  CHECK(std::system(cmd.c_str()) == 0);
+}
+
+// Delayed acceptance (smc.delayed_acceptance, on by default: k = 4 on this model's 200 steps per
+// cycle): the surrogate ℓ̃ on every k-th time step screens proposals, the posterior stays that of
+// ℓ. Checked: the stored ℓ of every draw is ℓ itself (the cold full-grid re-solve of its
+// posterior predictive), the screening did happen, and the posterior agrees with a run without
+// it (means within 0.5 posterior sd, sds within 30 %, at 300 particles each).
+TEST_CASE("calibrate: delayed acceptance keeps the posterior of the full model") {
+  const fs::path dir = scratch_dir("delayed");
+  json cfg = small_config(dir / "on.h5");
+  cfg["model"] = kessel::test::test_data("pipeline/geometric.json").string();
+  cfg["observations"]["from_model"] = kessel::test::test_data("pipeline/surrogate.json").string();
+  cfg["smc"]["particles"] = 300;
+  write(dir / "on.json", cfg);
+  REQUIRE(run(dir / "on.json", "--threads 2") == 0);
+  const std::string out = slurp(dir / "on.json.stdout");
+  const auto at = out.find("delayed acceptance: ");
+  REQUIRE(at != std::string::npos);
+  MESSAGE(out.substr(at, out.find('\n', at) - at));
+  CHECK(out.find("on every 4-th time step") != std::string::npos);
+  cfg["smc"]["delayed_acceptance"] = false;
+  cfg["output"] = (dir / "off.h5").string();
+  write(dir / "off.json", cfg);
+  REQUIRE(run(dir / "off.json", "--threads 2") == 0);
+  CHECK(slurp(dir / "off.json.stdout").find("delayed acceptance: ") == std::string::npos);
+  const fs::path script = dir / "check.py";
+  std::ofstream(script) << R"(import sys, json, math, numpy as np, xarray as xr
+on, off = sys.argv[1], sys.argv[2]
+def open_(p, g): return xr.open_dataset(p, group=g, engine="h5netcdf")
+y_obs = open_(on, "observed_data").y.values
+y = open_(on, "posterior_predictive").y.values[0]
+ll = open_(on, "sample_stats").log_likelihood.values[0]
+sigma = np.abs(y_obs) / math.sqrt(100.0)
+full = -0.5 * (((y_obs - y) / sigma) ** 2).sum(axis=1) - np.log(sigma * math.sqrt(2 * math.pi)).sum()
+worst = np.abs(full - ll).max()
+print("max |l_stored - l_full| =", worst)
+assert worst < 1e-6, worst
+st_on, st_off = open_(on, "smc_stages"), open_(off, "smc_stages")
+assert int(st_on.screened.sum()) > 0 and int(st_on.surrogate_evaluations.sum()) > 0
+assert int(st_off.screened.sum()) == 0 and int(st_off.surrogate_evaluations.sum()) == 0
+assert json.loads(xr.open_dataset(on, engine="h5netcdf").attrs["config"])["smc"]["delayed_acceptance"] == 4
+a = open_(on, "posterior").theta.values[0]
+b = open_(off, "posterior").theta.values[0]
+print("means", a.mean(0), b.mean(0), "sds", a.std(0), b.std(0))
+assert (np.abs(a.mean(0) - b.mean(0)) < 0.5 * b.std(0)).all()
+assert (np.abs(a.std(0) / b.std(0) - 1) < 0.3).all()
+print("full evaluations", int(st_on.evaluations.sum()), "vs", int(st_off.evaluations.sum()))
+assert st_on.evaluations.sum() < 0.8 * st_off.evaluations.sum()
+)";
+  const std::string cmd = "/usr/bin/python3 " + script.string() + " " + (dir / "on.h5").string() +
+                          " " + (dir / "off.h5").string();
   CHECK(std::system(cmd.c_str()) == 0);
 }

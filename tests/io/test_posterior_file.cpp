@@ -54,7 +54,8 @@ std::string read_bytes(const std::string& path) {
 //   draws(j, k) = 10 + j + k/8           draw_log_likelihood(k) = −k − 1/2, draw_log_prior = −7/4
 //   predictive(i, k) = 100 i + k          observed(i) = 100 i + 1/4, sigma(i) = 1 + i/4
 //   stage s: zeta = s/4, ess = 5 − s/2, acceptance_rate = s/4, mcmc_steps = 2 s,
-//            evaluations = 5 + 10 s, failed_evaluations = s, log_evidence_increment = −s/8
+//            evaluations = 5 + 10 s, failed_evaluations = s, log_evidence_increment = −s/8,
+//            surrogate_evaluations = 20 s, screened = 3 s
 //   particle_theta(j, p) = 7 + j + p/4    log_weight(p) = −p/2 (p = 4: −∞),
 //                                         log_likelihood(p) = −p − 1
 io::PosteriorData synthetic_data() {
@@ -86,7 +87,9 @@ io::PosteriorData synthetic_data() {
                            .mcmc_steps = 2 * s,
                            .evaluations = 5 + 10 * s,
                            .failed_evaluations = s,
-                           .log_evidence_increment = -s / 8.0});
+                           .log_evidence_increment = -s / 8.0,
+                           .surrogate_evaluations = 20 * s,
+                           .screened = 3 * s});
   data.particle_theta.resize(d, N);
   data.particle_log_weight.resize(N);
   data.particle_log_likelihood.resize(N);
@@ -199,7 +202,7 @@ def check_file(engine):
         check(dict(ds.sizes) == {"stage": S}, f"smc_stages {ds.sizes}")
         check(list(ds.data_vars) == ["zeta", "ess", "acceptance_rate", "mcmc_steps",
                                      "evaluations", "failed_evaluations",
-                                     "log_evidence_increment"],
+                                     "log_evidence_increment", "surrogate_evaluations", "screened"],
               f"smc_stages variables {list(ds.data_vars)}")
         check_index(ds, "stage", S)
         check_var(ds, "zeta", ("stage",), s / 4.0)
@@ -209,6 +212,8 @@ def check_file(engine):
         check_var(ds, "evaluations", ("stage",), 5 + 10 * s, np.int64)
         check_var(ds, "failed_evaluations", ("stage",), s, np.int64)
         check_var(ds, "log_evidence_increment", ("stage",), -s / 8.0)
+        check_var(ds, "surrogate_evaluations", ("stage",), 20 * s, np.int64)
+        check_var(ds, "screened", ("stage",), 3 * s, np.int64)
         check(int(ds.evaluations.sum()) == 80, "total evaluations")
 
     with open_group("smc_particles") as ds:
