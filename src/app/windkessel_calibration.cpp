@@ -281,7 +281,7 @@ class WindkesselCalibration::Coarse final : public smc::LogLikelihood {
   explicit Coarse(const WindkesselCalibration& full) : full_(full) {}
   double evaluate(const double* theta, int /*d*/, int thread_id) const override {
     std::vector<double>& out = full_.scratch_[static_cast<std::size_t>(thread_id)].out;
-    if (!full_.observe_with(full_.coarse_settings_, theta, thread_id, out.data())) return -INFINITY;
+    if (!full_.observe_coarse(theta, thread_id, out.data())) return -INFINITY;
     return full_.log_likelihood_of(out.data());
   }
 
@@ -313,6 +313,9 @@ void WindkesselCalibration::read_delayed_acceptance(const json& sm) {
   if (config_.delayed_acceptance == 0) return;
   coarse_settings_ = loaded_.settings;
   coarse_settings_.number_of_time_pts_per_cardiac_cycle = steps / config_.delayed_acceptance + 1;
+  // The coarse grid's own error is ~1e-3 on the observables: a tighter periodic state buys nothing.
+  coarse_periodic_ = periodic_;
+  coarse_periodic_.tolerance = 1e-3;
   coarse_ = std::make_unique<Coarse>(*this);
 }
 
@@ -395,11 +398,10 @@ bool WindkesselCalibration::observe(const double* theta, int thread_id, double* 
   return result.simulation.status == lpn::SolveStatus::kOk;
 }
 
-bool WindkesselCalibration::observe_with(const lpn::SimulationSettings& settings,
-                                         const double* theta, int thread_id, double* out) const {
+bool WindkesselCalibration::observe_coarse(const double* theta, int thread_id, double* out) const {
   Scratch& s = scratch_[static_cast<std::size_t>(thread_id)];
   apply(theta, s.params);
-  return lpn::simulate_periodic(*loaded_.model, settings, s.params.data(), periodic_,
+  return lpn::simulate_periodic(*loaded_.model, coarse_settings_, s.params.data(), coarse_periodic_,
                                 observables_, *s.ws, out)
              .simulation.status == lpn::SolveStatus::kOk;
 }

@@ -87,9 +87,8 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   // Observables at θ with the periodic-steady-state solver; false if the solve failed.
   bool observe(const double* theta, int thread_id, double* out,
                const lpn::PeriodicStart& start = {}, lpn::PeriodicSummary* summary = nullptr) const;
-  // The same on another time grid (the delayed-acceptance surrogate's), cold.
-  bool observe_with(const lpn::SimulationSettings& settings, const double* theta, int thread_id,
-                    double* out) const;
+  // The same on the delayed-acceptance surrogate's grid and periodic tolerance, cold.
+  bool observe_coarse(const double* theta, int thread_id, double* out) const;
   // ℓ of the observables out (Gaussian, normalizing constant included).
   double log_likelihood_of(const double* out) const;
   double evaluate(const double* theta, int d, int thread_id) const override;
@@ -129,6 +128,7 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   mutable std::atomic<long> warm_evaluations_{0}, warm_fallbacks_{0};
   std::unique_ptr<smc::LogLikelihood> coarse_;  // the delayed-acceptance surrogate, or null
   lpn::SimulationSettings coarse_settings_;
+  lpn::PeriodicOptions coarse_periodic_;  // periodic_ with the tolerance 1e-3
   void synthesize_from();
   void read_delayed_acceptance(const nlohmann::json& smc_config);
 };

@@ -47,6 +47,16 @@ void compress_matrices(const Model& model, Workspace& ws) {
   ptr[0] = 0;
 }
 
+void list_nonlinear_entries(const Model& model, Workspace& ws) {
+  const CscPattern& A = model.pattern();
+  for (int i : ws.nonlinear_rows) ws.row_flag[static_cast<std::size_t>(i)] = 1;
+  ws.nonlinear_entries.clear();
+  for (int c = 0; c < A.n(); ++c)
+    for (int k = A.col_ptr()[c]; k < A.col_ptr()[c + 1]; ++k)
+      if (ws.row_flag[static_cast<std::size_t>(A.row_index()[k])]) ws.nonlinear_entries.push_back({k, A.row_index()[k], c});
+  for (int i : ws.nonlinear_rows) ws.row_flag[static_cast<std::size_t>(i)] = 0;
+}
+
 }  // namespace
 
 void assemble_matrices(const Model& model, const double* params, const EvalContext& ctx,
@@ -72,6 +82,7 @@ void assemble_matrices(const Model& model, const double* params, const EvalConte
       ws.nonlinear_other.push_back(i);
   }
   compress_matrices(model, ws);
+  list_nonlinear_entries(model, ws);
   ws.factor_current = false;
 }
 

@@ -93,29 +93,44 @@ SolveStatus GeneralizedAlpha::step(const double* params, double t_n, const EvalC
 
 namespace {
 
-// rhs = −[J_y·(δyₙ + cu·δẏₙ) + J_ẏ·cw·δẏₙ], row-major n×m; the column count is a template
-// parameter for the counts shooting uses (one per RCR outlet), so the inner loops unroll;
-// M = 0 reads it from m.
+// rhs = −[J_y·u + J_ẏ·w_ẏ] with u = δyₙ + cu·δẏₙ, w_ẏ = cw·δẏₙ, row-major n×m: the rows of
+// [E F] (ws.M_rows, nonzeros only) times w = [w_ẏ; u], then ∂c/∂y, ∂c/∂ẏ on the nonlinear
+// elements' entries. The column count is a template parameter for the counts shooting uses
+// (one per RCR outlet), so the inner loops unroll; M = 0 reads it from m.
 template <int M>
-void tangent_rhs(const CscPattern& A, const Workspace& ws, int m_runtime, double cu, double cw,
-                 const double* dy, const double* dydot, double* rhs) {
+void tangent_rhs(const Workspace& ws, int n, int m_runtime, const double* w, double* rhs) {
   const int m = M > 0 ? M : m_runtime;
-  const auto size = static_cast<std::size_t>(A.n()) * static_cast<std::size_t>(m);
-  std::fill(rhs, rhs + size, 0.0);
-  for (int j = 0; j < A.n(); ++j) {
-    const double* dyj = dy + j * m;
-    const double* ydj = dydot + j * m;
-    double u[M > 0 ? M : 1];  // δyₙ + cu·δẏₙ of column j, shared by its entries
-    for (int c = 0; c < (M > 0 ? m : 0); ++c) u[c] = dyj[c] + cu * ydj[c];
-    for (int k = A.col_ptr()[j]; k < A.col_ptr()[j + 1]; ++k) {
-      const double Jy = ws.F[k] + ws.dc_dy[k], Jyd_w = (ws.E[k] + ws.dc_dydot[k]) * cw;
-      double* out = rhs + A.row_index()[k] * m;
-      if constexpr (M > 0) {
-        for (int c = 0; c < M; ++c) out[c] -= Jy * u[c] + Jyd_w * ydj[c];
-      } else {
-        for (int c = 0; c < m; ++c) out[c] -= Jy * (dyj[c] + cu * ydj[c]) + Jyd_w * ydj[c];
+  const auto um = static_cast<std::size_t>(m);
+  const int* ptr = ws.M_rows.ptr.data();
+  const int* col = ws.M_rows.col.data();
+  const double* val = ws.M_rows.val.data();
+  for (int i = 0; i < n; ++i) {
+    double* out = rhs + static_cast<std::size_t>(i) * um;
+    if constexpr (M > 0) {
+      double acc[M] = {};
+      for (int k = ptr[i]; k < ptr[i + 1]; ++k) {
+        const double v = val[k];
+        const double* wk = w + static_cast<std::size_t>(col[k]) * um;
+        for (int c = 0; c < M; ++c) acc[c] += v * wk[c];
+      }
+      for (int c = 0; c < M; ++c) out[c] = -acc[c];
+    } else {
+      std::fill(out, out + m, 0.0);
+      for (int k = ptr[i]; k < ptr[i + 1]; ++k) {
+        const double v = val[k];
+        const double* wk = w + static_cast<std::size_t>(col[k]) * um;
+        for (int c = 0; c < m; ++c) out[c] -= v * wk[c];
       }
     }
+  }
+  const double* w_u = w + static_cast<std::size_t>(n) * um;
+  for (const Workspace::Entry& e : ws.nonlinear_entries) {
+    const double gy = ws.dc_dy[static_cast<std::size_t>(e.slot)];
+    const double gyd = ws.dc_dydot[static_cast<std::size_t>(e.slot)];
+    double* out = rhs + static_cast<std::size_t>(e.row) * um;
+    const double* wu = w_u + static_cast<std::size_t>(e.col) * um;
+    const double* wd = w + static_cast<std::size_t>(e.col) * um;
+    for (int c = 0; c < (M > 0 ? M : m); ++c) out[c] -= gy * wu[c] + gyd * wd[c];
   }
 }
 
@@ -126,20 +141,25 @@ bool GeneralizedAlpha::tangent(Workspace& ws, int m, double* dy, double* dydot) 
   const double dt = settings_.dt;
   const auto size = static_cast<std::size_t>(n) * static_cast<std::size_t>(m);
   if (ws.tangent_rhs.size() < size) ws.tangent_rhs.assign(size, 0.0);  // once per Workspace
+  if (ws.tangent_w.size() < 2 * size) ws.tangent_w.assign(2 * size, 0.0);
   double* rhs = ws.tangent_rhs.data();
+  double* w = ws.tangent_w.data();
   const double cu = alpha_f_ * (1.0 - gamma_) * dt, cw = 1.0 - alpha_m_;
-  const CscPattern& A = model_.pattern();
+  for (std::size_t i = 0; i < size; ++i) {  // w = [cw·δẏₙ; δyₙ + cu·δẏₙ]
+    w[i] = cw * dydot[i];
+    w[size + i] = dy[i] + cu * dydot[i];
+  }
   switch (m) {
-    case 1: tangent_rhs<1>(A, ws, m, cu, cw, dy, dydot, rhs); break;
-    case 2: tangent_rhs<2>(A, ws, m, cu, cw, dy, dydot, rhs); break;
-    case 3: tangent_rhs<3>(A, ws, m, cu, cw, dy, dydot, rhs); break;
-    case 4: tangent_rhs<4>(A, ws, m, cu, cw, dy, dydot, rhs); break;
-    case 5: tangent_rhs<5>(A, ws, m, cu, cw, dy, dydot, rhs); break;
-    case 6: tangent_rhs<6>(A, ws, m, cu, cw, dy, dydot, rhs); break;
-    case 7: tangent_rhs<7>(A, ws, m, cu, cw, dy, dydot, rhs); break;
-    case 8: tangent_rhs<8>(A, ws, m, cu, cw, dy, dydot, rhs); break;
-    case 10: tangent_rhs<10>(A, ws, m, cu, cw, dy, dydot, rhs); break;
-    default: tangent_rhs<0>(A, ws, m, cu, cw, dy, dydot, rhs); break;
+    case 1: tangent_rhs<1>(ws, n, m, w, rhs); break;
+    case 2: tangent_rhs<2>(ws, n, m, w, rhs); break;
+    case 3: tangent_rhs<3>(ws, n, m, w, rhs); break;
+    case 4: tangent_rhs<4>(ws, n, m, w, rhs); break;
+    case 5: tangent_rhs<5>(ws, n, m, w, rhs); break;
+    case 6: tangent_rhs<6>(ws, n, m, w, rhs); break;
+    case 7: tangent_rhs<7>(ws, n, m, w, rhs); break;
+    case 8: tangent_rhs<8>(ws, n, m, w, rhs); break;
+    case 10: tangent_rhs<10>(ws, n, m, w, rhs); break;
+    default: tangent_rhs<0>(ws, n, m, w, rhs); break;
   }
   if (!ws.lu.solve(rhs, m)) return false;
   ++ws.counters.tangent_steps;

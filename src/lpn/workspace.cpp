@@ -37,6 +37,8 @@ Workspace::Workspace(const Model& model) {
   stenosis.reserve(static_cast<std::size_t>(model.num_elements()));
   nonlinear_other.reserve(static_cast<std::size_t>(model.num_elements()));
   nonlinear_rows.reserve(n);
+  nonlinear_entries.reserve(nnz);
+  row_flag.assign(n, 0);
 }
 
 }  // namespace kessel::lpn

@@ -45,11 +45,17 @@ class Workspace {
   std::vector<StenosisTerm> stenosis;
   std::vector<int> nonlinear_other;
   std::vector<int> nonlinear_rows;  // the equations of the nonlinear elements, ascending
+  // The pattern's entries in those rows (where ∂c/∂y, ∂c/∂ẏ can be nonzero): slot, row, column.
+  struct Entry {
+    int slot, row, col;
+  };
+  std::vector<Entry> nonlinear_entries;
+  std::vector<unsigned char> row_flag;  // scratch, length num_variables()
   // Per-element local copies of (y, ẏ) for stamp_solution.
   std::vector<double> local_y, local_ydot;
   // Sensitivities for periodic shooting (lpn/periodic.hpp): δy, δẏ row-major n×m, and the
   // tangent's right-hand sides; sized on first use.
-  std::vector<double> S_y, S_ydot, tangent_rhs;
+  std::vector<double> S_y, S_ydot, tangent_rhs, tangent_w;
   NumericLu lu;
   bool factor_current = false;  // lu holds a factorization of the current K
   SolveCounters counters;
