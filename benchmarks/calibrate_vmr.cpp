@@ -6,7 +6,8 @@
 //
 // Runs N particles with 2 threads (the target run), then M particles (default 2000) with 1 and
 // with 2 threads for the speed-up (the same seed, so both make exactly the same evaluations).
-// Reports wall time, process CPU time, evaluations, CPU ms per evaluation and stages; last line
+// Reports wall time, process CPU time, evaluations (of the full model; the delayed-acceptance
+// surrogate's apart), CPU ms per full evaluation and stages; last line
 // one JSON object.
 #include <sys/resource.h>
 
@@ -35,7 +36,7 @@ double process_cpu_seconds() {
 
 struct Run {
   int particles = 0, threads = 0, stages = 0;
-  long evaluations = 0;
+  long evaluations = 0, surrogate_evaluations = 0;
   double wall = 0.0, cpu = 0.0;
   bool converged = false;
 };
@@ -61,20 +62,22 @@ Run calibrate(const std::string& model, int particles, int threads) {
   r.cpu = process_cpu_seconds() - cpu0;
   r.converged = result.converged();
   r.evaluations = result.state.evaluations();
+  r.surrogate_evaluations = result.state.surrogate_evaluations();
   r.stages = result.state.stage;
   return r;
 }
 
 void print(const Run& r) {
-  std::printf("| %9d | %7d | %9.1f | %9.1f | %11ld | %13.2f | %6d | %s |\n", r.particles, r.threads,
-              r.wall, r.cpu, r.evaluations, 1e3 * r.cpu / static_cast<double>(r.evaluations), r.stages,
-              r.converged ? "yes" : "NO");
+  std::printf("| %9d | %7d | %9.1f | %9.1f | %11ld | %11ld | %13.2f | %6d | %s |\n", r.particles, r.threads,
+              r.wall, r.cpu, r.evaluations, r.surrogate_evaluations,
+              1e3 * r.cpu / static_cast<double>(r.evaluations), r.stages, r.converged ? "yes" : "NO");
   std::fflush(stdout);
 }
 
 json to_json(const Run& r) {
   return {{"particles", r.particles}, {"threads", r.threads}, {"wall_s", r.wall}, {"cpu_s", r.cpu},
-          {"evaluations", r.evaluations}, {"cpu_ms_per_evaluation", 1e3 * r.cpu / static_cast<double>(r.evaluations)},
+          {"evaluations", r.evaluations}, {"surrogate_evaluations", r.surrogate_evaluations},
+          {"cpu_ms_per_evaluation", 1e3 * r.cpu / static_cast<double>(r.evaluations)},
           {"stages", r.stages}, {"converged", r.converged}};
 }
 
@@ -96,8 +99,8 @@ int main(int argc, char** argv) {
     }
   }
   std::printf("calibrate_vmr: %s, SNR 100, synthetic data, seed 1\n\n", model.c_str());
-  std::printf("| particles | threads | wall s | CPU s | evaluations | CPU ms / eval | stages | converged |\n");
-  std::printf("|---|---|---|---|---|---|---|---|\n");
+  std::printf("| particles | threads | wall s | CPU s | evaluations | surrogate evaluations | CPU ms / eval | stages | converged |\n");
+  std::printf("|---|---|---|---|---|---|---|---|---|\n");
   json out = {{"benchmark", "calibrate_vmr"}, {"model", model}};
   const Run main_run = calibrate(model, particles, 2);
   print(main_run);
