@@ -245,6 +245,8 @@ template <int D>
 MoveStats Rejuvenator::move_impl(ParticleCloud& cloud, double zeta, double imh_share,
                                  double rw_scale, std::uint64_t seed, int stage, int move,
                                  BatchTally& tally, BatchTally& surrogate_tally) {
+  KESSEL_SMC_CHECK(surrogate_ == nullptr || cloud.surrogate_log_likelihood.size() == n_,
+                   "delayed acceptance needs the cloud's surrogate_log_likelihood (N values)");
   // 1. Proposals, one independent stream per particle.
   const std::uint64_t prefix = stream_prefix(seed, StreamPurpose::kMove,
                                              static_cast<std::uint64_t>(stage),

@@ -71,6 +71,8 @@ class Rejuvenator {
   void begin_stage(const ParticleCloud& cloud, const CloudMoments& moments, double imh_inflation);
 
   // One move of every particle. imh_share ∈ [0, 1]: probability of an independent proposal.
+  // With a surrogate (delayed acceptance), cloud.surrogate_log_likelihood must hold ℓ̃ of every
+  // particle (the engine fills it).
   // Likelihood calls are tallied in tally, surrogate calls in surrogate_tally.
   MoveStats move(ParticleCloud& cloud, double zeta, double imh_share, double rw_scale,
                  std::uint64_t seed, int stage, int move, BatchTally& tally,
