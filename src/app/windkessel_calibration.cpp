@@ -289,7 +289,8 @@ class WindkesselCalibration::Coarse final : public smc::LogLikelihood {
   const WindkesselCalibration& full_;
 };
 
-// smc.delayed_acceptance: "auto", false/0 (off) or k ≥ 2, the coarse grid keeping ≥ 10 steps.
+// smc.delayed_acceptance: "auto" or true, false/0 (off) or k ≥ 2, the coarse grid keeping ≥ 10
+// steps.
 void WindkesselCalibration::read_delayed_acceptance(const json& sm) {
   const ConfigReader r(config_.file);
   const int steps = loaded_.settings.number_of_time_pts_per_cardiac_cycle - 1;
@@ -298,10 +299,11 @@ void WindkesselCalibration::read_delayed_acceptance(const json& sm) {
   if (sm.contains("delayed_acceptance")) {
     const json& v = sm.at("delayed_acceptance");
     const std::string path = "smc.delayed_acceptance";
-    if (v.is_boolean() && !v.get<bool>()) k = 0;
-    else if (!(v.is_string() && v.get<std::string>() == "auto")) {
+    if (v.is_boolean()) {
+      if (!v.get<bool>()) k = 0;
+    } else if (!(v.is_string() && v.get<std::string>() == "auto")) {
       if (!v.is_number_integer() || v.get<long>() < 0 || v.get<long>() == 1)
-        r.fail(path, "must be \"auto\", false, 0 (off) or a step factor k >= 2");
+        r.fail(path, "must be \"auto\" (or true), false (or 0) or a step factor k >= 2");
       k = static_cast<int>(std::min<long>(v.get<long>(), steps + 1));
       if (k > 0 && steps / k < kMinSteps)
         r.fail(path, "k = " + std::to_string(k) + " leaves " + std::to_string(steps / k) +

@@ -56,7 +56,7 @@ struct CalibrationConfig {
   smc::SmcOptions smc;
   bool warm_start = false;  // smc.warm_start: MCMC proposals start from their parent's periodic state
   // smc.delayed_acceptance: the surrogate ℓ̃ takes every k-th time step of the file's grid; 0 =
-  // off. "auto" (default): k = min(8, steps per cycle / 50), off below 2.
+  // off. "auto" or true (default): k = min(8, steps per cycle / 50), off below 2.
   int delayed_acceptance = 0;
   std::string output = "posterior.h5";  // resolved
   std::string output_written;            // as written (or the default)

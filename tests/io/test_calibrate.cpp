@@ -218,6 +218,7 @@ TEST_CASE("calibrate: delayed acceptance keeps the posterior of the full model")
   cfg["model"] = kessel::test::test_data("pipeline/geometric.json").string();
   cfg["observations"]["from_model"] = kessel::test::test_data("pipeline/surrogate.json").string();
   cfg["smc"]["particles"] = 300;
+  cfg["smc"]["delayed_acceptance"] = true;  // = "auto"
   write(dir / "on.json", cfg);
   REQUIRE(run(dir / "on.json", "--threads 2") == 0);
   const std::string out = slurp(dir / "on.json.stdout");
