@@ -250,6 +250,9 @@ CalibrationRunResult run_calibration(const WindkesselCalibration& problem,
   if (cfg.delayed_acceptance > 0)
     log.print("delayed acceptance: %ld surrogate evaluations on every %d-th time step screened out %ld proposals\n",
               result.state.surrogate_evaluations(), cfg.delayed_acceptance, screened(result));
+  if (cfg.two_grid > 0)
+    log.print("two-grid starts: full solves from the periodic state on every %d-th time step, %ld redone cold\n",
+              cfg.two_grid, problem.transfer_fallbacks());
   if (problem.payload_size() > 0)
     log.print("warm starts (this process): %ld evaluations from the parent's periodic state, %ld of them fell back to a cold start\n",
               problem.warm_evaluations(), problem.warm_fallbacks());

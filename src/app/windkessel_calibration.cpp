@@ -199,7 +199,7 @@ WindkesselCalibration::WindkesselCalibration(const json& cfg, const std::string&
     if (!sm.at("warm_start").is_boolean()) r.fail("smc.warm_start", "must be true or false");
     config_.warm_start = sm.at("warm_start").get<bool>();
   }
-  read_delayed_acceptance(sm);
+  read_coarse_grids(sm);
   if (sm.contains("seed")) o.seed = static_cast<std::uint64_t>(r.number(sm.at("seed"), "smc.seed"));
   o.threads = threads > 0 ? threads : 0;
   if (sm.contains("threads") && threads <= 0) o.threads = static_cast<int>(r.number(sm.at("threads"), "smc.threads"));
@@ -271,7 +271,8 @@ WindkesselCalibration::WindkesselCalibration(const json& cfg, const std::string&
                {"kernel", std::string(smc::to_string(o.kernel))},
                {"mcmc_steps", o.mcmc_steps == 0 ? json("adaptive") : json(o.mcmc_steps)},
                {"seed", o.seed}, {"warm_start", config_.warm_start},
-               {"delayed_acceptance", config_.delayed_acceptance}}},
+               {"delayed_acceptance", config_.delayed_acceptance},
+               {"two_grid", config_.two_grid}}},
       {"output", config_.output_written}};
 }
 
@@ -289,16 +290,16 @@ class WindkesselCalibration::Coarse final : public smc::LogLikelihood {
   const WindkesselCalibration& full_;
 };
 
-// smc.delayed_acceptance: "auto" or true, false/0 (off) or k ≥ 2, the coarse grid keeping ≥ 10
-// steps.
-void WindkesselCalibration::read_delayed_acceptance(const json& sm) {
+// A coarse-grid step factor (smc.delayed_acceptance, smc.two_grid): "auto" or true, false/0 (off)
+// or k ≥ 2, the coarse grid keeping ≥ 10 steps. Auto: k = min(8, steps per cycle / 50), off below 2.
+int WindkesselCalibration::read_grid_factor(const json& sm, const std::string& key) const {
   const ConfigReader r(config_.file);
   const int steps = loaded_.settings.number_of_time_pts_per_cardiac_cycle - 1;
   constexpr int kAutoFactor = 8, kAutoMinSteps = 50, kMinSteps = 10;
   int k = std::min(kAutoFactor, steps / kAutoMinSteps);
-  if (sm.contains("delayed_acceptance")) {
-    const json& v = sm.at("delayed_acceptance");
-    const std::string path = "smc.delayed_acceptance";
+  if (sm.contains(key)) {
+    const json& v = sm.at(key);
+    const std::string path = "smc." + key;
     if (v.is_boolean()) {
       if (!v.get<bool>()) k = 0;
     } else if (!(v.is_string() && v.get<std::string>() == "auto")) {
@@ -311,6 +312,16 @@ void WindkesselCalibration::read_delayed_acceptance(const json& sm) {
                          "); at least " + std::to_string(kMinSteps) + " are needed");
     }
   }
+  return k >= 2 ? k : 0;
+}
+
+// smc.delayed_acceptance: the surrogate ℓ̃ on every k-th step; smc.two_grid: the full solve starts
+// from the periodic state on every k-th step (lpn/periodic.hpp, step 5).
+void WindkesselCalibration::read_coarse_grids(const json& sm) {
+  config_.two_grid = read_grid_factor(sm, "two_grid");
+  periodic_.two_grid = config_.two_grid;
+  const int k = read_grid_factor(sm, "delayed_acceptance");
+  const int steps = loaded_.settings.number_of_time_pts_per_cardiac_cycle - 1;
   config_.delayed_acceptance = k >= 2 ? k : 0;
   if (config_.delayed_acceptance == 0) return;
   coarse_settings_ = loaded_.settings;
@@ -318,6 +329,7 @@ void WindkesselCalibration::read_delayed_acceptance(const json& sm) {
   // The coarse grid's own error is ~1e-3 on the observables: a tighter periodic state buys nothing.
   coarse_periodic_ = periodic_;
   coarse_periodic_.tolerance = 1e-3;
+  coarse_periodic_.two_grid = 0;
   coarse_ = std::make_unique<Coarse>(*this);
 }
 
@@ -439,6 +451,7 @@ double WindkesselCalibration::evaluate_warm(const double* theta, int d, int thre
     ++warm_evaluations_;
     if (summary.warm_failed) ++warm_fallbacks_;
   }
+  if (summary.transfer_failed) ++transfer_fallbacks_;
   if (has_payloads && payload != nullptr) {
     payload[0] = ok ? 1.0 : 0.0;
     const double* ref = summary.warm ? parent + 1 : theta;  // where G and M come from

@@ -27,7 +27,7 @@ namespace kessel::app {
 // The keys of a config's "smc" object.
 inline const std::set<std::string> kSmcKeys = {"particles", "ess_target", "resampling", "kernel",
                                                "mcmc_steps", "seed", "threads", "warm_start",
-                                               "delayed_acceptance"};
+                                               "delayed_acceptance", "two_grid"};
 
 struct ParameterGroup {
   std::string name;          // "RCR_0" or "RCR_0+RCR_1"
@@ -58,6 +58,9 @@ struct CalibrationConfig {
   // smc.delayed_acceptance: the surrogate ℓ̃ takes every k-th time step of the file's grid; 0 =
   // off. "auto" or true (default): k = min(8, steps per cycle / 50), off below 2.
   int delayed_acceptance = 0;
+  // smc.two_grid (same values): every full solve starts from the periodic state on every k-th
+  // time step (lpn::PeriodicOptions::two_grid); 0 = off. Not with warm_start's payloads.
+  int two_grid = 0;
   std::string output = "posterior.h5";  // resolved
   std::string output_written;            // as written (or the default)
   nlohmann::json resolved;               // the config with every default filled in
@@ -105,6 +108,8 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   // Evaluations so far that started warm, and of those the ones that fell back to a cold start.
   long warm_evaluations() const { return warm_evaluations_; }
   long warm_fallbacks() const { return warm_fallbacks_; }
+  // Full solves whose two-grid start did not converge and that were redone cold.
+  long transfer_fallbacks() const { return transfer_fallbacks_; }
   static constexpr double kWarmReach = 1.0;
   // The model file's JSON with the Windkessel values for θ (a ready-to-run svZeroDSolver input).
   nlohmann::json model_json(const double* theta) const;
@@ -125,12 +130,13 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   std::vector<double> truth_;
   mutable std::vector<Scratch> scratch_;
   int lpn_payload_ = 0;  // lpn::payload_size, 0 if warm starts are off
-  mutable std::atomic<long> warm_evaluations_{0}, warm_fallbacks_{0};
+  mutable std::atomic<long> warm_evaluations_{0}, warm_fallbacks_{0}, transfer_fallbacks_{0};
   std::unique_ptr<smc::LogLikelihood> coarse_;  // the delayed-acceptance surrogate, or null
   lpn::SimulationSettings coarse_settings_;
   lpn::PeriodicOptions coarse_periodic_;  // periodic_ with the tolerance 1e-3
   void synthesize_from();
-  void read_delayed_acceptance(const nlohmann::json& smc_config);
+  void read_coarse_grids(const nlohmann::json& smc_config);
+  int read_grid_factor(const nlohmann::json& smc_config, const std::string& key) const;
 };
 
 }  // namespace kessel::app

@@ -40,6 +40,39 @@ bool finite_values(const ObservableAccumulator& acc, std::size_t n, double* out)
   return true;
 }
 
+// Two-grid transfer (header, step 5): in the coarse run's checked cycles, the states at the two
+// coarse steps around the fine grid's time t_s of the cycle; once converged, the state at t_s by
+// cubic Hermite interpolation (y from both ends' y and ẏ, ẏ as its derivative).
+struct Transfer {
+  double t_s = 0.0;  // on [0, T)
+  std::vector<double> y_a, yd_a, y_b, yd_b;
+  double t_a = 0.0, h = 0.0;  // (y_a, ẏ_a) at t_a, (y_b, ẏ_b) at t_a + h
+  bool have = false;
+  Eigen::MatrixXd G;  // the coarse run's cycle-map Jacobian on P_c (the fine run's error estimate)
+
+  bool brackets(int phase, double dt) const { return dt * phase <= t_s && t_s < dt * (phase + 1); }
+  void before(const Workspace& ws, double t) {
+    y_a = ws.y;
+    yd_a = ws.ydot;
+    t_a = t;
+  }
+  void after(const Workspace& ws, double dt) {
+    y_b = ws.y;
+    yd_b = ws.ydot;
+    h = dt;
+    have = true;
+  }
+  void interpolate(Workspace& ws) const {  // cubic Hermite on [t_a, t_a + h]
+    const double s = (t_s - t_a) / h, s2 = s * s, s3 = s2 * s;
+    const double h00 = 2 * s3 - 3 * s2 + 1, h10 = s3 - 2 * s2 + s, h01 = 3 * s2 - 2 * s3, h11 = s3 - s2;
+    const double d00 = (6 * s2 - 6 * s) / h, d10 = 3 * s2 - 4 * s + 1, d01 = -d00, d11 = 3 * s2 - 2 * s;
+    for (std::size_t i = 0; i < ws.y.size(); ++i) {
+      ws.y[i] = h00 * y_a[i] + h10 * h * yd_a[i] + h01 * y_b[i] + h11 * h * yd_b[i];
+      ws.ydot[i] = d00 * y_a[i] + d10 * yd_a[i] + d01 * y_b[i] + d11 * yd_b[i];
+    }
+  }
+};
+
 // Advances the state in ws step by step on the T-periodic clock (every input is T-periodic,
 // so the clock wraps), from phase step `first`; records failures in result.
 struct CycleRunner {
@@ -52,6 +85,7 @@ struct CycleRunner {
   PeriodicSummary& result;
   const std::vector<int>& slow;  // P_c variables, copied into pc_at_first at phase `first`
   double* pc_at_first = nullptr;
+  Transfer* transfer = nullptr;  // two-grid: records the bracket of transfer->t_s in checked cycles
   long done = 0;
 
   // count steps; with m > 0 also propagates the m tangent columns ws.S_y, ws.S_ydot; records
@@ -63,7 +97,10 @@ struct CycleRunner {
     }
     for (int i = 1; i <= count; ++i) {
       const auto phase = static_cast<int>((first + done) % steps);
+      const bool bracket = acc != nullptr && transfer != nullptr && transfer->brackets(phase, dt);
+      if (bracket) transfer->before(ws, dt * phase);
       SolveStatus st = integrator.step(params, dt * phase, ctx, ws);
+      if (bracket && st == SolveStatus::kOk) transfer->after(ws, dt);
       if (st == SolveStatus::kOk && m > 0 &&
           !integrator.tangent(ws, m, ws.S_y.data(), ws.S_ydot.data()))
         st = SolveStatus::kSingularMatrix;
@@ -235,6 +272,10 @@ struct Shooting {
     M_yd.noalias() = S_yd * A_inv;
     lu_G.compute(Eigen::MatrixXd::Identity(m, m) - G);
   }
+  void from_cycle_map(const Eigen::MatrixXd& cycle_map) {  // error estimate only: no M
+    G = cycle_map;
+    lu_G.compute(Eigen::MatrixXd::Identity(m, m) - G);
+  }
   void from_payload(const double* payload) {
     G = Eigen::Map<const Eigen::MatrixXd>(payload + m, m, m);
     std::copy(payload + m + m * m, payload + m + m * m + 2 * nm(), M.begin());
@@ -317,10 +358,16 @@ std::size_t payload_size(const Model& model) {
   return m + m * m + 2 * static_cast<std::size_t>(model.num_variables()) * m;
 }
 
-PeriodicSummary simulate_periodic(const Model& model, const SimulationSettings& s,
-                                  const double* params, const PeriodicOptions& options,
-                                  const std::vector<Observable>& observables, Workspace& ws,
-                                  double* out, const PeriodicStart& start) {
+namespace {
+
+// The periodic solve (header, steps 1–4). Two-grid (step 5): `capture` (coarse run) records the
+// state at capture->t_s in the converged checked cycle; `from` (fine run) starts there instead
+// of steps 1–2, with the coarse G for the error estimate and no chord step.
+PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
+                               const double* params, const PeriodicOptions& options,
+                               const std::vector<Observable>& observables, Workspace& ws,
+                               double* out, const PeriodicStart& start, Transfer* capture,
+                               const Transfer* from) {
   PeriodicSummary result;
   result.simulation = initialize_state(model, s, params, ws);
   if (result.simulation.status != SolveStatus::kOk) return result;
@@ -343,9 +390,12 @@ PeriodicSummary simulate_periodic(const Model& model, const SimulationSettings& 
     return result;
   };
 
-  const bool warm = m > 0 && start.start != nullptr;
+  const bool warm = m > 0 && start.start != nullptr && from == nullptr;
   int first = 0;
-  if (m > 0) {
+  if (from != nullptr) {
+    first = static_cast<int>(std::lround(from->t_s / dt)) % steps;
+    from->interpolate(ws);
+  } else if (m > 0) {
     first = quietest_phase(model, params, unsteady, steps, dt, ws);
     EvalContext at = unsteady;
     at.t = dt * first;
@@ -354,9 +404,11 @@ PeriodicSummary simulate_periodic(const Model& model, const SimulationSettings& 
       return fail(SolveStatus::kNewtonDidNotConverge);
   }
   CycleRunner runner{integrator, params, unsteady, dt, steps, first, result, slow,
-                     start.periodic};
+                     start.periodic, capture};
   Shooting shooting(slow, n, m);
-  if (m > 0) {  // the tangents (none if warm) over offset·T to settle, then the shooting window
+  if (from != nullptr && m > 0) {
+    shooting.from_cycle_map(from->G);
+  } else if (m > 0) {  // the tangents (none if warm) over offset·T to settle, then the shooting window
     const int tangents = warm ? 0 : m;
     if (!runner.run(ws, static_cast<int>(std::lround(options.offset * steps)), nullptr, tangents))
       return result;
@@ -371,9 +423,11 @@ PeriodicSummary simulate_periodic(const Model& model, const SimulationSettings& 
     if (!std::isfinite(shooting.shoot(true, ws))) return fail(SolveStatus::kNonFinite);
   }
   result.warm = warm;
+  result.transferred = from != nullptr;
 
   std::vector<double> previous(n_obs), y0(n);
   Anderson anderson(slow, observables);
+  const int restart_after = from != nullptr ? options.transfer_cycles : warm ? options.warm_cycles : -1;
   while (result.cycles < options.max_cycles) {
     shooting.mark_start(ws);
     y0 = ws.y;
@@ -395,20 +449,59 @@ PeriodicSummary simulate_periodic(const Model& model, const SimulationSettings& 
     result.predicted_error = predicted;
     if (predicted < options.tolerance) {
       result.converged = true;
+      if (capture != nullptr) capture->G = shooting.G;
       return result;
     }
-    if (warm && result.cycles >= options.warm_cycles) {  // the parent was too far: start cold
+    if (restart_after >= 0 && result.cycles >= restart_after) {  // too far off: start cold
       const PeriodicStart cold{nullptr, start.periodic};
-      result = simulate_periodic(model, s, params, options, observables, ws, out, cold);
-      result.warm_failed = true;
+      result = periodic_solve(model, s, params, options, observables, ws, out, cold, capture, nullptr);
+      result.warm_failed = warm;
+      result.transfer_failed = from != nullptr;
       return result;
     }
     if (m > 0) {
-      shooting.shoot(true, ws);  // chord step: the window's G and M
+      if (from == nullptr) shooting.shoot(true, ws);  // chord step: the window's G and M
       anderson.step(y0, out, static_cast<std::size_t>(m), ws);
     }
   }
   return fail(SolveStatus::kNoPeriodicState);
+}
+
+// The fine grid's transfer time: its quietest phase (a state taken there carries the least
+// L–C ringing into the fine run).
+double transfer_time(const Model& model, const SimulationSettings& s, const double* params,
+                     Workspace& ws) {
+  const int steps = s.number_of_time_pts_per_cardiac_cycle - 1;
+  const double dt = s.cardiac_period / steps;
+  return dt * quietest_phase(model, params, {0.0, false, s.cardiac_period, nullptr}, steps, dt, ws);
+}
+
+}  // namespace
+
+PeriodicSummary simulate_periodic(const Model& model, const SimulationSettings& s,
+                                  const double* params, const PeriodicOptions& options,
+                                  const std::vector<Observable>& observables, Workspace& ws,
+                                  double* out, const PeriodicStart& start) {
+  const int coarse_steps = (s.number_of_time_pts_per_cardiac_cycle - 1) / std::max(options.two_grid, 1);
+  const bool two_grid = options.two_grid >= 2 && options.shooting && coarse_steps >= 10 &&
+                        start.start == nullptr && start.periodic == nullptr &&
+                        !capacitor_pressures(model).empty();
+  if (!two_grid) return periodic_solve(model, s, params, options, observables, ws, out, start, nullptr, nullptr);
+  // Step 5: the periodic state on the coarse grid, taken over at the fine grid's quietest phase.
+  SimulationSettings coarse = s;
+  coarse.number_of_time_pts_per_cardiac_cycle = coarse_steps + 1;
+  PeriodicOptions coarse_options = options;
+  coarse_options.two_grid = 0;
+  Transfer transfer;
+  transfer.t_s = transfer_time(model, s, params, ws);
+  const PeriodicSummary c = periodic_solve(model, coarse, params, coarse_options, observables, ws,
+                                           out, {}, &transfer, nullptr);
+  const bool usable = c.converged && transfer.have && transfer.G.size() > 0;
+  PeriodicSummary result = periodic_solve(model, s, params, coarse_options, observables, ws, out, {},
+                                          nullptr, usable ? &transfer : nullptr);
+  result.coarse_cycles = c.cycles;
+  result.transfer_failed = result.transfer_failed || !usable;
+  return result;
 }
 
 }  // namespace kessel::lpn

@@ -29,6 +29,15 @@
 //     one), shooting with the parent's G and M: ≈ 2.2 cycles instead of ≈ 3.4 cycle costs.
 //     The checked cycle and its tolerance are the same; a warm start that has not converged
 //     after warm_cycles gives way to a cold one.
+//  5. Two-grid start (options.two_grid = k): the same solve (steps 1–3, same tolerance) on a grid
+//     of every k-th step, about 1/k of the cost, then its periodic state at the fine grid's
+//     quietest phase t_s (cubic Hermite between the two coarse steps around t_s) starts the fine
+//     run directly: checked cycles only, with the coarse G in the error estimate and Anderson
+//     acceleration but no chord step (there is no fine M). The coarse orbit differs from the
+//     fine one by the coarse grid's error; that difference decays in one or two fine cycles
+//     (the slow P_c are accurate: what remains is fast, damped), so ≈ 2 fine cycles plus the
+//     coarse run replace ≈ 3.4 cycle costs. Not converged after transfer_cycles: cold. Cold
+//     solves only (no parent payload in or out).
 // Models without RCR outlets cycle until the observables change less than the tolerance.
 // Verified against 60-cycle runs in tests/lpn/test_periodic.cpp (1e-4 relative on the VMR models
 // over θ ∈ [−1, 1], at the edges of the prior box, and from warm starts).
@@ -47,6 +56,8 @@ struct PeriodicOptions {
   bool shooting = true;     // false: plain cycling until the tolerance is met (reference)
   double offset = 0.2;      // tangents settle over offset·T before the shooting window
   int warm_cycles = 12;     // a warm start not converged after this many cycles restarts cold
+  int two_grid = 0;         // ≥ 2: start from the periodic state on every k-th step (step 5)
+  int transfer_cycles = 5;  // a two-grid start not converged after this many cycles restarts cold
 };
 
 // Warm start (step 4 above). A payload is payload_size(model) doubles: P_c at t₀ (k), G (k×k,
@@ -65,6 +76,9 @@ struct PeriodicSummary {
   bool converged = false;
   bool warm = false;         // the observables come from a warm start (PeriodicStart)
   bool warm_failed = false;  // a warm start did not converge in warm_cycles; cold result
+  bool transferred = false;      // the observables come from a two-grid start (step 5)
+  bool transfer_failed = false;  // a two-grid start was asked for but gave way to a cold one
+  int coarse_cycles = 0;         // two-grid: cycles of the coarse run
 };
 
 // Runs cycles from the steady pre-run (or the file's initial state) until periodic and writes

@@ -115,6 +115,9 @@ TEST_CASE("calibrate refuses bad configs with exit code 2 and writes nothing") {
        "smc.delayed_acceptance"},
       {"delayed_acceptance negative", [](json& c) { c["smc"]["delayed_acceptance"] = -4; },
        "smc.delayed_acceptance"},
+      {"two_grid 1", [](json& c) { c["smc"]["two_grid"] = 1; }, "smc.two_grid"},
+      {"two_grid text", [](json& c) { c["smc"]["two_grid"] = "fast"; }, "smc.two_grid"},
+      {"two_grid too coarse", [](json& c) { c["smc"]["two_grid"] = 40; }, "smc.two_grid"},
       {"delayed_acceptance too coarse", [](json& c) { c["smc"]["delayed_acceptance"] = 50; },
        "leaves 4 time steps per cardiac cycle"},
       {"values count",
@@ -254,6 +257,51 @@ assert (np.abs(a.mean(0) - b.mean(0)) < 0.5 * b.std(0)).all()
 assert (np.abs(a.std(0) / b.std(0) - 1) < 0.3).all()
 print("full evaluations", int(st_on.evaluations.sum()), "vs", int(st_off.evaluations.sum()))
 assert st_on.evaluations.sum() < 0.8 * st_off.evaluations.sum()
+)";
+  const std::string cmd = "/usr/bin/python3 " + script.string() + " " + (dir / "on.h5").string() +
+                          " " + (dir / "off.h5").string();
+  CHECK(std::system(cmd.c_str()) == 0);
+}
+
+// Two-grid starts (smc.two_grid, on by default: k = 4 on this model's 200 steps per cycle): every
+// full solve starts from the periodic state on every 4-th step. The likelihood is the cold
+// solve's within the periodic tolerance, so the stored ℓ of every draw equals the one recomputed
+// from its posterior predictive, and the posterior agrees with a run without two-grid starts
+// (same seed, delayed acceptance off in both: means within 0.2 sd, sds within 10 %).
+TEST_CASE("calibrate: two-grid starts keep the posterior of the cold solves") {
+  const fs::path dir = scratch_dir("two_grid");
+  json cfg = small_config(dir / "on.h5");
+  cfg["model"] = kessel::test::test_data("pipeline/geometric.json").string();
+  cfg["observations"]["from_model"] = kessel::test::test_data("pipeline/surrogate.json").string();
+  cfg["smc"]["particles"] = 300;
+  cfg["smc"]["delayed_acceptance"] = false;
+  write(dir / "on.json", cfg);
+  REQUIRE(run(dir / "on.json", "--threads 2") == 0);
+  CHECK(slurp(dir / "on.json.stdout").find("two-grid starts: full solves from the periodic state on every 4-th") !=
+        std::string::npos);
+  cfg["smc"]["two_grid"] = false;
+  cfg["output"] = (dir / "off.h5").string();
+  write(dir / "off.json", cfg);
+  REQUIRE(run(dir / "off.json", "--threads 2") == 0);
+  CHECK(slurp(dir / "off.json.stdout").find("two-grid starts") == std::string::npos);
+  const fs::path script = dir / "check.py";
+  std::ofstream(script) << R"(import sys, json, math, numpy as np, xarray as xr
+on, off = sys.argv[1], sys.argv[2]
+def open_(p, g): return xr.open_dataset(p, group=g, engine="h5netcdf")
+assert json.loads(xr.open_dataset(on, engine="h5netcdf").attrs["config"])["smc"]["two_grid"] == 4
+assert json.loads(xr.open_dataset(off, engine="h5netcdf").attrs["config"])["smc"]["two_grid"] == 0
+y_obs = open_(on, "observed_data").y.values
+sigma = np.abs(y_obs) / math.sqrt(100.0)
+for p in (on, off):
+    y = open_(p, "posterior_predictive").y.values[0]
+    ll = open_(p, "sample_stats").log_likelihood.values[0]
+    full = -0.5 * (((y_obs - y) / sigma) ** 2).sum(axis=1) - np.log(sigma * math.sqrt(2 * math.pi)).sum()
+    assert np.abs(full - ll).max() < 1e-6, np.abs(full - ll).max()
+a = open_(on, "posterior").theta.values[0]
+b = open_(off, "posterior").theta.values[0]
+print("means", a.mean(0), b.mean(0), "sds", a.std(0), b.std(0))
+assert (np.abs(a.mean(0) - b.mean(0)) < 0.2 * b.std(0)).all()
+assert (np.abs(a.std(0) / b.std(0) - 1) < 0.1).all()
 )";
   const std::string cmd = "/usr/bin/python3 " + script.string() + " " + (dir / "on.h5").string() +
                           " " + (dir / "off.h5").string();

@@ -46,7 +46,7 @@ std::vector<double> scaled_params(const lpn::ForwardModel& fm, const std::vector
 
 // max_cycles: 5 = 0.2 + 1 with tangents, then 1 to 3 checked cycles.
 void check_against_long_run(const char* file, const std::vector<std::vector<double>>& thetas,
-                            int max_cycles = 5) {
+                            int max_cycles = 5, const lpn::PeriodicOptions& options = {}) {
   const io::LoadedModel m = io::load_model_file(case_file(file).string());
   lpn::SimulationSettings long_run = m.settings;
   long_run.number_of_cardiac_cycles = 60;  // 0.61⁶⁰ ≈ 1e-13: periodic to round-off
@@ -57,10 +57,17 @@ void check_against_long_run(const char* file, const std::vector<std::vector<doub
     const auto params = scaled_params(fm, theta);
     std::vector<double> reference(obs.size()), fast(obs.size());
     REQUIRE(fm.evaluate(params.data(), obs, ws, reference.data()).status == lpn::SolveStatus::kOk);
-    const auto summary = lpn::simulate_periodic(*m.model, m.settings, params.data(), {}, obs, ws,
-                                                fast.data());
+    ws.counters = {};
+    const auto summary = lpn::simulate_periodic(*m.model, m.settings, params.data(), options, obs,
+                                                ws, fast.data());
     REQUIRE(summary.simulation.status == lpn::SolveStatus::kOk);
     CHECK(summary.converged);
+    if (options.two_grid > 0) {
+      MESSAGE("two-grid: " << summary.cycles << " fine cycles after " << summary.coarse_cycles
+                           << " coarse, fell back " << summary.transfer_failed << ", "
+                           << ws.counters.steps + ws.counters.tangent_steps << " step solves");
+      CHECK(summary.transferred != summary.transfer_failed);
+    }
     MESSAGE(std::string(file) << " theta[0] " << theta[0] << ": " << summary.cycles << " cycles, estimate "
                  << summary.predicted_error);
     CHECK(summary.cycles <= max_cycles);
@@ -94,6 +101,60 @@ TEST_CASE("periodic state of 0104_0001 matches a 60-cycle run to 1e-4 at the edg
 TEST_CASE("periodic state of 0140_2001 matches a 60-cycle run to 1e-4 over theta in [-1, 1]") {
   check_against_long_run("vmr/reference/0140_2001_optimal_from_0d.json",
                          {{0.0}, {0.7, -1.0, 0.2}, {-0.8, 0.5, 1.0, -0.3}});
+}
+
+// Two-grid start (periodic.hpp, step 5): the periodic state on every 8-th step, taken over at
+// the fine grid's quietest phase, then checked fine cycles. Same 1e-4 against 60 cycles, in the
+// interior and at the edges of the prior box; in the interior it takes over (no cold fallback)
+// and costs fewer step solves (steps + tangent steps, both grids) than the cold solve.
+TEST_CASE("periodic: a two-grid start matches a 60-cycle run to 1e-4, in fewer step solves") {
+  lpn::PeriodicOptions two_grid;
+  two_grid.two_grid = 8;
+  check_against_long_run("vmr/reference/0104_0001_optimal_from_0d.json",
+                         {{0.0}, {1.0}, {-1.0}, {-0.46, -0.80, 0.77, -0.21, -0.49}}, 3, two_grid);
+  check_against_long_run("vmr/reference/0104_0001_optimal_from_0d.json",
+                         {{2.5, -2.0, 1.5, 2.8, -1.2}, {2.9, 2.9, -2.9, 2.9, 2.9}, {-2.9}}, 9, two_grid);
+  check_against_long_run("vmr/reference/0140_2001_optimal_from_0d.json",
+                         {{0.0}, {0.7, -1.0, 0.2}}, 3, two_grid);
+  const io::LoadedModel m =
+      io::load_model_file(case_file("vmr/reference/0104_0001_optimal_from_0d.json").string());
+  const lpn::ForwardModel fm(*m.model, m.settings);
+  const auto obs = observables_of(*m.model, fm);
+  lpn::Workspace ws(*m.model);
+  const auto params = scaled_params(fm, {0.3, -0.2, 0.5, 0.1, -0.4});
+  std::vector<double> cold(obs.size()), fast(obs.size());
+  lpn::simulate_periodic(*m.model, m.settings, params.data(), {}, obs, ws, cold.data());
+  const long cold_solves = ws.counters.steps + ws.counters.tangent_steps;
+  ws.counters = {};
+  const auto s = lpn::simulate_periodic(*m.model, m.settings, params.data(), two_grid, obs, ws, fast.data());
+  REQUIRE(s.transferred);
+  const long solves = ws.counters.steps + ws.counters.tangent_steps;
+  MESSAGE("step solves: cold " << cold_solves << ", two-grid " << solves);
+  CHECK(solves < 0.8 * cold_solves);
+  for (std::size_t k = 0; k < obs.size(); ++k) CHECK(std::fabs(fast[k] - cold[k]) <= 3e-5 * std::fabs(cold[k]));
+}
+
+// A two-grid start that has not converged after transfer_cycles gives way to the cold solve: the
+// same bits as asking for a cold solve, from whatever the workspace held.
+TEST_CASE("periodic: a two-grid start that does not converge falls back to the cold solve") {
+  const io::LoadedModel m =
+      io::load_model_file(case_file("vmr/reference/0104_0001_optimal_from_0d.json").string());
+  const lpn::ForwardModel fm(*m.model, m.settings);
+  const auto obs = observables_of(*m.model, fm);
+  lpn::Workspace ws(*m.model), other(*m.model);
+  const auto params = scaled_params(fm, {0.3, -0.2, 0.5, 0.1, -0.4});
+  std::vector<double> cold(obs.size()), fallback(obs.size());
+  lpn::PeriodicOptions impatient;
+  impatient.two_grid = 8;
+  impatient.transfer_cycles = 0;  // the first checked cycle's defect (~5e-3) is far above 3e-5
+  const auto f = lpn::simulate_periodic(*m.model, m.settings, params.data(), impatient, obs, ws, fallback.data());
+  CHECK(f.transfer_failed);
+  CHECK_FALSE(f.transferred);
+  impatient.two_grid = 0;
+  const auto c = lpn::simulate_periodic(*m.model, m.settings, params.data(), impatient, obs, other, cold.data());
+  REQUIRE(c.converged);
+  CHECK(c.cycles == f.cycles);
+  CHECK(cold == fallback);
 }
 
 // Warm start (periodic.hpp, step 4): from a parent particle's payload, no tangent steps, the same
