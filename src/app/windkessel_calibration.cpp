@@ -280,11 +280,18 @@ WindkesselCalibration::WindkesselCalibration(const json& cfg, const std::string&
 class WindkesselCalibration::Coarse final : public smc::LogLikelihood {
  public:
   explicit Coarse(const WindkesselCalibration& full) : full_(full) {}
-  double evaluate(const double* theta, int /*d*/, int thread_id) const override {
+  double evaluate(const double* theta, int d, int thread_id) const override {
+    return evaluate_warm(theta, d, thread_id, nullptr, nullptr);
+  }
+  // With a handoff, the coarse solve at the full solve's tolerance leaves its transfer in payload.
+  double evaluate_warm(const double* theta, int /*d*/, int thread_id, const double* /*parent*/,
+                       double* payload) const override {
     std::vector<double>& out = full_.scratch_[static_cast<std::size_t>(thread_id)].out;
-    if (!full_.observe_coarse(theta, thread_id, out.data())) return -INFINITY;
+    if (!full_.observe_coarse(theta, thread_id, out.data(), handoff_size() > 0 ? payload : nullptr))
+      return -INFINITY;
     return full_.log_likelihood_of(out.data());
   }
+  int handoff_size() const override { return full_.handoff_size_; }
 
  private:
   const WindkesselCalibration& full_;
@@ -330,6 +337,10 @@ void WindkesselCalibration::read_coarse_grids(const json& sm) {
   coarse_periodic_ = periodic_;
   coarse_periodic_.tolerance = 1e-3;
   coarse_periodic_.two_grid = 0;
+  // The same coarse grid for both: the surrogate's solve (then at the full tolerance) hands its
+  // periodic state to the full solve of the same θ. Not with warm starts (their own payloads).
+  if (config_.two_grid == config_.delayed_acceptance && !config_.warm_start)
+    handoff_size_ = static_cast<int>(lpn::transfer_size(*loaded_.model));
   coarse_ = std::make_unique<Coarse>(*this);
 }
 
@@ -412,9 +423,14 @@ bool WindkesselCalibration::observe(const double* theta, int thread_id, double* 
   return result.simulation.status == lpn::SolveStatus::kOk;
 }
 
-bool WindkesselCalibration::observe_coarse(const double* theta, int thread_id, double* out) const {
+bool WindkesselCalibration::observe_coarse(const double* theta, int thread_id, double* out,
+                                           double* transfer) const {
   Scratch& s = scratch_[static_cast<std::size_t>(thread_id)];
   apply(theta, s.params);
+  if (transfer != nullptr)
+    return lpn::simulate_periodic_coarse(*loaded_.model, loaded_.settings, config_.delayed_acceptance,
+                                         s.params.data(), periodic_, observables_, *s.ws, out, transfer)
+               .simulation.status == lpn::SolveStatus::kOk;
   return lpn::simulate_periodic(*loaded_.model, coarse_settings_, s.params.data(), coarse_periodic_,
                                 observables_, *s.ws, out)
              .simulation.status == lpn::SolveStatus::kOk;
@@ -459,6 +475,19 @@ double WindkesselCalibration::evaluate_warm(const double* theta, int d, int thre
     if (!ok) std::fill(payload, payload + payload_size(), 0.0);
   }
   if (!ok) return -INFINITY;
+  return log_likelihood_of(s.out.data());
+}
+
+double WindkesselCalibration::evaluate_handoff(const double* theta, int d, int thread_id,
+                                               const double* parent, double* payload,
+                                               const double* handoff) const {
+  if (handoff == nullptr || handoff_size_ == 0) return evaluate_warm(theta, d, thread_id, parent, payload);
+  Scratch& s = scratch_[static_cast<std::size_t>(thread_id)];
+  apply(theta, s.params);
+  const auto result = lpn::simulate_periodic_from(*loaded_.model, loaded_.settings, s.params.data(),
+                                                  periodic_, observables_, *s.ws, s.out.data(), handoff);
+  if (result.transfer_failed) ++transfer_fallbacks_;
+  if (result.simulation.status != lpn::SolveStatus::kOk) return -INFINITY;
   return log_likelihood_of(s.out.data());
 }
 

@@ -90,8 +90,9 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   // Observables at θ with the periodic-steady-state solver; false if the solve failed.
   bool observe(const double* theta, int thread_id, double* out,
                const lpn::PeriodicStart& start = {}, lpn::PeriodicSummary* summary = nullptr) const;
-  // The same on the delayed-acceptance surrogate's grid and periodic tolerance, cold.
-  bool observe_coarse(const double* theta, int thread_id, double* out) const;
+  // The same on the delayed-acceptance surrogate's grid and periodic tolerance, cold; with
+  // transfer (lpn::transfer_size doubles) at the full tolerance, leaving its periodic state there.
+  bool observe_coarse(const double* theta, int thread_id, double* out, double* transfer = nullptr) const;
   // ℓ of the observables out (Gaussian, normalizing constant included).
   double log_likelihood_of(const double* out) const;
   double evaluate(const double* theta, int d, int thread_id) const override;
@@ -104,6 +105,10 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   // Delayed acceptance (smc/mcmc.hpp): the same likelihood on a grid of every k-th time step
   // (config().delayed_acceptance = k), or null when off.
   const smc::LogLikelihood* surrogate() const override { return coarse_.get(); }
+  // The surrogate's handoff (smc::LogLikelihood::handoff_size): when delayed acceptance and
+  // two-grid starts share the grid, the full solve of θ starts from the surrogate's coarse state.
+  double evaluate_handoff(const double* theta, int d, int thread_id, const double* parent,
+                          double* payload, const double* handoff) const override;
   double surrogate_cost() const override;
   // Evaluations so far that started warm, and of those the ones that fell back to a cold start.
   long warm_evaluations() const { return warm_evaluations_; }
@@ -130,6 +135,7 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   std::vector<double> truth_;
   mutable std::vector<Scratch> scratch_;
   int lpn_payload_ = 0;  // lpn::payload_size, 0 if warm starts are off
+  int handoff_size_ = 0;  // lpn::transfer_size when the surrogate hands its coarse state on, else 0
   mutable std::atomic<long> warm_evaluations_{0}, warm_fallbacks_{0}, transfer_fallbacks_{0};
   std::unique_ptr<smc::LogLikelihood> coarse_;  // the delayed-acceptance surrogate, or null
   lpn::SimulationSettings coarse_settings_;

@@ -42,13 +42,14 @@ bool finite_values(const ObservableAccumulator& acc, std::size_t n, double* out)
 
 // Two-grid transfer (header, step 5): in the coarse run's checked cycles, the states at the two
 // coarse steps around the fine grid's time t_s of the cycle; once converged, the state at t_s by
-// cubic Hermite interpolation (y from both ends' y and ẏ, ẏ as its derivative).
+// cubic Hermite interpolation (y from both ends' y and ẏ, ẏ as its derivative), and the coarse
+// cycle-map Jacobian G. Packed as [valid, t_s, y (n), ẏ (n), G (m×m, column-major)].
 struct Transfer {
   double t_s = 0.0;  // on [0, T)
-  std::vector<double> y_a, yd_a, y_b, yd_b;
+  std::vector<double> y_a, yd_a, y_b, yd_b, y_s, yd_s;
   double t_a = 0.0, h = 0.0;  // (y_a, ẏ_a) at t_a, (y_b, ẏ_b) at t_a + h
   bool have = false;
-  Eigen::MatrixXd G;  // the coarse run's cycle-map Jacobian on P_c (the fine run's error estimate)
+  Eigen::MatrixXd G;
 
   bool brackets(int phase, double dt) const { return dt * phase <= t_s && t_s < dt * (phase + 1); }
   void before(const Workspace& ws, double t) {
@@ -62,14 +63,34 @@ struct Transfer {
     h = dt;
     have = true;
   }
-  void interpolate(Workspace& ws) const {  // cubic Hermite on [t_a, t_a + h]
+  void finish(const Eigen::MatrixXd& cycle_map) {  // cubic Hermite on [t_a, t_a + h]
+    G = cycle_map;
     const double s = (t_s - t_a) / h, s2 = s * s, s3 = s2 * s;
     const double h00 = 2 * s3 - 3 * s2 + 1, h10 = s3 - 2 * s2 + s, h01 = 3 * s2 - 2 * s3, h11 = s3 - s2;
     const double d00 = (6 * s2 - 6 * s) / h, d10 = 3 * s2 - 4 * s + 1, d01 = -d00, d11 = 3 * s2 - 2 * s;
-    for (std::size_t i = 0; i < ws.y.size(); ++i) {
-      ws.y[i] = h00 * y_a[i] + h10 * h * yd_a[i] + h01 * y_b[i] + h11 * h * yd_b[i];
-      ws.ydot[i] = d00 * y_a[i] + d10 * yd_a[i] + d01 * y_b[i] + d11 * yd_b[i];
+    y_s.resize(y_a.size());
+    yd_s.resize(y_a.size());
+    for (std::size_t i = 0; i < y_a.size(); ++i) {
+      y_s[i] = h00 * y_a[i] + h10 * h * yd_a[i] + h01 * y_b[i] + h11 * h * yd_b[i];
+      yd_s[i] = d00 * y_a[i] + d10 * yd_a[i] + d01 * y_b[i] + d11 * yd_b[i];
     }
+  }
+  void pack(bool valid, std::size_t n, int m, double* out) const {
+    std::fill(out, out + 2 + 2 * n + static_cast<std::size_t>(m * m), 0.0);
+    if (!valid) return;
+    out[0] = 1.0;
+    out[1] = t_s;
+    std::copy(y_s.begin(), y_s.end(), out + 2);
+    std::copy(yd_s.begin(), yd_s.end(), out + 2 + n);
+    Eigen::Map<Eigen::MatrixXd>(out + 2 + 2 * n, m, m) = G;
+  }
+  bool unpack(const double* in, std::size_t n, int m) {
+    if (in == nullptr || in[0] != 1.0) return false;
+    t_s = in[1];
+    y_s.assign(in + 2, in + 2 + n);
+    yd_s.assign(in + 2 + n, in + 2 + 2 * n);
+    G = Eigen::Map<const Eigen::MatrixXd>(in + 2 + 2 * n, m, m);
+    return true;
   }
 };
 
@@ -394,7 +415,8 @@ PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
   int first = 0;
   if (from != nullptr) {
     first = static_cast<int>(std::lround(from->t_s / dt)) % steps;
-    from->interpolate(ws);
+    ws.y = from->y_s;
+    ws.ydot = from->yd_s;
   } else if (m > 0) {
     first = quietest_phase(model, params, unsteady, steps, dt, ws);
     EvalContext at = unsteady;
@@ -449,7 +471,7 @@ PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
     result.predicted_error = predicted;
     if (predicted < options.tolerance) {
       result.converged = true;
-      if (capture != nullptr) capture->G = shooting.G;
+      if (capture != nullptr && capture->have) capture->finish(shooting.G);
       return result;
     }
     if (restart_after >= 0 && result.cycles >= restart_after) {  // too far off: start cold
@@ -478,6 +500,45 @@ double transfer_time(const Model& model, const SimulationSettings& s, const doub
 
 }  // namespace
 
+std::size_t transfer_size(const Model& model) {
+  const std::size_t m = capacitor_pressures(model).size();
+  return 2 + 2 * static_cast<std::size_t>(model.num_variables()) + m * m;
+}
+
+PeriodicSummary simulate_periodic_coarse(const Model& model, const SimulationSettings& s, int k,
+                                         const double* params, const PeriodicOptions& options,
+                                         const std::vector<Observable>& observables, Workspace& ws,
+                                         double* out, double* transfer) {
+  const int m = static_cast<int>(capacitor_pressures(model).size());
+  SimulationSettings coarse = s;
+  coarse.number_of_time_pts_per_cardiac_cycle = (s.number_of_time_pts_per_cardiac_cycle - 1) / k + 1;
+  PeriodicOptions coarse_options = options;
+  coarse_options.two_grid = 0;
+  Transfer capture;
+  capture.t_s = transfer_time(model, s, params, ws);
+  const bool shooting = options.shooting && m > 0 && coarse.number_of_time_pts_per_cardiac_cycle > 10;
+  const PeriodicSummary c = periodic_solve(model, coarse, params, coarse_options, observables, ws,
+                                           out, {}, shooting ? &capture : nullptr, nullptr);
+  const bool valid = shooting && c.converged && !capture.y_s.empty();
+  if (transfer != nullptr) capture.pack(valid, ws.y.size(), m, transfer);
+  return c;
+}
+
+PeriodicSummary simulate_periodic_from(const Model& model, const SimulationSettings& s,
+                                       const double* params, const PeriodicOptions& options,
+                                       const std::vector<Observable>& observables, Workspace& ws,
+                                       double* out, const double* transfer) {
+  Transfer from;
+  const bool usable = from.unpack(transfer, static_cast<std::size_t>(model.num_variables()),
+                                  static_cast<int>(capacitor_pressures(model).size()));
+  PeriodicOptions fine = options;
+  fine.two_grid = 0;
+  PeriodicSummary result = periodic_solve(model, s, params, fine, observables, ws, out, {}, nullptr,
+                                          usable ? &from : nullptr);
+  result.transfer_failed = result.transfer_failed || !usable;
+  return result;
+}
+
 PeriodicSummary simulate_periodic(const Model& model, const SimulationSettings& s,
                                   const double* params, const PeriodicOptions& options,
                                   const std::vector<Observable>& observables, Workspace& ws,
@@ -487,20 +548,12 @@ PeriodicSummary simulate_periodic(const Model& model, const SimulationSettings& 
                         start.start == nullptr && start.periodic == nullptr &&
                         !capacitor_pressures(model).empty();
   if (!two_grid) return periodic_solve(model, s, params, options, observables, ws, out, start, nullptr, nullptr);
-  // Step 5: the periodic state on the coarse grid, taken over at the fine grid's quietest phase.
-  SimulationSettings coarse = s;
-  coarse.number_of_time_pts_per_cardiac_cycle = coarse_steps + 1;
-  PeriodicOptions coarse_options = options;
-  coarse_options.two_grid = 0;
-  Transfer transfer;
-  transfer.t_s = transfer_time(model, s, params, ws);
-  const PeriodicSummary c = periodic_solve(model, coarse, params, coarse_options, observables, ws,
-                                           out, {}, &transfer, nullptr);
-  const bool usable = c.converged && transfer.have && transfer.G.size() > 0;
-  PeriodicSummary result = periodic_solve(model, s, params, coarse_options, observables, ws, out, {},
-                                          nullptr, usable ? &transfer : nullptr);
+  std::vector<double> transfer(transfer_size(model));
+  const PeriodicSummary c = simulate_periodic_coarse(model, s, options.two_grid, params, options,
+                                                     observables, ws, out, transfer.data());
+  PeriodicSummary result = simulate_periodic_from(model, s, params, options, observables, ws, out,
+                                                  transfer.data());
   result.coarse_cycles = c.cycles;
-  result.transfer_failed = result.transfer_failed || !usable;
   return result;
 }
 

@@ -89,6 +89,21 @@ PeriodicSummary simulate_periodic(const Model& model, const SimulationSettings& 
                                   const std::vector<Observable>& observables, Workspace& ws,
                                   double* out, const PeriodicStart& start = {});
 
+// Step 5 in two halves, for a caller that keeps the coarse result (delayed acceptance: the
+// surrogate's coarse solve starts the full solve of the same θ). The coarse half solves on every
+// k-th step of `settings` (options.tolerance, cold), writes its observables to out and the
+// transfer (transfer_size(model) doubles; marked invalid if the coarse solve did not converge).
+// The fine half starts from a valid transfer, else solves cold (summary.transfer_failed).
+std::size_t transfer_size(const Model& model);
+PeriodicSummary simulate_periodic_coarse(const Model& model, const SimulationSettings& settings, int k,
+                                         const double* params, const PeriodicOptions& options,
+                                         const std::vector<Observable>& observables, Workspace& ws,
+                                         double* out, double* transfer);
+PeriodicSummary simulate_periodic_from(const Model& model, const SimulationSettings& settings,
+                                       const double* params, const PeriodicOptions& options,
+                                       const std::vector<Observable>& observables, Workspace& ws,
+                                       double* out, const double* transfer);
+
 // The RCR capacitor pressure variables (the slow states), in element order.
 std::vector<int> capacitor_pressures(const Model& model);
 

@@ -23,9 +23,10 @@ void LogLikelihood::evaluate_batch(const Eigen::Ref<const Eigen::MatrixXd>& thet
     const double* parent = p.parents != nullptr && p.parent != nullptr
                                ? p.parents->col(p.parent[j]).data() : nullptr;
     double* payload = p.out != nullptr ? p.out->col(j).data() : nullptr;
+    const double* handoff = p.handoff != nullptr ? p.handoff->col(j).data() : nullptr;
     double value;
     try {
-      value = evaluate_warm(theta.col(j).data(), d, omp_get_thread_num(), parent, payload);
+      value = evaluate_handoff(theta.col(j).data(), d, omp_get_thread_num(), parent, payload, handoff);
     } catch (...) {
       value = std::numeric_limits<double>::quiet_NaN();
       if (payload != nullptr) p.out->col(j).setZero();
@@ -39,6 +40,12 @@ double LogLikelihood::evaluate_warm(const double* theta, int d, int thread_id,
   if (payload != nullptr)
     std::fill(payload, payload + payload_size(), 0.0);
   return evaluate(theta, d, thread_id);
+}
+
+double LogLikelihood::evaluate_handoff(const double* theta, int d, int thread_id,
+                                       const double* parent, double* payload,
+                                       const double* /*handoff*/) const {
+  return evaluate_warm(theta, d, thread_id, parent, payload);
 }
 
 int resolve_threads(int requested) { return requested > 0 ? requested : omp_get_max_threads(); }

@@ -35,6 +35,9 @@ struct BatchPayloads {
   const Eigen::MatrixXd* parents = nullptr;  // payload_size × N, the cloud's; null: no parents
   const int* parent = nullptr;               // column j's parent particle: parents->col(parent[j])
   Eigen::MatrixXd* out = nullptr;            // payload_size × n: column j writes its own; or null
+  // Delayed acceptance's handoff (below): column j is what the surrogate's evaluation of the same
+  // θ left for this one (handoff_size × n), or null.
+  const Eigen::MatrixXd* handoff = nullptr;
 };
 
 struct BatchContext {
@@ -66,6 +69,14 @@ class LogLikelihood {
   virtual const LogLikelihood* surrogate() const { return nullptr; }
   // Cost of one ℓ̃ evaluation relative to one of ℓ (the mixture kernel's cost per jump).
   virtual double surrogate_cost() const { return 1.0; }
+  // Handoff (optional, on a surrogate): ℓ̃(θ) may leave handoff_size() doubles (written where a
+  // payload goes, BatchPayloads::out) from which ℓ(θ) of the same θ is cheaper — a forward
+  // model's coarse-grid periodic state that starts the fine solve. ℓ may depend on it only within
+  // the solver's tolerance, and must give the same ℓ(θ) for the same handoff.
+  virtual int handoff_size() const { return 0; }
+  // ℓ(θ) as evaluate_warm(), given the surrogate's handoff for θ (or null). Default: evaluate_warm().
+  virtual double evaluate_handoff(const double* theta, int d, int thread_id, const double* parent,
+                                  double* payload, const double* handoff) const;
 
   // theta: d × n, column j is one parameter vector. Writes ℓ of column j to loglik[j].
   virtual void evaluate_batch(const Eigen::Ref<const Eigen::MatrixXd>& theta,

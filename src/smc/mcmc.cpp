@@ -44,6 +44,7 @@ Rejuvenator::Rejuvenator(const Prior& prior, const LogLikelihood& loglik, int pa
       proposal_payload_(loglik.payload_size(), n_),
       batch_loglik_(n_),
       batch_surrogate_(n_),
+      handoff_(surrogate_ != nullptr ? surrogate_->handoff_size() : 0, n_),
       u_(n_),
       u2_(n_),
       jump_(n_),
@@ -213,6 +214,7 @@ int Rejuvenator::screen(const ParticleCloud& cloud, double zeta, int n_eval,
                         const BatchContext& ctx, BatchTally& tally) {
   BatchContext plain = ctx;
   plain.payloads = {};
+  if (handoff_.rows() > 0) plain.payloads.out = &handoff_;
   evaluate_counted(*surrogate_, proposal_.leftCols(n_eval), batch_surrogate_.head(n_eval), plain,
                    tally);
 #pragma omp parallel for schedule(static) num_threads(threads_)
@@ -235,6 +237,7 @@ int Rejuvenator::screen(const ParticleCloud& cloud, double zeta, int n_eval,
       copy_coordinates<D>(white_proposal_.col(k).data(), white_proposal_.col(n_full).data(), d_);
       white_proposal_norm2_[n_full] = white_proposal_norm2_[k];
       batch_surrogate_[n_full] = batch_surrogate_[k];
+      if (handoff_.rows() > 0) handoff_.col(n_full) = handoff_.col(k);
     }
     eval_index_[n_full++] = i;
   }
@@ -268,6 +271,7 @@ MoveStats Rejuvenator::move_impl(ParticleCloud& cloud, double zeta, double imh_s
   BatchContext ctx{stage, move, threads_};
   if (surrogate_ != nullptr) n_eval = screen<D>(cloud, zeta, n_eval, ctx, surrogate_tally);
   if (proposal_payload_.rows() > 0) ctx.payloads = {&cloud.payload, eval_index_.data(), &proposal_payload_};
+  if (surrogate_ != nullptr && handoff_.rows() > 0) ctx.payloads.handoff = &handoff_;
   evaluate_counted(loglik_, proposal_.leftCols(n_eval), batch_loglik_.head(n_eval), ctx, tally);
 
   // 3. Accept or reject: log r = ζ(ℓ' − ℓ) + log p(θ') − log p(θ) [+ log q(θ) − log q(θ')];

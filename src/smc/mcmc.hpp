@@ -117,6 +117,7 @@ class Rejuvenator {
   Eigen::MatrixXd proposal_payload_;  // p × N, the batch's warm-start payloads (same compaction)
   Eigen::VectorXd batch_loglik_;    // N
   Eigen::VectorXd batch_surrogate_;  // N, ℓ̃' of the batch (delayed acceptance)
+  Eigen::MatrixXd handoff_;  // h × N, the surrogate's handoffs to ℓ for the batch (same compaction)
   Eigen::VectorXd u_;               // N, acceptance uniforms (stage 1 with delayed acceptance)
   Eigen::VectorXd u2_;              // N, stage-2 uniforms (delayed acceptance)
   Eigen::VectorXd jump_;            // N, J_i of this move

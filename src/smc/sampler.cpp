@@ -134,12 +134,28 @@ class Engine {
       c.log_prior[i] = prior_.log_density(c.theta.col(i).data());
     }
     c.log_weight.setZero();
-    BatchTally tally;
+    BatchTally tally, surrogate_tally;
     BatchContext ctx{0, -1, threads_};
     if (p_ > 0) ctx.payloads.out = &c.payload;
+    // With a handoff, ℓ̃ first (its handoffs then start ℓ); else ℓ, then ℓ̃.
+    const int h = surrogate_ != nullptr ? surrogate_->handoff_size() : 0;
+    Eigen::MatrixXd handoff(h, h > 0 ? n_ : 0);
+    Eigen::VectorXd surrogate_values(h > 0 ? n_ : 0);
+    if (h > 0) {
+      BatchContext first{0, -1, threads_};
+      first.payloads.out = &handoff;
+      evaluate_counted(*surrogate_, c.theta, surrogate_values, first, surrogate_tally);
+      ctx.payloads.handoff = &handoff;
+    }
     evaluate_counted(loglik_, c.theta, c.log_likelihood, ctx, tally);
-    BatchTally surrogate_tally;
-    if (surrogate_ != nullptr) fill_surrogate(c, {0, -1, threads_}, surrogate_tally);
+    if (h > 0) {  // where ℓ̃ failed it is ℓ (mcmc.hpp)
+      c.surrogate_log_likelihood = surrogate_values;
+      for (int i = 0; i < n_; ++i)
+        if (!(surrogate_values[i] > -std::numeric_limits<double>::infinity()))
+          c.surrogate_log_likelihood[i] = c.log_likelihood[i];
+    } else if (surrogate_ != nullptr) {
+      fill_surrogate(c, {0, -1, threads_}, surrogate_tally);
+    }
     state.stage = 0;
     state.zeta = 0.0;
     state.log_evidence = 0.0;

@@ -241,3 +241,35 @@ TEST_CASE("periodic: a non-finite Windkessel parameter is a failed status") {
   CHECK_NOTHROW(summary = lpn::simulate_periodic(*m.model, m.settings, params.data(), {}, obs, ws, out.data()));
   CHECK(summary.simulation.status != lpn::SolveStatus::kOk);
 }
+
+// The two halves of step 5 (delayed acceptance keeps the coarse one): coarse, then from its
+// transfer, is the one-call two-grid solve bit for bit; an invalid transfer is the cold solve.
+TEST_CASE("periodic: the two-grid halves compose to the one-call solve; no transfer means cold") {
+  const io::LoadedModel m =
+      io::load_model_file(case_file("vmr/reference/0104_0001_optimal_from_0d.json").string());
+  const lpn::ForwardModel fm(*m.model, m.settings);
+  const auto obs = observables_of(*m.model, fm);
+  lpn::Workspace ws(*m.model), other(*m.model);
+  const auto params = scaled_params(fm, {-0.6, 0.4, 0.2, -0.3, 0.8});
+  lpn::PeriodicOptions options;
+  options.two_grid = 8;
+  std::vector<double> one(obs.size()), coarse(obs.size()), two(obs.size()), cold(obs.size());
+  lpn::simulate_periodic(*m.model, m.settings, params.data(), options, obs, ws, one.data());
+  std::vector<double> transfer(lpn::transfer_size(*m.model), -1.0);
+  CHECK(transfer.size() == 2 + 2 * 77 + 25);
+  const auto c = lpn::simulate_periodic_coarse(*m.model, m.settings, 8, params.data(), options, obs,
+                                               other, coarse.data(), transfer.data());
+  REQUIRE(c.converged);
+  CHECK(transfer[0] == 1.0);
+  const auto f = lpn::simulate_periodic_from(*m.model, m.settings, params.data(), options, obs, other,
+                                             two.data(), transfer.data());
+  CHECK(f.transferred);
+  CHECK(one == two);
+  for (std::size_t k = 0; k < obs.size(); ++k) CHECK(std::fabs(coarse[k] - two[k]) <= 1e-2 * std::fabs(two[k]));
+  transfer[0] = 0.0;
+  const auto g = lpn::simulate_periodic_from(*m.model, m.settings, params.data(), options, obs, ws,
+                                             two.data(), transfer.data());
+  CHECK(g.transfer_failed);
+  lpn::simulate_periodic(*m.model, m.settings, params.data(), {}, obs, other, cold.data());
+  CHECK(two == cold);
+}

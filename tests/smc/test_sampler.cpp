@@ -566,3 +566,68 @@ TEST_CASE("delayed acceptance: bit-identical on 1 and 3 threads and on resume") 
   check_identical(one, refilled, false);
   CHECK(same_bits(one.particles().theta, refilled.particles().theta));
 }
+
+namespace {
+
+// Delayed acceptance with a handoff: the surrogate leaves [1, θ] for the full evaluation of the
+// same θ ([0, …] where it fails); the full likelihood checks that what it is handed belongs to
+// its own θ.
+struct HandoffSurrogate5 final : LogLikelihood {
+  Surrogate5 inner;
+  HandoffSurrogate5(const Gaussian5& g, int kind) : inner(g, kind) {}
+  double evaluate(const double* theta, int d, int t) const override { return inner.evaluate(theta, d, t); }
+  double evaluate_warm(const double* theta, int d, int t, const double* /*parent*/, double* payload) const override {
+    const double v = inner.evaluate(theta, d, t);
+    if (payload != nullptr) {
+      payload[0] = std::isfinite(v) ? 1.0 : 0.0;
+      std::copy(theta, theta + d, payload + 1);
+    }
+    return v;
+  }
+  int handoff_size() const override { return 6; }
+};
+
+struct HandoffGaussian5 final : LogLikelihood {
+  Gaussian5 base;
+  HandoffSurrogate5 approx;
+  mutable std::atomic<long> calls{0}, handed{0}, wrong{0}, invalid{0};
+  explicit HandoffGaussian5(int kind) : approx(base, kind) {}
+  double evaluate(const double* theta, int d, int t) const override {
+    ++calls;
+    return base.evaluate(theta, d, t);
+  }
+  double evaluate_handoff(const double* theta, int d, int t, const double* parent, double* payload,
+                          const double* handoff) const override {
+    if (handoff != nullptr) {
+      ++handed;
+      if (!std::equal(theta, theta + d, handoff + 1)) ++wrong;
+      if (handoff[0] != (theta[0] > 0.5 ? 0.0 : 1.0)) ++invalid;
+    }
+    return evaluate_warm(theta, d, t, parent, payload);
+  }
+  const LogLikelihood* surrogate() const override { return &approx; }
+  double surrogate_cost() const override { return 0.1; }
+};
+
+}  // namespace
+
+// Every full evaluation (prior draws and MCMC proposals that pass stage 1, after the batch's
+// compaction) receives the handoff of its own θ, and handing it on changes nothing else: the
+// run is the one without a handoff, bit for bit, on 1 and 3 threads.
+TEST_CASE("delayed acceptance hands the surrogate's result for θ to the full evaluation of θ") {
+  const DelayedGaussian5 plain(2);
+  const HandoffGaussian5 handed(2);
+  SmcOptions options = small_options(2000, 41);
+  const SmcResult a = run(plain.base.prior, plain, options);
+  const SmcResult b = run(handed.base.prior, handed, options);
+  REQUIRE(a.converged());
+  check_identical(a, b);
+  CHECK(handed.handed == handed.calls);
+  CHECK(handed.calls == b.state.evaluations());
+  CHECK(handed.wrong == 0);
+  CHECK(handed.invalid == 0);
+  options.threads = 3;
+  const HandoffGaussian5 three(2);
+  check_identical(a, run(three.base.prior, three, options));
+  CHECK(three.wrong == 0);
+}
