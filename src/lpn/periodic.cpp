@@ -111,7 +111,10 @@ struct CycleRunner {
 
   // count steps; with m > 0 also propagates the m tangent columns ws.S_y, ws.S_ydot; records
   // every state (the starting one first) into acc if given.
-  bool run(Workspace& ws, int count, ObservableAccumulator* acc, int m) {
+  // with: another integrator for this run (the transient's looser Newton tolerance), or null.
+  bool run(Workspace& ws, int count, ObservableAccumulator* acc, int m,
+           const GeneralizedAlpha* with = nullptr) {
+    const GeneralizedAlpha& stepper = with != nullptr ? *with : integrator;
     if (acc != nullptr) {
       acc->reset();
       acc->record(0.0, ws.y.data(), ws.ydot.data());
@@ -120,7 +123,7 @@ struct CycleRunner {
       const auto phase = static_cast<int>((first + done) % steps);
       const bool bracket = acc != nullptr && transfer != nullptr && transfer->brackets(phase, dt);
       if (bracket) transfer->before(ws, dt * phase);
-      SolveStatus st = integrator.step(params, dt * phase, ctx, ws);
+      SolveStatus st = stepper.step(params, dt * phase, ctx, ws);
       if (bracket && st == SolveStatus::kOk) transfer->after(ws, dt);
       if (st == SolveStatus::kOk && m > 0 &&
           !integrator.tangent(ws, m, ws.S_y.data(), ws.S_ydot.data()))
@@ -428,8 +431,11 @@ PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
   CycleRunner runner{integrator, params, unsteady, dt, steps, first, result, slow,
                      start.periodic, capture};
   Shooting shooting(slow, n, m);
-  if (from != nullptr && m > 0) {
+  if (from != nullptr && m > 0) {  // one unchecked cycle shakes off the transfer's fast error
     shooting.from_cycle_map(from->G);
+    const GeneralizedAlpha transient(model, {s.rho_infty, dt, std::max(s.absolute_tolerance, options.transient_tolerance),
+                                             s.maximum_nonlinear_iterations});
+    if (!runner.run(ws, steps, nullptr, 0, &transient)) return result;
   } else if (m > 0) {  // the tangents (none if warm) over offset·T to settle, then the shooting window
     const int tangents = warm ? 0 : m;
     if (!runner.run(ws, static_cast<int>(std::lround(options.offset * steps)), nullptr, tangents))

@@ -32,12 +32,14 @@
 //  5. Two-grid start (options.two_grid = k): the same solve (steps 1–3, same tolerance) on a grid
 //     of every k-th step, about 1/k of the cost, then its periodic state at the fine grid's
 //     quietest phase t_s (cubic Hermite between the two coarse steps around t_s) starts the fine
-//     run directly: checked cycles only, with the coarse G in the error estimate and Anderson
-//     acceleration but no chord step (there is no fine M). The coarse orbit differs from the
-//     fine one by the coarse grid's error; that difference decays in one or two fine cycles
-//     (the slow P_c are accurate: what remains is fast, damped), so ≈ 2 fine cycles plus the
-//     coarse run replace ≈ 3.4 cycle costs. Not converged after transfer_cycles: cold. Cold
-//     solves only (no parent payload in or out).
+//     run directly: one unchecked cycle (Newton tolerance transient_tolerance: it only damps the
+//     transfer's error), then checked cycles at the file's tolerance, with the coarse G in the
+//     error estimate and Anderson acceleration but no chord step (there is no fine M). The
+//     coarse orbit differs from the fine one by the coarse grid's error; that difference decays
+//     within a fine cycle or two (the slow P_c are accurate to ~1e-5: what remains is fast and
+//     damped; its observed-variable defect is ~5e-3 after one cycle, ~1e-6 after two), so ≈ 2
+//     fine cycles plus the coarse run replace ≈ 3.4 cycle costs. Not converged after
+//     transfer_cycles: cold. Cold solves only (no parent payload in or out).
 // Models without RCR outlets cycle until the observables change less than the tolerance.
 // Verified against 60-cycle runs in tests/lpn/test_periodic.cpp (1e-4 relative on the VMR models
 // over θ ∈ [−1, 1], at the edges of the prior box, and from warm starts).
@@ -58,6 +60,10 @@ struct PeriodicOptions {
   int warm_cycles = 12;     // a warm start not converged after this many cycles restarts cold
   int two_grid = 0;         // ≥ 2: start from the periodic state on every k-th step (step 5)
   int transfer_cycles = 5;  // a two-grid start not converged after this many cycles restarts cold
+  // Newton tolerance (max |r|) of the unchecked fine cycle after a two-grid transfer: it only
+  // damps the transfer's error, so one chord correction per step mostly does (the file's 1e-8
+  // is kept in every checked cycle).
+  double transient_tolerance = 1e-3;
 };
 
 // Warm start (step 4 above). A payload is payload_size(model) doubles: P_c at t₀ (k), G (k×k,

@@ -146,7 +146,8 @@ TEST_CASE("periodic: a two-grid start that does not converge falls back to the c
   std::vector<double> cold(obs.size()), fallback(obs.size());
   lpn::PeriodicOptions impatient;
   impatient.two_grid = 8;
-  impatient.transfer_cycles = 0;  // the first checked cycle's defect (~5e-3) is far above 3e-5
+  impatient.transfer_cycles = 2;  // the unchecked cycle and one checked cycle
+  impatient.tolerance = 1e-7;     // which misses this (its estimate is ~1e-6)
   const auto f = lpn::simulate_periodic(*m.model, m.settings, params.data(), impatient, obs, ws, fallback.data());
   CHECK(f.transfer_failed);
   CHECK_FALSE(f.transferred);
