@@ -287,7 +287,15 @@ class WindkesselCalibration::Coarse final : public smc::LogLikelihood {
   double evaluate_warm(const double* theta, int /*d*/, int thread_id, const double* /*parent*/,
                        double* payload) const override {
     std::vector<double>& out = full_.scratch_[static_cast<std::size_t>(thread_id)].out;
-    if (!full_.observe_coarse(theta, thread_id, out.data(), handoff_size() > 0 ? payload : nullptr))
+    // With a handoff ℓ̃ is always the full-tolerance coarse solve (one function of θ, also where
+    // nothing is handed on, e.g. the refill on resume); the transfer then goes to scratch.
+    double* transfer = payload;
+    if (handoff_size() > 0 && transfer == nullptr) {
+      std::vector<double>& scratch = full_.scratch_[static_cast<std::size_t>(thread_id)].transfer;
+      scratch.resize(static_cast<std::size_t>(handoff_size()));
+      transfer = scratch.data();
+    }
+    if (!full_.observe_coarse(theta, thread_id, out.data(), handoff_size() > 0 ? transfer : nullptr))
       return -INFINITY;
     return full_.log_likelihood_of(out.data());
   }

@@ -123,7 +123,7 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   class Coarse;
   struct Scratch {
     std::unique_ptr<lpn::Workspace> ws;
-    std::vector<double> params, out;
+    std::vector<double> params, out, transfer;  // transfer: the surrogate's, when nothing takes it
   };
   CalibrationConfig config_;
   io::LoadedModel loaded_;
