@@ -18,6 +18,7 @@ GeneralizedAlpha::GeneralizedAlpha(const Model& model, IntegratorSettings settin
 void GeneralizedAlpha::begin(const double* params, const EvalContext& ctx, Workspace& ws) const {
   assemble_matrices(model_, params, ctx, ws);
   ws.lu.reset();
+  ws.chord_rate = 0.0;
 }
 
 bool GeneralizedAlpha::refactor(Workspace& ws) const {
@@ -27,6 +28,7 @@ bool GeneralizedAlpha::refactor(Workspace& ws) const {
     ws.K[k] = a * (ws.E[k] + ws.dc_dydot[k]) + b * (ws.F[k] + ws.dc_dy[k]);
   ++ws.counters.factorizations;
   ws.factor_current = ws.lu.factor(model_.pattern(), model_.symbolic_lu(), ws.K.data());
+  ws.chord_rate = 0.0;
   return ws.factor_current;
 }
 
@@ -56,6 +58,8 @@ SolveStatus GeneralizedAlpha::step(const double* params, double t_n, const EvalC
   }
   const double dy_step = gamma_ * dt, dyaf_step = alpha_f_ * gamma_ * dt;
   double d_sum = 0.0;  // of the last correction: not finite if any entry is not
+  bool fresh = false;  // refactored in this step: exact Newton from then on
+  double res_chord = 0.0;  // max|r| before the last correction, if that was a chord step
   for (int k = 0; k < settings_.maximum_nonlinear_iterations; ++k) {
     if (nonlinear) assemble_solution(model_, params, y_af, yd_am, ws);
     // After a correction only the nonlinear rows can be off (assembly.hpp), unless the
@@ -64,17 +68,22 @@ SolveStatus GeneralizedAlpha::step(const double* params, double t_n, const EvalC
                               : std::isfinite(d_sum) ? assemble_nonlinear_residual(ws.z.data(), ws)
                                                      : d_sum;
     if (std::isnan(res) || std::isinf(res)) return SolveStatus::kNonFinite;
+    if (res_chord > 0.0) ws.chord_rate = res / res_chord;
     if (res < settings_.absolute_tolerance) {
       std::copy(y1, y1 + n, ws.y.begin());
       std::copy(yd1, yd1 + n, ws.ydot.begin());
+      ws.factor_fresh = fresh;
       ++ws.counters.steps;
       return SolveStatus::kOk;
     }
     if (k + 1 == settings_.maximum_nonlinear_iterations) break;
-    // The first correction reuses the last factorization (K changes little between steps);
-    // a nonlinear network then refactors at the current iterate: exact Newton from there on.
-    if (!ws.factor_current || (nonlinear && k > 0)) {
+    // The first correction reuses the last factorization (K changes little between steps).
+    const bool chord = k > 0 && nonlinear && !fresh && ws.factor_current && settings_.chord &&
+                       ws.chord_rate * res < 0.5 * settings_.absolute_tolerance;
+    res_chord = chord ? res : 0.0;
+    if (!ws.factor_current || (nonlinear && k > 0 && !chord)) {
       if (!refactor(ws)) return SolveStatus::kSingularMatrix;
+      fresh = true;
     }
     ++ws.counters.newton_iterations;
     if (!ws.lu.solve(ws.r.data())) return SolveStatus::kSingularMatrix;
@@ -142,6 +151,8 @@ bool GeneralizedAlpha::tangent(Workspace& ws, int m, double* dy, double* dydot) 
   const auto size = static_cast<std::size_t>(n) * static_cast<std::size_t>(m);
   if (ws.tangent_rhs.size() < size) ws.tangent_rhs.assign(size, 0.0);  // once per Workspace
   if (ws.tangent_w.size() < 2 * size) ws.tangent_w.assign(2 * size, 0.0);
+  if (!ws.factor_fresh && !ws.nonlinear.empty() && !refactor(ws)) return false;
+  ws.factor_fresh = true;
   double* rhs = ws.tangent_rhs.data();
   double* w = ws.tangent_w.data();
   const double cu = alpha_f_ * (1.0 - gamma_) * dt, cw = 1.0 - alpha_m_;

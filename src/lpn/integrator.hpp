@@ -8,9 +8,12 @@
 //   round-off, see assemble_nonlinear_residual), else
 //   K·Δẏ = r with K = α_m(E + ∂c/∂ẏ) + α_f·γ·Δt(F + ∂c/∂y);  ẏ += Δẏ, y += γΔt·Δẏ.
 // A linear network's K is constant for fixed Δt: it is factored once per run. With stenosis,
-// each step's first correction reuses the previous factorization and later ones refactor at
-// the current iterate (numeric refactorization only, see sparse_lu.hpp). Every accepted step
-// satisfies the same max|r| < tol as the peer's exact Newton.
+// each step's first correction reuses the previous factorization. A later correction is a
+// chord step on that (older) factorization when the chord's last measured contraction ρ
+// predicts ρ·max|r| < tol/2, and otherwise refactors at the current iterate (numeric
+// refactorization only, see sparse_lu.hpp), exact Newton from there on; a chord step that
+// misses is measured and the next correction refactors. Every accepted step satisfies the same
+// max|r| < tol as the peer's exact Newton.
 #include "lpn/model.hpp"
 #include "lpn/workspace.hpp"
 
@@ -21,6 +24,9 @@ struct IntegratorSettings {
   double dt = 0.0;
   double absolute_tolerance = 1e-8;
   int maximum_nonlinear_iterations = 30;
+  // Chord corrections on an earlier step's factorization (above); false: every correction
+  // after the first refactors at its iterate (for runs that propagate tangents).
+  bool chord = true;
 };
 
 class GeneralizedAlpha {
@@ -37,7 +43,8 @@ class GeneralizedAlpha {
   //   K·δa = −[J_y·(δyₙ + α_f(1−γ)Δt·δẏₙ) + J_ẏ·(1−α_m)·δẏₙ],
   //   δy_{n+1} = δyₙ + (1−γ)Δt·δẏₙ + γΔt·δa,  δẏ_{n+1} = δa,
   // J_y = F + ∂c/∂y and J_ẏ = E + ∂c/∂ẏ as last assembled (at the accepted iterate), K from the
-  // step's last factorization (exact for a linear network, one Newton correction old otherwise).
+  // step's last factorization (exact for a linear network, one Newton correction old otherwise;
+  // refactored at the accepted iterate first if the step made none, i.e. ended on chords).
   bool tangent(Workspace& ws, int m, double* dy, double* dydot) const;
 
   double alpha_m() const { return alpha_m_; }

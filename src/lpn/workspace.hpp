@@ -58,6 +58,9 @@ class Workspace {
   std::vector<double> S_y, S_ydot, tangent_rhs, tangent_w;
   NumericLu lu;
   bool factor_current = false;  // lu holds a factorization of the current K
+  bool factor_fresh = false;  // made during the last accepted step (not only chord corrections)
+  double chord_rate = 0.0;  // last measured contraction of a chord correction; 0: none since
+                            // the last factorization
   SolveCounters counters;
 };
 

@@ -7,6 +7,7 @@
 //  - resistive_junction in a Y network against hand-computed pressures and flows.
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <complex>
 #include <numbers>
@@ -423,6 +424,50 @@ TEST_CASE("integrator: a linear network's Newton matrix is factored once per pha
     CHECK(ws.counters.newton_iterations >= 300);
     CHECK(ws.counters.factorizations == (steady ? 2 : 1));  // the pre-run has its own Δt and C = 0
   }
+}
+
+// Chord corrections (integrator.hpp) against exact Newton on 0104_0001 (stenosed vessels): two
+// cycles from the steady pre-run, step by step. Both accept only max|r| < tol, so the states
+// may differ by what the tolerance leaves (measured: 3e-13 relative); the chord run must need
+// under a third of the factorizations for at most 10 % more corrections (measured: 475 against
+// 1 935, 2.12 corrections per step against 2.00).
+TEST_CASE("integrator: chord corrections keep exact Newton's steps with a third of the factorizations") {
+  const io::LoadedModel m = io::load_model_file(
+      std::string(KESSEL_TEST_DATA) + "/svzerod/vmr/reference/0104_0001_optimal_from_0d.json");
+  const Model& model = *m.model;
+  const SimulationSettings& s = m.settings;
+  const std::vector<double> params = model.default_parameters();
+  const int steps = 2 * (s.number_of_time_pts_per_cardiac_cycle - 1);
+  const double dt = s.cardiac_period / (s.number_of_time_pts_per_cardiac_cycle - 1);
+  const EvalContext ctx{0.0, false, s.cardiac_period, nullptr};
+  Workspace exact_ws(model), chord_ws(model);
+  const GeneralizedAlpha exact(model, {s.rho_infty, dt, s.absolute_tolerance, s.maximum_nonlinear_iterations, false});
+  const GeneralizedAlpha chord(model, {s.rho_infty, dt, s.absolute_tolerance, s.maximum_nonlinear_iterations, true});
+  for (auto [ga, ws] : {std::pair{&exact, &exact_ws}, std::pair{&chord, &chord_ws}}) {
+    REQUIRE(initialize_state(model, s, params.data(), *ws).status == SolveStatus::kOk);
+    ws->counters = {};
+    ga->begin(params.data(), ctx, *ws);
+  }
+  const auto n = static_cast<std::size_t>(model.num_variables());
+  std::vector<double> scale(n, 0.0), diff(n, 0.0);  // per variable: max |y|, max |Δy| over the run
+  for (int i = 0; i < steps; ++i) {
+    REQUIRE(exact.step(params.data(), dt * i, ctx, exact_ws) == SolveStatus::kOk);
+    REQUIRE(chord.step(params.data(), dt * i, ctx, chord_ws) == SolveStatus::kOk);
+    for (std::size_t v = 0; v < n; ++v) {
+      scale[v] = std::max(scale[v], std::fabs(exact_ws.y[v]));
+      diff[v] = std::max(diff[v], std::fabs(chord_ws.y[v] - exact_ws.y[v]));
+    }
+  }
+  double worst = 0.0;
+  for (std::size_t v = 0; v < n; ++v) worst = std::max(worst, diff[v] / scale[v]);
+  MESSAGE("max relative state difference " << worst << "; factorizations "
+          << chord_ws.counters.factorizations << " vs " << exact_ws.counters.factorizations
+          << "; corrections " << chord_ws.counters.newton_iterations << " vs "
+          << exact_ws.counters.newton_iterations);
+  CHECK(worst < 1e-10);
+  CHECK(exact_ws.counters.factorizations >= steps);
+  CHECK(chord_ws.counters.factorizations * 3 < exact_ws.counters.factorizations);
+  CHECK(chord_ws.counters.newton_iterations < 1.1 * exact_ws.counters.newton_iterations);
 }
 
 // The discrete tangent of the generalized-α step (GeneralizedAlpha::tangent) against central
