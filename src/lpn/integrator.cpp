@@ -32,6 +32,37 @@ bool GeneralizedAlpha::refactor(Workspace& ws) const {
   return ws.factor_current;
 }
 
+namespace {
+
+// Predictor: constant ẏ (y⁰ = yₙ + Δt·ẏₙ, consistent with the Newmark relation; closer to the
+// solution than the paper's ẏ⁰ = ẏₙ(γ−1)/γ, y⁰ = yₙ, the converged step is the same), and the
+// α-level iterate at it. Restrict-qualified arrays and scalar arguments (not members) let the
+// loops vectorize.
+void predict(int n, double dt, double am, double af, const double* __restrict y,
+             const double* __restrict yd, double* __restrict y1, double* __restrict yd1,
+             double* __restrict yd_am, double* __restrict y_af) {
+  for (int i = 0; i < n; ++i) {
+    y1[i] = y[i] + dt * yd[i];
+    yd1[i] = yd[i];
+    yd_am[i] = yd[i] + am * (yd1[i] - yd[i]);
+    y_af[i] = y[i] + af * (y1[i] - y[i]);
+  }
+}
+
+// Appendix B.1 update ẏ += Δẏ, y += γΔt·Δẏ, and the α-level iterate with it.
+void correct(int n, double dy_step, double am, double dyaf_step, const double* __restrict d,
+             double* __restrict y1, double* __restrict yd1, double* __restrict yd_am,
+             double* __restrict y_af) {
+  for (int i = 0; i < n; ++i) {
+    yd1[i] += d[i];
+    y1[i] += dy_step * d[i];
+    yd_am[i] += am * d[i];
+    y_af[i] += dyaf_step * d[i];
+  }
+}
+
+}  // namespace
+
 SolveStatus GeneralizedAlpha::step(const double* params, double t_n, const EvalContext& ctx,
                                    Workspace& ws) const {
   const int n = model_.num_variables();
@@ -40,22 +71,13 @@ SolveStatus GeneralizedAlpha::step(const double* params, double t_n, const EvalC
   const double* yd = ws.ydot.data();
   double* y1 = ws.y_next.data();
   double* yd1 = ws.ydot_next.data();
-  // Predictor: constant ẏ (y⁰ = yₙ + Δt·ẏₙ, consistent with the Newmark relation). Closer to
-  // the solution than the paper's ẏ⁰ = ẏₙ(γ−1)/γ, y⁰ = yₙ; the converged step is the same.
-  for (int i = 0; i < n; ++i) {
-    y1[i] = y[i] + dt * yd[i];
-    yd1[i] = yd[i];
-  }
+  double* yd_am = ws.z.data();
+  double* y_af = ws.z.data() + n;
+  predict(n, dt, alpha_m_, alpha_f_, y, yd, y1, yd1, yd_am, y_af);
   EvalContext at = ctx;
   at.t = t_n + alpha_f_ * dt;
   assemble_time(model_, params, at, ws);
   const bool nonlinear = !ws.nonlinear.empty();
-  double* yd_am = ws.z.data();
-  double* y_af = ws.z.data() + n;
-  for (int i = 0; i < n; ++i) {
-    yd_am[i] = yd[i] + alpha_m_ * (yd1[i] - yd[i]);
-    y_af[i] = y[i] + alpha_f_ * (y1[i] - y[i]);
-  }
   const double dy_step = gamma_ * dt, dyaf_step = alpha_f_ * gamma_ * dt;
   double d_sum = 0.0;  // of the last correction: not finite if any entry is not
   bool fresh = false;  // refactored in this step: exact Newton from then on
@@ -89,13 +111,8 @@ SolveStatus GeneralizedAlpha::step(const double* params, double t_n, const EvalC
     if (!ws.lu.solve(ws.r.data())) return SolveStatus::kSingularMatrix;
     const double* d = ws.r.data();
     d_sum = 0.0;
-    for (int i = 0; i < n; ++i) {  // appendix B.1 update, and the α-level iterate with it
-      d_sum += d[i];
-      yd1[i] += d[i];
-      y1[i] += dy_step * d[i];
-      yd_am[i] += alpha_m_ * d[i];
-      y_af[i] += dyaf_step * d[i];
-    }
+    for (int i = 0; i < n; ++i) d_sum += d[i];
+    correct(n, dy_step, alpha_m_, dyaf_step, d, y1, yd1, yd_am, y_af);
   }
   return SolveStatus::kNewtonDidNotConverge;
 }
