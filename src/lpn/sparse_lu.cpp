@@ -188,8 +188,14 @@ bool NumericLu::solve(double* rhs) {
   for (int k = 0; k < n_; ++k) w[k] = rhs[P_[k]];
   const double* L = V_.data();
   const double* U = L + n_l_;
-  for (int m = 0; m < n_l_; ++m) w[l_row_[m]] -= L[m] * w[l_col_[m]];
-  for (int k = n_u_ - 1; k >= 0; --k) w[u_row_[k]] -= U[k] * w[u_col_[k]];
+  const int* l_row = l_row_.data();
+  const int* l_col = l_col_.data();
+  const int* u_row = u_row_.data();
+  const int* u_col = u_col_.data();
+#pragma GCC unroll 4
+  for (int m = 0; m < n_l_; ++m) w[l_row[m]] -= L[m] * w[l_col[m]];
+#pragma GCC unroll 4
+  for (int k = n_u_ - 1; k >= 0; --k) w[u_row[k]] -= U[k] * w[u_col[k]];
   for (int k = 0; k < n_; ++k) {
     rhs[Q_[k]] = w[k] * inv_diag_[k];
     w[k] = 0.0;
