@@ -148,11 +148,10 @@ class Engine {
       ctx.payloads.handoff = &handoff;
     }
     evaluate_counted(loglik_, c.theta, c.log_likelihood, ctx, tally);
-    if (h > 0) {  // where ℓ̃ failed it is ℓ (mcmc.hpp)
-      c.surrogate_log_likelihood = surrogate_values;
+    if (h > 0) {
+      c.surrogate_log_likelihood.resize(n_);
       for (int i = 0; i < n_; ++i)
-        if (!(surrogate_values[i] > -std::numeric_limits<double>::infinity()))
-          c.surrogate_log_likelihood[i] = c.log_likelihood[i];
+        c.surrogate_log_likelihood[i] = surrogate_or_full(surrogate_values[i], c.log_likelihood[i]);
     } else if (surrogate_ != nullptr) {
       fill_surrogate(c, {0, -1, threads_}, surrogate_tally);
     }
@@ -167,6 +166,11 @@ class Engine {
     record.likelihood_seconds = tally.seconds + surrogate_tally.seconds;
     record.seconds = seconds_since(start);
     return tally.failed < tally.evaluations;
+  }
+
+  // Where ℓ̃ failed (−∞ or NaN) it is ℓ (mcmc.hpp).
+  static double surrogate_or_full(double surrogate, double full) {
+    return surrogate > -std::numeric_limits<double>::infinity() ? surrogate : full;
   }
 
   // ℓ̃ for the particles whose surrogate_log_likelihood is not known (NaN or missing), in one
@@ -185,7 +189,7 @@ class Engine {
     for (std::size_t k = 0; k < missing.size(); ++k) {
       const double v = values[static_cast<Eigen::Index>(k)];
       const int i = missing[k];
-      c.surrogate_log_likelihood[i] = v > -std::numeric_limits<double>::infinity() ? v : c.log_likelihood[i];
+      c.surrogate_log_likelihood[i] = surrogate_or_full(v, c.log_likelihood[i]);
     }
   }
 
