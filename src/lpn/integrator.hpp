@@ -25,7 +25,8 @@ struct IntegratorSettings {
   double absolute_tolerance = 1e-8;
   int maximum_nonlinear_iterations = 30;
   // Chord corrections on an earlier step's factorization (above); false: every correction
-  // after the first refactors at its iterate (for runs that propagate tangents).
+  // after the first refactors at its iterate (exact Newton, the reference the tests compare
+  // chords against). Tangent runs need not turn it off: tangent() refactors where needed.
   bool chord = true;
 };
 

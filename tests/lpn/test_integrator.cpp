@@ -459,7 +459,8 @@ TEST_CASE("integrator: chord corrections keep exact Newton's steps with a third 
     }
   }
   double worst = 0.0;
-  for (std::size_t v = 0; v < n; ++v) worst = std::max(worst, diff[v] / scale[v]);
+  for (std::size_t v = 0; v < n; ++v)  // a variable that stays 0 must stay 0 (no NaN to hide it)
+    worst = std::max(worst, diff[v] / std::max(scale[v], 1e-300));
   MESSAGE("max relative state difference " << worst << "; factorizations "
           << chord_ws.counters.factorizations << " vs " << exact_ws.counters.factorizations
           << "; corrections " << chord_ws.counters.newton_iterations << " vs "
