@@ -130,7 +130,7 @@ io::PosteriorData posterior_data(const WindkesselCalibration& problem, const smc
   for (const auto& r : result.stages())
     out.stages.push_back({r.zeta, r.ess, r.acceptance_rate, r.mcmc_steps, r.evaluations,
                           r.failed_evaluations, r.log_evidence_increment, r.surrogate_evaluations,
-                          r.screened});
+                          r.screened, r.beta});
   out.particle_theta = cloud.theta;
   out.particle_log_weight = cloud.log_weight;
   out.particle_log_likelihood = cloud.log_likelihood;
@@ -193,8 +193,8 @@ smc::SmcState initial_state(const CalibrationRunOptions& options, const smc::Smc
     log.print("  checkpoint %s belongs to other inputs: starting afresh\n", options.checkpoint.c_str());
     return {};
   }
-  log.print("  resuming from checkpoint %s (stage %d, zeta %.4f)\n", options.checkpoint.c_str(),
-            checkpoint->state.stage, checkpoint->state.zeta);
+  log.print("  resuming from checkpoint %s (stage %d, zeta %.4f, beta %.4f)\n", options.checkpoint.c_str(),
+            checkpoint->state.stage, checkpoint->state.zeta, checkpoint->state.beta);
   return std::move(checkpoint->state);
 }
 
@@ -217,9 +217,10 @@ CalibrationRunResult run_calibration(const WindkesselCalibration& problem,
   run.resumed_stage = start.stage;
   smc::SmcCallbacks callbacks;
   callbacks.progress = [&](const smc::StageRecord& r) {
-    log.print("  stage %3d  zeta %.4f  ESS %7.0f  acceptance %.2f  steps %2d  evaluations %7ld (failed %ld)",
-              r.stage, r.zeta, r.ess, r.acceptance_rate, r.mcmc_steps, r.evaluations,
-              r.failed_evaluations);
+    log.print("  stage %3d  zeta %.4f", r.stage, r.zeta);
+    if (cfg.surrogate_tempering) log.print("  beta %.4f", r.beta);
+    log.print("  ESS %7.0f  acceptance %.2f  steps %2d  evaluations %7ld (failed %ld)", r.ess,
+              r.acceptance_rate, r.mcmc_steps, r.evaluations, r.failed_evaluations);
     if (r.surrogate_evaluations > 0)
       log.print("  surrogate %7ld (screened out %ld)", r.surrogate_evaluations, r.screened);
     log.print("  %7.1f s\n", seconds_since(t0));

@@ -200,6 +200,14 @@ WindkesselCalibration::WindkesselCalibration(const json& cfg, const std::string&
     config_.warm_start = sm.at("warm_start").get<bool>();
   }
   read_coarse_grids(sm);
+  config_.surrogate_tempering = config_.delayed_acceptance > 0;
+  if (sm.contains("surrogate_tempering")) {
+    if (!sm.at("surrogate_tempering").is_boolean()) r.fail("smc.surrogate_tempering", "must be true or false");
+    config_.surrogate_tempering = sm.at("surrogate_tempering").get<bool>();
+    if (config_.surrogate_tempering && config_.delayed_acceptance == 0)
+      r.fail("smc.surrogate_tempering", "needs the surrogate of smc.delayed_acceptance, which is off");
+  }
+  o.surrogate_tempering = config_.surrogate_tempering;
   if (sm.contains("seed")) o.seed = static_cast<std::uint64_t>(r.number(sm.at("seed"), "smc.seed"));
   o.threads = threads > 0 ? threads : 0;
   if (sm.contains("threads") && threads <= 0) o.threads = static_cast<int>(r.number(sm.at("threads"), "smc.threads"));
@@ -272,7 +280,8 @@ WindkesselCalibration::WindkesselCalibration(const json& cfg, const std::string&
                {"mcmc_steps", o.mcmc_steps == 0 ? json("adaptive") : json(o.mcmc_steps)},
                {"seed", o.seed}, {"warm_start", config_.warm_start},
                {"delayed_acceptance", config_.delayed_acceptance},
-               {"two_grid", config_.two_grid}}},
+               {"two_grid", config_.two_grid},
+               {"surrogate_tempering", config_.surrogate_tempering}}},
       {"output", config_.output_written}};
 }
 

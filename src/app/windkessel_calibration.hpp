@@ -27,7 +27,8 @@ namespace kessel::app {
 // The keys of a config's "smc" object.
 inline const std::set<std::string> kSmcKeys = {"particles", "ess_target", "resampling", "kernel",
                                                "mcmc_steps", "seed", "threads", "warm_start",
-                                               "delayed_acceptance", "two_grid"};
+                                               "delayed_acceptance", "two_grid",
+                                               "surrogate_tempering"};
 
 struct ParameterGroup {
   std::string name;          // "RCR_0" or "RCR_0+RCR_1"
@@ -61,6 +62,9 @@ struct CalibrationConfig {
   // smc.two_grid (same values): every full solve starts from the periodic state on every k-th
   // time step (lpn::PeriodicOptions::two_grid); 0 = off. Not with warm_start's payloads.
   int two_grid = 0;
+  // smc.surrogate_tempering (default: on with delayed acceptance): ζ tempers ℓ̃ alone, then β
+  // bridges to ℓ at ζ = 1 (smc/sampler.hpp, multifidelity tempering).
+  bool surrogate_tempering = false;
   std::string output = "posterior.h5";  // resolved
   std::string output_written;            // as written (or the default)
   nlohmann::json resolved;               // the config with every default filled in

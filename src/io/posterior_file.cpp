@@ -66,6 +66,7 @@ void write_layout(netcdf::Group& root, const PosteriorData& data) {
     const auto& s = data.stages;
     g.add_index_dimension("stage", static_cast<std::int64_t>(s.size()));
     g.add_variable("zeta", {"stage"}, stage_values(s, &PosteriorStage::zeta));
+    g.add_variable("beta", {"stage"}, stage_values(s, &PosteriorStage::beta));
     g.add_variable("ess", {"stage"}, stage_values(s, &PosteriorStage::ess));
     g.add_variable("acceptance_rate", {"stage"}, stage_values(s, &PosteriorStage::acceptance_rate));
     g.add_variable("mcmc_steps", {"stage"}, stage_column(s, &PosteriorStage::mcmc_steps));

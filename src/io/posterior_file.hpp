@@ -11,8 +11,9 @@
 //                          PosteriorData::attributes in key order
 //   /posterior             theta (chain, draw, parameter)
 //   /sample_stats          log_likelihood (chain, draw), log_prior (chain, draw)
-//   /smc_stages            zeta, ess, acceptance_rate, log_evidence_increment (double),
-//                          mcmc_steps, evaluations, failed_evaluations (int64), all (stage)
+//   /smc_stages            zeta, beta, ess, acceptance_rate, log_evidence_increment (double),
+//                          mcmc_steps, evaluations, failed_evaluations, surrogate_evaluations,
+//                          screened (int64), all (stage)
 //   /smc_particles         theta (particle, parameter), log_weight (particle),
 //                          log_likelihood (particle)
 //   /observed_data         y (observable), sigma (observable)
@@ -50,6 +51,7 @@ struct PosteriorStage {
   double log_evidence_increment = 0.0;
   std::int64_t surrogate_evaluations = 0;  // delayed acceptance: calls of the surrogate ℓ̃
   std::int64_t screened = 0;               // ... proposals it rejected
+  double beta = 1.0;  // fidelity exponent after the stage (multifidelity tempering; else 1)
 };
 
 struct PosteriorData {

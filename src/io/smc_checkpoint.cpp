@@ -17,7 +17,7 @@ namespace {
 static_assert(std::endian::native == std::endian::little, "checkpoints are little-endian");
 constexpr char kMagic[8] = {'K', 'S', 'L', 'C', 'K', 'P', 'T', '1'};
 // 2: with the particles' warm-start payloads; 3: with the surrogate ℓ̃ (delayed acceptance)
-constexpr std::uint32_t kFormatVersion = 3;
+constexpr std::uint32_t kFormatVersion = 4;
 
 class Writer {
  public:
@@ -67,6 +67,7 @@ class Reader {
 void put_record(Writer& w, const smc::StageRecord& r) {
   w.put<std::int32_t>(r.stage);
   w.put(r.zeta);
+  w.put(r.beta);
   w.put(r.ess);
   w.put<std::uint8_t>(r.resampled ? 1 : 0);
   w.put<std::int32_t>(r.mcmc_steps);
@@ -83,6 +84,7 @@ smc::StageRecord get_record(Reader& in) {
   smc::StageRecord r;
   r.stage = in.get<std::int32_t>();
   r.zeta = in.get<double>();
+  r.beta = in.get<double>();
   r.ess = in.get<double>();
   r.resampled = in.get<std::uint8_t>() != 0;
   r.mcmc_steps = in.get<std::int32_t>();
@@ -106,6 +108,7 @@ void write_smc_checkpoint(const std::string& path, const smc::SmcState& s, std::
   w.put(identity);
   w.put<std::int32_t>(s.stage);
   w.put(s.zeta);
+  w.put(s.beta);
   w.put(s.log_evidence);
   w.put<std::int32_t>(s.particles.dimension());
   w.put<std::int32_t>(s.particles.size());
@@ -147,6 +150,7 @@ std::optional<SmcCheckpoint> read_smc_checkpoint(const std::string& path) {
   smc::SmcState& s = c.state;
   s.stage = body.get<std::int32_t>();
   s.zeta = body.get<double>();
+  s.beta = body.get<double>();
   s.log_evidence = body.get<double>();
   const int d = body.get<std::int32_t>(), n = body.get<std::int32_t>();
   if (d < 0 || n < 0 || static_cast<double>(d) * n * 8.0 > static_cast<double>(bytes.size()))

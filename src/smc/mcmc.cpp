@@ -188,10 +188,10 @@ void Rejuvenator::propose(double imh_share, double rw_scale, std::uint64_t prefi
 
 MoveStats Rejuvenator::move(ParticleCloud& cloud, double zeta, double imh_share, double rw_scale,
                             std::uint64_t seed, int stage, int move, BatchTally& tally,
-                            BatchTally& surrogate_tally) {
+                            BatchTally& surrogate_tally, double beta) {
   return with_dimension(d_, [&](auto dim) {
     return move_impl<decltype(dim)::value>(cloud, zeta, imh_share, rw_scale, seed, stage, move,
-                                           tally, surrogate_tally);
+                                           tally, surrogate_tally, beta);
   });
 }
 
@@ -247,7 +247,7 @@ int Rejuvenator::screen(const ParticleCloud& cloud, double zeta, int n_eval,
 template <int D>
 MoveStats Rejuvenator::move_impl(ParticleCloud& cloud, double zeta, double imh_share,
                                  double rw_scale, std::uint64_t seed, int stage, int move,
-                                 BatchTally& tally, BatchTally& surrogate_tally) {
+                                 BatchTally& tally, BatchTally& surrogate_tally, double beta) {
   KESSEL_SMC_CHECK(surrogate_ == nullptr || cloud.surrogate_log_likelihood.size() == n_,
                    "delayed acceptance needs the cloud's surrogate_log_likelihood (N values)");
   // 1. Proposals, one independent stream per particle.
@@ -275,7 +275,7 @@ MoveStats Rejuvenator::move_impl(ParticleCloud& cloud, double zeta, double imh_s
   evaluate_counted(loglik_, proposal_.leftCols(n_eval), batch_loglik_.head(n_eval), ctx, tally);
 
   // 3. Accept or reject: log r = ζ(ℓ' − ℓ) + log p(θ') − log p(θ) [+ log q(θ) − log q(θ')];
-  //    with delayed acceptance stage 2, log r₂ = ζ[(ℓ' − ℓ̃') − (ℓ − ℓ̃)] (header).
+  //    with delayed acceptance stage 2, log r₂ = ζβ[(ℓ' − ℓ̃') − (ℓ − ℓ̃)] (header).
 #pragma omp parallel for schedule(static) num_threads(threads_)
   for (int k = 0; k < n_eval; ++k) {
     const int i = eval_index_[k];
@@ -294,7 +294,7 @@ MoveStats Rejuvenator::move_impl(ParticleCloud& cloud, double zeta, double imh_s
         if (!(batch_surrogate_[k] > kMinusInf) &&  // stage 1, deferred (ℓ̃' := ℓ')
             !accepts(zeta * (lt - cur_t) + log_q, u_[i]))
           continue;
-        if (!accepts(zeta * ((ll - lt) - (cur - cur_t)), u2_[i])) continue;
+        if (!accepts(zeta * beta * ((ll - lt) - (cur - cur_t)), u2_[i])) continue;
       }
       cloud.surrogate_log_likelihood[i] = lt;
     }

@@ -12,7 +12,9 @@
 // proposal in one batch and lets a proposal go on with probability min(1, r̃),
 //     r̃ = ζ (ℓ̃' − ℓ̃) + log p(θ') − log p(θ) [+ log q(θ) − log q(θ')];
 // stage 2 evaluates ℓ for those (one batch) and accepts with probability min(1, r₂),
-//     r₂ = ζ [(ℓ' − ℓ̃') − (ℓ − ℓ̃)].
+//     r₂ = ζβ [(ℓ' − ℓ̃') − (ℓ − ℓ̃)],
+// which for the fidelity exponent β < 1 (sampler.hpp, multifidelity tempering) makes the kernel
+// invariant for p·L̃^(ζ(1−β))·L^(ζβ); β = 1 is the plain target.
 // The composite kernel satisfies detailed balance with respect to π_ζ itself, so the
 // posterior does not depend on ℓ̃'s accuracy; proposals stage 1 rejects cost one ℓ̃ call only.
 // Where ℓ̃ fails (not finite) the surrogate is defined as ℓ: such a proposal goes to stage 2,
@@ -74,9 +76,10 @@ class Rejuvenator {
   // With a surrogate (delayed acceptance), cloud.surrogate_log_likelihood must hold ℓ̃ of every
   // particle (the engine fills it).
   // Likelihood calls are tallied in tally, surrogate calls in surrogate_tally.
+  // beta: the fidelity exponent of stage 2 (delayed acceptance only).
   MoveStats move(ParticleCloud& cloud, double zeta, double imh_share, double rw_scale,
                  std::uint64_t seed, int stage, int move, BatchTally& tally,
-                 BatchTally& surrogate_tally);
+                 BatchTally& surrogate_tally, double beta = 1.0);
 
  private:
   // The per-particle loops, specialized for a compile-time dimension D (0 = d_ at run time).
@@ -87,7 +90,7 @@ class Rejuvenator {
   template <int D>
   MoveStats move_impl(ParticleCloud& cloud, double zeta, double imh_share, double rw_scale,
                       std::uint64_t seed, int stage, int move, BatchTally& tally,
-                      BatchTally& surrogate_tally);
+                      BatchTally& surrogate_tally, double beta);
   // Delayed acceptance, stage 1, on the first n_eval columns; compacts those that go on to the
   // left and returns their count.
   template <int D>

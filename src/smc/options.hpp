@@ -65,6 +65,12 @@ struct SmcOptions {
   // Mixture: each kernel's share never drops below this; in [0, 0.5].
   double min_kernel_share = 0.05;
 
+  // Multifidelity tempering (needs a likelihood with a surrogate ℓ̃; ignored without one): ζ runs
+  // 0 → 1 on π̃_ζ ∝ p·L̃^ζ with ℓ̃ alone, then the fidelity exponent β runs 0 → 1 at ζ = 1 on
+  // π_β ∝ p·L̃^(1−β)·L^β by the same ESS rule (incremental weights (L/L̃)^δβ), moving with delayed
+  // acceptance; see sampler.hpp. false: every stage targets p·L^ζ (β = 1 throughout).
+  bool surrogate_tempering = false;
+
   // Seed of every random stream (see rng.hpp).
   std::uint64_t seed = 1;
   // OpenMP threads for the proposals and the default batch evaluation; 0 = omp_get_max_threads().

@@ -1,11 +1,13 @@
 #include "smc/sampler.hpp"
 
 #include <algorithm>
+#include <atomic>
 #include <boost/math/special_functions/erf.hpp>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <memory>
 #include <sstream>
 #include <utility>
 #include <vector>
@@ -53,6 +55,37 @@ double adapted_imh_share(double share, const MoveStats& s, double min_share, dou
   return std::clamp(e_imh * e_imh / denom, min_share, 1.0 - min_share);
 }
 
+// Multifidelity tempering's first phase (β = 0): ℓ̃ as the likelihood, and ℓ where ℓ̃ fails (the
+// surrogate is defined as ℓ there, mcmc.hpp), reached the way the moves reach it (through the
+// failed surrogate's handoff), so that ℓ is one function of θ; counts the calls of ℓ.
+class SurrogateTarget final : public LogLikelihood {
+ public:
+  SurrogateTarget(const LogLikelihood& full, const LogLikelihood& surrogate, int threads)
+      : full_(full),
+        surrogate_(surrogate),
+        handoff_(static_cast<std::size_t>(threads),
+                 std::vector<double>(static_cast<std::size_t>(surrogate.handoff_size()))) {}
+  double evaluate(const double* theta, int d, int thread_id) const override {
+    std::vector<double>& h = handoff_[static_cast<std::size_t>(thread_id)];
+    double* handoff = h.empty() ? nullptr : h.data();
+    double v = -std::numeric_limits<double>::infinity();
+    try {
+      v = surrogate_.evaluate_warm(theta, d, thread_id, nullptr, handoff);
+    } catch (...) {  // a throwing ℓ̃ is a failed one
+    }
+    if (std::isfinite(v)) return v;
+    ++full_calls_;
+    return full_.evaluate_handoff(theta, d, thread_id, nullptr, nullptr, handoff);
+  }
+  long full_calls() const { return full_calls_; }
+
+ private:
+  const LogLikelihood& full_;
+  const LogLikelihood& surrogate_;
+  mutable std::vector<std::vector<double>> handoff_;  // per thread
+  mutable std::atomic<long> full_calls_{0};
+};
+
 class Engine {
  public:
   Engine(const Prior& prior, const LogLikelihood& loglik, const SmcOptions& options,
@@ -66,9 +99,15 @@ class Engine {
         p_(loglik.payload_size()),
         surrogate_(loglik.surrogate()),
         threads_(resolve_threads(options.threads)),
+        multifidelity_(options.surrogate_tempering && surrogate_ != nullptr),
         rejuvenator_(prior, loglik, n_, threads_),
         W_(n_),
-        W_next_(n_) {}
+        W_next_(n_) {
+    if (multifidelity_) {
+      surrogate_target_ = std::make_unique<SurrogateTarget>(loglik, *surrogate_, threads_);
+      surrogate_rejuvenator_ = std::make_unique<Rejuvenator>(prior, *surrogate_target_, n_, threads_);
+    }
+  }
 
   SmcResult run(SmcState state) {
     SmcResult result;
@@ -77,7 +116,7 @@ class Engine {
     ParticleCloud& cloud = state.particles;
     if (state.stage >= 0 && (cloud.payload.rows() != p_ || cloud.payload.cols() != n_))
       cloud.payload.setZero(p_, n_);  // a state without payloads: the next moves start cold
-    if (state.stage >= 0 && surrogate_ != nullptr) {  // a state without ℓ̃: evaluate it
+    if (state.stage >= 0 && surrogate_ != nullptr && !surrogate_phase(state)) {  // a state without ℓ̃: evaluate it
       BatchTally unused;
       fill_surrogate(cloud, {state.stage, -1, threads_}, unused);
     }
@@ -91,7 +130,9 @@ class Engine {
         break;
       }
       StageRecord record;
-      const bool ok = state.stage < 0 ? initialize(state, record) : advance(state, record);
+      const bool ok = state.stage < 0 ? (multifidelity_ ? initialize_surrogate(state, record)
+                                                        : initialize(state, record))
+                                      : advance(state, record);
       state.records.push_back(record);
       if (!ok) {
         result.status = SmcStatus::kAllFailed;
@@ -126,14 +167,7 @@ class Engine {
     const auto start = Clock::now();
     ParticleCloud& c = state.particles;
     c.resize(d_, n_, p_);
-    const std::uint64_t prefix = stream_prefix(state.seed, StreamPurpose::kInit, 0, 0);
-#pragma omp parallel for schedule(static) num_threads(threads_)
-    for (int i = 0; i < n_; ++i) {
-      Rng rng(stream_key(prefix, static_cast<std::uint64_t>(i)));
-      prior_.sample(rng, c.theta.col(i).data());
-      c.log_prior[i] = prior_.log_density(c.theta.col(i).data());
-    }
-    c.log_weight.setZero();
+    draw_prior(state.seed, c);
     BatchTally tally, surrogate_tally;
     BatchContext ctx{0, -1, threads_};
     if (p_ > 0) ctx.payloads.out = &c.payload;
@@ -168,6 +202,45 @@ class Engine {
     return tally.failed < tally.evaluations;
   }
 
+  // Multifidelity tempering's first phase (β = 0): the cloud's log_likelihood is ℓ̃.
+  bool surrogate_phase(const SmcState& state) const { return multifidelity_ && state.beta <= 0.0; }
+
+  // Stage 0 with multifidelity tempering: the prior draws (as initialize()), ℓ̃ only.
+  bool initialize_surrogate(SmcState& state, StageRecord& record) {
+    const auto start = Clock::now();
+    ParticleCloud& c = state.particles;
+    c.resize(d_, n_, p_);
+    draw_prior(state.seed, c);
+    BatchTally tally;
+    const long full_before = surrogate_target_->full_calls();
+    evaluate_counted(*surrogate_target_, c.theta, c.log_likelihood, {0, -1, threads_}, tally);
+    state.stage = 0;
+    state.zeta = 0.0;
+    state.beta = 0.0;
+    state.log_evidence = 0.0;
+    record.stage = 0;
+    record.beta = 0.0;
+    record.ess = n_;
+    record.evaluations = surrogate_target_->full_calls() - full_before;
+    record.failed_evaluations = tally.failed;
+    record.surrogate_evaluations = tally.evaluations;
+    record.likelihood_seconds = tally.seconds;
+    record.seconds = seconds_since(start);
+    return tally.failed < tally.evaluations;
+  }
+
+  // θ_i ~ p from stream (seed, kInit, 0, 0, i), and log p(θ_i).
+  void draw_prior(std::uint64_t seed, ParticleCloud& c) {
+    const std::uint64_t prefix = stream_prefix(seed, StreamPurpose::kInit, 0, 0);
+#pragma omp parallel for schedule(static) num_threads(threads_)
+    for (int i = 0; i < n_; ++i) {
+      Rng rng(stream_key(prefix, static_cast<std::uint64_t>(i)));
+      prior_.sample(rng, c.theta.col(i).data());
+      c.log_prior[i] = prior_.log_density(c.theta.col(i).data());
+    }
+    c.log_weight.setZero();
+  }
+
   // Where ℓ̃ failed (−∞ or NaN) it is ℓ (mcmc.hpp).
   static double surrogate_or_full(double surrogate, double full) {
     return surrogate > -std::numeric_limits<double>::infinity() ? surrogate : full;
@@ -193,30 +266,75 @@ class Engine {
     }
   }
 
+  // The bridge to the full likelihood (multifidelity tempering, first stage at ζ = 1): ℓ for
+  // every particle, started from its surrogate's handoff; the cloud's ℓ̃ (ℓ where ℓ̃ failed)
+  // moves to surrogate_log_likelihood.
+  void bridge(ParticleCloud& c, int s, BatchTally& tally, BatchTally& surrogate_tally) {
+    c.surrogate_log_likelihood = c.log_likelihood;
+    BatchContext ctx{s, -1, threads_};
+    if (p_ > 0) ctx.payloads.out = &c.payload;
+    const int h = surrogate_->handoff_size();
+    Eigen::MatrixXd handoff(h, h > 0 ? n_ : 0);
+    if (h > 0) {  // ℓ̃ again, for its handoffs (the same values: one function of θ)
+      Eigen::VectorXd again(n_);
+      BatchContext first{s, -1, threads_};
+      first.payloads.out = &handoff;
+      evaluate_counted(*surrogate_, c.theta, again, first, surrogate_tally);
+      ctx.payloads.handoff = &handoff;
+    }
+    evaluate_counted(loglik_, c.theta, c.log_likelihood, ctx, tally);
+  }
+
+  // ℓ_i − ℓ̃_i, the log incremental weight per unit of β; −∞ where ℓ failed.
+  void fidelity_gap(const ParticleCloud& c) {
+    gap_.resize(n_);
+    for (int i = 0; i < n_; ++i) {
+      const double l = c.log_likelihood[i], lt = c.surrogate_log_likelihood[i];
+      gap_[i] = l > -std::numeric_limits<double>::infinity() && lt > -std::numeric_limits<double>::infinity()
+                    ? l - lt : -std::numeric_limits<double>::infinity();
+    }
+  }
+
+  // 1. Tempering and reweighting (sampler.hpp): ζ on the cloud's ℓ (ℓ̃ while β = 0), or, with
+  // multifidelity tempering at ζ = 1, β on ℓ − ℓ̃ (after the bridge, the first time).
+  bool reweight(SmcState& state, StageRecord& record, BatchTally& tally, BatchTally& surrogate_tally) {
+    ParticleCloud& c = state.particles;
+    const bool fidelity = multifidelity_ && state.zeta >= 1.0;
+    if (fidelity && state.beta <= 0.0) bridge(c, record.stage, tally, surrogate_tally);
+    if (fidelity) fidelity_gap(c);
+    const Eigen::VectorXd& increment = fidelity ? gap_ : c.log_likelihood;
+    double& level = fidelity ? state.beta : state.zeta;
+    normalize_log_weights(c.log_weight, W_);
+    const TemperingStep step =
+        next_tempering_step(W_, increment, 1.0 - level, options_.ess_target, &W_next_);
+    if (!step.ok) return false;
+    level = step.reached_max ? 1.0 : std::min(level + step.delta, 1.0);
+    for (int i = 0; i < n_; ++i) {
+      if (c.log_weight[i] > -std::numeric_limits<double>::infinity()) {
+        c.log_weight[i] += step.delta * increment[i];
+      }
+    }
+    std::swap(W_, W_next_);  // = normalize_log_weights(c.log_weight), from the tempering's exps
+    state.log_evidence += step.log_increment;
+    record.zeta = state.zeta;
+    record.beta = state.beta;
+    record.ess = effective_sample_size(W_);
+    record.log_evidence_increment = step.log_increment;
+    record.log_evidence = state.log_evidence;
+    return true;
+  }
+
   bool advance(SmcState& state, StageRecord& record) {
     const auto start = Clock::now();
     const int s = state.stage + 1;
     ParticleCloud& c = state.particles;
     record.stage = s;
+    BatchTally tally, surrogate_tally;
+    const long full_before = multifidelity_ ? surrogate_target_->full_calls() : 0;
 
     // 1. Tempering and reweighting.
-    normalize_log_weights(c.log_weight, W_);
-    const TemperingStep step = next_tempering_step(W_, c.log_likelihood, 1.0 - state.zeta,
-                                                   options_.ess_target, &W_next_);
-    if (!step.ok) return false;
-    const double zeta = step.reached_max ? 1.0 : std::min(state.zeta + step.delta, 1.0);
-    for (int i = 0; i < n_; ++i) {
-      if (c.log_weight[i] > -std::numeric_limits<double>::infinity()) {
-        c.log_weight[i] += step.delta * c.log_likelihood[i];
-      }
-    }
-    std::swap(W_, W_next_);  // = normalize_log_weights(c.log_weight), from the tempering's exps
-    state.zeta = zeta;
-    state.log_evidence += step.log_increment;
-    record.zeta = zeta;
-    record.ess = effective_sample_size(W_);
-    record.log_evidence_increment = step.log_increment;
-    record.log_evidence = state.log_evidence;
+    if (!reweight(state, record, tally, surrogate_tally)) return false;
+    const double zeta = state.zeta;
 
     // 2.–3. Proposal geometry from the weighted cloud, then resampling.
     const CloudMoments moments = cloud_moments(c.theta, W_);
@@ -242,14 +360,20 @@ class Engine {
       record.resampled = true;
     }
 
-    // 4. Rejuvenation.
-    rejuvenator_.begin_stage(c, moments, options_.imh_inflation);
+    // 4. Rejuvenation: while β = 0 on ℓ̃ alone, else with delayed acceptance at β.
+    const bool on_surrogate = surrogate_phase(state);
+    Rejuvenator& rejuvenator = on_surrogate ? *surrogate_rejuvenator_ : rejuvenator_;
+    rejuvenator.begin_stage(c, moments, options_.imh_inflation);
     KernelAdaptation& adapt = state.adaptation;
     if (!(adapt.rw_scale > 0.0)) adapt.rw_scale = 2.38 / std::sqrt(static_cast<double>(d_));
+    // The final target where the output's particles get their decorrelating moves: at ζ = 1, or
+    // with multifidelity tempering at ζ = 1 on ℓ̃ (cheap moves); the β stages then move by the
+    // ordinary target (a bridge at ESS ≈ N resamples few duplicates).
+    const bool last_zeta_stage = zeta >= 1.0 && (multifidelity_ ? on_surrogate : true);
     const double target =
-        zeta >= 1.0 ? options_.final_decorrelation_target : options_.decorrelation_target;
+        last_zeta_stage ? options_.final_decorrelation_target : options_.decorrelation_target;
+    const double cost = surrogate_ != nullptr && !on_surrogate ? loglik_.surrogate_cost() : 0.0;
     MoveStats total;
-    BatchTally tally, surrogate_tally;
     double decorrelation = 0.0;
     int moves = 0;
     for (;;) {
@@ -257,9 +381,8 @@ class Engine {
       if (options_.kernel == KernelType::kRandomWalk) share = 0.0;
       if (options_.kernel == KernelType::kIndependent) share = 1.0;
       record.rw_scale = adapt.rw_scale;
-      const MoveStats m =
-          rejuvenator_.move(c, zeta, share, adapt.rw_scale, state.seed, s, moves, tally,
-                            surrogate_tally);
+      const MoveStats m = rejuvenator.move(c, zeta, share, adapt.rw_scale, state.seed, s, moves,
+                                           tally, surrogate_tally, state.beta);
       ++moves;
       total += m;
       decorrelation += (m.jump_rw + m.jump_imh) / n_;
@@ -269,14 +392,17 @@ class Engine {
             options_.rw_target_acceptance);
       }
       if (options_.kernel == KernelType::kMixture) {
-        adapt.imh_share = adapted_imh_share(adapt.imh_share, m, options_.min_kernel_share,
-                                            surrogate_ != nullptr ? loglik_.surrogate_cost() : 0.0);
+        adapt.imh_share = adapted_imh_share(adapt.imh_share, m, options_.min_kernel_share, cost);
       }
       const bool done = options_.mcmc_steps > 0
                             ? moves >= options_.mcmc_steps
                             : moves >= options_.max_mcmc_steps ||
                                   (moves >= options_.min_mcmc_steps && decorrelation >= target);
       if (done) break;
+    }
+    if (on_surrogate) {  // the moves' calls were of ℓ̃ (and of ℓ where it failed)
+      surrogate_tally.evaluations += tally.evaluations;
+      tally.evaluations = surrogate_target_->full_calls() - full_before;
     }
 
     record.mcmc_steps = moves;
@@ -308,7 +434,11 @@ class Engine {
   int p_;  // warm-start payload size (LogLikelihood::payload_size)
   const LogLikelihood* surrogate_;  // delayed acceptance's ℓ̃, or null
   int threads_;
+  bool multifidelity_;  // SmcOptions::surrogate_tempering with a surrogate
   Rejuvenator rejuvenator_;
+  std::unique_ptr<SurrogateTarget> surrogate_target_;       // multifidelity: ℓ̃ as the likelihood
+  std::unique_ptr<Rejuvenator> surrogate_rejuvenator_;      // ... and its moves (β = 0)
+  Eigen::VectorXd gap_;     // ℓ − ℓ̃ per particle (β stages)
   Eigen::VectorXd W_;       // normalized weights of the current cloud
   Eigen::VectorXd W_next_;  // scratch for the reweighted ones
   ParticleCloud spare_;
@@ -404,6 +534,11 @@ SmcResult resume(const SmcState& state, const Prior& prior, const LogLikelihood&
     msg << "state has " << state.records.size() << " stage records for stage " << state.stage;
   } else if (!(state.zeta >= 0.0 && state.zeta <= 1.0)) {
     msg << "state zeta = " << state.zeta << " outside [0, 1]";
+  } else if (!(state.beta >= 0.0 && state.beta <= 1.0)) {
+    msg << "state beta = " << state.beta << " outside [0, 1]";
+  } else if (state.beta < 1.0 && !(options.surrogate_tempering && loglik.surrogate() != nullptr)) {
+    msg << "state beta = " << state.beta
+        << " is a multifidelity run's (options.surrogate_tempering with a surrogate)";
   }
   if (!msg.str().empty()) return invalid(SmcStatus::kInvalidState, msg.str());
   Engine engine(prior, loglik, options, callbacks);

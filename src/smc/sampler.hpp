@@ -10,6 +10,16 @@
 // until ζ = 1 (the stage at ζ = 1 also moves, so the output is equally weighted when it was
 // resampled). See src/smc/README.md.
 //
+// Multifidelity tempering (SmcOptions::surrogate_tempering, a likelihood with a surrogate ℓ̃):
+// the stages above run on ℓ̃ alone (ℓ only where ℓ̃ fails), targeting π̃_ζ ∝ p·L̃^ζ, so they cost
+// one ℓ̃ call per proposal. Then, at ζ = 1, a fidelity exponent β takes the cloud from π̃_1 to
+// π = π_β=1 through π_β ∝ p·L̃^(1−β)·L^β: the first such stage (the bridge) evaluates ℓ for
+// every particle (from its surrogate's handoff); each stage chooses β by the same ESS rule on the
+// incremental weights (L/L̃)^δ, adds their log mean to log Z, resamples and moves with delayed
+// acceptance at β (mcmc.hpp), until β = 1. Any ℓ̃ gives the exact posterior and an unbiased Z as
+// N grows (an SMC sampler on another path of distributions); a close ℓ̃ reaches β = 1 in one
+// stage with ESS ≈ N. The full ℓ is then computed only at the bridge and in the final moves.
+//
 // Reproducibility: one seed gives bit-identical results for any thread count (streams per
 // (seed, stage, move, particle); reductions on one thread in fixed order), and resume() from the
 // state after stage k gives bit-identically the uninterrupted result (timings aside).

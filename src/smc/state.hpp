@@ -16,6 +16,7 @@ namespace kessel::smc {
 struct StageRecord {
   int stage = 0;
   double zeta = 0.0;                   // ζ after this stage's reweighting
+  double beta = 1.0;                   // fidelity exponent β after it (SmcOptions::surrogate_tempering)
   double ess = 0.0;                    // ESS after reweighting, before resampling
   bool resampled = false;
   int mcmc_steps = 0;                  // moves made
@@ -39,6 +40,10 @@ struct StageRecord {
 struct SmcState {
   int stage = -1;  // last completed stage (0 = prior draw); −1 = empty state
   double zeta = 0.0;
+  // Fidelity exponent: the target is p·L̃^(ζ(1−β))·L^(ζβ) (SmcOptions::surrogate_tempering); 1
+  // without surrogate tempering. While β = 0 the cloud's log_likelihood holds ℓ̃ (ℓ where ℓ̃
+  // failed) and surrogate_log_likelihood is unused; from the bridge on they hold ℓ and ℓ̃.
+  double beta = 1.0;
   double log_evidence = 0.0;  // Σ of the stages' increments
   ParticleCloud particles;
   KernelAdaptation adaptation;
@@ -48,7 +53,7 @@ struct SmcState {
   int stream_version = kStreamDerivationVersion;
   std::vector<StageRecord> records;  // one per completed stage, in order
 
-  bool finished() const { return stage >= 1 && zeta >= 1.0; }
+  bool finished() const { return stage >= 1 && zeta >= 1.0 && beta >= 1.0; }
   long evaluations() const;
   long failed_evaluations() const;
   long outside_support() const;

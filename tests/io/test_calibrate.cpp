@@ -116,6 +116,14 @@ TEST_CASE("calibrate refuses bad configs with exit code 2 and writes nothing") {
       {"delayed_acceptance negative", [](json& c) { c["smc"]["delayed_acceptance"] = -4; },
        "smc.delayed_acceptance"},
       {"two_grid 1", [](json& c) { c["smc"]["two_grid"] = 1; }, "smc.two_grid"},
+      {"surrogate_tempering text", [](json& c) { c["smc"]["surrogate_tempering"] = "yes"; },
+       "smc.surrogate_tempering"},
+      {"surrogate_tempering without a surrogate",
+       [](json& c) {
+         c["smc"]["delayed_acceptance"] = false;
+         c["smc"]["surrogate_tempering"] = true;
+       },
+       "smc.surrogate_tempering"},
       {"two_grid text", [](json& c) { c["smc"]["two_grid"] = "fast"; }, "smc.two_grid"},
       {"two_grid too coarse", [](json& c) { c["smc"]["two_grid"] = 40; }, "smc.two_grid"},
       {"delayed_acceptance too coarse", [](json& c) { c["smc"]["delayed_acceptance"] = 50; },
@@ -185,6 +193,7 @@ TEST_CASE("calibrate: warm-started likelihoods agree with cold solves of the sam
   cfg["model"] = kessel::test::test_data("pipeline/geometric.json").string();
   cfg["observations"]["from_model"] = kessel::test::test_data("pipeline/surrogate.json").string();
   cfg["smc"]["warm_start"] = true;
+  cfg["smc"]["surrogate_tempering"] = false;  // full solves (warm or cold) in every stage
   cfg["smc"]["particles"] = 200;
   write(dir / "warm.json", cfg);
   REQUIRE(run(dir / "warm.json", "--threads 2") == 0);
@@ -214,7 +223,9 @@ assert worst < 1e-2, worst
 // cycle): the surrogate ℓ̃ on every k-th time step screens proposals, the posterior stays that of
 // ℓ. Checked: the stored ℓ of every draw is ℓ itself (the cold full-grid re-solve of its
 // posterior predictive), the screening did happen, and the posterior agrees with a run without
-// it (means within 0.5 posterior sd, sds within 30 %, at 300 particles each).
+// it (means within 0.5 posterior sd, sds within 30 %, at 300 particles each). With delayed
+// acceptance the run defaults to multifidelity tempering (ζ on ℓ̃, then β to ℓ), which the same
+// comparison covers; its β column is checked too.
 TEST_CASE("calibrate: delayed acceptance keeps the posterior of the full model") {
   const fs::path dir = scratch_dir("delayed");
   json cfg = small_config(dir / "on.h5");
@@ -249,6 +260,11 @@ assert worst < 1e-6, worst
 st_on, st_off = open_(on, "smc_stages"), open_(off, "smc_stages")
 assert int(st_on.screened.sum()) > 0 and int(st_on.surrogate_evaluations.sum()) > 0
 assert int(st_off.screened.sum()) == 0 and int(st_off.surrogate_evaluations.sum()) == 0
+# On by default with delayed acceptance: multifidelity tempering (beta 0 until zeta = 1, then to 1).
+beta, zeta = st_on.beta.values, st_on.zeta.values
+assert beta[0] == 0.0 and beta[-1] == 1.0 and (zeta[beta > 0] == 1.0).all(), (zeta, beta)
+assert (st_off.beta.values == 1.0).all()
+assert json.loads(xr.open_dataset(on, engine="h5netcdf").attrs["config"])["smc"]["surrogate_tempering"] is True
 assert json.loads(xr.open_dataset(on, engine="h5netcdf").attrs["config"])["smc"]["delayed_acceptance"] == 4
 a = open_(on, "posterior").theta.values[0]
 b = open_(off, "posterior").theta.values[0]

@@ -89,7 +89,8 @@ io::PosteriorData synthetic_data() {
                            .failed_evaluations = s,
                            .log_evidence_increment = -s / 8.0,
                            .surrogate_evaluations = 20 * s,
-                           .screened = 3 * s});
+                           .screened = 3 * s,
+                           .beta = s / 8.0});
   data.particle_theta.resize(d, N);
   data.particle_log_weight.resize(N);
   data.particle_log_likelihood.resize(N);
@@ -200,12 +201,13 @@ def check_file(engine):
 
     with open_group("smc_stages") as ds:
         check(dict(ds.sizes) == {"stage": S}, f"smc_stages {ds.sizes}")
-        check(list(ds.data_vars) == ["zeta", "ess", "acceptance_rate", "mcmc_steps",
+        check(list(ds.data_vars) == ["zeta", "beta", "ess", "acceptance_rate", "mcmc_steps",
                                      "evaluations", "failed_evaluations",
                                      "log_evidence_increment", "surrogate_evaluations", "screened"],
               f"smc_stages variables {list(ds.data_vars)}")
         check_index(ds, "stage", S)
         check_var(ds, "zeta", ("stage",), s / 4.0)
+        check_var(ds, "beta", ("stage",), s / 8.0)
         check_var(ds, "ess", ("stage",), 5.0 - s / 2.0)
         check_var(ds, "acceptance_rate", ("stage",), s / 4.0)
         check_var(ds, "mcmc_steps", ("stage",), 2 * s, np.int64)

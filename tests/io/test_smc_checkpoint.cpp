@@ -41,12 +41,14 @@ bool same_bits(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b) {
 void check_same_state(const smc::SmcState& a, const smc::SmcState& b) {
   CHECK(a.stage == b.stage);
   CHECK(std::memcmp(&a.zeta, &b.zeta, sizeof a.zeta) == 0);
+  CHECK(std::memcmp(&a.beta, &b.beta, sizeof a.beta) == 0);
   CHECK(std::memcmp(&a.log_evidence, &b.log_evidence, sizeof a.log_evidence) == 0);
   CHECK(same_bits(a.particles.theta, b.particles.theta));
   CHECK(same_bits(a.particles.log_weight, b.particles.log_weight));
   CHECK(same_bits(a.particles.log_likelihood, b.particles.log_likelihood));
   CHECK(same_bits(a.particles.log_prior, b.particles.log_prior));
   CHECK(same_bits(a.particles.payload, b.particles.payload));
+  CHECK(same_bits(a.particles.surrogate_log_likelihood, b.particles.surrogate_log_likelihood));
   CHECK(a.adaptation.rw_scale == b.adaptation.rw_scale);
   CHECK(a.adaptation.imh_share == b.adaptation.imh_share);
   CHECK(a.seed == b.seed);
@@ -54,6 +56,7 @@ void check_same_state(const smc::SmcState& a, const smc::SmcState& b) {
   for (std::size_t k = 0; k < a.records.size(); ++k) {
     const auto &x = a.records[k], &y = b.records[k];
     CHECK(x.zeta == y.zeta);
+    CHECK(x.beta == y.beta);
     CHECK(x.ess == y.ess);
     CHECK(x.resampled == y.resampled);
     CHECK(x.mcmc_steps == y.mcmc_steps);
@@ -74,6 +77,9 @@ TEST_CASE("an SMC checkpoint stores the state bit for bit") {
   const fs::path file = scratch("state.ckpt");
   smc::SmcState state = stopped.state;  // with warm-start payloads (smc/likelihood.hpp)
   state.particles.payload = Eigen::MatrixXd::Random(7, state.particles.size());
+  state.particles.surrogate_log_likelihood = Eigen::VectorXd::Random(state.particles.size());
+  state.beta = 0.375;  // a multifidelity run's fidelity exponent (smc/sampler.hpp)
+  state.records.back().beta = 0.375;
   io::write_smc_checkpoint(file.string(), state, 0x1234abcdULL);
   const auto back = io::read_smc_checkpoint(file.string());
   REQUIRE(back.has_value());

@@ -631,3 +631,135 @@ TEST_CASE("delayed acceptance hands the surrogate's result for θ to the full ev
   check_identical(a, run(three.base.prior, three, options));
   CHECK(three.wrong == 0);
 }
+
+namespace {
+
+SmcOptions multifidelity_options(int particles, std::uint64_t seed) {
+  SmcOptions o = small_options(particles, seed);
+  o.surrogate_tempering = true;
+  return o;
+}
+
+// Where the β stages start: the first record whose β is above 0.
+std::size_t first_beta_stage(const SmcResult& r) {
+  std::size_t s = 0;
+  while (s < r.stages().size() && r.stages()[s].beta <= 0.0) ++s;
+  return s;
+}
+
+}  // namespace
+
+// Multifidelity tempering: ζ on ℓ̃ alone, then β from ℓ̃ to ℓ at ζ = 1. With the deliberately
+// wrong surrogates (mean off by half an sd, sds 30 % wide; kind 2 also failing on half of the
+// posterior) the output is the posterior of ℓ, not of ℓ̃: moments and log Z within the plain
+// test's bounds, while ℓ is called far less often than with delayed acceptance alone.
+TEST_CASE("multifidelity tempering: a wrong surrogate's path still ends at the exact posterior") {
+  for (int kind : {1, 2}) {
+    CAPTURE(kind);
+    const DelayedGaussian5 target(kind);
+    const SmcResult r = run(target.base.prior, target, multifidelity_options(4000, 2024));
+    REQUIRE_MESSAGE(r.converged(), r.brief_report());
+    const Eigen::VectorXd mean = r.particles().mean();
+    const Eigen::VectorXd sd = r.particles().covariance().diagonal().cwiseSqrt();
+    for (int a = 0; a < 5; ++a) {
+      CAPTURE(a);
+      CHECK(std::fabs(mean[a] - target.base.mu[a]) < 0.08 * target.base.sd[a]);
+      CHECK(std::fabs(sd[a] / target.base.sd[a] - 1.0) < 0.06);
+    }
+    CHECK(std::fabs(r.log_evidence() - target.base.log_z) < 0.3);
+    // The path: β = 0 until ζ = 1, then β rises to 1 at ζ = 1 (this ℓ̃ needs several stages).
+    const std::size_t b = first_beta_stage(r);
+    REQUIRE(b < r.stages().size());
+    CHECK(r.stages()[b - 1].zeta == 1.0);
+    for (std::size_t s = b; s < r.stages().size(); ++s) {
+      CHECK(r.stages()[s].zeta == 1.0);
+      CHECK(r.stages()[s].beta > r.stages()[s - 1].beta);
+    }
+    CHECK(r.stages().size() - b >= 2);
+    CHECK(r.state.beta == 1.0);
+    // ℓ only where ℓ̃ failed before the bridge; the bridge evaluates every particle once.
+    long before = 0;
+    for (std::size_t s = 0; s < b; ++s) before += r.stages()[s].evaluations;
+    if (kind == 1) CHECK(before == 0);
+    if (kind == 2) CHECK(before > 0);
+    CHECK(r.stages()[b].evaluations >= 4000);
+    CHECK(r.state.evaluations() == target.calls);
+    // Final cloud: ℓ and ℓ̃ (ℓ where ℓ̃ failed) of each particle.
+    const ParticleCloud& c = r.particles();
+    for (int i = 0; i < c.size(); ++i) {
+      const double* x = c.theta.col(i).data();
+      CHECK(same_bits(c.log_likelihood[i], target.base.evaluate(x, 5, 0)));
+      const double expect = kind == 2 && x[0] > 0.5 ? c.log_likelihood[i] : target.approx.evaluate(x, 5, 0);
+      CHECK(same_bits(c.surrogate_log_likelihood[i], expect));
+    }
+    const DelayedGaussian5 again(kind);
+    const SmcResult plain = run(again.base.prior, again, small_options(4000, 2024));
+    CHECK(2 * r.state.evaluations() < plain.state.evaluations());
+  }
+}
+
+TEST_CASE("multifidelity tempering with an exact surrogate bridges in one stage with ESS = N") {
+  const DelayedGaussian5 target(0);
+  const SmcResult r = run(target.base.prior, target, multifidelity_options(2000, 5));
+  REQUIRE(r.converged());
+  const std::size_t b = first_beta_stage(r);
+  REQUIRE(b + 1 == r.stages().size());  // one β stage, straight to 1
+  CHECK(r.stages()[b].beta == 1.0);
+  CHECK(r.stages()[b].ess == doctest::Approx(2000.0).epsilon(1e-12));
+  CHECK(r.stages()[b].log_evidence_increment == doctest::Approx(0.0).scale(1.0).epsilon(1e-12));
+  // ℓ̃ = ℓ: stage 2 never rejects, so every full evaluation of the moves is an acceptance.
+  const StageRecord& last = r.stages()[b];
+  const double accepted = last.acceptance_rate * 2000.0 * last.mcmc_steps;
+  CHECK(accepted == doctest::Approx(static_cast<double>(last.evaluations - 2000)));
+  CHECK(std::fabs(r.log_evidence() - target.base.log_z) < 0.3);
+}
+
+TEST_CASE("multifidelity tempering: bit-identical on 1 and 3 threads and on resume in either phase") {
+  const DelayedGaussian5 target(2);
+  SmcOptions options = multifidelity_options(2000, 41);
+  std::vector<SmcState> states;
+  SmcCallbacks keep;
+  keep.stage = [&](const SmcState& s) {
+    states.push_back(s);
+    return true;
+  };
+  const SmcResult one = run(target.base.prior, target, options, keep);
+  REQUIRE(one.converged());
+  options.threads = 3;
+  const SmcResult three = run(target.base.prior, target, options);
+  check_identical(one, three);
+  CHECK(same_bits(one.state.beta, three.state.beta));
+  CHECK(same_bits(one.particles().surrogate_log_likelihood, three.particles().surrogate_log_likelihood));
+  const std::size_t b = first_beta_stage(one);
+  REQUIRE(b + 1 < states.size());  // a state inside the β stages exists
+  for (std::size_t k : {std::size_t{2}, b - 1, b}) {
+    CAPTURE(k);
+    const SmcResult resumed = resume(states[k], target.base.prior, target, options);
+    check_identical(one, resumed);
+    CHECK(same_bits(one.particles().surrogate_log_likelihood, resumed.particles().surrogate_log_likelihood));
+  }
+  // A surrogate-phase state needs the multifidelity run that made it.
+  options.surrogate_tempering = false;
+  const SmcResult refused = resume(states[2], target.base.prior, target, options);
+  CHECK(refused.status == SmcStatus::kInvalidState);
+  CHECK(refused.message.find("beta") != std::string::npos);
+}
+
+TEST_CASE("multifidelity tempering hands every full evaluation its own θ's surrogate handoff") {
+  const HandoffGaussian5 handed(2);
+  SmcOptions options = multifidelity_options(2000, 41);
+  options.threads = 3;
+  const SmcResult r = run(handed.base.prior, handed, options);
+  REQUIRE(r.converged());
+  CHECK(handed.handed == handed.calls);  // the bridge, the moves and ℓ where ℓ̃ failed
+  CHECK(handed.calls == r.state.evaluations());
+  CHECK(handed.wrong == 0);
+  CHECK(handed.invalid == 0);
+  // Handing on changes nothing but the bridge's second ℓ̃ batch (for the handoffs).
+  const DelayedGaussian5 plain(2);
+  options.threads = 1;
+  const SmcResult a = run(plain.base.prior, plain, options);
+  check_identical(a, r, false);
+  CHECK(a.state.evaluations() == r.state.evaluations());
+  CHECK(a.state.surrogate_evaluations() + 2000 == r.state.surrogate_evaluations());
+}
