@@ -315,11 +315,11 @@ class WindkesselCalibration::Coarse final : public smc::LogLikelihood {
 };
 
 // A coarse-grid step factor (smc.delayed_acceptance, smc.two_grid): "auto" or true, false/0 (off)
-// or k ≥ 2, the coarse grid keeping ≥ 10 steps. Auto: k = min(8, steps per cycle / 50), off below 2.
+// or k ≥ 2, the coarse grid keeping ≥ 10 steps. Auto: k = min(16, steps per cycle / 50), off below 2.
 int WindkesselCalibration::read_grid_factor(const json& sm, const std::string& key) const {
   const ConfigReader r(config_.file);
   const int steps = loaded_.settings.number_of_time_pts_per_cardiac_cycle - 1;
-  constexpr int kAutoFactor = 8, kAutoMinSteps = 50, kMinSteps = 10;
+  constexpr int kAutoFactor = 16, kAutoMinSteps = 50, kMinSteps = 10;
   int k = std::min(kAutoFactor, steps / kAutoMinSteps);
   if (sm.contains(key)) {
     const json& v = sm.at(key);

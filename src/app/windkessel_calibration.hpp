@@ -57,7 +57,7 @@ struct CalibrationConfig {
   smc::SmcOptions smc;
   bool warm_start = false;  // smc.warm_start: MCMC proposals start from their parent's periodic state
   // smc.delayed_acceptance: the surrogate ℓ̃ takes every k-th time step of the file's grid; 0 =
-  // off. "auto" or true (default): k = min(8, steps per cycle / 50), off below 2.
+  // off. "auto" or true (default): k = min(16, steps per cycle / 50), off below 2.
   int delayed_acceptance = 0;
   // smc.two_grid (same values): every full solve starts from the periodic state on every k-th
   // time step (lpn::PeriodicOptions::two_grid); 0 = off. Not with warm_start's payloads.

@@ -109,13 +109,19 @@ TEST_CASE("periodic state of 0140_2001 matches a 60-cycle run to 1e-4 over theta
 // and costs fewer step solves (steps + tangent steps, both grids) than the cold solve.
 TEST_CASE("periodic: a two-grid start matches a 60-cycle run to 1e-4, in fewer step solves") {
   lpn::PeriodicOptions two_grid;
+  // 8 and 16: the calibration's auto factor is min(16, steps per cycle / 50), i.e. 16 on
+  // these two (60 coarse steps per cycle on 0104_0001, 55 on 0140_2001).
+  for (int k : {8, 16}) {
+    CAPTURE(k);
+    two_grid.two_grid = k;
+    check_against_long_run("vmr/reference/0104_0001_optimal_from_0d.json",
+                           {{0.0}, {1.0}, {-1.0}, {-0.46, -0.80, 0.77, -0.21, -0.49}}, 3, two_grid);
+    check_against_long_run("vmr/reference/0104_0001_optimal_from_0d.json",
+                           {{2.5, -2.0, 1.5, 2.8, -1.2}, {2.9, 2.9, -2.9, 2.9, 2.9}, {-2.9}}, 9, two_grid);
+    check_against_long_run("vmr/reference/0140_2001_optimal_from_0d.json",
+                           {{0.0}, {0.7, -1.0, 0.2}}, 3, two_grid);
+  }
   two_grid.two_grid = 8;
-  check_against_long_run("vmr/reference/0104_0001_optimal_from_0d.json",
-                         {{0.0}, {1.0}, {-1.0}, {-0.46, -0.80, 0.77, -0.21, -0.49}}, 3, two_grid);
-  check_against_long_run("vmr/reference/0104_0001_optimal_from_0d.json",
-                         {{2.5, -2.0, 1.5, 2.8, -1.2}, {2.9, 2.9, -2.9, 2.9, 2.9}, {-2.9}}, 9, two_grid);
-  check_against_long_run("vmr/reference/0140_2001_optimal_from_0d.json",
-                         {{0.0}, {0.7, -1.0, 0.2}}, 3, two_grid);
   const io::LoadedModel m =
       io::load_model_file(case_file("vmr/reference/0104_0001_optimal_from_0d.json").string());
   const lpn::ForwardModel fm(*m.model, m.settings);
