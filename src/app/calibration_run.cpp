@@ -99,16 +99,23 @@ io::PosteriorData posterior_data(const WindkesselCalibration& problem, const smc
   const std::vector<int> ancestors = posterior_ancestors(cloud, cfg.smc.seed);
   const int n = static_cast<int>(ancestors.size());
   const auto m = cfg.values.size();
-  // Posterior predictive: the observables of every distinct draw (deterministic per draw).
+  // Posterior predictive: the observables of every distinct draw, those of the evaluation that gave
+  // its ℓ (kept in the particle's payload), else solved again (deterministic per draw).
   Eigen::MatrixXd predictive_particle = Eigen::MatrixXd::Constant(static_cast<int>(m), cloud.size(), NAN);
   std::vector<char> needed(static_cast<std::size_t>(cloud.size()), 0);
   for (int a : ancestors) needed[static_cast<std::size_t>(a)] = 1;
+  const bool kept = cloud.payload.rows() == problem.payload_size() && problem.payload_size() > 0;
   const int n_threads = smc::resolve_threads(cfg.smc.threads);
 #pragma omp parallel for schedule(dynamic, 16) num_threads(n_threads)
   for (int i = 0; i < cloud.size(); ++i) {
     if (!needed[static_cast<std::size_t>(i)]) continue;
-    if (!problem.observe(cloud.theta.col(i).data(), omp_get_thread_num(), predictive_particle.col(i).data()))
+    const double* stored = kept ? problem.stored_observables(cloud.payload.col(i).data()) : nullptr;
+    if (stored != nullptr) {
+      std::copy(stored, stored + m, predictive_particle.col(i).data());
+    } else if (!problem.observe(cloud.theta.col(i).data(), omp_get_thread_num(),
+                                predictive_particle.col(i).data())) {
       predictive_particle.col(i).setConstant(NAN);
+    }
   }
   io::PosteriorData out;
   out.parameter_names = problem.parameter_names();
@@ -254,7 +261,7 @@ CalibrationRunResult run_calibration(const WindkesselCalibration& problem,
   if (cfg.two_grid > 0)
     log.print("two-grid starts: full solves from the periodic state on every %d-th time step, %ld redone cold\n",
               cfg.two_grid, problem.transfer_fallbacks());
-  if (problem.payload_size() > 0)
+  if (problem.warm_starts())
     log.print("warm starts (this process): %ld evaluations from the parent's periodic state, %ld of them fell back to a cold start\n",
               problem.warm_evaluations(), problem.warm_fallbacks());
   io::write_posterior_file(cfg.output, out);

@@ -462,8 +462,21 @@ double WindkesselCalibration::log_likelihood_of(const double* out) const {
   return ll;
 }
 
+// Payload layout (header): observables part, then the warm-start part at warm_offset().
 int WindkesselCalibration::payload_size() const {
-  return lpn_payload_ > 0 ? 1 + dimension() + lpn_payload_ : 0;
+  return warm_offset() + (lpn_payload_ > 0 ? 1 + dimension() + lpn_payload_ : 0);
+}
+
+int WindkesselCalibration::warm_offset() const { return 1 + static_cast<int>(observables_.size()); }
+
+const double* WindkesselCalibration::stored_observables(const double* payload) const {
+  return payload != nullptr && payload[0] == 1.0 ? payload + 1 : nullptr;
+}
+
+void WindkesselCalibration::store_observables(bool ok, const double* out, double* payload) const {
+  if (payload == nullptr) return;
+  payload[0] = ok ? 1.0 : 0.0;
+  for (std::size_t k = 0; k < observables_.size(); ++k) payload[1 + k] = ok ? out[k] : 0.0;
 }
 
 double WindkesselCalibration::evaluate(const double* theta, int d, int thread_id) const {
@@ -473,11 +486,13 @@ double WindkesselCalibration::evaluate(const double* theta, int d, int thread_id
 double WindkesselCalibration::evaluate_warm(const double* theta, int d, int thread_id,
                                             const double* parent, double* payload) const {
   Scratch& s = scratch_[static_cast<std::size_t>(thread_id)];
-  const bool has_payloads = lpn_payload_ > 0;
-  bool near = has_payloads && parent != nullptr && parent[0] == 1.0;
-  for (int k = 0; k < d && near; ++k) near = std::fabs(theta[k] - parent[1 + k]) <= kWarmReach;
-  const lpn::PeriodicStart start{near ? parent + 1 + d : nullptr,
-                                 has_payloads && payload != nullptr ? payload + 1 + d : nullptr};
+  const bool has_warm = lpn_payload_ > 0;
+  const double* warm_parent = has_warm && parent != nullptr ? parent + warm_offset() : nullptr;
+  double* warm = has_warm && payload != nullptr ? payload + warm_offset() : nullptr;
+  bool near = warm_parent != nullptr && warm_parent[0] == 1.0;
+  for (int k = 0; k < d && near; ++k) near = std::fabs(theta[k] - warm_parent[1 + k]) <= kWarmReach;
+  const lpn::PeriodicStart start{near ? warm_parent + 1 + d : nullptr,
+                                 warm != nullptr ? warm + 1 + d : nullptr};
   lpn::PeriodicSummary summary;
   const bool ok = observe(theta, thread_id, s.out.data(), start, &summary);
   if (near) {
@@ -485,11 +500,12 @@ double WindkesselCalibration::evaluate_warm(const double* theta, int d, int thre
     if (summary.warm_failed) ++warm_fallbacks_;
   }
   if (summary.transfer_failed) ++transfer_fallbacks_;
-  if (has_payloads && payload != nullptr) {
-    payload[0] = ok ? 1.0 : 0.0;
-    const double* ref = summary.warm ? parent + 1 : theta;  // where G and M come from
-    for (int k = 0; k < d; ++k) payload[1 + k] = ref[k];
-    if (!ok) std::fill(payload, payload + payload_size(), 0.0);
+  store_observables(ok, s.out.data(), payload);
+  if (warm != nullptr) {
+    warm[0] = ok ? 1.0 : 0.0;
+    const double* ref = summary.warm ? warm_parent + 1 : theta;  // where G and M come from
+    for (int k = 0; k < d; ++k) warm[1 + k] = ref[k];
+    if (!ok) std::fill(warm, payload + payload_size(), 0.0);
   }
   if (!ok) return -INFINITY;
   return log_likelihood_of(s.out.data());
@@ -504,7 +520,9 @@ double WindkesselCalibration::evaluate_handoff(const double* theta, int d, int t
   const auto result = lpn::simulate_periodic_from(*loaded_.model, loaded_.settings, s.params.data(),
                                                   periodic_, observables_, *s.ws, s.out.data(), handoff);
   if (result.transfer_failed) ++transfer_fallbacks_;
-  if (result.simulation.status != lpn::SolveStatus::kOk) return -INFINITY;
+  const bool ok = result.simulation.status == lpn::SolveStatus::kOk;
+  store_observables(ok, s.out.data(), payload);
+  if (!ok) return -INFINITY;
   return log_likelihood_of(s.out.data());
 }
 

@@ -100,10 +100,16 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   // ℓ of the observables out (Gaussian, normalizing constant included).
   double log_likelihood_of(const double* out) const;
   double evaluate(const double* theta, int d, int thread_id) const override;
-  // Warm starts (smc::BatchPayloads): payload = [1 if valid, θ_ref (d), lpn payload], where
-  // θ_ref is where the payload's G and M were computed; a parent within kWarmReach of θ_ref in
-  // every θ_k starts the solve (lpn::PeriodicStart), else it starts cold.
+  // Payloads (smc::BatchPayloads), kept per particle by the SMC engine:
+  //   [1 if the observables are valid, the observables (m)] — those that gave the particle's ℓ,
+  //   so the posterior predictive needs no second solve — then, with warm starts,
+  //   [1 if valid, θ_ref (d), lpn payload], θ_ref where the payload's G and M were computed; a
+  //   parent within kWarmReach of θ_ref in every θ_k starts the solve (lpn::PeriodicStart), else
+  //   it starts cold.
   int payload_size() const override;
+  // The observables a payload holds, or null if it holds none.
+  const double* stored_observables(const double* payload) const;
+  bool warm_starts() const { return lpn_payload_ > 0; }
   double evaluate_warm(const double* theta, int d, int thread_id, const double* parent,
                        double* payload) const override;
   // Delayed acceptance (smc/mcmc.hpp): the same likelihood on a grid of every k-th time step
@@ -145,6 +151,9 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   lpn::SimulationSettings coarse_settings_;
   lpn::PeriodicOptions coarse_periodic_;  // periodic_ with the tolerance 1e-3
   void synthesize_from();
+  int warm_offset() const;  // where a payload's warm-start part begins
+  // Writes [1, out (m)] (or zeros if !ok) to payload's observables part, if payload is not null.
+  void store_observables(bool ok, const double* out, double* payload) const;
   void read_coarse_grids(const nlohmann::json& smc_config);
   int read_grid_factor(const nlohmann::json& smc_config, const std::string& key) const;
 };

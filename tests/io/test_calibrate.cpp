@@ -17,6 +17,7 @@
 
 #include "../support/checkpoint.hpp"
 #include "../support/cli.hpp"
+#include "app/windkessel_calibration.hpp"
 
 namespace {
 
@@ -51,6 +52,37 @@ int run(const fs::path& config, const std::string& extra, std::string* err = nul
 
 
 void write(const fs::path& p, const json& j) { std::ofstream(p) << j.dump(2); }
+
+// The largest relative difference between the posterior predictive of every 10th draw in `h5`
+// (the observables of the evaluation that gave the draw's ℓ) and a cold full-grid re-solve of
+// the same θ here (WindkesselCalibration::observe, the config's model); *checked draws.
+double predictive_vs_cold(const fs::path& config, const fs::path& h5, int* checked) {
+  const fs::path draws = h5.string() + ".draws.txt", script = h5.string() + ".dump.py";
+  std::ofstream(script) << R"(import sys, xarray as xr
+a = xr.open_dataset(sys.argv[1], group="posterior", engine="h5netcdf").theta.values[0]
+y = xr.open_dataset(sys.argv[1], group="posterior_predictive", engine="h5netcdf").y.values[0]
+with open(sys.argv[2], "w") as f:
+    for k in range(0, a.shape[0], 10):
+        f.write(" ".join(repr(float(v)) for v in list(a[k]) + list(y[k])) + "\n")
+)";
+  const std::string cmd = "/usr/bin/python3 " + script.string() + " " + h5.string() + " " + draws.string();
+  REQUIRE(std::system(cmd.c_str()) == 0);
+  const kessel::app::WindkesselCalibration problem(json::parse(slurp(config)), config.string(), 1);
+  const auto d = static_cast<std::size_t>(problem.dimension());
+  const std::size_t m = problem.config().values.size();
+  std::ifstream in(draws);
+  std::vector<double> row(d + m), solved(m);
+  double worst = 0.0;
+  *checked = 0;
+  while (in >> row[0]) {
+    for (std::size_t k = 1; k < row.size(); ++k) in >> row[k];
+    REQUIRE(problem.observe(row.data(), 0, solved.data()));
+    for (std::size_t k = 0; k < m; ++k)
+      worst = std::max(worst, std::fabs(solved[k] - row[d + k]) / std::fabs(solved[k]));
+    ++*checked;
+  }
+  return worst;
+}
 
 }  // namespace
 
@@ -186,7 +218,8 @@ TEST_CASE("calibrate --checkpoint: a damaged checkpoint is set aside with a warn
 
 // Warm starts (smc.warm_start): MCMC proposals start their periodic solve from the
 // parent particle's state. The log-likelihoods the sampler kept must be those of cold solves of
-// the same θ: the posterior predictive is re-solved cold, so ℓ recomputed from it must match.
+// the same θ: the posterior predictive (the observables of the evaluation that gave each draw's
+// ℓ) agrees with cold re-solves of a tenth of the draws, and ℓ recomputed from it is the stored ℓ.
 TEST_CASE("calibrate: warm-started likelihoods agree with cold solves of the same draws") {
   const fs::path dir = scratch_dir("warm");
   json cfg = small_config(dir / "warm.h5");  // two RCR outlets behind stenosed vessels
@@ -203,6 +236,12 @@ TEST_CASE("calibrate: warm-started likelihoods agree with cold solves of the sam
   const long warm = std::stol(out.substr(at + 28));
   MESSAGE(out.substr(at, out.find('\n', at) - at));
   CHECK(warm > 200);
+  int checked = 0;
+  const double worst = predictive_vs_cold(dir / "warm.json", dir / "warm.h5", &checked);
+  MESSAGE("posterior predictive (warm solves) vs cold re-solves: " << checked << " draws, max rel. "
+          "difference " << worst);
+  CHECK(checked >= 20);
+  CHECK(worst < 1e-4);
   const fs::path script = dir / "check.py";
   std::ofstream(script) << R"(import sys, math, numpy as np, xarray as xr
 p = sys.argv[1]
@@ -212,8 +251,8 @@ ll = xr.open_dataset(p, group="sample_stats", engine="h5netcdf").log_likelihood.
 sigma = np.abs(y_obs) / math.sqrt(100.0)
 cold = -0.5 * (((y_obs - y) / sigma) ** 2).sum(axis=1) - np.log(sigma * math.sqrt(2 * math.pi)).sum()
 worst = np.abs(cold - ll).max()
-print("max |l_warm - l_cold| =", worst)
-assert worst < 1e-2, worst
+print("max |l_stored - l(predictive)| =", worst)
+assert worst < 1e-6, worst
 )";
   const std::string cmd = "/usr/bin/python3 " + script.string() + " " + (dir / "warm.h5").string();
   CHECK(std::system(cmd.c_str()) == 0);
@@ -221,8 +260,8 @@ assert worst < 1e-2, worst
 
 // Delayed acceptance (smc.delayed_acceptance, on by default: k = 4 on this model's 200 steps per
 // cycle): the surrogate ℓ̃ on every k-th time step screens proposals, the posterior stays that of
-// ℓ. Checked: the stored ℓ of every draw is ℓ itself (the cold full-grid re-solve of its
-// posterior predictive), the screening did happen, and the posterior agrees with a run without
+// ℓ. Checked: the stored ℓ of every draw is the likelihood of its posterior predictive, which a
+// cold full-grid re-solve of a tenth of the draws reproduces to 1e-4, the screening did happen, and the posterior agrees with a run without
 // it (means within 0.5 posterior sd, sds within 30 %, at 300 particles each). With delayed
 // acceptance the run defaults to multifidelity tempering (ζ on ℓ̃, then β to ℓ), which the same
 // comparison covers; its β column is checked too.
@@ -277,6 +316,12 @@ assert st_on.evaluations.sum() < 0.8 * st_off.evaluations.sum()
   const std::string cmd = "/usr/bin/python3 " + script.string() + " " + (dir / "on.h5").string() +
                           " " + (dir / "off.h5").string();
   CHECK(std::system(cmd.c_str()) == 0);
+  // The posterior predictive is the full model's, not the surrogate's: cold full-grid re-solves.
+  int checked = 0;
+  const double worst = predictive_vs_cold(dir / "on.json", dir / "on.h5", &checked);
+  MESSAGE("posterior predictive vs cold re-solves: " << checked << " draws, max rel. difference " << worst);
+  CHECK(checked >= 25);
+  CHECK(worst < 1e-4);
 }
 
 // Two-grid starts (smc.two_grid, on by default: k = 4 on this model's 200 steps per cycle): every
