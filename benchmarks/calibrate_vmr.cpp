@@ -7,8 +7,8 @@
 // Runs N particles with 2 threads (the target run), then M particles (default 2000) with 1 and
 // with 2 threads for the speed-up (the same seed, so both make exactly the same evaluations).
 // Reports wall time, process CPU time, evaluations (of the full model; the delayed-acceptance
-// surrogate's apart), CPU ms per full evaluation and stages; last line
-// one JSON object.
+// surrogate's apart), CPU ms per full evaluation (surrogates included in the CPU), CPU ms per
+// likelihood call of either kind, and stages; last line one JSON object.
 #include <sys/resource.h>
 
 #include <chrono>
@@ -68,9 +68,11 @@ Run calibrate(const std::string& model, int particles, int threads) {
 }
 
 void print(const Run& r) {
-  std::printf("| %9d | %7d | %9.1f | %9.1f | %11ld | %11ld | %13.2f | %6d | %s |\n", r.particles, r.threads,
-              r.wall, r.cpu, r.evaluations, r.surrogate_evaluations,
-              1e3 * r.cpu / static_cast<double>(r.evaluations), r.stages, r.converged ? "yes" : "NO");
+  std::printf("| %9d | %7d | %9.1f | %9.1f | %11ld | %11ld | %13.2f | %13.2f | %6d | %s |\n", r.particles,
+              r.threads, r.wall, r.cpu, r.evaluations, r.surrogate_evaluations,
+              1e3 * r.cpu / static_cast<double>(r.evaluations),
+              1e3 * r.cpu / static_cast<double>(r.evaluations + r.surrogate_evaluations), r.stages,
+              r.converged ? "yes" : "NO");
   std::fflush(stdout);
 }
 
@@ -78,6 +80,7 @@ json to_json(const Run& r) {
   return {{"particles", r.particles}, {"threads", r.threads}, {"wall_s", r.wall}, {"cpu_s", r.cpu},
           {"evaluations", r.evaluations}, {"surrogate_evaluations", r.surrogate_evaluations},
           {"cpu_ms_per_evaluation", 1e3 * r.cpu / static_cast<double>(r.evaluations)},
+          {"cpu_ms_per_call", 1e3 * r.cpu / static_cast<double>(r.evaluations + r.surrogate_evaluations)},
           {"stages", r.stages}, {"converged", r.converged}};
 }
 
@@ -99,8 +102,8 @@ int main(int argc, char** argv) {
     }
   }
   std::printf("calibrate_vmr: %s, SNR 100, synthetic data, seed 1\n\n", model.c_str());
-  std::printf("| particles | threads | wall s | CPU s | evaluations | surrogate evaluations | CPU ms / eval | stages | converged |\n");
-  std::printf("|---|---|---|---|---|---|---|---|---|\n");
+  std::printf("| particles | threads | wall s | CPU s | evaluations | surrogate evaluations | CPU ms / eval | CPU ms / call | stages | converged |\n");
+  std::printf("|---|---|---|---|---|---|---|---|---|---|\n");
   json out = {{"benchmark", "calibrate_vmr"}, {"model", model}};
   const Run main_run = calibrate(model, particles, 2);
   print(main_run);
