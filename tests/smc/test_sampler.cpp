@@ -73,6 +73,30 @@ SmcOptions small_options(int particles, std::uint64_t seed) {
   return o;
 }
 
+// Gaussian5's posterior at N = 4000: every mean within 0.08 sd, every sd within 6 %, log Z within
+// 0.3 (≈ 5 Monte Carlo errors).
+void check_gaussian5_posterior(const SmcResult& r, const Gaussian5& g) {
+  const Eigen::VectorXd mean = r.particles().mean();
+  const Eigen::VectorXd sd = r.particles().covariance().diagonal().cwiseSqrt();
+  for (int a = 0; a < 5; ++a) {
+    CAPTURE(a);
+    CHECK(std::fabs(mean[a] - g.mu[a]) < 0.08 * g.sd[a]);
+    CHECK(std::fabs(sd[a] / g.sd[a] - 1.0) < 0.06);
+  }
+  CHECK(std::fabs(r.log_evidence() - g.log_z) < 0.3);
+}
+
+// A run that also keeps the state after every stage in `states` (for the resume tests).
+SmcResult run_keeping_states(const Prior& prior, const LogLikelihood& loglik, const SmcOptions& options,
+                             std::vector<SmcState>& states) {
+  SmcCallbacks keep;
+  keep.stage = [&](const SmcState& s) {
+    states.push_back(s);
+    return true;
+  };
+  return run(prior, loglik, options, keep);
+}
+
 }  // namespace
 
 TEST_CASE("5-D Gaussian posterior: moments and log-evidence") {
@@ -518,14 +542,7 @@ TEST_CASE("delayed acceptance with a wrong or failing surrogate still samples th
     const SmcOptions options = small_options(4000, 2024);
     const SmcResult r = run(target.base.prior, target, options);
     REQUIRE_MESSAGE(r.converged(), r.brief_report());
-    const Eigen::VectorXd mean = r.particles().mean();
-    const Eigen::VectorXd sd = r.particles().covariance().diagonal().cwiseSqrt();
-    for (int a = 0; a < 5; ++a) {
-      CAPTURE(a);
-      CHECK(std::fabs(mean[a] - target.base.mu[a]) < 0.08 * target.base.sd[a]);
-      CHECK(std::fabs(sd[a] / target.base.sd[a] - 1.0) < 0.06);
-    }
-    CHECK(std::fabs(r.log_evidence() - target.base.log_z) < 0.3);
+    check_gaussian5_posterior(r, target.base);
     // Stored ℓ̃ is the surrogate's value, or ℓ where it failed.
     const ParticleCloud& c = r.particles();
     for (int i = 0; i < c.size(); ++i) {
@@ -544,12 +561,7 @@ TEST_CASE("delayed acceptance: bit-identical on 1 and 3 threads and on resume") 
   const DelayedGaussian5 target(2);
   SmcOptions options = small_options(2000, 41);
   std::vector<SmcState> states;
-  SmcCallbacks keep;
-  keep.stage = [&](const SmcState& s) {
-    states.push_back(s);
-    return true;
-  };
-  const SmcResult one = run(target.base.prior, target, options, keep);
+  const SmcResult one = run_keeping_states(target.base.prior, target, options, states);
   options.threads = 3;
   const SmcResult three = run(target.base.prior, target, options);
   REQUIRE(one.converged());
@@ -659,14 +671,7 @@ TEST_CASE("multifidelity tempering: a wrong surrogate's path still ends at the e
     const DelayedGaussian5 target(kind);
     const SmcResult r = run(target.base.prior, target, multifidelity_options(4000, 2024));
     REQUIRE_MESSAGE(r.converged(), r.brief_report());
-    const Eigen::VectorXd mean = r.particles().mean();
-    const Eigen::VectorXd sd = r.particles().covariance().diagonal().cwiseSqrt();
-    for (int a = 0; a < 5; ++a) {
-      CAPTURE(a);
-      CHECK(std::fabs(mean[a] - target.base.mu[a]) < 0.08 * target.base.sd[a]);
-      CHECK(std::fabs(sd[a] / target.base.sd[a] - 1.0) < 0.06);
-    }
-    CHECK(std::fabs(r.log_evidence() - target.base.log_z) < 0.3);
+    check_gaussian5_posterior(r, target.base);
     // The path: β = 0 until ζ = 1, then β rises to 1 at ζ = 1 (this ℓ̃ needs several stages).
     const std::size_t b = first_beta_stage(r);
     REQUIRE(b < r.stages().size());
@@ -718,12 +723,7 @@ TEST_CASE("multifidelity tempering: bit-identical on 1 and 3 threads and on resu
   const DelayedGaussian5 target(2);
   SmcOptions options = multifidelity_options(2000, 41);
   std::vector<SmcState> states;
-  SmcCallbacks keep;
-  keep.stage = [&](const SmcState& s) {
-    states.push_back(s);
-    return true;
-  };
-  const SmcResult one = run(target.base.prior, target, options, keep);
+  const SmcResult one = run_keeping_states(target.base.prior, target, options, states);
   REQUIRE(one.converged());
   options.threads = 3;
   const SmcResult three = run(target.base.prior, target, options);
