@@ -16,7 +16,8 @@ namespace {
 
 static_assert(std::endian::native == std::endian::little, "checkpoints are little-endian");
 constexpr char kMagic[8] = {'K', 'S', 'L', 'C', 'K', 'P', 'T', '1'};
-// 2: with the particles' warm-start payloads; 3: with the surrogate ℓ̃ (delayed acceptance)
+// 2: with the particles' warm-start payloads; 3: with the surrogate ℓ̃ (delayed acceptance);
+// 4: with the fidelity exponent β (multifidelity tempering) in the state and every record
 constexpr std::uint32_t kFormatVersion = 4;
 
 class Writer {

@@ -15,7 +15,7 @@
 //     r₂ = ζβ [(ℓ' − ℓ̃') − (ℓ − ℓ̃)],
 // which for the fidelity exponent β < 1 (sampler.hpp, multifidelity tempering) makes the kernel
 // invariant for p·L̃^(ζ(1−β))·L^(ζβ); β = 1 is the plain target.
-// The composite kernel satisfies detailed balance with respect to π_ζ itself, so the
+// The composite kernel satisfies detailed balance with respect to π_ζ itself (π_β at β < 1), so the
 // posterior does not depend on ℓ̃'s accuracy; proposals stage 1 rejects cost one ℓ̃ call only.
 // Where ℓ̃ fails (not finite) the surrogate is defined as ℓ: such a proposal goes to stage 2,
 // and its stage-1 test is made there with ℓ̃' = ℓ'. A particle whose ℓ is −∞ (zero density)

@@ -68,7 +68,10 @@ struct SmcOptions {
   // Multifidelity tempering (needs a likelihood with a surrogate ℓ̃; ignored without one): ζ runs
   // 0 → 1 on π̃_ζ ∝ p·L̃^ζ with ℓ̃ alone, then the fidelity exponent β runs 0 → 1 at ζ = 1 on
   // π_β ∝ p·L̃^(1−β)·L^β by the same ESS rule (incremental weights (L/L̃)^δβ), moving with delayed
-  // acceptance; see sampler.hpp. false: every stage targets p·L^ζ (β = 1 throughout).
+  // acceptance; see sampler.hpp. false: every stage targets p·L^ζ (β = 1 throughout). With it,
+  // final_decorrelation_target applies to the ζ = 1 stage on ℓ̃ and to the stage that reaches
+  // β = 1, unless that stage is a bridge straight to β = 1 whose resampling copied ≤ 5 % of
+  // the particles.
   bool surrogate_tempering = false;
 
   // Seed of every random stream (see rng.hpp).

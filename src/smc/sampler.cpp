@@ -71,7 +71,8 @@ class SurrogateTarget final : public LogLikelihood {
     double v = -std::numeric_limits<double>::infinity();
     try {
       v = surrogate_.evaluate_warm(theta, d, thread_id, nullptr, handoff);
-    } catch (...) {  // a throwing ℓ̃ is a failed one
+    } catch (...) {  // a throwing ℓ̃ is a failed one; it leaves no handoff (zeros, as evaluate_batch)
+      std::fill(h.begin(), h.end(), 0.0);
     }
     if (std::isfinite(v)) return v;
     ++full_calls_;
@@ -124,8 +125,9 @@ class Engine {
       if (state.stage >= options_.max_stages) {
         result.status = SmcStatus::kMaxStages;
         std::ostringstream msg;
-        msg << "zeta = " << state.zeta << " after max_stages = " << options_.max_stages
-            << " stages";
+        msg << "zeta = " << state.zeta;
+        if (multifidelity_) msg << ", beta = " << state.beta;
+        msg << " after max_stages = " << options_.max_stages << " stages";
         result.message = msg.str();
         break;
       }
@@ -266,9 +268,22 @@ class Engine {
     }
   }
 
+  // Whether this stage's moves decorrelate the output (final_decorrelation_target): the stage at
+  // ζ = 1; with multifidelity tempering the ζ = 1 stage on ℓ̃ (cheap moves), and the stage that
+  // reaches β = 1 unless it is a bridge straight to β = 1 whose resampling made at most
+  // kFewDuplicates·N copies (at ESS ≈ N it hardly changes the cloud; a poor ℓ̃'s β path does).
+  bool final_moves(const SmcState& state, bool on_surrogate, int duplicates, double beta_before) const {
+    constexpr double kFewDuplicates = 0.05;
+    if (state.zeta < 1.0) return false;
+    if (!multifidelity_ || on_surrogate) return true;
+    const bool quiet_bridge = beta_before <= 0.0 && duplicates <= kFewDuplicates * n_;
+    return state.beta >= 1.0 && !quiet_bridge;
+  }
+
   // The bridge to the full likelihood (multifidelity tempering, first stage at ζ = 1): ℓ for
   // every particle, started from its surrogate's handoff; the cloud's ℓ̃ (ℓ where ℓ̃ failed)
-  // moves to surrogate_log_likelihood.
+  // moves to surrogate_log_likelihood. (If no particle then has a finite ℓ, the run ends with
+  // kAllFailed and its state is not resumable.)
   void bridge(ParticleCloud& c, int s, BatchTally& tally, BatchTally& surrogate_tally) {
     c.surrogate_log_likelihood = c.log_likelihood;
     BatchContext ctx{s, -1, threads_};
@@ -333,15 +348,18 @@ class Engine {
     const long full_before = multifidelity_ ? surrogate_target_->full_calls() : 0;
 
     // 1. Tempering and reweighting.
+    const double beta_before = state.beta;
     if (!reweight(state, record, tally, surrogate_tally)) return false;
     const double zeta = state.zeta;
 
     // 2.–3. Proposal geometry from the weighted cloud, then resampling.
     const CloudMoments moments = cloud_moments(c.theta, W_);
+    int duplicates = 0;  // offspring beyond the first of their ancestor
     if (record.ess < options_.resample_threshold * n_) {
       Rng rng(state.seed, StreamPurpose::kResample, static_cast<std::uint64_t>(s), 0, 0);
       resample_offspring(options_.resampling, W_, n_, rng, counts_);
       offspring_to_ancestors(counts_, ancestors_);
+      duplicates = n_ - static_cast<int>(std::count_if(counts_.begin(), counts_.end(), [](int k) { return k > 0; }));
       ParticleCloud& next = spare_;
       next.resize(d_, n_, p_);
       detail::with_dimension(d_, [&](auto dim) {
@@ -366,12 +384,9 @@ class Engine {
     rejuvenator.begin_stage(c, moments, options_.imh_inflation);
     KernelAdaptation& adapt = state.adaptation;
     if (!(adapt.rw_scale > 0.0)) adapt.rw_scale = 2.38 / std::sqrt(static_cast<double>(d_));
-    // The final target where the output's particles get their decorrelating moves: at ζ = 1, or
-    // with multifidelity tempering at ζ = 1 on ℓ̃ (cheap moves); the β stages then move by the
-    // ordinary target (a bridge at ESS ≈ N resamples few duplicates).
-    const bool last_zeta_stage = zeta >= 1.0 && (multifidelity_ ? on_surrogate : true);
-    const double target =
-        last_zeta_stage ? options_.final_decorrelation_target : options_.decorrelation_target;
+    const double target = final_moves(state, on_surrogate, duplicates, beta_before)
+                              ? options_.final_decorrelation_target
+                              : options_.decorrelation_target;
     const double cost = surrogate_ != nullptr && !on_surrogate ? loglik_.surrogate_cost() : 0.0;
     MoveStats total;
     double decorrelation = 0.0;
@@ -478,7 +493,7 @@ std::string SmcResult::brief_report() const {
   out << "SMC " << to_string(status);
   if (!message.empty()) out << " (" << message << ")";
   const ParticleCloud& c = state.particles;
-  out << ": " << std::max(state.stage, 0) << " stages, zeta = " << state.zeta
+  out << ": " << std::max(state.stage, 0) << " stages, zeta = " << state.zeta << ", beta = " << state.beta
       << ", N = " << c.size() << ", d = " << c.dimension() << ", log Z = " << state.log_evidence
       << ", " << state.evaluations() << " likelihood evaluations (" << state.failed_evaluations()
       << " failed, " << state.outside_support() << " proposals outside the prior skipped), "
@@ -491,10 +506,10 @@ std::string SmcResult::brief_report() const {
 std::string SmcResult::stage_line(const StageRecord& r) {
   char line[400];
   std::snprintf(line, sizeof line,
-                "stage %3d  zeta %.4e  ESS %7.1f%s  moves %2d  acc %.3f (rw %.3f, imh %.3f, "
+                "stage %3d  zeta %.4e  beta %.4f  ESS %7.1f%s  moves %2d  acc %.3f (rw %.3f, imh %.3f, "
                 "imh share %.2f)  D %.2f  evals %ld (failed %ld, outside %ld, surrogate %ld, "
                 "screened %ld)  dlogZ %+.4f  logZ %+.4f  %.3f s",
-                r.stage, r.zeta, r.ess, r.resampled ? " resampled" : "", r.mcmc_steps,
+                r.stage, r.zeta, r.beta, r.ess, r.resampled ? " resampled" : "", r.mcmc_steps,
                 r.acceptance_rate, r.rw_acceptance, r.imh_acceptance, r.imh_share,
                 r.decorrelation, r.evaluations, r.failed_evaluations, r.outside_support,
                 r.surrogate_evaluations, r.screened,
@@ -536,6 +551,9 @@ SmcResult resume(const SmcState& state, const Prior& prior, const LogLikelihood&
     msg << "state zeta = " << state.zeta << " outside [0, 1]";
   } else if (!(state.beta >= 0.0 && state.beta <= 1.0)) {
     msg << "state beta = " << state.beta << " outside [0, 1]";
+  } else if (state.beta > 0.0 && state.beta < 1.0 && state.zeta < 1.0) {
+    msg << "state beta = " << state.beta << " with zeta = " << state.zeta
+        << " < 1 (beta moves only at zeta = 1)";
   } else if (state.beta < 1.0 && !(options.surrogate_tempering && loglik.surrogate() != nullptr)) {
     msg << "state beta = " << state.beta
         << " is a multifidelity run's (options.surrogate_tempering with a surrogate)";

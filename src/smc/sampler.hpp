@@ -18,7 +18,9 @@
 // incremental weights (L/L̃)^δ, adds their log mean to log Z, resamples and moves with delayed
 // acceptance at β (mcmc.hpp), until β = 1. Any ℓ̃ gives the exact posterior and an unbiased Z as
 // N grows (an SMC sampler on another path of distributions); a close ℓ̃ reaches β = 1 in one
-// stage with ESS ≈ N. The full ℓ is then computed only at the bridge and in the final moves.
+// stage with ESS ≈ N. The full ℓ is then computed only where ℓ̃ fails, at the bridge and in the
+// β stages' moves. The ζ stages call ℓ̃ (and ℓ where it fails) per particle through the default
+// batch loop, not through an evaluate_batch() override of either likelihood.
 //
 // Reproducibility: one seed gives bit-identical results for any thread count (streams per
 // (seed, stage, move, particle); reductions on one thread in fixed order), and resume() from the

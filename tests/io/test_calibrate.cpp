@@ -53,19 +53,20 @@ int run(const fs::path& config, const std::string& extra, std::string* err = nul
 
 void write(const fs::path& p, const json& j) { std::ofstream(p) << j.dump(2); }
 
-// The largest relative difference between the posterior predictive of every 10th draw in `h5`
-// (the observables of the evaluation that gave the draw's ℓ) and a cold full-grid re-solve of
-// the same θ here (WindkesselCalibration::observe, the config's model); *checked draws.
-double predictive_vs_cold(const fs::path& config, const fs::path& h5, int* checked) {
+// The largest relative difference between the posterior predictive of every stride-th draw in
+// `h5` (the observables of the evaluation that gave the draw's ℓ) and a cold full-grid re-solve
+// of the same θ here (WindkesselCalibration::observe, the config's model); *checked draws.
+double predictive_vs_cold(const fs::path& config, const fs::path& h5, int stride, int* checked) {
   const fs::path draws = h5.string() + ".draws.txt", script = h5.string() + ".dump.py";
   std::ofstream(script) << R"(import sys, xarray as xr
 a = xr.open_dataset(sys.argv[1], group="posterior", engine="h5netcdf").theta.values[0]
 y = xr.open_dataset(sys.argv[1], group="posterior_predictive", engine="h5netcdf").y.values[0]
 with open(sys.argv[2], "w") as f:
-    for k in range(0, a.shape[0], 10):
+    for k in range(0, a.shape[0], int(sys.argv[3])):
         f.write(" ".join(repr(float(v)) for v in list(a[k]) + list(y[k])) + "\n")
 )";
-  const std::string cmd = "/usr/bin/python3 " + script.string() + " " + h5.string() + " " + draws.string();
+  const std::string cmd = "/usr/bin/python3 " + script.string() + " " + h5.string() + " " + draws.string() +
+                          " " + std::to_string(stride);
   REQUIRE(std::system(cmd.c_str()) == 0);
   const kessel::app::WindkesselCalibration problem(json::parse(slurp(config)), config.string(), 1);
   const auto d = static_cast<std::size_t>(problem.dimension());
@@ -219,7 +220,7 @@ TEST_CASE("calibrate --checkpoint: a damaged checkpoint is set aside with a warn
 // Warm starts (smc.warm_start): MCMC proposals start their periodic solve from the
 // parent particle's state. The log-likelihoods the sampler kept must be those of cold solves of
 // the same θ: the posterior predictive (the observables of the evaluation that gave each draw's
-// ℓ) agrees with cold re-solves of a tenth of the draws, and ℓ recomputed from it is the stored ℓ.
+// ℓ) agrees with a cold re-solve of every draw to 1e-4, and ℓ recomputed from it is the stored ℓ.
 TEST_CASE("calibrate: warm-started likelihoods agree with cold solves of the same draws") {
   const fs::path dir = scratch_dir("warm");
   json cfg = small_config(dir / "warm.h5");  // two RCR outlets behind stenosed vessels
@@ -237,10 +238,10 @@ TEST_CASE("calibrate: warm-started likelihoods agree with cold solves of the sam
   MESSAGE(out.substr(at, out.find('\n', at) - at));
   CHECK(warm > 200);
   int checked = 0;
-  const double worst = predictive_vs_cold(dir / "warm.json", dir / "warm.h5", &checked);
+  const double worst = predictive_vs_cold(dir / "warm.json", dir / "warm.h5", 1, &checked);
   MESSAGE("posterior predictive (warm solves) vs cold re-solves: " << checked << " draws, max rel. "
           "difference " << worst);
-  CHECK(checked >= 20);
+  CHECK(checked == 200);
   CHECK(worst < 1e-4);
   const fs::path script = dir / "check.py";
   std::ofstream(script) << R"(import sys, math, numpy as np, xarray as xr
@@ -318,7 +319,7 @@ assert st_on.evaluations.sum() < 0.8 * st_off.evaluations.sum()
   CHECK(std::system(cmd.c_str()) == 0);
   // The posterior predictive is the full model's, not the surrogate's: cold full-grid re-solves.
   int checked = 0;
-  const double worst = predictive_vs_cold(dir / "on.json", dir / "on.h5", &checked);
+  const double worst = predictive_vs_cold(dir / "on.json", dir / "on.h5", 10, &checked);
   MESSAGE("posterior predictive vs cold re-solves: " << checked << " draws, max rel. difference " << worst);
   CHECK(checked >= 25);
   CHECK(worst < 1e-4);

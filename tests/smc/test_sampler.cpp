@@ -664,7 +664,8 @@ std::size_t first_beta_stage(const SmcResult& r) {
 // Multifidelity tempering: ζ on ℓ̃ alone, then β from ℓ̃ to ℓ at ζ = 1. With the deliberately
 // wrong surrogates (mean off by half an sd, sds 30 % wide; kind 2 also failing on half of the
 // posterior) the output is the posterior of ℓ, not of ℓ̃: moments and log Z within the plain
-// test's bounds, while ℓ is called far less often than with delayed acceptance alone.
+// test's bounds, while ℓ is called less often than with delayed acceptance alone (a surrogate
+// this poor needs several β stages, each moving on ℓ).
 TEST_CASE("multifidelity tempering: a wrong surrogate's path still ends at the exact posterior") {
   for (int kind : {1, 2}) {
     CAPTURE(kind);
@@ -682,6 +683,11 @@ TEST_CASE("multifidelity tempering: a wrong surrogate's path still ends at the e
     }
     CHECK(r.stages().size() - b >= 2);
     CHECK(r.state.beta == 1.0);
+    // The output's decorrelating moves: on ℓ̃ at ζ = 1, and again at β = 1 (several β stages at
+    // ESS ≈ α·N copied many particles on the way).
+    const SmcOptions defaults;
+    CHECK(r.stages()[b - 1].decorrelation >= defaults.final_decorrelation_target);
+    CHECK(r.stages().back().decorrelation >= defaults.final_decorrelation_target);
     // ℓ only where ℓ̃ failed before the bridge; the bridge evaluates every particle once.
     long before = 0;
     for (std::size_t s = 0; s < b; ++s) before += r.stages()[s].evaluations;
@@ -699,7 +705,9 @@ TEST_CASE("multifidelity tempering: a wrong surrogate's path still ends at the e
     }
     const DelayedGaussian5 again(kind);
     const SmcResult plain = run(again.base.prior, again, small_options(4000, 2024));
-    CHECK(2 * r.state.evaluations() < plain.state.evaluations());
+    MESSAGE("kind " << kind << ": " << r.stages().size() - b << " beta stages, " << r.state.evaluations()
+                    << " calls of l against " << plain.state.evaluations() << " with delayed acceptance alone");
+    CHECK(r.state.evaluations() < 0.8 * plain.state.evaluations());
   }
 }
 
@@ -711,6 +719,12 @@ TEST_CASE("multifidelity tempering with an exact surrogate bridges in one stage 
   REQUIRE(b + 1 == r.stages().size());  // one β stage, straight to 1
   CHECK(r.stages()[b].beta == 1.0);
   CHECK(r.stages()[b].ess == doctest::Approx(2000.0).epsilon(1e-12));
+  // Resampling at ESS = N copies nobody: the ζ = 1 stage on ℓ̃ made the final target's moves, the
+  // bridge the ordinary target's.
+  const SmcOptions defaults;
+  CHECK(r.stages()[b - 1].decorrelation >= defaults.final_decorrelation_target);
+  CHECK(r.stages()[b].decorrelation >= defaults.decorrelation_target);
+  CHECK(r.stages()[b].mcmc_steps <= 2);
   CHECK(r.stages()[b].log_evidence_increment == doctest::Approx(0.0).scale(1.0).epsilon(1e-12));
   // ℓ̃ = ℓ: stage 2 never rejects, so every full evaluation of the moves is an acceptance.
   const StageRecord& last = r.stages()[b];
@@ -738,6 +752,12 @@ TEST_CASE("multifidelity tempering: bit-identical on 1 and 3 threads and on resu
     check_identical(one, resumed);
     CHECK(same_bits(one.particles().surrogate_log_likelihood, resumed.particles().surrogate_log_likelihood));
   }
+  // β moves only at ζ = 1.
+  SmcState odd = states[2];
+  odd.beta = 0.5;
+  const SmcResult incoherent = resume(odd, target.base.prior, target, options);
+  CHECK(incoherent.status == SmcStatus::kInvalidState);
+  CHECK(incoherent.message.find("zeta") != std::string::npos);
   // A surrogate-phase state needs the multifidelity run that made it.
   options.surrogate_tempering = false;
   const SmcResult refused = resume(states[2], target.base.prior, target, options);
