@@ -18,7 +18,7 @@ void LogLikelihood::evaluate_batch(const Eigen::Ref<const Eigen::MatrixXd>& thet
   // Dynamic chunks: a forward solve's cost varies with θ (cycles to the periodic state, failed
   // solves), and resampled clouds keep similar θ next to each other, so equal static blocks
   // would leave one thread idle. The result does not depend on the schedule (one slot per j).
-#pragma omp parallel for schedule(dynamic, 16) num_threads(ctx.threads)
+#pragma omp parallel for schedule(dynamic, 1) num_threads(ctx.threads)
   for (int j = 0; j < n; ++j) {
     const double* parent = p.parents != nullptr && p.parent != nullptr
                                ? p.parents->col(p.parent[j]).data() : nullptr;

@@ -4,7 +4,7 @@
 // The engine asks for a whole batch at once — one call per stage and MCMC move, holding every
 // proposal that lies inside the prior support — so that a later layer (MPI) can spread a batch
 // over ranks by overriding evaluate_batch() without touching the algorithm. The default
-// evaluate_batch() runs an OpenMP `parallel for schedule(dynamic, 16)` over the columns and calls
+// evaluate_batch() runs an OpenMP `parallel for schedule(dynamic, 1)` over the columns and calls
 // the per-particle evaluate_warm() (by default evaluate()) from each thread.
 //
 // Failure: a non-finite value (−∞, NaN, +∞) or an exception thrown by evaluate() marks a failed
