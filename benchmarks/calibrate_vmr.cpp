@@ -47,13 +47,7 @@ Run calibrate(const std::string& model, int particles, int threads) {
                        {"smc", {{"particles", particles}, {"seed", 1}}}};
   const app::WindkesselCalibration problem(config, "calibrate_vmr", threads);
   const auto& cfg = problem.config();
-  const int d = problem.dimension();
-  Eigen::VectorXd lo(d), hi(d);
-  for (int k = 0; k < d; ++k) {
-    lo(k) = cfg.groups[static_cast<std::size_t>(k)].lower;
-    hi(k) = cfg.groups[static_cast<std::size_t>(k)].upper;
-  }
-  const smc::UniformBoxPrior prior(lo, hi);
+  const smc::IndependentPrior prior = app::make_prior(cfg);
   Run r{particles, threads};
   const double cpu0 = process_cpu_seconds();
   const auto t0 = std::chrono::steady_clock::now();

@@ -38,7 +38,7 @@ int calibrate_command(int argc, char** argv) {
   CalibrationRunOptions options;
   options.checkpoint = checkpoint;
   // The checkpoint belongs to this config with these data and this model file.
-  options.identity = io::fnv1a(problem.config().resolved.dump(),
+  options.identity = io::fnv1a(problem.resolved().dump(),
                                io::hash_file(problem.config().model_path));
   install_stop_handlers();
   Log log;

@@ -51,19 +51,22 @@ double quantile(std::vector<double> v, double q) {
   return v[lo] + (pos - static_cast<double>(lo)) * (v[hi] - v[lo]);
 }
 
-// More than 5 % of the draws within 2 % of the box width from a bound: the posterior is shaped
-// by the prior box, not by the data (e.g. an outlet whose flow vanishes as R grows).
-std::string bound_warning(const ParameterGroup& g, const std::vector<double>& x) {
-  const double band = 0.02 * (g.upper - g.lower);
+// More than 5 % of the draws within 2 % of the prior's central 99.9 % range from a bound of its
+// support: the posterior is shaped by the prior bound, not by the data (e.g. an outlet whose flow
+// vanishes as R grows).
+std::string bound_warning(const CalibrationParameter& p, const std::vector<double>& x) {
+  const double lo = p.prior.support_lower(), hi = p.prior.support_upper();
+  const double width = std::isfinite(lo) && std::isfinite(hi) ? hi - lo : 6.6 * p.prior.sd;
+  const double band = 0.02 * width;
   std::size_t low = 0, high = 0;
   for (double v : x) {
-    low += v < g.lower + band;
-    high += v > g.upper - band;
+    low += v < lo + band;
+    high += v > hi - band;
   }
   const double n = static_cast<double>(x.size());
   std::ostringstream out;
-  if (low > 0.05 * n) out << g.name << ": " << 100.0 * low / n << " % of draws at the lower prior bound " << g.lower;
-  if (high > 0.05 * n) out << g.name << ": " << 100.0 * high / n << " % of draws at the upper prior bound " << g.upper;
+  if (low > 0.05 * n) out << p.name << ": " << 100.0 * low / n << " % of draws at the lower prior bound " << lo;
+  if (high > 0.05 * n) out << p.name << ": " << 100.0 * high / n << " % of draws at the upper prior bound " << hi;
   return out.str();
 }
 
@@ -80,16 +83,6 @@ long screened(const smc::SmcResult& result) {
 
 double seconds_since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-}
-
-smc::UniformBoxPrior make_prior(const CalibrationConfig& cfg) {
-  const int d = static_cast<int>(cfg.groups.size());
-  Eigen::VectorXd lower(d), upper(d);
-  for (int k = 0; k < d; ++k) {
-    lower(k) = cfg.groups[static_cast<std::size_t>(k)].lower;
-    upper(k) = cfg.groups[static_cast<std::size_t>(k)].upper;
-  }
-  return smc::UniformBoxPrior(lower, upper);
 }
 
 // The posterior file's contents: equal-weight draws, their predictive observables, the stages.
@@ -119,8 +112,7 @@ io::PosteriorData posterior_data(const WindkesselCalibration& problem, const smc
   }
   io::PosteriorData out;
   out.parameter_names = problem.parameter_names();
-  for (std::size_t k = 0; k < m; ++k)
-    out.observable_names.push_back(cfg.quantities[k].stat + ":" + cfg.quantities[k].variable);
+  out.observable_names = cfg.observable_names;
   out.draws.resize(problem.dimension(), n);
   out.draw_log_likelihood.resize(n);
   out.draw_log_prior.resize(n);
@@ -141,7 +133,7 @@ io::PosteriorData posterior_data(const WindkesselCalibration& problem, const smc
   out.particle_theta = cloud.theta;
   out.particle_log_weight = cloud.log_weight;
   out.particle_log_likelihood = cloud.log_likelihood;
-  out.config = cfg.resolved.dump();
+  out.config = problem.resolved().dump();
   out.seed = static_cast<std::int64_t>(cfg.smc.seed);
   out.log_evidence = result.log_evidence();
   out.attributes["snr"] = cfg.snr;
@@ -174,7 +166,7 @@ std::vector<double> summarize(const WindkesselCalibration& problem, const smc::P
               quantile(x, 0.95), map >= 0 ? cloud.theta(k, map) : NAN);
     if (!truth.empty()) log.print(" %9.4f", truth[static_cast<std::size_t>(k)]);
     log.print("\n");
-    const std::string w = bound_warning(cfg.groups[static_cast<std::size_t>(k)], x);
+    const std::string w = bound_warning(cfg.parameters[static_cast<std::size_t>(k)], x);
     if (!w.empty()) warnings += w + "\n";
   }
   if (!warnings.empty()) log.warn("kessel: warning: posterior piles up against the prior box:\n%s", warnings.c_str());
@@ -214,7 +206,7 @@ CalibrationRunResult run_calibration(const WindkesselCalibration& problem,
                                      const CalibrationRunOptions& options, Log& log) {
   const auto t0 = std::chrono::steady_clock::now();
   const auto& cfg = problem.config();
-  const smc::UniformBoxPrior prior = make_prior(cfg);
+  const smc::IndependentPrior prior = make_prior(cfg);
   log.print("kessel calibrate: %s, %d parameter(s), %zu observable(s), SNR %g, %d particles, %d thread(s)\n",
             cfg.model_path.c_str(), problem.dimension(), cfg.values.size(), cfg.snr,
             cfg.smc.particles, smc::resolve_threads(cfg.smc.threads));

@@ -129,7 +129,8 @@ int smc_stage(const Context& c, int run, const std::string& model_bytes, Log& co
   const fs::path dir = c.stage(run == 0 ? 0 : 3);
   const json config = run_config(c.cfg, run);
   const std::string config_text = config.dump(2) + "\n";
-  const std::string data = c.cfg.data_model_path.empty() ? "" : io::read_file_bytes(c.cfg.data_model_path);
+  const std::string data = (c.cfg.data_model_path.empty() ? "" : io::read_file_bytes(c.cfg.data_model_path)) +
+                           (c.cfg.data_file_path.empty() ? "" : io::read_file_bytes(c.cfg.data_file_path));
   // Run 2's file records the high-fidelity mode; run 1 does not depend on it.
   const std::string identity = identity_of({config_text, model_bytes, data, run == 1 ? c.cfg.hf_mode : ""});
   if (stage_done(dir, identity, {"posterior.h5", "posterior_map.json", "posterior_mean.json"})) {
@@ -161,13 +162,23 @@ int smc_stage(const Context& c, int run, const std::string& model_bytes, Log& co
   return kExitOk;
 }
 
-// The surrogate's results at the MAP Windkessel values: its own elements, the MAP's RCRs.
+// The surrogate's results at the MAP's calibrated values: its own elements, and every boundary
+// condition value that the MAP changed from the geometric model's (by block name and type).
 json surrogate_results(const Context& c, const json& map_doc) {
   json doc = io::read_json_file(c.cfg.hf_model_path);
-  for (auto& bc : doc.at("boundary_conditions"))
-    for (const auto& mb : map_doc.at("boundary_conditions"))
-      if (io::string_field(bc, "bc_type") == "RCR" && io::string_field(mb, "bc_name") == io::string_field(bc, "bc_name"))
-        for (const char* k : {"Rp", "C", "Rd"}) bc["bc_values"][k] = mb.at("bc_values").at(k);
+  const json geometric = io::read_json_file(c.cfg.model_path);
+  for (const auto& mb : map_doc.at("boundary_conditions")) {
+    const std::string name = io::string_field(mb, "bc_name");
+    const json* g = nullptr;
+    for (const auto& gb : geometric.at("boundary_conditions"))
+      if (io::string_field(gb, "bc_name") == name) g = &gb;
+    for (auto& bc : doc.at("boundary_conditions")) {
+      if (g == nullptr || io::string_field(bc, "bc_name") != name || io::string_field(bc, "bc_type") != io::string_field(mb, "bc_type"))
+        continue;
+      for (const auto& [key, value] : mb.at("bc_values").items())
+        if (!g->at("bc_values").contains(key) || g->at("bc_values").at(key) != value) bc["bc_values"][key] = value;
+    }
+  }
   const io::LoadedModel loaded = io::load_model(doc, c.cfg.hf_model_path);
   json results = periodic_trajectories(loaded, c.cfg.hf_model_path);
   results["_kessel_high_fidelity"] = {
@@ -334,13 +345,12 @@ ErrorMetrics model_errors(const Context& c, const json& doc, const std::string& 
   return error_metrics(loaded, periodic_trajectories(loaded, name), results, c.cfg.closed_layout, results_file);
 }
 
-// The model run 2 calibrates: the optimized elements with the geometric file's Windkessel values,
-// so that θ means the same in both runs.
-json with_file_windkessels(json fitted, const json& geometric) {
+// The model run 2 calibrates: the optimized elements with the geometric file's boundary
+// conditions, so that θ means the same in both runs.
+json with_file_boundary_conditions(json fitted, const json& geometric) {
   for (auto& bc : fitted.at("boundary_conditions"))
     for (const auto& g : geometric.at("boundary_conditions"))
-      if (io::string_field(bc, "bc_type") == "RCR" && io::string_field(g, "bc_name") == io::string_field(bc, "bc_name"))
-        bc["bc_values"] = g.at("bc_values");
+      if (io::string_field(g, "bc_name") == io::string_field(bc, "bc_name")) bc["bc_values"] = g.at("bc_values");
   return fitted;
 }
 
@@ -385,7 +395,7 @@ int optimization_stage(const Context& c, Log& console) {
                        {"optimized", metrics_json(after)}};
   io::write_file_atomically((dir / "optimized_model_at_map.json").string(), outcome.output.dump(4) + "\n");
   io::write_file_atomically((dir / "optimized_model.json").string(),
-                            with_file_windkessels(outcome.output, json::parse(geometric_bytes)).dump(4) + "\n");
+                            with_file_boundary_conditions(outcome.output, json::parse(geometric_bytes)).dump(4) + "\n");
   io::write_file_atomically((dir / "errors.json").string(), errors.dump(2) + "\n");
   mark_done(dir, identity, {{"iterations", outcome.summary.iterations}, {"errors", errors}});
   return kExitOk;

@@ -103,6 +103,8 @@ void read_smc(const json& doc, PipelineConfig& c) {
 void read_observations(const json& doc, PipelineConfig& c) {
   c.parameters = doc.value("parameters", json::object());
   c.observations = doc.value("observations", json::object());
+  if (c.observations.is_object() && c.observations.contains("data") && c.observations.at("data").is_string())
+    c.data_file_path = resolve(c.file, c.observations.at("data").get<std::string>());
   if (!c.observations.is_object() || !c.observations.contains("from_model")) return;
   const json& fm = c.observations.at("from_model");
   if (fm.is_string()) c.data_model_path = resolve(c.file, fm.get<std::string>());
@@ -134,6 +136,25 @@ void check_run(const PipelineConfig& c, const json& doc, int run, int threads) {
   }
 }
 
+// Stage 3 refits every vessel and junction parameter at the MAP: stage 4 cannot calibrate them too.
+void refuse_refitted_parameters(const PipelineConfig& c) {
+  if (!c.parameters.is_array()) return;
+  const io::LoadedModel model = io::load_model_file(c.model_path);
+  for (std::size_t k = 0; k < c.parameters.size(); ++k) {
+    const json& e = c.parameters[k];
+    std::vector<std::string> blocks;
+    if (e.contains("block")) blocks.push_back(e.at("block").get<std::string>());
+    if (e.contains("blocks")) blocks = e.at("blocks").get<std::vector<std::string>>();
+    for (const auto& name : blocks) {
+      const int i = model.model->element_index(name);
+      if (i >= 0 && model.model->category(i) != lpn::Category::kBoundaryCondition)
+        throw io::InputError(c.file, "parameters[" + std::to_string(k) + "]",
+                             "'" + name + "' is a vessel or junction, whose parameters the optimization (stage 3, "
+                             "\"optimization\") fits; the SMC on the optimized model (stage 4) cannot also calibrate them");
+    }
+  }
+}
+
 }  // namespace
 
 PipelineConfig read_pipeline_config(const std::string& file, int threads) {
@@ -149,12 +170,14 @@ PipelineConfig read_pipeline_config(const std::string& file, int threads) {
   read_high_fidelity(doc, c);
   read_optimization(doc, c);
   for (int run = 0; run < 2; ++run) check_run(c, doc, run, threads);
+  refuse_refitted_parameters(c);
   return c;
 }
 
 json run_config(const PipelineConfig& c, int run) {
   json obs = c.observations;
   if (!c.data_model_path.empty()) obs["from_model"] = "data_model.json";
+  if (!c.data_file_path.empty()) obs["data"] = c.data_file_path;
   json r = {{"model", "model.json"}, {"observations", obs}, {"smc", c.smc[run]}, {"output", "posterior.h5"}};
   if (!c.parameters.empty()) r["parameters"] = c.parameters;
   return r;

@@ -8,7 +8,8 @@
 //   "optimization"    the calibrator's calibration_parameters (kessel optimize)
 // Observations "from_model": true means the geometric model's own values; a path names the
 // model that generates synthetic data. Both runs calibrate against the same data.
-// Paths are relative to the config file. Every problem throws io::InputError naming the file and
+// Paths are relative to the config file. A list of parameters may name boundary conditions only:
+// stage 3 fits every vessel and junction parameter, which stage 4 then cannot also calibrate. Every problem throws io::InputError naming the file and
 // the JSON path; nothing is written before the whole config has been checked.
 #include <string>
 
@@ -21,6 +22,7 @@ struct PipelineConfig {
   std::string canonical;         // absolute, normalized (identifies the workdir's owner)
   std::string model_path;        // the geometric model, resolved
   std::string data_model_path;   // the synthetic-data model, resolved; empty for given values
+  std::string data_file_path;    // observations.data (measurements CSV), resolved; or empty
   nlohmann::json parameters, observations;
   nlohmann::json smc[2];         // merged smc settings of run 1 (geometric) and run 2 (optimized)
   nlohmann::json high_fidelity;  // as written

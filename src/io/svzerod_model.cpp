@@ -10,6 +10,7 @@
 #include <sstream>
 
 #include "io/input_error.hpp"
+#include "io/json_reader.hpp"
 #include "lpn/registry.hpp"
 
 namespace kessel::io {
@@ -27,57 +28,7 @@ const std::set<std::string> kUnsupported = {
 
 std::string fmt(double v) { return format_number(v); }
 
-class Reader {
- public:
-  explicit Reader(std::string file) : file_(std::move(file)) {}
-
-  [[noreturn]] void fail(const std::string& path, const std::string& problem) const {
-    throw InputError(file_, path, problem);
-  }
-  const json& member(const json& obj, const std::string& path, const char* key) const {
-    if (!obj.contains(key)) fail(path, std::string("missing required field '") + key + "'");
-    return obj.at(key);
-  }
-  const json& object(const json& obj, const std::string& path, const char* key) const {
-    const json& v = member(obj, path, key);
-    if (!v.is_object()) fail(path + "." + key, "must be an object");
-    return v;
-  }
-  std::string string(const json& obj, const std::string& path, const char* key) const {
-    const json& v = member(obj, path, key);
-    if (!v.is_string()) fail(path + "." + key, "must be a string");
-    return v.get<std::string>();
-  }
-  double number(const json& v, const std::string& path) const {
-    if (!v.is_number()) fail(path, "must be a number");
-    const double x = v.get<double>();
-    if (!std::isfinite(x)) fail(path, "must be finite");
-    return x;
-  }
-  int integer(const json& v, const std::string& path, int min) const {
-    if (!v.is_number_integer() && !(v.is_number() && std::floor(v.get<double>()) == v.get<double>()))
-      fail(path, "must be an integer");
-    const double x = v.get<double>();
-    if (x < min || x > 1e9) fail(path, "must be an integer >= " + std::to_string(min));
-    return static_cast<int>(x);
-  }
-  bool boolean(const json& obj, const std::string& path, const char* key, bool fallback) const {
-    if (!obj.contains(key)) return fallback;
-    if (!obj.at(key).is_boolean()) fail(path + "." + key, "must be true or false");
-    return obj.at(key).get<bool>();
-  }
-  std::vector<double> numbers(const json& v, const std::string& path) const {
-    if (!v.is_array() || v.empty()) fail(path, "must be a non-empty array of numbers");
-    std::vector<double> out;
-    for (std::size_t k = 0; k < v.size(); ++k)
-      out.push_back(number(v[k], path + "[" + std::to_string(k) + "]"));
-    return out;
-  }
-  const std::string& file() const { return file_; }
-
- private:
-  std::string file_;
-};
+using Reader = JsonReader;
 
 // One block as read from the file, before nodes are numbered.
 struct RawBlock {
@@ -616,6 +567,42 @@ LoadedModel load_model(const json& doc, const std::string& file) {
   build_network(b, doc);
   out.json = doc;
   return out;
+}
+
+namespace {
+
+// The block's value object (created if absent) and its place, or null if there is no such block.
+json* block_values(json& doc, const std::string& block) {
+  const std::pair<const char*, const char*> lists[] = {{"boundary_conditions", "bc_name"},
+                                                       {"vessels", "vessel_name"},
+                                                       {"junctions", "junction_name"}};
+  const char* values[] = {"bc_values", "zero_d_element_values", "junction_values"};
+  for (std::size_t k = 0; k < 3; ++k) {
+    if (!doc.contains(lists[k].first) || !doc.at(lists[k].first).is_array()) continue;
+    for (json& b : doc.at(lists[k].first))
+      if (string_field(b, lists[k].second) == block) return &b[values[k]];
+  }
+  return nullptr;
+}
+
+}  // namespace
+
+void set_block_value(json& doc, const std::string& block, const std::string& parameter, double value,
+                     const std::string& file) {
+  json* values = block_values(doc, block);
+  if (values == nullptr) throw InputError(file, "", "no block named '" + block + "'");
+  const auto open = parameter.find('[');
+  if (open == std::string::npos) {
+    (*values)[parameter] = value;
+    return;
+  }
+  const std::string name = parameter.substr(0, open);
+  const auto k = static_cast<std::size_t>(std::stoul(parameter.substr(open + 1)));
+  json& list = (*values)[name];
+  if (list.is_null()) list = json::array();
+  else if (!list.is_array()) list = json::array({list});  // one value given for all ports
+  while (list.size() <= k) list.push_back(list.empty() ? json(value) : list.back());
+  list[k] = value;
 }
 
 }  // namespace kessel::io

@@ -1,8 +1,10 @@
 #pragma once
 // What a sampler needs from a forward solve: Windkessel parameters in, a few numbers out.
 // Observables are min, max or time mean (trapezoidal, exact for the piecewise-linear
-// interpolant) of any pressure or flow variable over the last cardiac cycle, accumulated on the
-// fly: nothing per time step is stored and no file is written. Thread-safe for distinct
+// interpolant) of any pressure or flow variable over the last cardiac cycle, or its value at a
+// phase of the cycle (linear interpolation between the two time steps around it; a waveform is
+// one such observable per sample time), accumulated on the fly: nothing per time step is stored
+// and no file is written. Thread-safe for distinct
 // Workspaces; the Model and this object are shared read-only.
 #include <string>
 #include <vector>
@@ -13,11 +15,12 @@
 
 namespace kessel::lpn {
 
-enum class Statistic { kMin, kMax, kMean };
+enum class Statistic { kMin, kMax, kMean, kAt };
 
 struct Observable {
   int variable = -1;  // Model::variable_index
   Statistic statistic = Statistic::kMean;
+  double time = 0.0;  // kAt: seconds from the cycle's start, in [0, T]
 };
 
 // One RCR outlet: its block name and where its Rp, C, Rd sit in the parameter vector.
@@ -30,16 +33,21 @@ struct WindkesselOutlet {
 // Accumulates min / max / trapezoidal mean of the observed variables over recorded states.
 class ObservableAccumulator final : public StateObserver {
  public:
-  explicit ObservableAccumulator(const std::vector<Observable>& observables);
+  // period: the cardiac period T; kAt's phases are placed in the recorded states, which must
+  // span one cycle, from the phase of the first (set_start_phase after reset(); default 0).
+  ObservableAccumulator(const std::vector<Observable>& observables, double period);
   void reset();
+  void set_start_phase(double phase);
   void record(double t, const double* y, const double* ydot) override;
   // Values in the order of the observables; false if fewer than two states were recorded.
   bool values(double* out) const;
 
  private:
   const std::vector<Observable>& observables_;
-  std::vector<double> min_, max_, integral_, last_;
+  double period_, start_phase_ = 0.0;
+  std::vector<double> min_, max_, integral_, last_, at_;  // at_: kAt's value (NaN until reached)
   double t_first_ = 0.0, t_last_ = 0.0;
+  double target(std::size_t k) const;  // kAt: the absolute time of observable k's phase
   int count_ = 0;
 };
 

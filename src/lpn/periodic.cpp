@@ -14,21 +14,37 @@ namespace {
 constexpr int kQuasiStaticIterations = 20;
 
 // Relative change of the observables from one cycle to the next.
-double observable_change(const std::vector<double>& previous, const double* out, std::size_t n) {
+double observable_change(const std::vector<double>& previous, const double* out,
+                         const std::vector<double>& scale) {
   double change = 0.0;
-  for (std::size_t k = 0; k < n; ++k)
-    change = std::max(change, std::fabs(out[k] - previous[k]) / std::max(std::fabs(out[k]), 1e-300));
+  for (std::size_t k = 0; k < scale.size(); ++k)
+    change = std::max(change, std::fabs(out[k] - previous[k]) / std::max(scale[k], 1e-300));
   return change;
+}
+
+// The size each observable's errors are relative to: |its value|; for a value at a phase (kAt),
+// which passes through 0 where a flow reverses, the largest |value| among its variable's phases.
+void observable_scales(const std::vector<Observable>& observables, const double* out,
+                       std::vector<double>& scale) {
+  const std::size_t n = observables.size();
+  scale.resize(n);
+  for (std::size_t k = 0; k < n; ++k) scale[k] = std::fabs(out[k]);
+  for (std::size_t k = 0; k < n; ++k) {
+    if (observables[k].statistic != Statistic::kAt) continue;
+    for (std::size_t j = 0; j < n; ++j)
+      if (observables[j].statistic == Statistic::kAt && observables[j].variable == observables[k].variable)
+        scale[k] = std::max(scale[k], std::fabs(out[j]));
+  }
 }
 
 // Periodicity defect of the observed variables over a cycle, relative to their observables:
 // catches what the P_c estimate cannot see (vessel L–C ringing that outlives a cycle).
 double observed_defect(const std::vector<Observable>& observables, const std::vector<double>& start,
-                       const std::vector<double>& end, const double* out) {
+                       const std::vector<double>& end, const std::vector<double>& scale) {
   double defect = 0.0;
   for (std::size_t k = 0; k < observables.size(); ++k) {
     const auto v = static_cast<std::size_t>(observables[k].variable);
-    defect = std::max(defect, std::fabs(end[v] - start[v]) / std::max(std::fabs(out[k]), 1e-300));
+    defect = std::max(defect, std::fabs(end[v] - start[v]) / std::max(scale[k], 1e-300));
   }
   return defect;
 }
@@ -117,6 +133,7 @@ struct CycleRunner {
     const GeneralizedAlpha& stepper = with != nullptr ? *with : integrator;
     if (acc != nullptr) {
       acc->reset();
+      acc->set_start_phase(dt * static_cast<double>((first + done) % steps));
       acc->record(0.0, ws.y.data(), ws.ydot.data());
     }
     for (int i = 1; i <= count; ++i) {
@@ -341,12 +358,12 @@ struct Anderson {
     for (const auto& o : observables) vars.push_back(o.variable);
   }
   // ws holds g(x_k); x0 is x_k. Replaces ws by the accelerated iterate.
-  void step(const std::vector<double>& x0, const double* out, std::size_t m, Workspace& ws) {
+  void step(const std::vector<double>& x0, const std::vector<double>& scale, std::size_t m, Workspace& ws) {
     const std::size_t n = ws.y.size(), k = vars.size();
     f.resize(k);
     for (std::size_t i = 0; i < k; ++i) {
       const auto v = static_cast<std::size_t>(vars[i]);
-      const double s = i < m ? std::fabs(ws.y[v]) : std::fabs(out[i - m]);
+      const double s = i < m ? std::fabs(ws.y[v]) : scale[i - m];
       f[i] = (ws.y[v] - x0[v]) / std::max(s, 1e-300);
     }
     g.resize(2 * n);
@@ -408,7 +425,7 @@ PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
     if (dynamic_cast<const RcrBC*>(&model.element(i)) != nullptr) rcr.push_back(i);
   const int m = options.shooting ? static_cast<int>(slow.size()) : 0;
   const std::size_t n = ws.y.size(), n_obs = observables.size();
-  ObservableAccumulator acc(observables);
+  ObservableAccumulator acc(observables, T);
   auto fail = [&](SolveStatus status) {
     result.simulation.status = status;
     return result;
@@ -453,7 +470,7 @@ PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
   result.warm = warm;
   result.transferred = from != nullptr;
 
-  std::vector<double> previous(n_obs), y0(n);
+  std::vector<double> previous(n_obs), y0(n), scale(n_obs);
   Anderson anderson(slow, observables);
   const int restart_after = from != nullptr ? options.transfer_cycles : warm ? options.warm_cycles : -1;
   while (result.cycles < options.max_cycles) {
@@ -461,9 +478,10 @@ PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
     y0 = ws.y;
     if (!runner.run(ws, steps, &acc, 0)) return result;
     if (!finite_values(acc, n_obs, out)) return fail(SolveStatus::kNonFinite);
+    observable_scales(observables, out, scale);
     double predicted = INFINITY;
     if (m > 0) {
-      predicted = std::max(shooting.shoot(false, ws), observed_defect(observables, y0, ws.y, out));
+      predicted = std::max(shooting.shoot(false, ws), observed_defect(observables, y0, ws.y, scale));
       if (!std::isfinite(predicted)) return fail(SolveStatus::kNonFinite);
     } else if (!slow.empty()) {  // plain cycling, assuming the slow decay λ ≤ 0.95 per cycle
       predicted = 0.0;
@@ -471,7 +489,7 @@ PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
         predicted = std::max(predicted, std::fabs(ws.y[v] - y0[v]) /
                                             std::max(std::fabs(ws.y[v]), 1e-300) / (1.0 - 0.95));
     } else {
-      if (result.cycles > 1) predicted = observable_change(previous, out, n_obs);
+      if (result.cycles > 1) predicted = observable_change(previous, out, scale);
       previous.assign(out, out + n_obs);
     }
     result.predicted_error = predicted;
@@ -489,7 +507,7 @@ PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
     }
     if (m > 0) {
       if (from == nullptr) shooting.shoot(true, ws);  // chord step: the window's G and M
-      anderson.step(y0, out, static_cast<std::size_t>(m), ws);
+      anderson.step(y0, scale, static_cast<std::size_t>(m), ws);
     }
   }
   return fail(SolveStatus::kNoPeriodicState);
