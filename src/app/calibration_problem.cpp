@@ -135,8 +135,9 @@ ParameterTarget resolve_target(const Reader& r, const ModelIndex& index, Calibra
   for (std::size_t b = 0; b < p.blocks.size(); ++b) {
     int element = -1;
     const lpn::BlockDescription* block = index.block(p.blocks[b], &element);
+    const std::string bpath = path == "parameters" ? path : p.blocks.size() == 1 ? path + ".block" : at(path + ".blocks", b);
     if (block == nullptr || element < 0)
-      r.fail(path, "no boundary condition, vessel or junction named '" + p.blocks[b] + "' in " + index.loaded.file);
+      r.fail(bpath, "no boundary condition, vessel or junction named '" + p.blocks[b] + "' in " + index.loaded.file);
     t.elements.push_back(element);
     if (t.total_resistance) {
       if (block->type != "RCR") r.fail(path + ".name", "Rp+Rd needs an RCR block; '" + p.blocks[b] + "' is " + block->type);
@@ -290,20 +291,34 @@ void read_object_parameters(const Reader& r, const json& params, CalibrationProb
 
 // ---- observations ----
 
+// Where a quantity's field is: "observations.quantities[k].times[j]", or a data file's
+// "line N, column time" (time_lines: the line of each waveform sample).
+struct QuantityPlace {
+  std::string path;
+  std::vector<int> time_lines;  // empty for a config entry
+  std::string field(const char* name) const {
+    return time_lines.empty() ? path + "." + name : path + ", column " + (std::string(name) == "times" ? "time" : name);
+  }
+  std::string time(std::size_t k) const {
+    return time_lines.empty() ? at(path + ".times", k) : "line " + std::to_string(time_lines[k]) + ", column time";
+  }
+};
+
 // A quantity's variable and statistic, checked against the model; its flat observables.
-void add_quantity(const Reader& r, CalibrationProblem& problem, ObservationSpec q, const std::string& path) {
+void add_quantity(const Reader& r, CalibrationProblem& problem, ObservationSpec q, const QuantityPlace& place) {
+  const std::string& path = place.path;
   const lpn::Model& model = *problem.loaded.model;
   auto& cfg = problem.config;
   const int v = model.variable_index(q.variable);
   if (v < 0 || (q.variable.rfind("pressure:", 0) != 0 && q.variable.rfind("flow:", 0) != 0))
-    r.fail(path + ".variable", "no pressure or flow variable '" + q.variable + "' in the model");
+    r.fail(place.field("variable"), "no pressure or flow variable '" + q.variable + "' in the model");
   q.first = static_cast<int>(cfg.observables.size());
   if (q.stat == "waveform") {
     const double T = problem.loaded.settings.cardiac_period;
     for (std::size_t k = 0; k < q.times.size(); ++k) {
       if (q.times[k] < 0.0 || q.times[k] > T)
-        r.fail(at(path + ".times", k), "must lie in the cardiac cycle [0, " + io::format_number(T) + "] s");
-      if (k > 0 && !(q.times[k] > q.times[k - 1])) r.fail(at(path + ".times", k), "times must be strictly increasing");
+        r.fail(place.time(k), "must lie in the cardiac cycle [0, " + io::format_number(T) + "] s");
+      if (k > 0 && !(q.times[k] > q.times[k - 1])) r.fail(place.time(k), "times must be strictly increasing");
       cfg.observables.push_back({v, lpn::Statistic::kAt, q.times[k]});
       cfg.observable_names.push_back("waveform:" + q.variable + "@" + io::format_number(q.times[k]));
     }
@@ -311,7 +326,7 @@ void add_quantity(const Reader& r, CalibrationProblem& problem, ObservationSpec 
     lpn::Statistic s = lpn::Statistic::kMean;
     if (q.stat == "min") s = lpn::Statistic::kMin;
     else if (q.stat == "max") s = lpn::Statistic::kMax;
-    else if (q.stat != "mean") r.fail(path + ".stat", "must be \"min\", \"max\", \"mean\" or \"waveform\"");
+    else if (q.stat != "mean") r.fail(place.field("stat"), "must be \"min\", \"max\", \"mean\" or \"waveform\"");
     cfg.observables.push_back({v, s, 0.0});
     cfg.observable_names.push_back(q.stat + ":" + q.variable);
   }
@@ -354,7 +369,7 @@ void read_quantity(const Reader& r, const json& e, const std::string& path, Cali
   q.sigma_given = e.contains("sigma");
   if (q.sigma_given) read_sigma(r, e.at("sigma"), path + ".sigma", n, problem.config.sigma);
   else problem.config.sigma.insert(problem.config.sigma.end(), n, NAN);
-  add_quantity(r, problem, std::move(q), path);
+  add_quantity(r, problem, std::move(q), {path, {}});
 }
 
 // observations.data: rows grouped into quantities (a waveform's rows, in time order, make one).
@@ -383,7 +398,12 @@ void read_data_file(const Reader& r, const std::string& path, CalibrationProblem
       values.push_back(row->value);
       problem.config.sigma.push_back(row->sigma);
     }
-    add_quantity(data, problem, std::move(q), "line " + std::to_string(members.front()->line));
+    QuantityPlace place{"line " + std::to_string(members.front()->line), {}};
+    if (q.stat == "waveform")
+      for (const auto* row : members) place.time_lines.push_back(row->line);
+    else
+      place.time_lines.push_back(members.front()->line);
+    add_quantity(data, problem, std::move(q), place);
   }
   (void)r;
 }
@@ -409,7 +429,7 @@ void default_quantities(const Reader& r, CalibrationProblem& problem, std::vecto
   std::vector<ObservationSpec> qs = {{p_in, "min", {}, false, 0}, {p_in, "max", {}, false, 0}};
   for (const auto& f : flows) qs.push_back({f, "mean", {}, false, 0});
   for (auto& q : qs) {
-    add_quantity(r, problem, std::move(q), "observations");
+    add_quantity(r, problem, std::move(q), {"observations", {}});
     values.push_back(NAN);
     problem.config.sigma.push_back(NAN);
   }

@@ -3,6 +3,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <numbers>
 
 #include "io/csv_output.hpp"
 #include "io/svzerod_model.hpp"
@@ -105,4 +106,42 @@ TEST_CASE("observables agree with the stored last cycle of 0104_0001") {
   double outflow = 0.0;
   for (std::size_t k = 2; k < obs.size(); ++k) outflow += out[k];
   CHECK(outflow == doctest::Approx(inflow).epsilon(2e-3));
+}
+
+// A value at a phase is the linear interpolant of the recorded states, wherever the recorded
+// cycle starts: recorded f(t) = a + b·φ(t) (φ the phase) from a start phase in mid-cycle, so the
+// interpolant is exact and the expected values are f at each requested phase.
+TEST_CASE("observables: a value at a phase interpolates the recorded cycle from its start phase") {
+  const double T = 0.8, dt = T / 40;
+  const std::vector<double> taus = {0.0, 0.3 * dt, 11 * dt, 13.5 * dt, 0.5 * T, 39.9 * dt, T};
+  std::vector<lpn::Observable> obs;
+  for (double tau : taus) obs.push_back({0, lpn::Statistic::kAt, tau});
+  obs.push_back({0, lpn::Statistic::kMax, 0.0});
+  for (int first : {0, 7, 39}) {
+    lpn::ObservableAccumulator acc(obs, T);
+    acc.reset();
+    acc.set_start_phase(first * dt);
+    // Over one cycle from phase first·dt the phase wraps once: f is continuous except at the wrap,
+    // so use f = cos(2πφ/T) sampled exactly, and compare to its linear interpolant by hand.
+    std::vector<double> t(41), f(41);
+    for (int i = 0; i <= 40; ++i) {
+      t[static_cast<std::size_t>(i)] = i * dt;
+      f[static_cast<std::size_t>(i)] = std::cos(2.0 * std::numbers::pi * (first + i) * dt / T);
+      const double y = f[static_cast<std::size_t>(i)];
+      acc.record(i * dt, &y, &y);
+    }
+    std::vector<double> out(obs.size());
+    REQUIRE(acc.values(out.data()));
+    for (std::size_t k = 0; k < taus.size(); ++k) {
+      double offset = taus[k] - first * dt;
+      if (offset < 0.0) offset += T;
+      const auto i = std::min<std::size_t>(static_cast<std::size_t>(offset / dt), 39);
+      const double w = (offset - t[i]) / dt;
+      CAPTURE(first);
+      CAPTURE(k);
+      CHECK(out[k] == doctest::Approx(f[i] + w * (f[i + 1] - f[i])).epsilon(1e-12));
+      CHECK(std::fabs(out[k] - std::cos(2.0 * std::numbers::pi * taus[k] / T)) < 0.004);  // (2π/40)²/8
+    }
+    CHECK(out.back() == doctest::Approx(1.0));
+  }
 }

@@ -280,3 +280,42 @@ TEST_CASE("periodic: the two-grid halves compose to the one-call solve; no trans
   lpn::simulate_periodic(*m.model, m.settings, params.data(), {}, obs, other, cold.data());
   CHECK(two == cold);
 }
+
+// A waveform (values at phases of the cycle, on and between time steps, at both ends) from the
+// periodic solve, which starts its cycles at the model's quietest phase, against a 60-cycle plain
+// run whose recorded cycle starts at phase 0: the phases must land in the same place.
+TEST_CASE("periodic: waveform samples match a 60-cycle run at the same phases") {
+  const io::LoadedModel m = io::load_model_file(case_file("vmr/reference/0104_0001_optimal_from_0d.json").string());
+  lpn::SimulationSettings long_run = m.settings;
+  long_run.number_of_cardiac_cycles = 60;
+  const lpn::ForwardModel fm(*m.model, long_run);
+  const double T = m.settings.cardiac_period;
+  const double dt = T / (m.settings.number_of_time_pts_per_cardiac_cycle - 1);
+  const int outlet_node = m.model->element(fm.windkessels()[2].element).inlet_nodes()[0];
+  std::vector<lpn::Observable> obs;
+  for (int variable : {m.model->node_pressure(0), m.model->node_flow(outlet_node)})
+    for (double tau : {0.0, 0.37 * dt, 17 * dt, 0.13 * T, 0.5 * T + 0.5 * dt, 0.71 * T, T - 0.2 * dt, T})
+      obs.push_back({variable, lpn::Statistic::kAt, tau});
+  const std::size_t n = obs.size();
+  lpn::Workspace ws(*m.model);
+  for (const std::vector<double>& theta : {std::vector<double>{0.0}, {0.8, -0.5, 0.3, -0.9, 0.6}}) {
+    const auto params = scaled_params(fm, theta);
+    std::vector<double> reference(n), fast(n), two_grid(n);
+    REQUIRE(fm.evaluate(params.data(), obs, ws, reference.data()).status == lpn::SolveStatus::kOk);
+    REQUIRE(lpn::simulate_periodic(*m.model, m.settings, params.data(), {}, obs, ws, fast.data()).converged);
+    lpn::PeriodicOptions tg;
+    tg.two_grid = 16;
+    REQUIRE(lpn::simulate_periodic(*m.model, m.settings, params.data(), tg, obs, ws, two_grid.data()).converged);
+    for (std::size_t w = 0; w < 2; ++w) {
+      double scale = 0.0;
+      for (std::size_t k = 8 * w; k < 8 * w + 8; ++k) scale = std::max(scale, std::fabs(reference[k]));
+      for (std::size_t k = 8 * w; k < 8 * w + 8; ++k) {
+        CAPTURE(k);
+        CHECK(std::fabs(fast[k] - reference[k]) <= 1e-4 * scale);
+        CHECK(std::fabs(two_grid[k] - reference[k]) <= 1e-4 * scale);
+      }
+      // Periodic: the cycle's two ends are the same state.
+      CHECK(std::fabs(fast[8 * w] - fast[8 * w + 7]) <= 1e-4 * scale);
+    }
+  }
+}

@@ -1,0 +1,319 @@
+// The general calibration problem (app/calibration_problem.hpp, app/parameter_map.hpp): θ at the
+// file's values reproduces the model file for every transform and kind of block, models written
+// for θ read back to θ, synthetic truths are recovered by SMC on CORONARY, stenosis, junction and
+// tied-block parameters with waveform data and normal priors, measurements files are read as
+// written, and bad configs are refused naming the JSON path.
+#include <doctest/doctest.h>
+
+#include <sys/wait.h>
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+#include <fstream>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "../support/cli.hpp"
+#include "app/calibration_problem.hpp"
+#include "app/windkessel_calibration.hpp"
+#include "io/input_error.hpp"
+#include "io/svzerod_model.hpp"
+#include "smc/sampler.hpp"
+
+namespace {
+
+using namespace kessel;
+using kessel::test::case_file;
+using kessel::test::scratch_dir;
+using nlohmann::json;
+namespace fs = std::filesystem;
+
+// The bifurcation case (inflow, junction, two RCR outlets) on a usable grid, its junction a
+// BloodVesselJunction with a resistance per outlet: every kind of block in one small model.
+fs::path bifurcation_model(const fs::path& dir) {
+  json m = json::parse(kessel::test::slurp(case_file("pulsatileFlow_bifurcationR_RCR_cycle_error.json")));
+  m["simulation_parameters"] = {{"number_of_cardiac_cycles", 10}, {"number_of_time_pts_per_cardiac_cycle", 201},
+                                {"absolute_tolerance", 1e-9}};
+  m["junctions"][0]["junction_type"] = "BloodVesselJunction";
+  m["junctions"][0]["junction_values"] = {{"R_poiseuille", {200.0, 800.0}}};
+  const fs::path file = dir / "bifurcation.json";
+  std::ofstream(file) << m.dump(2);
+  return file;
+}
+
+json uniform(double lo, double hi) { return {{"type", "uniform"}, {"lower", lo}, {"upper", hi}}; }
+json normal(double mean, double sd) { return {{"type", "normal"}, {"mean", mean}, {"sd", sd}}; }
+
+json entry(const std::string& block, const std::string& name, const std::string& transform, const json& prior) {
+  return {{"block", block}, {"name", name}, {"transform", transform}, {"prior", prior}};
+}
+
+json config_for(const fs::path& model, const json& parameters, const json& observations) {
+  return {{"model", model.string()}, {"parameters", parameters}, {"observations", observations},
+          {"smc", {{"particles", 400}, {"seed", 5}, {"threads", 1}}}};
+}
+
+// The InputError's JSON path for a config, or "accepted".
+std::string refusal(const json& cfg, std::string* message = nullptr) {
+  try {
+    (void)app::WindkesselCalibration(cfg, "test.json", 1);
+  } catch (const io::InputError& e) {
+    if (message != nullptr) *message = e.what();
+    return e.json_path();
+  }
+  return "accepted";
+}
+
+struct Posterior {
+  std::vector<double> mean, sd;
+};
+
+Posterior sample(const app::WindkesselCalibration& problem) {
+  const smc::IndependentPrior prior = app::make_prior(problem.config());
+  const smc::SmcResult result = smc::run(prior, problem, problem.config().smc);
+  REQUIRE(result.converged());
+  const auto& cloud = result.particles();
+  const Eigen::VectorXd W = cloud.normalized_weights();
+  Posterior p;
+  for (int k = 0; k < problem.dimension(); ++k) {
+    const double mu = (cloud.theta.row(k).transpose().array() * W.array()).sum();
+    const double var = ((cloud.theta.row(k).transpose().array() - mu).square() * W.array()).sum();
+    p.mean.push_back(mu);
+    p.sd.push_back(std::sqrt(var));
+  }
+  return p;
+}
+
+// The synthetic truth within one posterior sd, and the data informative (sd below half the prior's).
+void check_recovers(const app::WindkesselCalibration& problem, const std::vector<double>& prior_sd) {
+  const Posterior post = sample(problem);
+  const auto& truth = problem.truth();
+  REQUIRE(truth.size() == post.mean.size());
+  for (std::size_t k = 0; k < truth.size(); ++k) {
+    CAPTURE(problem.parameter_names()[k]);
+    MESSAGE(problem.parameter_names()[k] << ": mean " << post.mean[k] << " sd " << post.sd[k] << " truth " << truth[k]);
+    CHECK(std::fabs(post.mean[k] - truth[k]) < post.sd[k]);
+    CHECK(post.sd[k] < 0.5 * prior_sd[k]);
+  }
+}
+
+// θ at the file's values gives the file's parameter vector; a model written for θ reads back to θ.
+void check_round_trip(const app::WindkesselCalibration& problem, const std::vector<double>& theta) {
+  const auto& defaults = problem.model().model->default_parameters();
+  std::vector<double> params = defaults;
+  problem.apply(problem.file_theta().data(), params);
+  for (std::size_t i = 0; i < params.size(); ++i) {
+    CAPTURE(problem.model().model->parameter_names()[i]);
+    CHECK(params[i] == doctest::Approx(defaults[i]).epsilon(1e-14));
+  }
+  problem.apply(theta.data(), params);
+  const io::LoadedModel written = io::load_model(problem.model_json(theta.data()), "written");
+  for (std::size_t i = 0; i < params.size(); ++i)
+    CHECK(written.model->default_parameters()[i] == doctest::Approx(params[i]).epsilon(1e-14));
+  std::vector<double> back;
+  REQUIRE(problem.parameter_map().theta_in(*written.model, back, nullptr));
+  for (std::size_t k = 0; k < theta.size(); ++k) CHECK(back[k] == doctest::Approx(theta[k]).epsilon(1e-12));
+}
+
+}  // namespace
+
+TEST_CASE("calibration problem: every transform and kind of block maps the file's values to themselves") {
+  const fs::path dir = scratch_dir("problem_map");
+  const json parameters = {
+      entry("OUT1", "Rp", "log", uniform(5.0, 9.0)),
+      entry("OUT1", "C", "identity", uniform(1e-5, 1e-3)),
+      entry("J0", "R_poiseuille[1]", "log_scale", uniform(-1.0, 1.0)),
+      entry("branch0_seg0", "R_poiseuille", "identity", uniform(0.0, 1000.0)),
+      {{"blocks", {"OUT1", "OUT2"}}, {"name", "Rd"}, {"transform", "log_scale"}, {"prior", uniform(-1, 1)}},
+      entry("OUT2", "Rp", "log", normal(7.0, 1.0))};
+  const app::WindkesselCalibration problem(config_for(bifurcation_model(dir), parameters, {{"from_model", true}}), "t.json", 1);
+  CHECK(problem.parameter_names() ==
+        std::vector<std::string>{"OUT1.Rp", "OUT1.C", "J0.R_poiseuille[1]", "branch0_seg0.R_poiseuille", "OUT1+OUT2.Rd", "OUT2.Rp"});
+  const std::vector<double> file = problem.file_theta();
+  CHECK(file[0] == doctest::Approx(std::log(1000.0)));
+  CHECK(file[1] == doctest::Approx(1e-4));
+  CHECK(file[2] == 0.0);
+  CHECK(file[4] == 0.0);
+  check_round_trip(problem, {6.5, 2e-4, 0.3, 250.0, -0.4, 7.2});
+  // Tied log_scale: each block's own file value times the same e^θ.
+  std::vector<double> params = problem.model().model->default_parameters();
+  const std::vector<double> theta = {6.5, 2e-4, 0.3, 250.0, -0.4, 7.2};
+  problem.apply(theta.data(), params);
+  const auto& names = problem.model().model->parameter_names();
+  for (std::size_t i = 0; i < names.size(); ++i) {
+    if (names[i] == "OUT1.Rd") CHECK(params[i] == doctest::Approx(70000.0 * std::exp(-0.4)));
+    if (names[i] == "OUT2.Rd") CHECK(params[i] == doctest::Approx(10000.0 * std::exp(-0.4)));
+    if (names[i] == "J0.R_poiseuille[1]") CHECK(params[i] == doctest::Approx(800.0 * std::exp(0.3)));
+    if (names[i] == "J0.R_poiseuille[0]") CHECK(params[i] == 200.0);
+  }
+}
+
+TEST_CASE("calibration problem: the paper's object form is the Rp+Rd list form") {
+  const fs::path dir = scratch_dir("problem_object");
+  const fs::path model = bifurcation_model(dir);
+  json object = config_for(model, json::object(), {{"from_model", true}});
+  object.erase("parameters");
+  json list = config_for(model, {entry("OUT1", "Rp+Rd", "log", uniform(7, 13)), entry("OUT2", "Rp+Rd", "log", uniform(7, 13))},
+                         {{"from_model", true}});
+  const app::WindkesselCalibration a(object, "a.json", 1), b(list, "b.json", 1);
+  CHECK(a.parameter_names() == std::vector<std::string>{"OUT1", "OUT2"});
+  // The list form's default observables also take every outlet's flow: here the same two RCRs.
+  CHECK(a.config().observable_names == b.config().observable_names);
+  for (const std::vector<double>& theta : {std::vector<double>{9.0, 10.5}, {11.3, 8.2}}) {
+    std::vector<double> pa = a.model().model->default_parameters(), pb = pa;
+    a.apply(theta.data(), pa);
+    b.apply(theta.data(), pb);
+    CHECK(pa == pb);
+    // Rd/Rp and Rd·C at the file's values (section 3.2.1).
+    const auto& names = a.model().model->parameter_names();
+    const auto& file = a.model().model->default_parameters();
+    auto value = [&](const std::vector<double>& p, const std::string& n) {
+      return p[static_cast<std::size_t>(std::find(names.begin(), names.end(), n) - names.begin())];
+    };
+    CHECK(value(pa, "OUT1.Rp") + value(pa, "OUT1.Rd") == doctest::Approx(std::exp(theta[0])));
+    CHECK(value(pa, "OUT1.Rd") / value(pa, "OUT1.Rp") == doctest::Approx(value(file, "OUT1.Rd") / value(file, "OUT1.Rp")));
+    CHECK(value(pa, "OUT1.Rd") * value(pa, "OUT1.C") == doctest::Approx(value(file, "OUT1.Rd") * value(file, "OUT1.C")));
+  }
+}
+
+TEST_CASE("calibration problem: CORONARY outlet parameters with a normal prior recover the synthetic truth") {
+  const json parameters = {entry("OUT", "Ra2", "log", uniform(std::log(100.0) - 1.5, std::log(100.0) + 1.5)),
+                           entry("OUT", "Ca", "log", normal(std::log(1e-4) + 0.3, 0.6))};
+  const json observations = {{"quantities", {{{"variable", "pressure:INFLOW:branch0_seg0"}, {"stat", "max"}},
+                                             {{"variable", "pressure:INFLOW:branch0_seg0"}, {"stat", "min"}},
+                                             {{"variable", "pressure:INFLOW:branch0_seg0"}, {"stat", "mean"}}}},
+                             {"from_model", true}, {"snr", 2500}};
+  const app::WindkesselCalibration problem(config_for(case_file("pulsatileFlow_R_coronary.json"), parameters, observations), "t.json", 1);
+  check_round_trip(problem, {5.0, std::log(2e-4)});
+  check_recovers(problem, {3.0 / std::sqrt(12.0), 0.6});
+}
+
+TEST_CASE("calibration problem: a stenosis coefficient on the identity transform recovers the synthetic truth") {
+  const json parameters = json::array({entry("branch0_seg0", "stenosis_coefficient", "identity", uniform(0.0, 4.0))});
+  const json observations = {{"quantities", {{{"variable", "pressure:INFLOW:branch0_seg0"}, {"stat", "max"}},
+                                             {{"variable", "pressure:INFLOW:branch0_seg0"}, {"stat", "min"}}}},
+                             {"from_model", true}, {"snr", 100}};
+  const app::WindkesselCalibration problem(
+      config_for(case_file("pulsatileFlow_CStenosis_steadyPressure.json"), parameters, observations), "t.json", 1);
+  CHECK(problem.truth() == std::vector<double>{1.0});
+  check_round_trip(problem, {2.5});
+  check_recovers(problem, {4.0 / std::sqrt(12.0)});
+}
+
+TEST_CASE("calibration problem: a waveform with tied outlets and a junction resistance recovers the synthetic truth") {
+  const fs::path dir = scratch_dir("problem_waveform");
+  const json parameters = {{{"blocks", {"OUT1", "OUT2"}}, {"name", "Rd"}, {"transform", "log_scale"}, {"prior", uniform(-1, 1)}},
+                           entry("OUT1", "C", "log", normal(std::log(1e-4) - 0.2, 0.5)),
+                           entry("J0", "R_poiseuille[0]", "log", uniform(std::log(200.0) - 2, std::log(200.0) + 2))};
+  std::vector<double> times;
+  for (int k = 0; k <= 20; ++k) times.push_back(0.05 * k * 0.99);  // not on the 201-point grid
+  const json observations = {
+      {"quantities", {{{"variable", "pressure:INFLOW:branch0_seg0"}, {"stat", "waveform"}, {"times", times}},
+                      {{"variable", "flow:branch1_seg0:OUT1"}, {"stat", "waveform"}, {"times", times}, {"sigma", 0.05}}}},
+      {"from_model", true}, {"snr", 400}};
+  const app::WindkesselCalibration problem(config_for(bifurcation_model(dir), parameters, observations), "t.json", 1);
+  CHECK(problem.config().observables.size() == 2 * times.size());
+  CHECK(problem.sigma()[times.size()] == 0.05);
+  check_round_trip(problem, {0.2, std::log(3e-4), 5.0});
+  check_recovers(problem, {2.0 / std::sqrt(12.0), 0.5, 4.0 / std::sqrt(12.0)});
+}
+
+TEST_CASE("calibration problem: a measurements file gives the quantities, values and sigmas as written") {
+  const fs::path dir = scratch_dir("problem_data");
+  const fs::path model = bifurcation_model(dir);
+  std::ofstream(dir / "measurements.csv") << "variable,stat,time,value,sigma\n"
+                                             "# a comment\n"
+                                             "pressure:INFLOW:branch0_seg0,max,,15731.5,800\n"
+                                             "flow:branch1_seg0:OUT1,waveform,0.0,1.5,0.2\n"
+                                             "flow:branch1_seg0:OUT1,waveform,0.25,4.5,0.3\n"
+                                             "pressure:INFLOW:branch0_seg0,mean,,9000,450\n"
+                                             "flow:branch1_seg0:OUT1,waveform,0.5,2.5,0.2\n";
+  json cfg = config_for(model, json::array({entry("OUT1", "Rd", "log", uniform(8, 13))}), {{"data", "measurements.csv"}});
+  const fs::path file = dir / "calibrate.json";
+  const app::WindkesselCalibration problem(cfg, file.string(), 1);
+  const auto& c = problem.config();
+  REQUIRE(c.quantities.size() == 3);
+  CHECK(c.quantities[1].stat == "waveform");
+  CHECK(c.quantities[1].times == std::vector<double>{0.0, 0.25, 0.5});
+  CHECK(c.values == std::vector<double>{15731.5, 1.5, 4.5, 2.5, 9000});
+  CHECK(problem.sigma() == std::vector<double>{800, 0.2, 0.3, 0.2, 450});
+  CHECK(problem.truth().empty());
+  // The normalizing constant: ℓ at the observed values themselves is −Σ ln(σ√(2π)).
+  double expected = 0.0;
+  for (double s : problem.sigma()) expected -= std::log(s * std::sqrt(2.0 * std::numbers::pi));
+  CHECK(problem.log_likelihood_of(c.values.data()) == doctest::Approx(expected).epsilon(1e-14));
+  std::ofstream(dir / "bad.csv") << "variable,stat,time,value,sigma\nflow:nowhere,mean,,1,0.1\n";
+  cfg["observations"]["data"] = (dir / "bad.csv").string();
+  std::string message;
+  CHECK(refusal(cfg, &message) == "line 2, column variable");
+  CHECK(message.find("bad.csv") != std::string::npos);
+  std::ofstream(dir / "sigma.csv") << "variable,stat,time,value,sigma\npressure:INFLOW:branch0_seg0,max,,1,0\n";
+  cfg["observations"]["data"] = (dir / "sigma.csv").string();
+  CHECK(refusal(cfg) == "line 2, column sigma");
+}
+
+TEST_CASE("calibration problem: bad parameters and observations are refused naming the JSON path") {
+  const fs::path dir = scratch_dir("problem_bad");
+  const fs::path model = bifurcation_model(dir);
+  const json ok_obs = {{"from_model", true}};
+  const json rp = entry("OUT1", "Rp", "log", uniform(5, 9));
+  const auto with = [&](const json& parameters, const json& observations = json()) {
+    return config_for(model, parameters, observations.is_null() ? ok_obs : observations);
+  };
+  CHECK(refusal(with(json::array({rp})))== "accepted");
+  CHECK(refusal(with(json::array({entry("NOPE", "Rp", "log", uniform(5, 9))}))) == "parameters[0].block");
+  CHECK(refusal(with(json::array({entry("OUT1", "Rq", "log", uniform(5, 9))}))) == "parameters[0].name");
+  CHECK(refusal(with({rp, entry("OUT1", "Rp", "identity", uniform(5, 900))})) == "parameters[1]");
+  CHECK(refusal(with({rp, entry("OUT1", "Rp+Rd", "log", uniform(7, 13))})) == "parameters[1]");
+  CHECK(refusal(with(json::array({entry("INFLOW", "Q", "identity", uniform(0, 9))}))) == "parameters[0].name");  // a time series
+  CHECK(refusal(with(json::array({entry("OUT1", "Rp", "log", normal(7, 0))}))) == "parameters[0].prior");
+  CHECK(refusal(with(json::array({entry("OUT1", "Rp", "log", uniform(9, 5))}))) == "parameters[0].prior");
+  CHECK(refusal(with(json::array({entry("OUT1", "C", "identity", uniform(-1e-4, 1e-3))}))) == "parameters[0].prior");
+  CHECK(refusal(with(json::array({entry("OUT1", "Rp", "identity", normal(1000, 100))}))) == "parameters[0].prior");
+  CHECK(refusal(with(json::array({entry("OUT1", "Rp", "exp", uniform(5, 9))}))) == "parameters[0].transform");
+  CHECK(refusal(with(json::array({entry("OUT1", "Pd", "log_scale", uniform(-1, 1))}))) == "parameters[0].transform");  // Pd = 0
+  CHECK(refusal(with(json::array({entry("branch0_seg0", "Rp+Rd", "log", uniform(7, 13))}))) == "parameters[0].name");
+  CHECK(refusal(with(json::array({{{"block", "OUT1"}, {"name", "Rp"}, {"transform", "log"}}}))) == "parameters[0]");
+  CHECK(refusal(with(json::array({{{"blocks", {"OUT1", "OUT1"}}, {"name", "Rp"}, {"transform", "log"}, {"prior", uniform(5, 9)}}}))) ==
+        "parameters[0].blocks[1]");
+  CHECK(refusal(with(json::array())) == "parameters");
+  const std::string p = "pressure:INFLOW:branch0_seg0";
+  const auto waveform = [&](const json& times, const json& extra = json::object()) {
+    json q = {{"variable", p}, {"stat", "waveform"}, {"times", times}};
+    q.merge_patch(extra);
+    return json{{"quantities", {q}}, {"from_model", true}};
+  };
+  CHECK(refusal(with(json::array({rp}), waveform({0.0, 0.5})))== "accepted");
+  CHECK(refusal(with(json::array({rp}), waveform({0.0, 1.5}))) == "observations.quantities[0].times[1]");
+  CHECK(refusal(with(json::array({rp}), waveform({0.3, 0.2}))) == "observations.quantities[0].times[1]");
+  CHECK(refusal(with(json::array({rp}), waveform({0.1, 0.2}, {{"sigma", {1.0}}}))) == "observations.quantities[0].sigma");
+  CHECK(refusal(with(json::array({rp}), waveform({0.1, 0.2}, {{"sigma", -1.0}}))) == "observations.quantities[0].sigma");
+  const json given = {{"quantities", {{{"variable", p}, {"stat", "max"}, {"value", 100.0}, {"sigma", 0.0}}}}};
+  CHECK(refusal(with(json::array({rp}), given)) == "observations.quantities[0].sigma");
+  const json missing = {{"quantities", {{{"variable", p}, {"stat", "max"}, {"value", 1.0}}, {{"variable", p}, {"stat", "min"}}}}};
+  CHECK(refusal(with(json::array({rp}), missing)) == "observations.quantities[1].value");
+  const json both = {{"quantities", {{{"variable", p}, {"stat", "max"}, {"value", 1.0}}}}, {"from_model", true}};
+  CHECK(refusal(with(json::array({rp}), both)) == "observations");
+  const json unknown = {{"quantities", {{{"variable", "pressure:X:Y"}, {"stat", "max"}}}}, {"from_model", true}};
+  CHECK(refusal(with(json::array({rp}), unknown)) == "observations.quantities[0].variable");
+  const json twice = {{"quantities", {{{"variable", p}, {"stat", "max"}}, {{"variable", p}, {"stat", "max"}}}}, {"from_model", true}};
+  CHECK(refusal(with(json::array({rp}), twice)) == "observations.quantities[1]");
+}
+
+// Through the binary: exit code 2, one line naming the file and the path, nothing written.
+TEST_CASE("calibration problem: kessel calibrate refuses a bad parameter list with exit code 2 and writes nothing") {
+  const fs::path dir = scratch_dir("problem_cli");
+  json cfg = config_for(bifurcation_model(dir), json::array({entry("OUT1", "C", "identity", uniform(-1, 1))}), {{"from_model", true}});
+  cfg["output"] = (dir / "posterior.h5").string();
+  const fs::path file = dir / "calibrate.json";
+  std::ofstream(file) << cfg.dump(2);
+  const std::string cmd = std::string(KESSEL_BINARY) + " calibrate " + file.string() + " > " + (dir / "out").string() +
+                          " 2> " + (dir / "err").string();
+  const int status = std::system(cmd.c_str());
+  CHECK(WEXITSTATUS(status) == 2);
+  const std::string err = kessel::test::slurp(dir / "err");
+  CHECK(err.find("calibrate.json: parameters[0].prior:") != std::string::npos);
+  CHECK(!fs::exists(dir / "posterior.h5"));
+}
