@@ -113,6 +113,8 @@ io::PosteriorData posterior_data(const WindkesselCalibration& problem, const smc
   io::PosteriorData out;
   out.parameter_names = problem.parameter_names();
   out.observable_names = cfg.observable_names;
+  for (const auto& q : cfg.quantities)
+    if (q.stat == "waveform") out.waveforms.push_back({q.variable, q.times, q.first});
   out.draws.resize(problem.dimension(), n);
   out.draw_log_likelihood.resize(n);
   out.draw_log_prior.resize(n);

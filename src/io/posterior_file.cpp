@@ -92,6 +92,15 @@ void write_layout(netcdf::Group& root, const PosteriorData& data) {
     g.add_dimension("observable", observables);
     g.add_variable("y", {"observable"}, flat(data.observed));
     g.add_variable("sigma", {"observable"}, flat(data.sigma));
+    for (std::size_t w = 0; w < data.waveforms.size(); ++w) {
+      const PosteriorWaveform& wf = data.waveforms[w];
+      const std::string name = "waveform_" + std::to_string(w), time = "time_" + std::to_string(w);
+      const auto size = static_cast<Eigen::Index>(wf.times.size());
+      g.add_dimension(time, std::span<const double>(wf.times));
+      g.add_variable(name, {time}, flat(Eigen::VectorXd(data.observed.segment(wf.first, size))));
+      g.add_variable(name + "_sigma", {time}, flat(Eigen::VectorXd(data.sigma.segment(wf.first, size))));
+      g.set_variable_attribute(name, "variable", wf.variable);
+    }
   }
   {
     netcdf::Group g = root.create_group("posterior_predictive");
@@ -99,6 +108,15 @@ void write_layout(netcdf::Group& root, const PosteriorData& data) {
     g.add_index_dimension("draw", n);
     g.add_dimension("observable", observables);
     g.add_variable("y", {"chain", "draw", "observable"}, flat(data.predictive));
+    for (std::size_t w = 0; w < data.waveforms.size(); ++w) {
+      const PosteriorWaveform& wf = data.waveforms[w];
+      const std::string name = "waveform_" + std::to_string(w), time = "time_" + std::to_string(w);
+      g.add_dimension(time, std::span<const double>(wf.times));
+      // m × n column-major rows [first, first + size): the (draw, time) array, row-major.
+      const Eigen::MatrixXd rows = data.predictive.middleRows(wf.first, static_cast<Eigen::Index>(wf.times.size()));
+      g.add_variable(name, {"chain", "draw", time}, flat(rows));
+      g.set_variable_attribute(name, "variable", wf.variable);
+    }
   }
 }
 
@@ -138,6 +156,10 @@ bool PosteriorData::validate(std::string* why) const {
         vector_of(particle_log_weight, N, "particle_log_weight", "particle_theta"),
         vector_of(particle_log_likelihood, N, "particle_log_likelihood", "particle_theta")})
     if (!problem.empty()) return fail(problem);
+  for (std::size_t w = 0; w < waveforms.size(); ++w)
+    if (waveforms[w].times.empty() || waveforms[w].first < 0 ||
+        waveforms[w].first + static_cast<Eigen::Index>(waveforms[w].times.size()) > m)
+      return fail("waveforms[" + std::to_string(w) + "] lies outside the " + std::to_string(m) + " observables");
   for (const char* fixed : {"config", "kessel_version", "warnings", "seed", "log_evidence"})
     if (attributes.count(fixed) != 0)
       return fail(std::string("attributes[\"") + fixed + "\"] would replace a fixed attribute");

@@ -16,9 +16,12 @@
 //                          screened (int64), all (stage)
 //   /smc_particles         theta (particle, parameter), log_weight (particle),
 //                          log_likelihood (particle)
-//   /observed_data         y (observable), sigma (observable)
-//   /posterior_predictive  y (chain, draw, observable)
-// Coordinates: chain = [0] (SMC gives one chain of equal-weight draws), draw = 0…n−1,
+//   /observed_data         y (observable), sigma (observable); per waveform w (its samples are
+//                          also entries of `observable`): waveform_w, waveform_w_sigma (time_w),
+//                          attribute variable
+//   /posterior_predictive  y (chain, draw, observable); waveform_w (chain, draw, time_w)
+// Coordinates: time_w = the waveform's sample times (s from the cycle's start);
+// chain = [0] (SMC gives one chain of equal-weight draws), draw = 0…n−1,
 // stage = 0…S−1, particle = 0…N−1 (int64); parameter and observable are the names (strings).
 //
 // Array layout: the matrices are Eigen's column-major with one column per draw or particle
@@ -54,6 +57,13 @@ struct PosteriorStage {
   double beta = 1.0;  // fidelity exponent after the stage (multifidelity tempering; else 1)
 };
 
+// A waveform observation: entries [first, first + times.size()) of the observables.
+struct PosteriorWaveform {
+  std::string variable;  // e.g. "pressure:INFLOW:branch0_seg0"
+  std::vector<double> times;
+  int first = 0;
+};
+
 struct PosteriorData {
   std::vector<std::string> parameter_names;   // d, unique (e.g. "RCR_0", "RCR_0+RCR_1")
   std::vector<std::string> observable_names;  // m, unique
@@ -65,6 +75,7 @@ struct PosteriorData {
 
   Eigen::VectorXd observed;  // m, y
   Eigen::VectorXd sigma;     // m, the likelihood's standard deviations
+  std::vector<PosteriorWaveform> waveforms;  // also written over their own time dimension
 
   std::vector<PosteriorStage> stages;       // S, in order
   Eigen::MatrixXd particle_theta;           // d × N, the final weighted cloud

@@ -134,6 +134,46 @@ TEST_CASE("pipeline: recovers the truth, improves the 0D model, and a rerun skip
   CHECK(fs::last_write_time(work / "4-smc-optimized/posterior.h5") == stamp);
 }
 
+// The general problem through all four stages: outlet parameters by name with a normal prior,
+// a waveform with its own σ; the posteriors cover the surrogate's values (= the file's here),
+// and the waveform's predictive has its own time dimension.
+TEST_CASE("pipeline: a parameter list and waveform data run through every stage") {
+  const fs::path dir = scratch_dir("pipeline_list"), work = dir / "work";
+  const json parameters = json::array(
+      {{{"block", "RCR_0"}, {"name", "Rd"}, {"transform", "log"}, {"prior", {{"type", "uniform"}, {"lower", 8.5}, {"upper", 10.5}}}},
+       {{"block", "RCR_1"}, {"name", "Rd"}, {"transform", "log"}, {"prior", {{"type", "uniform"}, {"lower", 7.0}, {"upper", 9.0}}}},
+       {{"block", "RCR_1"}, {"name", "C"}, {"transform", "log"}, {"prior", {{"type", "normal"}, {"mean", -7.2}, {"sd", 0.5}}}}});
+  const json loaded = json::parse(slurp(test_data("pipeline/geometric.json")));
+  const auto model = kessel::io::load_model(loaded, "geometric");
+  const std::string p_in = model.model->variable_names()[static_cast<std::size_t>(model.model->node_pressure(0))];
+  json quantities = json::array(
+      {{{"variable", p_in}, {"stat", "waveform"}, {"times", {0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7}}, {"sigma", 150.0}}});
+  for (const char* outlet : {"RCR_0", "RCR_1"}) {  // the split between the outlets
+    const int node = model.model->element(model.model->element_index(outlet)).inlet_nodes()[0];
+    quantities.push_back({{"variable", model.model->variable_names()[static_cast<std::size_t>(model.model->node_flow(node))]},
+                          {"stat", "mean"}});
+  }
+  const fs::path config = write_config(dir, {{"parameters", parameters}, {"observations", {{"quantities", quantities}}}});
+  const CommandResult r = pipeline(config, work, "run");
+  INFO(r.out, r.err);
+  REQUIRE(r.exit_code == 0);
+  const std::vector<double> truth = {std::log(14964.0), std::log(3163.0), std::log(0.00060244)};
+  // The geometric model's ≈ 0.3 % pressure error biases run 1 at this σ; the optimized one not.
+  for (const auto& [run, within] : {std::pair{"1-smc-geometric", 10.0}, std::pair{"4-smc-optimized", 4.0}}) {
+    const json post = read_posterior(work / run / "posterior.h5", dir);
+    for (std::size_t k = 0; k < truth.size(); ++k) {
+      INFO(run, " parameter ", k, " mean ", post["mean"][k], " sd ", post["sd"][k]);
+      CHECK(std::fabs(post["mean"][k].get<double>() - truth[k]) < within * post["sd"][k].get<double>());
+    }
+  }
+  const fs::path script = dir / "shape.py";
+  std::ofstream(script) << "import h5py, sys\n"
+                           "f = h5py.File(sys.argv[1], 'r')\n"
+                           "assert f['posterior_predictive/waveform_0'].shape[2] == 8, f['posterior_predictive/waveform_0'].shape\n"
+                           "assert list(f['posterior/parameter'][:].astype(str)) == ['RCR_0.Rd', 'RCR_1.Rd', 'RCR_1.C']\n";
+  CHECK(std::system(("/usr/bin/python3 " + script.string() + " " + (work / "4-smc-optimized/posterior.h5").string()).c_str()) == 0);
+}
+
 TEST_CASE("pipeline: a change of the optimization settings redoes only the stages after it") {
   const fs::path dir = scratch_dir("pipeline_change"), work = dir / "work";
   REQUIRE(pipeline(write_config(dir), work, "first").exit_code == 0);
@@ -308,6 +348,12 @@ TEST_CASE("pipeline: bad configs and foreign workdirs are refused with exit code
       {{{"observations", {{"snr", -1}}}}, "observations.snr: must be > 0"},
       {{{"smc_optimized", {{"particles", 1}}}}, "smc_optimized: "},
       {{{"smc_geometric", {{"kernel", "magic"}}}}, "smc_geometric.kernel: unknown kernel"},
+      {{{"parameters", json::array({{{"block", "branch1_seg0"}, {"name", "R_poiseuille"}, {"transform", "log_scale"},
+                                      {"prior", {{"type", "uniform"}, {"lower", -1}, {"upper", 1}}}}})}},
+       "parameters[0]: 'branch1_seg0' is a vessel or junction, whose parameters the optimization (stage 3"},
+      {{{"parameters", json::array({{{"block", "RCR_0"}, {"name", "Rq"}, {"transform", "log"},
+                                      {"prior", {{"type", "uniform"}, {"lower", 7}, {"upper", 9}}}}})}},
+       "parameters[0].name: 'RCR_0' has no parameter 'Rq'"},
   };
   for (const auto& c : cases) {
     const fs::path config = write_config(dir, c.changes);
