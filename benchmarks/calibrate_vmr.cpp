@@ -1,11 +1,15 @@
-// calibrate_vmr — one `kessel calibrate` SMC run of 0104_0001 in-process (issue 5's target:
-// 10⁴ particles, SNR 100, synthetic data from the file's own values, ≤ 10 min wall on 2 cores,
-// ≥ 1.8× speed-up from 1 to 2 threads).
+// calibrate_vmr — one `kessel calibrate` SMC run of 0104_0001 in-process: 10⁴ particles, SNR
+// 100, synthetic data from the file's own values, 2 threads; and the speed-up from 1 to 2 threads.
 //
 //   calibrate_vmr [--particles N] [--scaling-particles M] [--model FILE] [--skip-scaling]
+//                 [--problem paper|rcr15]
 //
 // Runs N particles with 2 threads (the target run), then M particles (default 2000) with 1 and
 // with 2 threads for the speed-up (the same seed, so both make exactly the same evaluations).
+// Problems: "paper" (default) θ = ln(Rp + Rd) per RCR outlet with the default observables;
+// "rcr15": Rp, C and Rd of every RCR outlet on log transforms (15 parameters on 0104_0001,
+// uniform priors ln(file value) ± 1), observed through min/max inlet pressure, the inlet
+// pressure waveform at 10 phases and the mean flow into every outlet.
 // Reports wall time, process CPU time, evaluations (of the full model; the delayed-acceptance
 // surrogate's apart), CPU ms per full evaluation (surrogates included in the CPU), CPU ms per
 // likelihood call of either kind, and stages; last line one JSON object.
@@ -13,12 +17,14 @@
 
 #include <chrono>
 #include <cstdio>
+#include <cmath>
 #include <cstdlib>
 #include <string>
 
 #include <nlohmann/json.hpp>
 
 #include "app/windkessel_calibration.hpp"
+#include "io/svzerod_model.hpp"
 #include "smc/prior.hpp"
 #include "smc/sampler.hpp"
 
@@ -41,10 +47,35 @@ struct Run {
   bool converged = false;
 };
 
-Run calibrate(const std::string& model, int particles, int threads) {
-  const json config = {{"model", model},
-                       {"observations", {{"from_model", true}, {"snr", 100}}},
-                       {"smc", {{"particles", particles}, {"seed", 1}}}};
+// The rcr15 problem's parameters and observations for a model file.
+void make_rcr15(const std::string& model, json& config) {
+  const io::LoadedModel m = io::load_model_file(model);
+  const lpn::ForwardModel fm(*m.model, m.settings);
+  json parameters = json::array(), quantities = json::array();
+  const std::string p_in = m.model->variable_names()[static_cast<std::size_t>(m.model->node_pressure(0))];
+  quantities.push_back({{"variable", p_in}, {"stat", "min"}});
+  quantities.push_back({{"variable", p_in}, {"stat", "max"}});
+  std::vector<double> times;
+  for (int k = 0; k < 10; ++k) times.push_back(0.1 * k * m.settings.cardiac_period);
+  quantities.push_back({{"variable", p_in}, {"stat", "waveform"}, {"times", times}});
+  for (const auto& o : fm.windkessels()) {
+    for (const auto& [name, index] : {std::pair{"Rp", o.Rp}, std::pair{"C", o.C}, std::pair{"Rd", o.Rd}}) {
+      const double c = std::log(fm.defaults()[static_cast<std::size_t>(index)]);
+      parameters.push_back({{"block", o.name}, {"name", name}, {"transform", "log"},
+                            {"prior", {{"type", "uniform"}, {"lower", c - 1.0}, {"upper", c + 1.0}}}});
+    }
+    const int node = m.model->element(o.element).inlet_nodes()[0];
+    quantities.push_back({{"variable", m.model->variable_names()[static_cast<std::size_t>(m.model->node_flow(node))]}, {"stat", "mean"}});
+  }
+  config["parameters"] = parameters;
+  config["observations"]["quantities"] = quantities;
+}
+
+Run calibrate(const std::string& model, const std::string& problem_kind, int particles, int threads) {
+  json config = {{"model", model},
+                 {"observations", {{"from_model", true}, {"snr", 100}}},
+                 {"smc", {{"particles", particles}, {"seed", 1}}}};
+  if (problem_kind == "rcr15") make_rcr15(model, config);
   const app::WindkesselCalibration problem(config, "calibrate_vmr", threads);
   const auto& cfg = problem.config();
   const smc::IndependentPrior prior = app::make_prior(cfg);
@@ -83,6 +114,7 @@ json to_json(const Run& r) {
 int main(int argc, char** argv) {
   int particles = 10000, scaling = 2000;
   bool skip_scaling = false;
+  std::string problem = "paper";
   std::string model = std::string(KESSEL_EXAMPLES) + "/0104_0001/model.json";
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -90,26 +122,27 @@ int main(int argc, char** argv) {
     else if (a == "--scaling-particles" && i + 1 < argc) scaling = std::atoi(argv[++i]);
     else if (a == "--model" && i + 1 < argc) model = argv[++i];
     else if (a == "--skip-scaling") skip_scaling = true;
+    else if (a == "--problem" && i + 1 < argc && (std::string(argv[i + 1]) == "paper" || std::string(argv[i + 1]) == "rcr15"))
+      problem = argv[++i];
     else {
-      std::fprintf(stderr, "usage: calibrate_vmr [--particles N] [--scaling-particles M] [--model FILE] [--skip-scaling]\n");
+      std::fprintf(stderr, "usage: calibrate_vmr [--particles N] [--scaling-particles M] [--model FILE] [--skip-scaling] [--problem paper|rcr15]\n");
       return 2;
     }
   }
-  std::printf("calibrate_vmr: %s, SNR 100, synthetic data, seed 1\n\n", model.c_str());
+  std::printf("calibrate_vmr: %s, problem %s, SNR 100, synthetic data, seed 1\n\n", model.c_str(), problem.c_str());
   std::printf("| particles | threads | wall s | CPU s | evaluations | surrogate evaluations | CPU ms / eval | CPU ms / call | stages | converged |\n");
   std::printf("|---|---|---|---|---|---|---|---|---|---|\n");
-  json out = {{"benchmark", "calibrate_vmr"}, {"model", model}};
-  const Run main_run = calibrate(model, particles, 2);
+  json out = {{"benchmark", "calibrate_vmr"}, {"model", model}, {"problem", problem}};
+  const Run main_run = calibrate(model, problem, particles, 2);
   print(main_run);
   out["target_run"] = to_json(main_run);
-  out["target_wall_s"] = 600.0;
   if (!skip_scaling) {
-    const Run one = calibrate(model, scaling, 1);
+    const Run one = calibrate(model, problem, scaling, 1);
     print(one);
-    const Run two = calibrate(model, scaling, 2);
+    const Run two = calibrate(model, problem, scaling, 2);
     print(two);
     const double speedup = one.wall / two.wall;
-    std::printf("\nspeed-up 1 -> 2 threads at %d particles: %.2fx (target >= 1.8x)\n", scaling, speedup);
+    std::printf("\nspeed-up 1 -> 2 threads at %d particles: %.2fx\n", scaling, speedup);
     out["scaling"] = {{"one_thread", to_json(one)}, {"two_threads", to_json(two)}, {"speedup", speedup}};
   }
   std::printf("%s\n", out.dump().c_str());

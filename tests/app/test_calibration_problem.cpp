@@ -317,3 +317,32 @@ TEST_CASE("calibration problem: kessel calibrate refuses a bad parameter list wi
   CHECK(err.find("calibrate.json: parameters[0].prior:") != std::string::npos);
   CHECK(!fs::exists(dir / "posterior.h5"));
 }
+
+// The general problem keeps the engine's reproducibility: a list of parameters with a normal
+// prior and waveform data gives the same bytes on 1 and 2 threads.
+TEST_CASE("calibration problem: a parameter list with waveform data writes the same bytes on 1 and 2 threads") {
+  const fs::path dir = scratch_dir("problem_threads");
+  const json parameters = {entry("OUT1", "Rd", "log", uniform(std::log(70000.0) - 1, std::log(70000.0) + 1)),
+                           entry("OUT2", "C", "log", normal(std::log(1e-4), 0.5))};
+  const json observations = {{"quantities", {{{"variable", "pressure:INFLOW:branch0_seg0"}, {"stat", "waveform"},
+                                              {"times", {0.0, 0.2, 0.4, 0.6}}, {"sigma", 200.0}},
+                                             {{"variable", "flow:branch1_seg0:OUT1"}, {"stat", "mean"}}}},
+                             {"from_model", true}};
+  std::string bytes[2];
+  const fs::path model = bifurcation_model(dir);
+  for (int threads : {1, 2}) {
+    json cfg = config_for(model, parameters, observations);
+    cfg["smc"]["particles"] = 200;
+    cfg["smc"].erase("threads");
+    cfg["output"] = "posterior.h5";  // relative: the recorded config is the same in both folders
+    const fs::path run = dir / ("t" + std::to_string(threads));
+    fs::create_directories(run);
+    std::ofstream(run / "calibrate.json") << cfg.dump(2);
+    const std::string cmd = std::string(KESSEL_BINARY) + " calibrate " + (run / "calibrate.json").string() +
+                            " --threads " + std::to_string(threads) + " > " + (run / "out").string() + " 2>&1";
+    REQUIRE(WEXITSTATUS(std::system(cmd.c_str())) == 0);
+    bytes[threads - 1] = kessel::test::slurp(run / "posterior.h5") + kessel::test::slurp(run / "posterior_map.json");
+  }
+  CHECK(bytes[0].size() > 1000);
+  CHECK(bytes[0] == bytes[1]);
+}
