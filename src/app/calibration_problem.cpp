@@ -116,10 +116,13 @@ void check_range(const Reader& r, const CalibrationParameter& p, const lpn::Bloc
   const bool total = p.element_parameter == "Rp+Rd";
   const lpn::ParameterSpec* spec = total ? nullptr : spec_of(block, p.element_parameter);
   const bool nonnegative = total || (spec != nullptr && spec->nonnegative);
-  if (!t->positive() && nonnegative && p.prior.support_lower() < (total ? 1e-300 : 0.0))
+  if (total && !(file_value > 0.0))
+    r.fail(path + ".name", block.name + ".Rp+Rd is " + io::format_number(file_value) +
+                               " in the model file: it has no ratio Rd/Rp to keep");
+  if (!t->positive() && nonnegative && (total ? !(p.prior.support_lower() > 0.0) : p.prior.support_lower() < 0.0))
     r.fail(path + ".prior", "the identity transform of " + block.name + "." + p.element_parameter +
-                                " (a resistance, capacitance or inductance, > 0) needs a prior with lower >= 0; use "
-                                "\"log\" for a positive parameter");
+                                " (a resistance, capacitance or inductance) needs a prior with lower " +
+                                (total ? "> 0" : ">= 0") + "; use \"log\" for a positive parameter");
   if (p.transform == "log_scale" && !(std::fabs(file_value) > 0.0))
     r.fail(path + ".transform", "log_scale cannot move " + block.name + "." + p.element_parameter +
                                     ", whose value in the model file is 0");
@@ -138,7 +141,6 @@ ParameterTarget resolve_target(const Reader& r, const ModelIndex& index, Calibra
     const std::string bpath = path == "parameters" ? path : p.blocks.size() == 1 ? path + ".block" : at(path + ".blocks", b);
     if (block == nullptr || element < 0)
       r.fail(bpath, "no boundary condition, vessel or junction named '" + p.blocks[b] + "' in " + index.loaded.file);
-    t.elements.push_back(element);
     if (t.total_resistance) {
       if (block->type != "RCR") r.fail(path + ".name", "Rp+Rd needs an RCR block; '" + p.blocks[b] + "' is " + block->type);
       t.indices.push_back(parameter_entry(r, index, p.blocks[b], element, "Rp", path));
@@ -305,7 +307,8 @@ struct QuantityPlace {
 };
 
 // A quantity's variable and statistic, checked against the model; its flat observables.
-void add_quantity(const Reader& r, CalibrationProblem& problem, ObservationSpec q, const QuantityPlace& place) {
+void add_quantity(const Reader& r, CalibrationProblem& problem, ObservationSpec q, const QuantityPlace& place,
+                  std::set<std::string>& seen) {
   const std::string& path = place.path;
   const lpn::Model& model = *problem.loaded.model;
   auto& cfg = problem.config;
@@ -330,9 +333,8 @@ void add_quantity(const Reader& r, CalibrationProblem& problem, ObservationSpec 
     cfg.observables.push_back({v, s, 0.0});
     cfg.observable_names.push_back(q.stat + ":" + q.variable);
   }
-  for (int k = q.first; k < static_cast<int>(cfg.observables.size()); ++k)
-    if (std::count(cfg.observable_names.begin(), cfg.observable_names.end(), cfg.observable_names[static_cast<std::size_t>(k)]) > 1)
-      r.fail(path, cfg.observable_names[static_cast<std::size_t>(k)] + " is observed twice");
+  for (std::size_t k = static_cast<std::size_t>(q.first); k < cfg.observables.size(); ++k)
+    if (!seen.insert(cfg.observable_names[k]).second) r.fail(path, cfg.observable_names[k] + " is observed twice");
   cfg.quantities.push_back(std::move(q));
 }
 
@@ -347,7 +349,7 @@ void read_sigma(const Reader& r, const json& s, const std::string& path, std::si
 
 // One entry of observations.quantities; its given values (NaN where none) go to values.
 void read_quantity(const Reader& r, const json& e, const std::string& path, CalibrationProblem& problem,
-                   std::vector<double>& values) {
+                   std::vector<double>& values, std::set<std::string>& seen) {
   r.only_keys(e, path, kQuantityKeys);
   ObservationSpec q;
   q.variable = r.string(e, path, "variable");
@@ -369,47 +371,44 @@ void read_quantity(const Reader& r, const json& e, const std::string& path, Cali
   q.sigma_given = e.contains("sigma");
   if (q.sigma_given) read_sigma(r, e.at("sigma"), path + ".sigma", n, problem.config.sigma);
   else problem.config.sigma.insert(problem.config.sigma.end(), n, NAN);
-  add_quantity(r, problem, std::move(q), {path, {}});
+  add_quantity(r, problem, std::move(q), {path, {}}, seen);
 }
 
-// observations.data: rows grouped into quantities (a waveform's rows, in time order, make one).
-void read_data_file(const Reader& r, const std::string& path, CalibrationProblem& problem, std::vector<double>& values) {
+// observations.data: rows grouped into quantities (a variable's waveform rows make one, in order).
+void read_data_file(const std::string& path, CalibrationProblem& problem, std::vector<double>& values,
+                    std::set<std::string>& seen) {
   const std::vector<io::MeasurementRow> rows = io::read_measurements(path);
   const Reader data(path);
   std::vector<std::pair<ObservationSpec, std::vector<const io::MeasurementRow*>>> groups;
+  std::map<std::string, std::size_t> waveform_of;  // variable -> its group
   for (const auto& row : rows) {
     const std::string where = "line " + std::to_string(row.line);
     const bool waveform = row.stat == "waveform";
+    if (!waveform && row.stat != "min" && row.stat != "max" && row.stat != "mean")
+      data.fail(where + ", column stat", "must be \"min\", \"max\", \"mean\" or \"waveform\"");
     if (waveform == std::isnan(row.time))
       data.fail(where + ", column time", waveform ? "a waveform row needs its time" : "only waveform rows have a time");
-    auto it = std::find_if(groups.begin(), groups.end(), [&](const auto& g) {
-      return waveform && g.first.stat == "waveform" && g.first.variable == row.variable;
-    });
-    if (it == groups.end()) {
-      groups.push_back({{row.variable, row.stat, {}, true, 0}, {}});
-      it = groups.end() - 1;
-    }
-    if (waveform) it->first.times.push_back(row.time);
-    it->second.push_back(&row);
+    if (!(row.sigma > 0.0)) data.fail(where + ", column sigma", "σ must be > 0");
+    const auto [it, fresh] = waveform_of.emplace(waveform ? row.variable : std::string(), groups.size());
+    if (!waveform || fresh) groups.push_back({{row.variable, row.stat, {}, true, 0}, {}});
+    auto& group = groups[waveform ? it->second : groups.size() - 1];
+    if (waveform) group.first.times.push_back(row.time);
+    group.second.push_back(&row);
   }
   for (auto& [q, members] : groups) {
+    QuantityPlace place{"line " + std::to_string(members.front()->line), {}};
     for (const auto* row : members) {
-      if (!(row->sigma > 0.0)) data.fail("line " + std::to_string(row->line) + ", column sigma", "σ must be > 0");
       values.push_back(row->value);
       problem.config.sigma.push_back(row->sigma);
+      place.time_lines.push_back(row->line);
     }
-    QuantityPlace place{"line " + std::to_string(members.front()->line), {}};
-    if (q.stat == "waveform")
-      for (const auto* row : members) place.time_lines.push_back(row->line);
-    else
-      place.time_lines.push_back(members.front()->line);
-    add_quantity(data, problem, std::move(q), place);
+    add_quantity(data, problem, std::move(q), place, seen);
   }
-  (void)r;
 }
 
 // Default: min and max inlet pressure, mean flow into every outlet (RCR outlets in the object form).
-void default_quantities(const Reader& r, CalibrationProblem& problem, std::vector<double>& values) {
+void default_quantities(const Reader& r, CalibrationProblem& problem, std::vector<double>& values,
+                        std::set<std::string>& seen) {
   const lpn::Model& model = *problem.loaded.model;
   int inlet = -1;
   for (int node = 0; node < static_cast<int>(model.node_names().size()) && inlet < 0; ++node) {
@@ -429,7 +428,7 @@ void default_quantities(const Reader& r, CalibrationProblem& problem, std::vecto
   std::vector<ObservationSpec> qs = {{p_in, "min", {}, false, 0}, {p_in, "max", {}, false, 0}};
   for (const auto& f : flows) qs.push_back({f, "mean", {}, false, 0});
   for (auto& q : qs) {
-    add_quantity(r, problem, std::move(q), {"observations", {}});
+    add_quantity(r, problem, std::move(q), {"observations", {}}, seen);
     values.push_back(NAN);
     problem.config.sigma.push_back(NAN);
   }
@@ -457,7 +456,8 @@ void read_values(const Reader& r, const json& obs, CalibrationProblem& problem, 
   }
   for (std::size_t k = 0; k < cfg.quantities.size(); ++k)
     if (std::isnan(given[static_cast<std::size_t>(cfg.quantities[k].first)]))
-      r.fail(obs.contains("quantities") ? at("observations.quantities", k) + ".value" : "observations.values",
+      r.fail(obs.contains("quantities") ? at("observations.quantities", k) + (cfg.quantities[k].stat == "waveform" ? ".values" : ".value")
+                                        : "observations.values",
              "missing observed value: give the quantities' values (with sigma), observations.values or from_model");
   cfg.values = given;
 }
@@ -480,16 +480,17 @@ void read_observations(const Reader& r, const json& obs, CalibrationProblem& pro
   if (obs.contains("snr")) cfg.snr = r.number(obs.at("snr"), "observations.snr");
   if (!(cfg.snr > 0.0)) r.fail("observations.snr", "must be > 0");
   std::vector<double> given;
+  std::set<std::string> seen;
   if (obs.contains("quantities") && obs.contains("data")) r.fail("observations.data", "give either quantities or a data file, not both");
   if (obs.contains("quantities")) {
     const json& qs = obs.at("quantities");
     if (!qs.is_array() || qs.empty()) r.fail("observations.quantities", "must be a non-empty array");
-    for (std::size_t k = 0; k < qs.size(); ++k) read_quantity(r, qs[k], at("observations.quantities", k), problem, given);
+    for (std::size_t k = 0; k < qs.size(); ++k) read_quantity(r, qs[k], at("observations.quantities", k), problem, given, seen);
   } else if (obs.contains("data")) {
     cfg.data_file_written = r.string(obs.at("data"), "observations.data");
-    read_data_file(r, resolve_path(cfg.file, cfg.data_file_written), problem, given);
+    read_data_file(resolve_path(cfg.file, cfg.data_file_written), problem, given, seen);
   } else {
-    default_quantities(r, problem, given);
+    default_quantities(r, problem, given, seen);
   }
   read_values(r, obs, problem, given);
 }
@@ -519,12 +520,18 @@ int read_grid_factor(const Reader& r, const json& sm, const std::string& key, in
   return k >= 2 ? k : 0;
 }
 
-bool read_flag(const Reader& r, const json& sm, const char* key, bool fallback) {
-  return r.boolean(sm, "smc", key, fallback);
+// A seed: an integer in [0, 2^64), as a JSON integer or an integral number up to 2^53.
+std::uint64_t read_seed(const Reader& r, const json& v) {
+  if (v.is_number_unsigned()) return v.get<std::uint64_t>();
+  if (v.is_number_integer() && v.get<std::int64_t>() >= 0) return static_cast<std::uint64_t>(v.get<std::int64_t>());
+  const double x = v.is_number() ? v.get<double>() : -1.0;
+  if (!(x >= 0.0 && x <= 9007199254740992.0 && std::floor(x) == x))
+    r.fail("smc.seed", "must be a non-negative integer");
+  return static_cast<std::uint64_t>(x);
 }
 
 void read_sampler_options(const Reader& r, const json& sm, smc::SmcOptions& o) {
-  if (sm.contains("particles")) o.particles = static_cast<int>(r.number(sm.at("particles"), "smc.particles"));
+  if (sm.contains("particles")) o.particles = r.integer(sm.at("particles"), "smc.particles", 1);
   if (sm.contains("ess_target")) o.ess_target = r.number(sm.at("ess_target"), "smc.ess_target");
   if (sm.contains("resampling") &&
       !smc::parse_resampling_scheme(r.string(sm.at("resampling"), "smc.resampling"), &o.resampling))
@@ -534,9 +541,9 @@ void read_sampler_options(const Reader& r, const json& sm, smc::SmcOptions& o) {
   if (sm.contains("mcmc_steps")) {
     const json& m = sm.at("mcmc_steps");
     if (m.is_string() && m.get<std::string>() == "adaptive") o.mcmc_steps = 0;
-    else o.mcmc_steps = static_cast<int>(r.number(m, "smc.mcmc_steps"));
+    else o.mcmc_steps = r.integer(m, "smc.mcmc_steps", 1);
   }
-  if (sm.contains("seed")) o.seed = static_cast<std::uint64_t>(r.number(sm.at("seed"), "smc.seed"));
+  if (sm.contains("seed")) o.seed = read_seed(r, sm.at("seed"));
 }
 
 void read_smc(const Reader& r, const json& sm, CalibrationProblem& problem, int threads) {
@@ -544,16 +551,16 @@ void read_smc(const Reader& r, const json& sm, CalibrationProblem& problem, int 
   auto& cfg = problem.config;
   auto& o = cfg.smc;
   read_sampler_options(r, sm, o);
-  cfg.warm_start = read_flag(r, sm, "warm_start", false);
+  cfg.warm_start = r.boolean(sm, "smc", "warm_start", false);
   const int steps = problem.loaded.settings.number_of_time_pts_per_cardiac_cycle - 1;
   cfg.two_grid = read_grid_factor(r, sm, "two_grid", steps);
   cfg.delayed_acceptance = read_grid_factor(r, sm, "delayed_acceptance", steps);
-  cfg.surrogate_tempering = read_flag(r, sm, "surrogate_tempering", cfg.delayed_acceptance > 0);
+  cfg.surrogate_tempering = r.boolean(sm, "smc", "surrogate_tempering", cfg.delayed_acceptance > 0);
   if (cfg.surrogate_tempering && cfg.delayed_acceptance == 0)
     r.fail("smc.surrogate_tempering", "needs the surrogate of smc.delayed_acceptance, which is off");
   o.surrogate_tempering = cfg.surrogate_tempering;
   o.threads = threads > 0 ? threads : 0;
-  if (sm.contains("threads") && threads <= 0) o.threads = static_cast<int>(r.number(sm.at("threads"), "smc.threads"));
+  if (sm.contains("threads") && threads <= 0) o.threads = r.integer(sm.at("threads"), "smc.threads", 0);
   std::string why;
   if (!o.validate(&why)) r.fail("smc", why);
 }

@@ -44,7 +44,6 @@ struct CalibrationParameter {
   std::string element_parameter;   // as the model file spells it ("Rp", "R_poiseuille[1]"), or "Rp+Rd"
   std::string transform;           // "identity" | "log" | "log_scale"
   smc::Marginal prior;
-  bool bounded() const { return std::isfinite(prior.support_lower()) || std::isfinite(prior.support_upper()); }
 };
 
 // One observed quantity: a statistic of a variable over the last cycle, or its waveform.

@@ -34,7 +34,6 @@ const char* transform_names();
 
 // One calibrated θ_k as the config states it (already checked against the model).
 struct ParameterTarget {
-  std::vector<int> elements;     // Model element indices of the tied blocks
   std::vector<int> indices;      // the parameter-vector entry moved in each block (Rp for "Rp+Rd")
   bool total_resistance = false; // "Rp+Rd": indices are Rp; C and Rd follow (header)
   std::vector<int> C, Rd;        // total_resistance only: the blocks' C and Rd entries
@@ -46,7 +45,6 @@ class ParameterMap {
   ParameterMap(const lpn::Model& model, std::vector<ParameterTarget> targets);
 
   int dimension() const { return static_cast<int>(targets_.size()); }
-  const std::vector<ParameterTarget>& targets() const { return targets_; }
   // Writes θ's values into params (a copy of the model's defaults, or a vector holding them).
   void apply(const double* theta, std::vector<double>& params) const;
   // θ at the model file's values.

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
 #include <numbers>
 
 #include "io/input_error.hpp"
@@ -37,23 +38,33 @@ WindkesselCalibration::WindkesselCalibration(CalibrationProblem problem)
 void WindkesselCalibration::synthesize() {
   if (!config_.data_model_path.empty()) return synthesize_from();
   truth_ = map_->file_theta();
+  for (std::size_t k = 0; k < truth_.size(); ++k)
+    if (!std::isfinite(truth_[k]))
+      throw io::InputError(config_.file, "parameters", config_.parameters[k].name + ": the file's value has no θ under the " +
+                                                           config_.parameters[k].transform + " transform (a value <= 0?)");
   if (!observe(truth_.data(), 0, config_.values.data()))
     throw io::InputError(config_.file, "model", "the model fails to simulate at its own parameter values");
 }
 
-// σ_i as given, else |y_i|/√SNR; the likelihood's normalizing constant.
+// σ_i as given, else |y_i|/√SNR (for a waveform sample, max |y| over its waveform: a flow passes
+// through 0); the likelihood's normalizing constant.
 void WindkesselCalibration::set_noise() {
-  for (std::size_t k = 0; k < config_.values.size(); ++k) {
-    double s = config_.sigma[k];
-    if (std::isnan(s)) {
-      s = std::fabs(config_.values[k]) / std::sqrt(config_.snr);
-      if (!(s > 0.0))
-        throw io::InputError(config_.file, "observations", config_.observable_names[k] +
-                             ": an observed value of 0 has no noise scale (σ = |y|/√SNR); give its sigma");
+  sigma_ = config_.sigma;
+  for (std::size_t q = 0; q < config_.quantities.size(); ++q) {
+    const ObservationSpec& spec = config_.quantities[q];
+    const auto first = static_cast<std::size_t>(spec.first), end = first + static_cast<std::size_t>(spec.size());
+    double scale = 0.0;
+    for (std::size_t k = first; k < end; ++k) scale = std::max(scale, std::fabs(config_.values[k]));
+    for (std::size_t k = first; k < end; ++k) {
+      if (!std::isnan(sigma_[k])) continue;
+      sigma_[k] = (spec.stat == "waveform" ? scale : std::fabs(config_.values[k])) / std::sqrt(config_.snr);
+      if (!(sigma_[k] > 0.0))
+        throw io::InputError(config_.file, "observations.quantities[" + std::to_string(q) + "]",
+                             config_.observable_names[k] + ": an observed value of 0 has no noise scale "
+                             "(σ = |y|/√SNR); give its sigma");
     }
-    sigma_.push_back(s);
-    log_normalizer_ -= std::log(s * std::sqrt(2.0 * std::numbers::pi));
   }
+  for (double s : sigma_) log_normalizer_ -= std::log(s * std::sqrt(2.0 * std::numbers::pi));
 }
 
 // The surrogate ℓ̃ of delayed acceptance: the calibration's own likelihood on the coarse grid.
@@ -114,6 +125,12 @@ void WindkesselCalibration::synthesize_from() {
   const std::string path = "observations.from_model";
   const auto fail = [&](const std::string& why) { throw io::InputError(config_.file, path, why); };
   const io::LoadedModel source = io::load_model_file(config_.data_model_path);
+  const double T = loaded_.settings.cardiac_period;
+  const bool phases = std::any_of(observables_.begin(), observables_.end(),
+                                  [](const lpn::Observable& o) { return o.statistic == lpn::Statistic::kAt; });
+  if (phases && std::fabs(source.settings.cardiac_period - T) > 1e-12 * T)
+    fail(config_.data_model_path + " has cardiac period " + io::format_number(source.settings.cardiac_period) +
+         " s, the model " + io::format_number(T) + " s: waveform times would mean other phases");
   std::vector<lpn::Observable> observables = observables_;
   for (auto& o : observables) {
     const std::string& name = loaded_.model->variable_names()[static_cast<std::size_t>(o.variable)];
@@ -240,16 +257,43 @@ double WindkesselCalibration::evaluate_handoff(const double* theta, int d, int t
   return log_likelihood_of(s.out.data());
 }
 
+// The entries model_json() writes: those θ moves; in the object form Rp, C and Rd of every RCR.
+std::vector<int> WindkesselCalibration::written_entries() const {
+  if (config_.kind == "list") return map_->written();
+  std::vector<int> entries;
+  const lpn::ForwardModel forward(*loaded_.model, loaded_.settings);
+  for (const auto& o : forward.windkessels())
+    entries.insert(entries.end(), {o.Rp, o.C, o.Rd});
+  return entries;
+}
+
+// Each written value where the file keeps it: a per-outlet value ("name[k]") rewrites its block's
+// whole list, so that values not calibrated keep theirs.
 json WindkesselCalibration::model_json(const double* theta) const {
-  std::vector<double> params = loaded_.model->default_parameters();
+  const lpn::Model& model = *loaded_.model;
+  std::vector<double> params = model.default_parameters();
   apply(theta, params);
   json doc = loaded_.json;
-  const auto& names = loaded_.model->parameter_names();
-  for (int i : map_->written()) {
-    const std::string& full = names[static_cast<std::size_t>(i)];  // "block.name"
-    const auto dot = full.rfind('.', full.find('['));
-    io::set_block_value(doc, full.substr(0, dot), full.substr(dot + 1), params[static_cast<std::size_t>(i)],
-                        loaded_.file);
+  const std::vector<int> entries = written_entries();
+  for (int e = 0; e < model.num_elements(); ++e) {
+    const lpn::Element& element = model.element(e);
+    const int first = element.first_parameter(), end = first + element.num_parameters();
+    std::map<std::string, json> values;  // base name -> number or list
+    for (int i : entries) {
+      if (i < first || i >= end) continue;
+      const std::string local = model.parameter_names()[static_cast<std::size_t>(i)].substr(element.name().size() + 1);
+      const std::string base = local.substr(0, local.find('['));
+      if (base == local) {
+        values[base] = params[static_cast<std::size_t>(i)];
+        continue;
+      }
+      json list = json::array();
+      for (int j = first; j < end; ++j)
+        if (model.parameter_names()[static_cast<std::size_t>(j)].rfind(element.name() + "." + base + "[", 0) == 0)
+          list.push_back(params[static_cast<std::size_t>(j)]);
+      values[base] = list;
+    }
+    for (const auto& [name, value] : values) io::set_block_value(doc, element.name(), name, value, loaded_.file);
   }
   return doc;
 }

@@ -114,6 +114,7 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   // Writes [1, out (m)] (or zeros if !ok) to payload's observables part, if payload is not null.
   void store_observables(bool ok, const double* out, double* payload) const;
   void set_coarse_grids();
+  std::vector<int> written_entries() const;
 };
 
 }  // namespace kessel::app

@@ -63,12 +63,15 @@ std::vector<MeasurementRow> read_measurements(const std::string& path) {
   bool header = false;
   while (std::getline(in, line)) {
     ++number;
+    if (number == 1 && line.rfind("\xEF\xBB\xBF", 0) == 0) line.erase(0, 3);  // a UTF-8 byte-order mark
     line = trim(line);
     if (line.empty() || line[0] == '#') continue;
     std::vector<std::string> cells = split(line);
     for (auto& c : cells) c = trim(c);
     if (!header) {
-      if (line != kHeader) throw InputError(path, "line " + std::to_string(number), std::string("the header must be ") + kHeader);
+      std::string joined;
+      for (const auto& c : cells) joined += (joined.empty() ? "" : ",") + c;
+      if (joined != kHeader) throw InputError(path, "line " + std::to_string(number), std::string("the header must be ") + kHeader);
       header = true;
       continue;
     }

@@ -3,7 +3,8 @@
 //   variable,stat,time,value,sigma
 // one row per measured value: stat min | max | mean (time empty) or waveform (time = seconds from
 // the cycle's start, one row per sample); value and sigma finite numbers. Blank lines and lines
-// starting with '#' are skipped. Errors name the file, the line and the column.
+// starting with '#' are skipped; cells are not quoted (variable names hold no commas). Errors
+// name the file, the line and the column.
 #include <string>
 #include <vector>
 

@@ -587,22 +587,11 @@ json* block_values(json& doc, const std::string& block) {
 
 }  // namespace
 
-void set_block_value(json& doc, const std::string& block, const std::string& parameter, double value,
+void set_block_value(json& doc, const std::string& block, const std::string& parameter, const json& value,
                      const std::string& file) {
   json* values = block_values(doc, block);
   if (values == nullptr) throw InputError(file, "", "no block named '" + block + "'");
-  const auto open = parameter.find('[');
-  if (open == std::string::npos) {
-    (*values)[parameter] = value;
-    return;
-  }
-  const std::string name = parameter.substr(0, open);
-  const auto k = static_cast<std::size_t>(std::stoul(parameter.substr(open + 1)));
-  json& list = (*values)[name];
-  if (list.is_null()) list = json::array();
-  else if (!list.is_array()) list = json::array({list});  // one value given for all ports
-  while (list.size() <= k) list.push_back(list.empty() ? json(value) : list.back());
-  list[k] = value;
+  (*values)[parameter] = value;
 }
 
 }  // namespace kessel::io

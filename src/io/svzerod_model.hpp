@@ -38,11 +38,11 @@ LoadedModel load_model(const nlohmann::json& doc, const std::string& file);
 nlohmann::json read_json_file(const std::string& path);
 
 // Sets one element parameter of the block named `block` in a model document, where
-// svZeroDSolver keeps it: bc_values (boundary conditions), zero_d_element_values (vessels), or
-// entry k of the junction_values list for "name[k]" (junctions). `file` names the document in
-// the InputError thrown when it has no such block.
+// svZeroDSolver keeps it: bc_values (boundary conditions), zero_d_element_values (vessels),
+// junction_values (junctions; `value` is then the whole list, one entry per outlet or port).
+// `file` names the document in the InputError thrown when it has no such block.
 void set_block_value(nlohmann::json& doc, const std::string& block, const std::string& parameter,
-                     double value, const std::string& file);
+                     const nlohmann::json& value, const std::string& file);
 
 // A number for messages: the shortest of %.15g / %.17g that reads back as v.
 std::string format_number(double v);

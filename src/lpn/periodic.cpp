@@ -28,13 +28,20 @@ void observable_scales(const std::vector<Observable>& observables, const double*
                        std::vector<double>& scale) {
   const std::size_t n = observables.size();
   scale.resize(n);
-  for (std::size_t k = 0; k < n; ++k) scale[k] = std::fabs(out[k]);
+  int top = -1;  // the largest variable observed at a phase
   for (std::size_t k = 0; k < n; ++k) {
-    if (observables[k].statistic != Statistic::kAt) continue;
-    for (std::size_t j = 0; j < n; ++j)
-      if (observables[j].statistic == Statistic::kAt && observables[j].variable == observables[k].variable)
-        scale[k] = std::max(scale[k], std::fabs(out[j]));
+    scale[k] = std::fabs(out[k]);
+    if (observables[k].statistic == Statistic::kAt) top = std::max(top, observables[k].variable);
   }
+  if (top < 0) return;
+  std::vector<double> largest(static_cast<std::size_t>(top) + 1, 0.0);
+  for (std::size_t k = 0; k < n; ++k)
+    if (observables[k].statistic == Statistic::kAt) {
+      double& m = largest[static_cast<std::size_t>(observables[k].variable)];
+      m = std::max(m, scale[k]);
+    }
+  for (std::size_t k = 0; k < n; ++k)
+    if (observables[k].statistic == Statistic::kAt) scale[k] = largest[static_cast<std::size_t>(observables[k].variable)];
 }
 
 // Periodicity defect of the observed variables over a cycle, relative to their observables:

@@ -18,6 +18,7 @@
 #include "../support/cli.hpp"
 #include "app/calibration_problem.hpp"
 #include "app/windkessel_calibration.hpp"
+#include "io/hash.hpp"
 #include "io/input_error.hpp"
 #include "io/svzerod_model.hpp"
 #include "smc/sampler.hpp"
@@ -150,6 +151,33 @@ TEST_CASE("calibration problem: every transform and kind of block maps the file'
   }
 }
 
+// Junction values the file gives as one number for all ports, or not at all (optional, default 0):
+// a written model carries the whole list, the calibrated entry and every other at its value.
+TEST_CASE("calibration problem: junction values are written back as whole lists") {
+  const fs::path dir = scratch_dir("problem_junction");
+  json m = json::parse(kessel::test::slurp(bifurcation_model(dir)));
+  m["junctions"][0]["junction_values"] = {{"R_poiseuille", {200.0, 800.0}}};  // no L
+  std::ofstream(dir / "no_l.json") << m.dump(2);
+  m["junctions"][0]["junction_type"] = "resistive_junction";
+  m["junctions"][0]["junction_values"] = {{"R", 50.0}};  // one value for all three ports
+  std::ofstream(dir / "one_r.json") << m.dump(2);
+  const app::WindkesselCalibration no_l(
+      config_for(dir / "no_l.json", json::array({entry("J0", "L[1]", "identity", uniform(0.0, 10.0))}), {{"from_model", true}}),
+      "t.json", 1);
+  check_round_trip(no_l, {3.0});
+  const json written = no_l.model_json(std::vector<double>{3.0}.data());
+  CHECK(written["junctions"][0]["junction_values"]["L"] == json::array({0.0, 3.0}));
+  const app::WindkesselCalibration one_r(
+      config_for(dir / "one_r.json", json::array({entry("J0", "R[2]", "log", uniform(2.0, 6.0))}), {{"from_model", true}}),
+      "t.json", 1);
+  check_round_trip(one_r, {4.5});
+  const json r = one_r.model_json(std::vector<double>{4.5}.data())["junctions"][0]["junction_values"]["R"];
+  REQUIRE(r.size() == 3);
+  CHECK(r[0] == 50.0);
+  CHECK(r[1] == 50.0);
+  CHECK(r[2].get<double>() == doctest::Approx(std::exp(4.5)));
+}
+
 TEST_CASE("calibration problem: the paper's object form is the Rp+Rd list form") {
   const fs::path dir = scratch_dir("problem_object");
   const fs::path model = bifurcation_model(dir);
@@ -249,9 +277,33 @@ TEST_CASE("calibration problem: a measurements file gives the quantities, values
   std::string message;
   CHECK(refusal(cfg, &message) == "line 2, column variable");
   CHECK(message.find("bad.csv") != std::string::npos);
-  std::ofstream(dir / "sigma.csv") << "variable,stat,time,value,sigma\npressure:INFLOW:branch0_seg0,max,,1,0\n";
-  cfg["observations"]["data"] = (dir / "sigma.csv").string();
-  CHECK(refusal(cfg) == "line 2, column sigma");
+  const struct {
+    const char* text;
+    const char* path;
+  } bad_files[] = {
+      {"variable,stat,time,value,sigma\npressure:INFLOW:branch0_seg0,max,,1,0\n", "line 2, column sigma"},
+      {"pressure:INFLOW:branch0_seg0,max,,1,1\n", "line 1"},
+      {"variable,stat,time,value,sigma\npressure:INFLOW:branch0_seg0,max,0.1,1,1\n", "line 2, column time"},
+      {"variable,stat,time,value,sigma\nflow:branch1_seg0:OUT1,waveform,,1,1\n", "line 2, column time"},
+      {"variable,stat,time,value,sigma\npressure:INFLOW:branch0_seg0,peak,,1,1\n", "line 2, column stat"},
+      {"variable,stat,time,value,sigma\npressure:INFLOW:branch0_seg0,max,,1,1,\n", "line 2"},
+      {"variable,stat,time,value,sigma\npressure:INFLOW:branch0_seg0,max,,abc,1\n", "line 2, column value"},
+      {"variable,stat,time,value,sigma\nflow:branch1_seg0:OUT1,waveform,0.3,1,1\nflow:branch1_seg0:OUT1,waveform,0.2,1,1\n",
+       "line 3, column time"},
+      {"variable,stat,time,value,sigma\npressure:INFLOW:branch0_seg0,max,,1,1\npressure:INFLOW:branch0_seg0,max,,2,1\n",
+       "line 3"},
+      {"variable,stat,time,value,sigma\n", ""},
+  };
+  for (const auto& f : bad_files) {
+    std::ofstream(dir / "edge.csv") << f.text;
+    cfg["observations"]["data"] = (dir / "edge.csv").string();
+    CAPTURE(f.text);
+    CHECK(refusal(cfg) == f.path);
+  }
+  // A byte-order mark and CRLF line ends (a spreadsheet's export) are read as plain text.
+  std::ofstream(dir / "excel.csv") << "\xEF\xBB\xBFvariable,stat,time,value,sigma\r\npressure:INFLOW:branch0_seg0,max,,15731.5,800\r\n";
+  cfg["observations"]["data"] = (dir / "excel.csv").string();
+  CHECK(refusal(cfg) == "accepted");
 }
 
 TEST_CASE("calibration problem: bad parameters and observations are refused naming the JSON path") {
@@ -279,6 +331,17 @@ TEST_CASE("calibration problem: bad parameters and observations are refused nami
   CHECK(refusal(with(json::array({{{"blocks", {"OUT1", "OUT1"}}, {"name", "Rp"}, {"transform", "log"}, {"prior", uniform(5, 9)}}}))) ==
         "parameters[0].blocks[1]");
   CHECK(refusal(with(json::array())) == "parameters");
+  CHECK(refusal(with(json::array({{{"block", 5}, {"name", "Rp"}, {"transform", "log"}, {"prior", uniform(5, 9)}}}))) ==
+        "parameters[0].block");
+  CHECK(refusal(with(json::array({{{"blocks", {1}}, {"name", "Rp"}, {"transform", "log"}, {"prior", uniform(5, 9)}}}))) ==
+        "parameters[0].blocks[0]");
+  CHECK(refusal(with(json::array({entry("OUT1", "Rp", "log", "wide")}))) == "parameters[0].prior");
+  CHECK(refusal(with(json::array({7}))) == "parameters[0]");
+  CHECK(refusal(with(json::array({entry("OUT1", "Rp", "log", {{"type", "truncated_normal"}, {"mean", 7}, {"sd", 1}})}))) ==
+        "parameters[0].prior");
+  CHECK(refusal(with(json::array({entry("J0", "R_poiseuille[9]", "log", uniform(2, 6))}))) == "parameters[0].name");
+  CHECK(refusal(with(json::array({entry("OUT1", "Rp+Rd", "identity", uniform(0, 9000))}))) == "parameters[0].prior");
+  CHECK(refusal(with(json::array({entry("OUT1", "Rp+Rd", "identity", uniform(100, 90000))}))) == "accepted");
   const std::string p = "pressure:INFLOW:branch0_seg0";
   const auto waveform = [&](const json& times, const json& extra = json::object()) {
     json q = {{"variable", p}, {"stat", "waveform"}, {"times", times}};
@@ -300,6 +363,23 @@ TEST_CASE("calibration problem: bad parameters and observations are refused nami
   CHECK(refusal(with(json::array({rp}), unknown)) == "observations.quantities[0].variable");
   const json twice = {{"quantities", {{{"variable", p}, {"stat", "max"}}, {{"variable", p}, {"stat", "max"}}}}, {"from_model", true}};
   CHECK(refusal(with(json::array({rp}), twice)) == "observations.quantities[1]");
+  const json short_values = {{"quantities", {{{"variable", p}, {"stat", "waveform"}, {"times", {0.1, 0.2}}, {"values", {1.0}}}}}};
+  CHECK(refusal(with(json::array({rp}), short_values)) == "observations.quantities[0].values");
+  const json no_values = {{"quantities", {{{"variable", p}, {"stat", "waveform"}, {"times", {0.1, 0.2}}}}}};
+  CHECK(refusal(with(json::array({rp}), no_values)) == "observations.quantities[0].values");
+  const json both_sources = {{"quantities", {{{"variable", p}, {"stat", "max"}}}}, {"data", "x.csv"}};
+  CHECK(refusal(with(json::array({rp}), both_sources)) == "observations.data");
+  const json zero = {{"quantities", {{{"variable", p}, {"stat", "max"}, {"value", 0.0}}}}};
+  CHECK(refusal(with(json::array({rp}), zero)) == "observations.quantities[0]");
+  // A data model of another cardiac period would shift every waveform phase.
+  json other = json::parse(kessel::test::slurp(model));
+  for (auto& bc : other["boundary_conditions"])
+    if (bc["bc_name"] == "INFLOW")
+      for (auto& t : bc["bc_values"]["t"]) t = t.get<double>() * 1.1;
+  std::ofstream(dir / "slower.json") << other.dump();
+  json slower = waveform({0.1, 0.2});
+  slower["from_model"] = (dir / "slower.json").string();
+  CHECK(refusal(with(json::array({rp}), slower)) == "observations.from_model");
 }
 
 // Through the binary: exit code 2, one line naming the file and the path, nothing written.
@@ -345,4 +425,29 @@ TEST_CASE("calibration problem: a parameter list with waveform data writes the s
   }
   CHECK(bytes[0].size() > 1000);
   CHECK(bytes[0] == bytes[1]);
+}
+
+// The paper's object form gives the bytes it gave before the list form existed: the posterior
+// file, MAP and mean models of two small runs (per-outlet ln(Rp + Rd), and a log-scale group of
+// one outlet), hashed and compared with the hashes of the same runs made by the build before it.
+TEST_CASE("calibration problem: the object form writes the same bytes as before the parameter list") {
+  const fs::path dir = scratch_dir("problem_golden");
+  json m = json::parse(kessel::test::slurp(case_file("pulsatileFlow_bifurcationR_RCR_cycle_error.json")));
+  m["simulation_parameters"] = {{"number_of_cardiac_cycles", 10}, {"number_of_time_pts_per_cardiac_cycle", 201},
+                                {"absolute_tolerance", 1e-9}};
+  std::ofstream(dir / "model.json") << m.dump(2);
+  const json base = {{"model", "model.json"}, {"observations", {{"from_model", true}, {"snr", 100}}},
+                     {"smc", {{"particles", 300}, {"seed", 9}}}, {"output", "posterior.h5"}};
+  json grouped = base;
+  grouped["parameters"] = {{"kind", "log_scale"}, {"groups", {{"OUT2"}}}, {"prior", {{"lower", -0.7}, {"upper", 0.8}}}};
+  const std::pair<json, const char*> runs[] = {{base, "fb5a9b585a591594"}, {grouped, "0e1a47c56a493caa"}};
+  for (const auto& [cfg, expected] : runs) {
+    std::ofstream(dir / "calibrate.json") << cfg.dump(2);
+    const std::string cmd = std::string(KESSEL_BINARY) + " calibrate " + (dir / "calibrate.json").string() +
+                            " --threads 2 > " + (dir / "out").string() + " 2>&1";
+    REQUIRE(WEXITSTATUS(std::system(cmd.c_str())) == 0);
+    const std::string bytes = kessel::test::slurp(dir / "posterior.h5") + kessel::test::slurp(dir / "posterior_map.json") +
+                              kessel::test::slurp(dir / "posterior_mean.json");
+    CHECK(io::hex(io::fnv1a(bytes)) == expected);
+  }
 }
