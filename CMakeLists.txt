@@ -53,6 +53,11 @@ add_subdirectory(src/app)
 # The single executable sits at the top of the build tree.
 set_target_properties(kessel PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
 
+# `cmake --install build --prefix P`: P/bin/kessel and the report's Python package in
+# P/share/kessel/python, where kessel looks for it first (app/report_command.hpp).
+install(TARGETS kessel RUNTIME DESTINATION bin)
+install(DIRECTORY python/ DESTINATION share/kessel/python PATTERN "__pycache__" EXCLUDE)
+
 if(KESSEL_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)

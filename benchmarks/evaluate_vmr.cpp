@@ -1,4 +1,4 @@
-// One forward evaluation as the samplers call it (issue 5): the observables of the periodic
+// One forward evaluation as the samplers call it: the observables of the periodic
 // state (min and max pressure at the inlet node, mean flow into each RCR outlet, over one
 // period) by lpn::simulate_periodic, for a fixed set of θ draws (total resistance of outlet k
 // scaled by e^θ_k, θ_k uniform in [−1, 1], Rd/Rp and τ = Rd·C held; draw 0 is the file).
@@ -152,7 +152,7 @@ int main(int argc, char** argv) {
   }
   struct Case {
     const char* name;
-    double target_ms;  // issue 5 names a target for 0104_0001 only; 0 = none
+    double target_ms;  // a reference figure for 0104_0001 only; 0 = none
   };
   std::vector<Row> rows;
   for (const Case& c : {Case{"0104_0001", 5.0}, Case{"0140_2001", 0.0}, Case{"0080_0001", 0.0}})

@@ -84,7 +84,7 @@ int main(int argc, char** argv) {
     if (std::string(argv[i]) == "--repeats") repeats = std::stoi(argv[i + 1]);
     if (std::string(argv[i]) == "--only") only = argv[i + 1];
   }
-  // Peer figures: svZeroDSolver Release, in-process, same machine type (issue 2).
+  // Peer figures: svZeroDSolver Release, in-process, same machine type.
   struct Case {
     const char* name;
     double peer_ms, target_ms;

@@ -1,4 +1,4 @@
-// Benchmark of `kessel optimize` (issue "0D model optimization from high-fidelity data"): the
+// Benchmark of `kessel optimize` (0D model optimization from high-fidelity data): the
 // three VMR calibrator inputs (0104_0001, 0140_2001, 0080_0001), each optimized R times
 // in-process; prints a table of medians and the deviation from the peer's reference answer,
 // then, as the last line, one JSON object.

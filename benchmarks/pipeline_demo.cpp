@@ -1,6 +1,6 @@
 // pipeline_demo — the shipped demo `kessel pipeline examples/0104_0001/pipeline.json` timed as a
-// user runs it (issue 6's targets: ≤ 25 min wall on 2 cores; a rerun of the finished workdir
-// ≤ 30 s).
+// user runs it: the whole run's wall time on 2 cores, and that of a rerun of the finished
+// workdir.
 //
 //   pipeline_demo [--particles N] [--workdir DIR] [--threads T]
 //

@@ -1,7 +1,7 @@
-// Acceptance benchmark of the SMC engine (issue "The SMC engine"): prior U[−3, 3]⁵, Gaussian
+// Acceptance benchmark of the SMC engine: prior U[−3, 3]⁵, Gaussian
 // likelihood N(θ; μ, Σ), so the posterior is N(μ, Σ) (the box holds all but ~1e−11 of it) and
 // log Z = −5 ln 6. Runs the sampler for K seeds and prints a table, then, as the last line, one
-// JSON object with the figures of the issue.
+// JSON object with the same figures.
 //
 // Overhead = wall time of a run − time spent inside the likelihood batch calls (timed by the
 // engine around each evaluate_batch()). Runs single-threaded by default so that the overhead is

@@ -1,4 +1,4 @@
-// Warm starts of the periodic solve (lpn::PeriodicStart, issue 5): an MCMC proposal θ' starts
+// Warm starts of the periodic solve (lpn::PeriodicStart): an MCMC proposal θ' starts
 // from its parent particle's periodic state. For each scenario, draws θ' = file + U[−w, w] per
 // outlet (0104_0001, total resistance scaled by e^θ, Rd/Rp and τ held) and a parent at
 // θ' + σ·N(0, 1); the parent is solved cold (its payload kept), then θ' is solved cold and warm.

@@ -1,7 +1,22 @@
 #!/usr/bin/env bash
-# Builds kessel twice (Release with -Werror, and ASan+UBSan) and runs the whole CTest suite on both.
+# Checks the tracked text files for journal words, then builds kessel twice (Release with -Werror,
+# and ASan+UBSan) and runs the whole CTest suite on both.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+
+# The files describe the project as it is now; its history belongs in git log. Refuse the words
+# of a journal in every tracked text file (tests/data/ holds third-party files).
+forbidden='session|this VM|target met|target missed|issues? #?[0-9]'
+if git rev-parse --is-inside-work-tree >/dev/null 2>&1; then
+  hits=$(git ls-files -z | grep -zv -e '^tests/data/' -e '^scripts/test\.sh$' |
+         xargs -0 -r grep -nsIiE "$forbidden" -- || true)
+  if [ -n "$hits" ]; then
+    echo "scripts/test.sh: history or journal words (case-insensitive '$forbidden'):" >&2
+    echo "$hits" >&2
+    exit 1
+  fi
+fi
+
 scripts/install_deps.sh
 jobs=${JOBS:-2}
 cmake --preset ci >/dev/null

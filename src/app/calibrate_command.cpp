@@ -5,6 +5,7 @@
 
 #include "app/calibration_run.hpp"
 #include "app/cli.hpp"
+#include "app/help.hpp"
 #include "app/signals.hpp"
 #include "app/windkessel_calibration.hpp"
 #include "io/hash.hpp"
@@ -19,6 +20,20 @@ constexpr const char* kCalibrateUsage =
     "usage: kessel calibrate CONFIG.json [--threads N] [--checkpoint FILE]";
 
 }  // namespace
+
+std::string calibrate_help() {
+  return std::string(kCalibrateUsage) +
+         "\n\n"
+         "One SMC calibration (paper section 3.2): the posterior file (\"output\", default\n"
+         "posterior.h5) and beside it the MAP and posterior-mean models (<stem>_map.json,\n"
+         "<stem>_mean.json). Paths in the config are relative to the config file.\n\n"
+         "options:\n"
+         "  --threads N        worker threads, 0 = all cores (default: smc.threads)\n"
+         "  --checkpoint FILE  the SMC state after every stage; the same command resumes from it\n\n"
+         "CONFIG.json keys (every key but model has a default; an unknown key is refused):\n" +
+         calibrate_keys_help() + kExitCodesHelp +
+         "reference: docs/calibrate.md; plots of the result: kessel report POSTERIOR.h5 (docs/report.md)\n";
+}
 
 int calibrate_command(int argc, char** argv) {
   int threads = 0;

@@ -18,12 +18,16 @@ namespace {
 
 using Reader = io::JsonReader;
 
-std::string at(const std::string& path, std::size_t k) { return path + "[" + std::to_string(k) + "]"; }
+std::string at(const std::string& path, std::size_t k) {
+  return path + "[" + std::to_string(k) + "]";
+}
 
 // ---- priors ----
 
 smc::Marginal read_marginal(const Reader& r, const json& p, const std::string& path) {
-  if (!p.is_object()) r.fail(path, "must be an object {\"type\": \"uniform\" | \"normal\" | \"truncated_normal\", ...}");
+  if (!p.is_object())
+    r.fail(path,
+           "must be an object {\"type\": \"uniform\" | \"normal\" | \"truncated_normal\", ...}");
   const std::string type = r.string(p, path, "type");
   smc::Marginal m;
   if (type == "uniform") {
@@ -38,9 +42,11 @@ smc::Marginal read_marginal(const Reader& r, const json& p, const std::string& p
     const double upper = p.contains("upper") ? r.number(p, path, "upper") : INFINITY;
     if (!p.contains("lower") && !p.contains("upper"))
       r.fail(path, "a truncated_normal needs lower, upper or both (else use \"normal\")");
-    m = smc::Marginal::truncated_normal(r.number(p, path, "mean"), r.number(p, path, "sd"), lower, upper);
+    m = smc::Marginal::truncated_normal(r.number(p, path, "mean"), r.number(p, path, "sd"), lower,
+                                        upper);
   } else {
-    r.fail(path + ".type", "must be \"uniform\", \"normal\" or \"truncated_normal\", got \"" + type + "\"");
+    r.fail(path + ".type",
+           "must be \"uniform\", \"normal\" or \"truncated_normal\", got \"" + type + "\"");
   }
   std::string why;
   if (!m.valid(&why)) r.fail(path, why);
@@ -50,8 +56,10 @@ smc::Marginal read_marginal(const Reader& r, const json& p, const std::string& p
 json marginal_json(const smc::Marginal& m) {
   using T = smc::Marginal::Type;
   switch (m.type) {
-    case T::kUniform: return {{"type", "uniform"}, {"lower", m.lower}, {"upper", m.upper}};
-    case T::kNormal: return {{"type", "normal"}, {"mean", m.mean}, {"sd", m.sd}};
+    case T::kUniform:
+      return {{"type", "uniform"}, {"lower", m.lower}, {"upper", m.upper}};
+    case T::kNormal:
+      return {{"type", "normal"}, {"mean", m.mean}, {"sd", m.sd}};
     case T::kTruncatedNormal: {
       json j = {{"type", "truncated_normal"}, {"mean", m.mean}, {"sd", m.sd}};
       if (std::isfinite(m.lower)) j["lower"] = m.lower;
@@ -82,7 +90,8 @@ struct ModelIndex {
   std::string names_of(const std::string& block) const {
     std::string out;
     for (const auto& [full, i] : parameter)
-      if (full.rfind(block + ".", 0) == 0) out += (out.empty() ? "" : ", ") + full.substr(block.size() + 1);
+      if (full.rfind(block + ".", 0) == 0)
+        out += (out.empty() ? "" : ", ") + full.substr(block.size() + 1);
     return out;
   }
 };
@@ -92,11 +101,12 @@ int parameter_entry(const Reader& r, const ModelIndex& index, const std::string&
                     const std::string& name, const std::string& path) {
   const auto it = index.parameter.find(block + "." + name);
   if (it == index.parameter.end())
-    r.fail(path + ".name", "'" + block + "' has no parameter '" + name + "' (its parameters: " +
-                               index.names_of(block) + ")");
+    r.fail(path + ".name", "'" + block + "' has no parameter '" + name +
+                               "' (its parameters: " + index.names_of(block) + ")");
   const lpn::Element& e = index.loaded.model->element(element);
   if (!e.parameter_function(it->second - e.first_parameter()).is_constant())
-    r.fail(path + ".name", block + "." + name + " is a time series in " + index.loaded.file + " and cannot be calibrated");
+    r.fail(path + ".name", block + "." + name + " is a time series in " + index.loaded.file +
+                               " and cannot be calibrated");
   return it->second;
 }
 
@@ -119,10 +129,12 @@ void check_range(const Reader& r, const CalibrationParameter& p, const lpn::Bloc
   if (total && !(file_value > 0.0))
     r.fail(path + ".name", block.name + ".Rp+Rd is " + io::format_number(file_value) +
                                " in the model file: it has no ratio Rd/Rp to keep");
-  if (!t->positive() && nonnegative && (total ? !(p.prior.support_lower() > 0.0) : p.prior.support_lower() < 0.0))
-    r.fail(path + ".prior", "the identity transform of " + block.name + "." + p.element_parameter +
-                                " (a resistance, capacitance or inductance) needs a prior with lower " +
-                                (total ? "> 0" : ">= 0") + "; use \"log\" for a positive parameter");
+  if (!t->positive() && nonnegative &&
+      (total ? !(p.prior.support_lower() > 0.0) : p.prior.support_lower() < 0.0))
+    r.fail(path + ".prior",
+           "the identity transform of " + block.name + "." + p.element_parameter +
+               " (a resistance, capacitance or inductance) needs a prior with lower " +
+               (total ? "> 0" : ">= 0") + "; use \"log\" for a positive parameter");
   if (p.transform == "log_scale" && !(std::fabs(file_value) > 0.0))
     r.fail(path + ".transform", "log_scale cannot move " + block.name + "." + p.element_parameter +
                                     ", whose value in the model file is 0");
@@ -138,17 +150,25 @@ ParameterTarget resolve_target(const Reader& r, const ModelIndex& index, Calibra
   for (std::size_t b = 0; b < p.blocks.size(); ++b) {
     int element = -1;
     const lpn::BlockDescription* block = index.block(p.blocks[b], &element);
-    const std::string bpath = path == "parameters" ? path : p.blocks.size() == 1 ? path + ".block" : at(path + ".blocks", b);
+    const std::string bpath = path == "parameters"   ? path
+                              : p.blocks.size() == 1 ? path + ".block"
+                                                     : at(path + ".blocks", b);
     if (block == nullptr || element < 0)
-      r.fail(bpath, "no boundary condition, vessel or junction named '" + p.blocks[b] + "' in " + index.loaded.file);
+      r.fail(bpath, "no boundary condition, vessel or junction named '" + p.blocks[b] + "' in " +
+                        index.loaded.file);
     if (t.total_resistance) {
-      if (block->type != "RCR") r.fail(path + ".name", "Rp+Rd needs an RCR block; '" + p.blocks[b] + "' is " + block->type);
+      if (block->type != "RCR")
+        r.fail(path + ".name", "Rp+Rd needs an RCR block; '" + p.blocks[b] + "' is " + block->type);
       t.indices.push_back(parameter_entry(r, index, p.blocks[b], element, "Rp", path));
       t.C.push_back(parameter_entry(r, index, p.blocks[b], element, "C", path));
       t.Rd.push_back(parameter_entry(r, index, p.blocks[b], element, "Rd", path));
-      check_range(r, p, *block, file[static_cast<std::size_t>(t.indices.back())] + file[static_cast<std::size_t>(t.Rd.back())], path);
+      check_range(r, p, *block,
+                  file[static_cast<std::size_t>(t.indices.back())] +
+                      file[static_cast<std::size_t>(t.Rd.back())],
+                  path);
     } else {
-      t.indices.push_back(parameter_entry(r, index, p.blocks[b], element, p.element_parameter, path));
+      t.indices.push_back(
+          parameter_entry(r, index, p.blocks[b], element, p.element_parameter, path));
       check_range(r, p, *block, file[static_cast<std::size_t>(t.indices.back())], path);
     }
   }
@@ -164,12 +184,14 @@ std::string joined(const std::vector<std::string>& v, const char* sep) {
 CalibrationParameter read_list_entry(const Reader& r, const json& e, const std::string& path) {
   r.only_keys(e, path, kParameterKeys);
   CalibrationParameter p;
-  if (e.contains("block") == e.contains("blocks")) r.fail(path, "give either \"block\" or \"blocks\"");
+  if (e.contains("block") == e.contains("blocks"))
+    r.fail(path, "give either \"block\" or \"blocks\"");
   if (e.contains("block")) {
     p.blocks.push_back(r.string(e, path, "block"));
   } else {
     const json& bs = e.at("blocks");
-    if (!bs.is_array() || bs.empty()) r.fail(path + ".blocks", "must be a non-empty array of block names");
+    if (!bs.is_array() || bs.empty())
+      r.fail(path + ".blocks", "must be a non-empty array of block names");
     for (std::size_t k = 0; k < bs.size(); ++k) {
       p.blocks.push_back(r.string(bs[k], at(path + ".blocks", k)));
       if (std::count(p.blocks.begin(), p.blocks.end(), p.blocks.back()) > 1)
@@ -179,7 +201,8 @@ CalibrationParameter read_list_entry(const Reader& r, const json& e, const std::
   p.element_parameter = r.string(e, path, "name");
   p.transform = r.string(e, path, "transform");
   if (find_transform(p.transform) == nullptr)
-    r.fail(path + ".transform", std::string("must be ") + transform_names() + ", got \"" + p.transform + "\"");
+    r.fail(path + ".transform",
+           std::string("must be ") + transform_names() + ", got \"" + p.transform + "\"");
   if (!e.contains("prior")) r.fail(path, "missing required field 'prior'");
   p.prior = read_marginal(r, e.at("prior"), path + ".prior");
   p.name = joined(p.blocks, "+") + "." + p.element_parameter;
@@ -197,9 +220,10 @@ void check_disjoint(const Reader& r, const CalibrationProblem& problem) {
     for (int i : entries) {
       const auto [it, fresh] = owner.emplace(i, k);
       if (!fresh)
-        r.fail(at("parameters", k), problem.loaded.model->parameter_names()[static_cast<std::size_t>(i)] +
-                                        " is already calibrated by parameters[" + std::to_string(it->second) + "] (" +
-                                        problem.config.parameters[it->second].name + ")");
+        r.fail(at("parameters", k),
+               problem.loaded.model->parameter_names()[static_cast<std::size_t>(i)] +
+                   " is already calibrated by parameters[" + std::to_string(it->second) + "] (" +
+                   problem.config.parameters[it->second].name + ")");
     }
   }
 }
@@ -221,7 +245,9 @@ void read_object_prior(const Reader& r, const json& prior, std::vector<Calibrati
   auto box = [&](const json& b, const std::string& path, CalibrationParameter& p) {
     r.only_keys(b, path, {"type", "lower", "upper"});
     if (b.contains("type") && r.string(b.at("type"), path + ".type") != "uniform")
-      r.fail(path + ".type", "only \"uniform\" priors are supported in this form (use the list form of \"parameters\")");
+      r.fail(path + ".type",
+             "only \"uniform\" priors are supported in this form (use the list form of "
+             "\"parameters\")");
     if (b.contains("lower")) p.prior.lower = r.number(b.at("lower"), path + ".lower");
     if (b.contains("upper")) p.prior.upper = r.number(b.at("upper"), path + ".upper");
     if (!(p.prior.lower < p.prior.upper)) r.fail(path, "lower must be < upper");
@@ -254,12 +280,15 @@ std::vector<std::vector<std::string>> read_groups(const Reader& r, const json& p
     std::vector<std::string> g;
     for (std::size_t m = 0; m < gs[k].size(); ++m) {
       const std::string name = r.string(gs[k][m], at(gpath, m));
-      if (std::none_of(outlets.begin(), outlets.end(), [&](const auto& o) { return o.name == name; }))
+      if (std::none_of(outlets.begin(), outlets.end(),
+                       [&](const auto& o) { return o.name == name; }))
         r.fail(at(gpath, m), "'" + name + "' is not an RCR outlet of " + model);
-      if (!used.insert(name).second) r.fail(at(gpath, m), "'" + name + "' is in more than one group");
+      if (!used.insert(name).second)
+        r.fail(at(gpath, m), "'" + name + "' is in more than one group");
       g.push_back(name);
     }
-    if (g.size() > 1 && !log_scale) r.fail(gpath, "a group of several outlets needs \"kind\": \"log_scale\"");
+    if (g.size() > 1 && !log_scale)
+      r.fail(gpath, "a group of several outlets needs \"kind\": \"log_scale\"");
     groups.push_back(g);
   }
   return groups;
@@ -299,84 +328,105 @@ struct QuantityPlace {
   std::string path;
   std::vector<int> time_lines;  // empty for a config entry
   std::string field(const char* name) const {
-    return time_lines.empty() ? path + "." + name : path + ", column " + (std::string(name) == "times" ? "time" : name);
+    return time_lines.empty() ? path + "." + name
+                              : path + ", column " + (std::string(name) == "times" ? "time" : name);
   }
   std::string time(std::size_t k) const {
-    return time_lines.empty() ? at(path + ".times", k) : "line " + std::to_string(time_lines[k]) + ", column time";
+    return time_lines.empty() ? at(path + ".times", k)
+                              : "line " + std::to_string(time_lines[k]) + ", column time";
   }
 };
 
 // A quantity's variable and statistic, checked against the model; its flat observables.
-void add_quantity(const Reader& r, CalibrationProblem& problem, ObservationSpec q, const QuantityPlace& place,
-                  std::set<std::string>& seen) {
+void add_quantity(const Reader& r, CalibrationProblem& problem, ObservationSpec q,
+                  const QuantityPlace& place, std::set<std::string>& seen) {
   const std::string& path = place.path;
   const lpn::Model& model = *problem.loaded.model;
   auto& cfg = problem.config;
   const int v = model.variable_index(q.variable);
   if (v < 0 || (q.variable.rfind("pressure:", 0) != 0 && q.variable.rfind("flow:", 0) != 0))
-    r.fail(place.field("variable"), "no pressure or flow variable '" + q.variable + "' in the model");
+    r.fail(place.field("variable"),
+           "no pressure or flow variable '" + q.variable + "' in the model");
   q.first = static_cast<int>(cfg.observables.size());
   if (q.stat == "waveform") {
     const double T = problem.loaded.settings.cardiac_period;
     for (std::size_t k = 0; k < q.times.size(); ++k) {
       if (q.times[k] < 0.0 || q.times[k] > T)
         r.fail(place.time(k), "must lie in the cardiac cycle [0, " + io::format_number(T) + "] s");
-      if (k > 0 && !(q.times[k] > q.times[k - 1])) r.fail(place.time(k), "times must be strictly increasing");
+      if (k > 0 && !(q.times[k] > q.times[k - 1]))
+        r.fail(place.time(k), "times must be strictly increasing");
       cfg.observables.push_back({v, lpn::Statistic::kAt, q.times[k]});
-      cfg.observable_names.push_back("waveform:" + q.variable + "@" + io::format_number(q.times[k]));
+      cfg.observable_names.push_back("waveform:" + q.variable + "@" +
+                                     io::format_number(q.times[k]));
     }
   } else {
     lpn::Statistic s = lpn::Statistic::kMean;
-    if (q.stat == "min") s = lpn::Statistic::kMin;
-    else if (q.stat == "max") s = lpn::Statistic::kMax;
-    else if (q.stat != "mean") r.fail(place.field("stat"), "must be \"min\", \"max\", \"mean\" or \"waveform\"");
+    if (q.stat == "min")
+      s = lpn::Statistic::kMin;
+    else if (q.stat == "max")
+      s = lpn::Statistic::kMax;
+    else if (q.stat != "mean")
+      r.fail(place.field("stat"), "must be \"min\", \"max\", \"mean\" or \"waveform\"");
     cfg.observables.push_back({v, s, 0.0});
     cfg.observable_names.push_back(q.stat + ":" + q.variable);
   }
   for (std::size_t k = static_cast<std::size_t>(q.first); k < cfg.observables.size(); ++k)
-    if (!seen.insert(cfg.observable_names[k]).second) r.fail(path, cfg.observable_names[k] + " is observed twice");
+    if (!seen.insert(cfg.observable_names[k]).second)
+      r.fail(path, cfg.observable_names[k] + " is observed twice");
   cfg.quantities.push_back(std::move(q));
 }
 
 // A quantity's σ: one number, or (waveform) one per time.
-void read_sigma(const Reader& r, const json& s, const std::string& path, std::size_t n, std::vector<double>& out) {
-  std::vector<double> sigma = s.is_array() ? r.numbers(s, path) : std::vector<double>(n, r.number(s, path));
-  if (sigma.size() != n) r.fail(path, "needs one σ per time (" + std::to_string(n) + "), got " + std::to_string(sigma.size()));
+void read_sigma(const Reader& r, const json& s, const std::string& path, std::size_t n,
+                std::vector<double>& out) {
+  std::vector<double> sigma =
+      s.is_array() ? r.numbers(s, path) : std::vector<double>(n, r.number(s, path));
+  if (sigma.size() != n)
+    r.fail(path,
+           "needs one σ per time (" + std::to_string(n) + "), got " + std::to_string(sigma.size()));
   for (std::size_t k = 0; k < n; ++k)
     if (!(sigma[k] > 0.0)) r.fail(s.is_array() ? at(path, k) : path, "σ must be > 0");
   out.insert(out.end(), sigma.begin(), sigma.end());
 }
 
 // One entry of observations.quantities; its given values (NaN where none) go to values.
-void read_quantity(const Reader& r, const json& e, const std::string& path, CalibrationProblem& problem,
-                   std::vector<double>& values, std::set<std::string>& seen) {
+void read_quantity(const Reader& r, const json& e, const std::string& path,
+                   CalibrationProblem& problem, std::vector<double>& values,
+                   std::set<std::string>& seen) {
   r.only_keys(e, path, kQuantityKeys);
   ObservationSpec q;
   q.variable = r.string(e, path, "variable");
   q.stat = e.contains("stat") ? r.string(e, path, "stat") : "mean";
   const bool waveform = q.stat == "waveform";
-  if (waveform) q.times = r.numbers(r.member(e, path, "times"), path + ".times");
-  else if (e.contains("times")) r.fail(path + ".times", "only a \"waveform\" has times");
+  if (waveform)
+    q.times = r.numbers(r.member(e, path, "times"), path + ".times");
+  else if (e.contains("times"))
+    r.fail(path + ".times", "only a \"waveform\" has times");
   if (e.contains(waveform ? "value" : "values"))
-    r.fail(path + (waveform ? ".value" : ".values"), waveform ? "a waveform has \"values\" (one per time)" : "a statistic has one \"value\"");
+    r.fail(path + (waveform ? ".value" : ".values"),
+           waveform ? "a waveform has \"values\" (one per time)" : "a statistic has one \"value\"");
   const std::size_t n = waveform ? q.times.size() : 1;
   if (e.contains(waveform ? "values" : "value")) {
     const std::vector<double> v = waveform ? r.numbers(e.at("values"), path + ".values")
                                            : std::vector<double>{r.number(e, path, "value")};
-    if (v.size() != n) r.fail(path + ".values", "needs one value per time (" + std::to_string(n) + "), got " + std::to_string(v.size()));
+    if (v.size() != n)
+      r.fail(path + ".values", "needs one value per time (" + std::to_string(n) + "), got " +
+                                   std::to_string(v.size()));
     values.insert(values.end(), v.begin(), v.end());
   } else {
     values.insert(values.end(), n, NAN);
   }
   q.sigma_given = e.contains("sigma");
-  if (q.sigma_given) read_sigma(r, e.at("sigma"), path + ".sigma", n, problem.config.sigma);
-  else problem.config.sigma.insert(problem.config.sigma.end(), n, NAN);
+  if (q.sigma_given)
+    read_sigma(r, e.at("sigma"), path + ".sigma", n, problem.config.sigma);
+  else
+    problem.config.sigma.insert(problem.config.sigma.end(), n, NAN);
   add_quantity(r, problem, std::move(q), {path, {}}, seen);
 }
 
 // observations.data: rows grouped into quantities (a variable's waveform rows make one, in order).
-void read_data_file(const std::string& path, CalibrationProblem& problem, std::vector<double>& values,
-                    std::set<std::string>& seen) {
+void read_data_file(const std::string& path, CalibrationProblem& problem,
+                    std::vector<double>& values, std::set<std::string>& seen) {
   const std::vector<io::MeasurementRow> rows = io::read_measurements(path);
   const Reader data(path);
   std::vector<std::pair<ObservationSpec, std::vector<const io::MeasurementRow*>>> groups;
@@ -387,9 +437,11 @@ void read_data_file(const std::string& path, CalibrationProblem& problem, std::v
     if (!waveform && row.stat != "min" && row.stat != "max" && row.stat != "mean")
       data.fail(where + ", column stat", "must be \"min\", \"max\", \"mean\" or \"waveform\"");
     if (waveform == std::isnan(row.time))
-      data.fail(where + ", column time", waveform ? "a waveform row needs its time" : "only waveform rows have a time");
+      data.fail(where + ", column time",
+                waveform ? "a waveform row needs its time" : "only waveform rows have a time");
     if (!(row.sigma > 0.0)) data.fail(where + ", column sigma", "σ must be > 0");
-    const auto [it, fresh] = waveform_of.emplace(waveform ? row.variable : std::string(), groups.size());
+    const auto [it, fresh] =
+        waveform_of.emplace(waveform ? row.variable : std::string(), groups.size());
     if (!waveform || fresh) groups.push_back({{row.variable, row.stat, {}, true, 0}, {}});
     auto& group = groups[waveform ? it->second : groups.size() - 1];
     if (waveform) group.first.times.push_back(row.time);
@@ -406,7 +458,8 @@ void read_data_file(const std::string& path, CalibrationProblem& problem, std::v
   }
 }
 
-// Default: min and max inlet pressure, mean flow into every outlet (RCR outlets in the object form).
+// Default: min and max inlet pressure, mean flow into every outlet (RCR outlets in the object
+// form).
 void default_quantities(const Reader& r, CalibrationProblem& problem, std::vector<double>& values,
                         std::set<std::string>& seen) {
   const lpn::Model& model = *problem.loaded.model;
@@ -416,14 +469,17 @@ void default_quantities(const Reader& r, CalibrationProblem& problem, std::vecto
     if (up >= 0 && model.category(up) == lpn::Category::kBoundaryCondition) inlet = node;
   }
   if (inlet < 0) r.fail("observations", "the model has no inlet boundary condition");
-  const std::string p_in = model.variable_names()[static_cast<std::size_t>(model.node_pressure(inlet))];
+  const std::string p_in =
+      model.variable_names()[static_cast<std::size_t>(model.node_pressure(inlet))];
   std::vector<std::string> flows;
   const bool rcr_only = problem.config.kind != "list";
   for (int i = 0; i < model.num_elements(); ++i) {
     const lpn::Element& e = model.element(i);
     if (model.category(i) != lpn::Category::kBoundaryCondition || e.inlet_nodes().empty()) continue;
-    if (rcr_only && problem.loaded.network.blocks[static_cast<std::size_t>(i)].type != "RCR") continue;
-    flows.push_back(model.variable_names()[static_cast<std::size_t>(model.node_flow(e.inlet_nodes()[0]))]);
+    if (rcr_only && problem.loaded.network.blocks[static_cast<std::size_t>(i)].type != "RCR")
+      continue;
+    flows.push_back(
+        model.variable_names()[static_cast<std::size_t>(model.node_flow(e.inlet_nodes()[0]))]);
   }
   std::vector<ObservationSpec> qs = {{p_in, "min", {}, false, 0}, {p_in, "max", {}, false, 0}};
   for (const auto& f : flows) qs.push_back({f, "mean", {}, false, 0});
@@ -435,13 +491,16 @@ void default_quantities(const Reader& r, CalibrationProblem& problem, std::vecto
 }
 
 // The observed values: per quantity, observations.values (flat), or from_model.
-void read_values(const Reader& r, const json& obs, CalibrationProblem& problem, std::vector<double>& given) {
+void read_values(const Reader& r, const json& obs, CalibrationProblem& problem,
+                 std::vector<double>& given) {
   auto& cfg = problem.config;
   const std::size_t m = cfg.observables.size();
-  const bool any_given = std::any_of(given.begin(), given.end(), [](double v) { return !std::isnan(v); });
+  const bool any_given =
+      std::any_of(given.begin(), given.end(), [](double v) { return !std::isnan(v); });
   if (cfg.from_model) {
     if (obs.contains("values") || any_given)
-      r.fail(obs.contains("values") ? "observations.values" : "observations", "give either observed values or from_model, not both");
+      r.fail(obs.contains("values") ? "observations.values" : "observations",
+             "give either observed values or from_model, not both");
     cfg.values.assign(m, 0.0);
     return;
   }
@@ -449,16 +508,21 @@ void read_values(const Reader& r, const json& obs, CalibrationProblem& problem, 
     if (any_given) r.fail("observations.values", "the quantities carry their own values");
     const json& vs = obs.at("values");
     if (!vs.is_array() || vs.size() != m)
-      r.fail("observations.values", "needs " + std::to_string(m) + " values (one per observed value), got " +
+      r.fail("observations.values", "needs " + std::to_string(m) +
+                                        " values (one per observed value), got " +
                                         std::to_string(vs.is_array() ? vs.size() : 0));
-    for (std::size_t k = 0; k < m; ++k) cfg.values.push_back(r.number(vs[k], at("observations.values", k)));
+    for (std::size_t k = 0; k < m; ++k)
+      cfg.values.push_back(r.number(vs[k], at("observations.values", k)));
     return;
   }
   for (std::size_t k = 0; k < cfg.quantities.size(); ++k)
     if (std::isnan(given[static_cast<std::size_t>(cfg.quantities[k].first)]))
-      r.fail(obs.contains("quantities") ? at("observations.quantities", k) + (cfg.quantities[k].stat == "waveform" ? ".values" : ".value")
-                                        : "observations.values",
-             "missing observed value: give the quantities' values (with sigma), observations.values or from_model");
+      r.fail(obs.contains("quantities")
+                 ? at("observations.quantities", k) +
+                       (cfg.quantities[k].stat == "waveform" ? ".values" : ".value")
+                 : "observations.values",
+             "missing observed value: give the quantities' values (with sigma), "
+             "observations.values or from_model");
   cfg.values = given;
 }
 
@@ -481,11 +545,14 @@ void read_observations(const Reader& r, const json& obs, CalibrationProblem& pro
   if (!(cfg.snr > 0.0)) r.fail("observations.snr", "must be > 0");
   std::vector<double> given;
   std::set<std::string> seen;
-  if (obs.contains("quantities") && obs.contains("data")) r.fail("observations.data", "give either quantities or a data file, not both");
+  if (obs.contains("quantities") && obs.contains("data"))
+    r.fail("observations.data", "give either quantities or a data file, not both");
   if (obs.contains("quantities")) {
     const json& qs = obs.at("quantities");
-    if (!qs.is_array() || qs.empty()) r.fail("observations.quantities", "must be a non-empty array");
-    for (std::size_t k = 0; k < qs.size(); ++k) read_quantity(r, qs[k], at("observations.quantities", k), problem, given, seen);
+    if (!qs.is_array() || qs.empty())
+      r.fail("observations.quantities", "must be a non-empty array");
+    for (std::size_t k = 0; k < qs.size(); ++k)
+      read_quantity(r, qs[k], at("observations.quantities", k), problem, given, seen);
   } else if (obs.contains("data")) {
     cfg.data_file_written = r.string(obs.at("data"), "observations.data");
     read_data_file(resolve_path(cfg.file, cfg.data_file_written), problem, given, seen);
@@ -498,7 +565,8 @@ void read_observations(const Reader& r, const json& obs, CalibrationProblem& pro
 // ---- smc ----
 
 // A coarse-grid step factor (smc.delayed_acceptance, smc.two_grid): "auto" or true, false/0 (off)
-// or k ≥ 2, the coarse grid keeping ≥ 10 steps. Auto: k = min(16, steps per cycle / 50), off below 2.
+// or k ≥ 2, the coarse grid keeping ≥ 10 steps. Auto: k = min(16, steps per cycle / 50), off
+// below 2.
 int read_grid_factor(const Reader& r, const json& sm, const std::string& key, int steps) {
   constexpr int kAutoFactor = 16, kAutoMinSteps = 50, kMinSteps = 10;
   int k = std::min(kAutoFactor, steps / kAutoMinSteps);
@@ -523,7 +591,8 @@ int read_grid_factor(const Reader& r, const json& sm, const std::string& key, in
 // A seed: an integer in [0, 2^64), as a JSON integer or an integral number up to 2^53.
 std::uint64_t read_seed(const Reader& r, const json& v) {
   if (v.is_number_unsigned()) return v.get<std::uint64_t>();
-  if (v.is_number_integer() && v.get<std::int64_t>() >= 0) return static_cast<std::uint64_t>(v.get<std::int64_t>());
+  if (v.is_number_integer() && v.get<std::int64_t>() >= 0)
+    return static_cast<std::uint64_t>(v.get<std::int64_t>());
   const double x = v.is_number() ? v.get<double>() : -1.0;
   if (!(x >= 0.0 && x <= 9007199254740992.0 && std::floor(x) == x))
     r.fail("smc.seed", "must be a non-negative integer");
@@ -536,12 +605,15 @@ void read_sampler_options(const Reader& r, const json& sm, smc::SmcOptions& o) {
   if (sm.contains("resampling") &&
       !smc::parse_resampling_scheme(r.string(sm.at("resampling"), "smc.resampling"), &o.resampling))
     r.fail("smc.resampling", "must be systematic, stratified, multinomial or residual");
-  if (sm.contains("kernel") && !smc::parse_kernel_type(r.string(sm.at("kernel"), "smc.kernel"), &o.kernel))
+  if (sm.contains("kernel") &&
+      !smc::parse_kernel_type(r.string(sm.at("kernel"), "smc.kernel"), &o.kernel))
     r.fail("smc.kernel", "unknown kernel '" + sm.at("kernel").dump() + "'");
   if (sm.contains("mcmc_steps")) {
     const json& m = sm.at("mcmc_steps");
-    if (m.is_string() && m.get<std::string>() == "adaptive") o.mcmc_steps = 0;
-    else o.mcmc_steps = r.integer(m, "smc.mcmc_steps", 1);
+    if (m.is_string() && m.get<std::string>() == "adaptive")
+      o.mcmc_steps = 0;
+    else
+      o.mcmc_steps = r.integer(m, "smc.mcmc_steps", 1);
   }
   if (sm.contains("seed")) o.seed = read_seed(r, sm.at("seed"));
 }
@@ -557,10 +629,12 @@ void read_smc(const Reader& r, const json& sm, CalibrationProblem& problem, int 
   cfg.delayed_acceptance = read_grid_factor(r, sm, "delayed_acceptance", steps);
   cfg.surrogate_tempering = r.boolean(sm, "smc", "surrogate_tempering", cfg.delayed_acceptance > 0);
   if (cfg.surrogate_tempering && cfg.delayed_acceptance == 0)
-    r.fail("smc.surrogate_tempering", "needs the surrogate of smc.delayed_acceptance, which is off");
+    r.fail("smc.surrogate_tempering",
+           "needs the surrogate of smc.delayed_acceptance, which is off");
   o.surrogate_tempering = cfg.surrogate_tempering;
   o.threads = threads > 0 ? threads : 0;
-  if (sm.contains("threads") && threads <= 0) o.threads = r.integer(sm.at("threads"), "smc.threads", 0);
+  if (sm.contains("threads") && threads <= 0)
+    o.threads = r.integer(sm.at("threads"), "smc.threads", 0);
   std::string why;
   if (!o.validate(&why)) r.fail("smc", why);
 }
@@ -576,9 +650,13 @@ json parameters_json(const CalibrationConfig& cfg) {
   }
   json list = json::array();
   for (const auto& p : cfg.parameters) {
-    json e = {{"name", p.element_parameter}, {"transform", p.transform}, {"prior", marginal_json(p.prior)}};
-    if (p.blocks.size() == 1) e["block"] = p.blocks[0];
-    else e["blocks"] = p.blocks;
+    json e = {{"name", p.element_parameter},
+              {"transform", p.transform},
+              {"prior", marginal_json(p.prior)}};
+    if (p.blocks.size() == 1)
+      e["block"] = p.blocks[0];
+    else
+      e["blocks"] = p.blocks;
     list.push_back(e);
   }
   return list;
@@ -602,9 +680,12 @@ CalibrationProblem read_calibration_problem(const json& cfg, const std::string& 
   c.model_path = resolve_path(file, c.model_written);
   problem.loaded = io::load_model_file(c.model_path);
   const json params = cfg.contains("parameters") ? cfg.at("parameters") : json::object();
-  if (params.is_array()) read_list_parameters(r, params, problem);
-  else read_object_parameters(r, params, problem);
-  read_observations(r, cfg.contains("observations") ? cfg.at("observations") : json::object(), problem);
+  if (params.is_array())
+    read_list_parameters(r, params, problem);
+  else
+    read_object_parameters(r, params, problem);
+  read_observations(r, cfg.contains("observations") ? cfg.at("observations") : json::object(),
+                    problem);
   read_smc(r, cfg.contains("smc") ? cfg.at("smc") : json::object(), problem, threads);
   if (cfg.contains("output")) c.output = r.string(cfg.at("output"), "output");
   c.output_written = c.output;
@@ -631,20 +712,26 @@ json resolved_config(const CalibrationConfig& cfg) {
   }
   json from_model = cfg.from_model;
   if (!cfg.data_model_written.empty()) from_model = cfg.data_model_written;
-  json observations = {{"quantities", quantities}, {"values", cfg.values}, {"from_model", from_model}, {"snr", cfg.snr}};
+  json observations = {{"quantities", quantities},
+                       {"values", cfg.values},
+                       {"from_model", from_model},
+                       {"snr", cfg.snr}};
   if (!cfg.data_file_written.empty()) observations["data"] = cfg.data_file_written;
   const auto& o = cfg.smc;
   return {{"model", cfg.model_written},
           {"parameters", parameters_json(cfg)},
           {"observations", observations},
-          {"smc", {{"particles", o.particles}, {"ess_target", o.ess_target},
-                   {"resampling", std::string(smc::to_string(o.resampling))},
-                   {"kernel", std::string(smc::to_string(o.kernel))},
-                   {"mcmc_steps", o.mcmc_steps == 0 ? json("adaptive") : json(o.mcmc_steps)},
-                   {"seed", o.seed}, {"warm_start", cfg.warm_start},
-                   {"delayed_acceptance", cfg.delayed_acceptance},
-                   {"two_grid", cfg.two_grid},
-                   {"surrogate_tempering", cfg.surrogate_tempering}}},
+          {"smc",
+           {{"particles", o.particles},
+            {"ess_target", o.ess_target},
+            {"resampling", std::string(smc::to_string(o.resampling))},
+            {"kernel", std::string(smc::to_string(o.kernel))},
+            {"mcmc_steps", o.mcmc_steps == 0 ? json("adaptive") : json(o.mcmc_steps)},
+            {"seed", o.seed},
+            {"warm_start", cfg.warm_start},
+            {"delayed_acceptance", cfg.delayed_acceptance},
+            {"two_grid", cfg.two_grid},
+            {"surrogate_tempering", cfg.surrogate_tempering}}},
           {"output", cfg.output_written}};
 }
 

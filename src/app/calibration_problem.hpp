@@ -12,11 +12,10 @@
 // CSV file, io/measurements.hpp), and "values", "snr", "from_model" as before; a quantity
 // without sigma has σ = |y|/√SNR.
 #include <cmath>
+#include <nlohmann/json.hpp>
 #include <set>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 #include "app/parameter_map.hpp"
 #include "io/svzerod_model.hpp"
@@ -27,32 +26,36 @@
 namespace kessel::app {
 
 // The keys of each config section (the one list of each).
-inline const std::set<std::string> kCalibrateKeys = {"model", "parameters", "observations", "smc", "output"};
+inline const std::set<std::string> kCalibrateKeys = {"model", "parameters", "observations", "smc",
+                                                     "output"};
 inline const std::set<std::string> kParameterObjectKeys = {"kind", "groups", "prior"};
-inline const std::set<std::string> kParameterKeys = {"block", "blocks", "name", "transform", "prior"};
-inline const std::set<std::string> kObservationKeys = {"quantities", "data", "values", "from_model", "snr"};
-inline const std::set<std::string> kQuantityKeys = {"variable", "stat", "value", "values", "sigma", "times"};
-inline const std::set<std::string> kSmcKeys = {"particles", "ess_target", "resampling", "kernel",
-                                               "mcmc_steps", "seed", "threads", "warm_start",
-                                               "delayed_acceptance", "two_grid",
-                                               "surrogate_tempering"};
+inline const std::set<std::string> kParameterKeys = {"block", "blocks", "name", "transform",
+                                                     "prior"};
+inline const std::set<std::string> kObservationKeys = {"quantities", "data", "values", "from_model",
+                                                       "snr"};
+inline const std::set<std::string> kQuantityKeys = {"variable", "stat",  "value",
+                                                    "values",   "sigma", "times"};
+inline const std::set<std::string> kSmcKeys = {
+    "particles", "ess_target", "resampling",         "kernel",   "mcmc_steps",         "seed",
+    "threads",   "warm_start", "delayed_acceptance", "two_grid", "surrogate_tempering"};
 
 // One θ_k.
 struct CalibrationParameter {
-  std::string name;                // in the posterior: "RCR_0.Rp", "RCR_1+RCR_2.Rd"; object form "RCR_0"
+  std::string name;  // in the posterior: "RCR_0.Rp", "RCR_1+RCR_2.Rd"; object form "RCR_0"
   std::vector<std::string> blocks;
-  std::string element_parameter;   // as the model file spells it ("Rp", "R_poiseuille[1]"), or "Rp+Rd"
-  std::string transform;           // "identity" | "log" | "log_scale"
+  std::string
+      element_parameter;  // as the model file spells it ("Rp", "R_poiseuille[1]"), or "Rp+Rd"
+  std::string transform;  // "identity" | "log" | "log_scale"
   smc::Marginal prior;
 };
 
 // One observed quantity: a statistic of a variable over the last cycle, or its waveform.
 struct ObservationSpec {
   std::string variable;
-  std::string stat;            // "min" | "max" | "mean" | "waveform"
-  std::vector<double> times;   // waveform: seconds from the cycle's start, increasing, in [0, T]
-  bool sigma_given = false;    // else σ = |y|/√SNR
-  int first = 0;               // its first entry in the flat observable list
+  std::string stat;           // "min" | "max" | "mean" | "waveform"
+  std::vector<double> times;  // waveform: seconds from the cycle's start, increasing, in [0, T]
+  bool sigma_given = false;   // else σ = |y|/√SNR
+  int first = 0;              // its first entry in the flat observable list
   int size() const { return stat == "waveform" ? static_cast<int>(times.size()) : 1; }
 };
 
@@ -73,7 +76,8 @@ struct CalibrationConfig {
   bool from_model = false;
   double snr = 100.0;
   smc::SmcOptions smc;
-  bool warm_start = false;  // smc.warm_start: MCMC proposals start from their parent's periodic state
+  bool warm_start =
+      false;  // smc.warm_start: MCMC proposals start from their parent's periodic state
   // smc.delayed_acceptance: the surrogate ℓ̃ takes every k-th time step of the file's grid; 0 =
   // off. "auto" or true (default): k = min(16, steps per cycle / 50), off below 2.
   int delayed_acceptance = 0;
@@ -84,7 +88,7 @@ struct CalibrationConfig {
   // bridges to ℓ at ζ = 1 (smc/sampler.hpp, multifidelity tempering).
   bool surrogate_tempering = false;
   std::string output = "posterior.h5";  // resolved
-  std::string output_written;            // as written (or the default)
+  std::string output_written;           // as written (or the default)
 };
 
 struct CalibrationProblem {
@@ -94,7 +98,8 @@ struct CalibrationProblem {
 };
 
 // Parses and checks a config and loads its model (threads: --threads, 0 = from the config).
-CalibrationProblem read_calibration_problem(const nlohmann::json& config, const std::string& file, int threads);
+CalibrationProblem read_calibration_problem(const nlohmann::json& config, const std::string& file,
+                                            int threads);
 
 // The product prior of the parameters' marginals.
 smc::IndependentPrior make_prior(const CalibrationConfig& config);

@@ -9,6 +9,8 @@
 #include <optional>
 #include <sstream>
 
+#include <nlohmann/json.hpp>
+
 #include "app/signals.hpp"
 #include "io/csv_output.hpp"
 #include "io/input_error.hpp"
@@ -135,11 +137,14 @@ io::PosteriorData posterior_data(const WindkesselCalibration& problem, const smc
   out.particle_theta = cloud.theta;
   out.particle_log_weight = cloud.log_weight;
   out.particle_log_likelihood = cloud.log_likelihood;
+  out.particle_log_prior = cloud.log_prior;
   out.config = problem.resolved().dump();
   out.seed = static_cast<std::int64_t>(cfg.smc.seed);
   out.log_evidence = result.log_evidence();
   out.attributes["snr"] = cfg.snr;
   out.attributes["synthetic_data"] = std::string(cfg.from_model ? "true" : "false");
+  // θ behind synthetic data, as JSON text (null where the data model has no value), for plots.
+  if (cfg.from_model) out.attributes["truth"] = nlohmann::json(problem.truth()).dump();
   return out;
 }
 

@@ -2,7 +2,9 @@
 // One SMC calibration run with its outputs (paper section 3.2): the sampler on a
 // WindkesselCalibration, a progress line per tempering stage, the posterior HDF5 file, the MAP
 // and posterior-mean models, and the summary table. Shared by `kessel calibrate` and the two SMC
-// stages of `kessel pipeline`.
+// stages of `kessel pipeline`. Root attributes of the file besides io/posterior_file.hpp's: snr,
+// synthetic_data ("true" | "false"), truth (synthetic data only: θ behind the data as a JSON
+// array, null where the data model has no value), then CalibrationRunOptions::attributes.
 //
 // Checkpoints: with a checkpoint path, the state is written after every completed stage
 // (io/smc_checkpoint.hpp); an existing checkpoint of the same identity is resumed, one of

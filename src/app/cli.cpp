@@ -9,7 +9,9 @@
 #include "io/svzerod_model.hpp"
 #include "app/optimize_command.hpp"
 #include "app/calibrate_command.hpp"
+#include "app/help.hpp"
 #include "app/pipeline_command.hpp"
+#include "app/report_command.hpp"
 #include "lpn/workspace.hpp"
 
 namespace kessel::app {
@@ -28,6 +30,10 @@ usage:
                                          the two-run method: SMC on the geometric model,
                                          high-fidelity run at the MAP, 0D optimization,
                                          SMC on the optimized model (resumable)
+  kessel report POSTERIOR.h5|WORKDIR [--out DIR]
+                                         HTML report with plots of a posterior file or a
+                                         pipeline work folder (report.html + report/*.png)
+  kessel COMMAND --help                  the command's options and config keys
   kessel --help | --version
 
 exit codes: 0 done, 1 numerical failure, 2 bad input or config, 75 stopped and resumable
@@ -42,9 +48,22 @@ void print_warnings(const std::vector<std::string>& warnings) {
     std::cerr << "kessel: warning: ... and " << warnings.size() - kShown << " more like these\n";
 }
 
+constexpr const char* kSimulateUsage = "usage: kessel simulate MODEL.json OUT.csv";
+
+std::string simulate_help() {
+  return std::string(kSimulateUsage) +
+         "\n\n"
+         "A forward 0D simulation of an svZeroDSolver model file, writing the CSV svZeroDSolver\n"
+         "writes (values as %.16e).\n\n"
+         "MODEL.json: svZeroDSolver's input format — boundary_conditions, vessels, junctions and\n"
+         "simulation_parameters (number_of_cardiac_cycles, number_of_time_pts_per_cardiac_cycle,\n"
+         "output_variable_based, output_mean_only, output_all_cycles, output_derivative, ...).\n" +
+         kExitCodesHelp + "reference: docs/simulate.md\n";
+}
+
 int simulate_command(int argc, char** argv) {
   if (argc != 4) {
-    std::cerr << "usage: kessel simulate MODEL.json OUT.csv\n";
+    std::cerr << kSimulateUsage << "\n";
     return kExitBadInput;
   }
   const io::LoadedModel loaded = io::load_model_file(argv[2]);
@@ -61,6 +80,18 @@ int simulate_command(int argc, char** argv) {
   return kExitOk;
 }
 
+struct Command {
+  const char* name;
+  int (*run)(int, char**);
+  std::string (*help)();
+};
+
+constexpr Command kCommands[] = {{"simulate", simulate_command, simulate_help},
+                                 {"optimize", optimize_command, optimize_help},
+                                 {"calibrate", calibrate_command, calibrate_help},
+                                 {"pipeline", pipeline_command, pipeline_help},
+                                 {"report", report_command, report_help}};
+
 }  // namespace
 
 int run_cli(int argc, char** argv) {
@@ -74,10 +105,12 @@ int run_cli(int argc, char** argv) {
   }
   const std::string command = argv[1];
   try {
-    if (command == "simulate") return simulate_command(argc, argv);
-    if (command == "optimize") return optimize_command(argc, argv);
-    if (command == "calibrate") return calibrate_command(argc, argv);
-    if (command == "pipeline") return pipeline_command(argc, argv);
+    for (const Command& c : kCommands) {
+      if (command != c.name) continue;
+      if (!wants_help(argc, argv)) return c.run(argc, argv);
+      std::cout << c.help();
+      return kExitOk;
+    }
   } catch (const io::InputError& e) {
     std::cerr << "kessel: " << e.what() << "\n";
     return kExitBadInput;

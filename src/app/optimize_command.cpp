@@ -8,6 +8,7 @@
 #include <set>
 
 #include "app/cli.hpp"
+#include "app/help.hpp"
 #include "app/lpn_least_squares.hpp"
 #include "io/csv_output.hpp"
 #include "io/input_error.hpp"
@@ -21,6 +22,8 @@ namespace kessel::app {
 using nlohmann::json;
 
 namespace {
+
+constexpr const char* kOptimizeUsage = "usage: kessel optimize INPUT.json OUTPUT.json";
 
 const std::set<std::string> kParameterNames = {"R_poiseuille", "C", "L", "stenosis_coefficient"};
 
@@ -88,6 +91,7 @@ Config read_config(const Input& in, const json& cp, const std::string& base) {
   for (const auto& [key, v] : cp.items()) {
     const std::string path = base + "." + key;
     if (!key.empty() && key[0] == '_') continue;
+    if (!kCalibrationParameterKeys.count(key)) in.fail(path, "unknown calibration parameter");
     if (key == "tolerance_gradient")
       c.lm.gradient_tolerance = in.number(v, path, 0.0);
     else if (key == "tolerance_increment")
@@ -491,9 +495,23 @@ OptimizeOutcome optimize_document(const json& input, const std::string& file,
   return outcome;
 }
 
+std::string optimize_help() {
+  return std::string(kOptimizeUsage) +
+         "\n\n"
+         "Levenberg-Marquardt fit of every vessel and junction parameter of a 0D model to\n"
+         "trajectories (paper section 2.4), svZeroDCalibrator-compatible; OUTPUT.json is the\n"
+         "optimized model, the fit's summary under \"" + kOptimizationSummaryKey + "\".\n\n"
+         "INPUT.json: an svZeroDSolver model (vessels, junctions, boundary_conditions,\n"
+         "simulation_parameters) plus\n"
+         "  y               variable name -> samples over one cardiac cycle\n"
+         "  dy              (optional) their time derivatives; else from a periodic spline of y\n" +
+         key_line("calibration_parameters", kCalibrationParameterKeys) +
+         kExitCodesHelp + "reference: src/optim/README.md\n";
+}
+
 int optimize_command(int argc, char** argv) {
   if (argc != 4) {
-    std::cerr << "usage: kessel optimize INPUT.json OUTPUT.json\n";
+    std::cerr << kOptimizeUsage << "\n";
     return kExitBadInput;
   }
   const json input = io::read_json_file(argv[2]);

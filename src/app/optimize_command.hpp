@@ -18,6 +18,7 @@
 // one); every vessel and junction must be of a type that has a parameter Jacobian.
 // Bad input throws io::InputError naming the JSON path (the CLI prints it, exit 2).
 #include <nlohmann/json.hpp>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -26,6 +27,12 @@
 namespace kessel::app {
 
 inline constexpr const char* kOptimizationSummaryKey = "_kessel_optimization";
+
+// The keys of calibration_parameters (the one list; keys starting with '_' are ignored).
+inline const std::set<std::string> kCalibrationParameterKeys = {
+    "tolerance_gradient", "tolerance_increment", "maximum_iterations", "initial_damping_factor",
+    "calibrate_stenosis_coefficient", "set_capacitance_to_zero", "calibrate", "step_control",
+    "column_scaling", "row_scaling", "nonnegative", "number_of_samples", "sample_layout"};
 
 struct OptimizeOutcome {
   optim::LmSummary summary;
@@ -48,5 +55,6 @@ void validate_calibration_parameters(const nlohmann::json& parameters, const std
 // argv[1] == "optimize", argv[2] = INPUT, argv[3] = OUTPUT. Returns kExitOk, kExitNumerical
 // (nothing written) or kExitBadInput (usage); throws io::InputError for bad input.
 int optimize_command(int argc, char** argv);
+std::string optimize_help();  // the text of `kessel optimize --help`
 
 }  // namespace kessel::app

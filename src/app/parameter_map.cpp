@@ -54,7 +54,8 @@ ParameterMap::ParameterMap(const lpn::Model& model, std::vector<ParameterTarget>
     : model_(model), targets_(std::move(targets)) {
   for (const auto& t : targets_)
     KESSEL_CHECK(t.transform != nullptr && !t.indices.empty() &&
-                 (!t.total_resistance || (t.C.size() == t.indices.size() && t.Rd.size() == t.indices.size())));
+                 (!t.total_resistance ||
+                  (t.C.size() == t.indices.size() && t.Rd.size() == t.indices.size())));
 }
 
 // Section 3.2.1 for "Rp+Rd": Rp and Rd scaled alike, C = τ/Rd with τ = Rd·C at the file's values.
@@ -86,12 +87,14 @@ std::vector<double> ParameterMap::file_theta() const {
   return theta;
 }
 
-bool ParameterMap::theta_in(const lpn::Model& other, std::vector<double>& theta, std::string* missing) const {
+bool ParameterMap::theta_in(const lpn::Model& other, std::vector<double>& theta,
+                            std::string* missing) const {
   const auto& names = model_.parameter_names();
   const auto& file = model_.default_parameters();
   const auto& other_names = other.parameter_names();
   const auto value_in_other = [&](int i, double* v) {
-    const auto it = std::find(other_names.begin(), other_names.end(), names[static_cast<std::size_t>(i)]);
+    const auto it =
+        std::find(other_names.begin(), other_names.end(), names[static_cast<std::size_t>(i)]);
     if (it == other_names.end()) {
       if (missing != nullptr) *missing = names[static_cast<std::size_t>(i)];
       return false;

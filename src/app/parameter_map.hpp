@@ -34,9 +34,9 @@ const char* transform_names();
 
 // One calibrated θ_k as the config states it (already checked against the model).
 struct ParameterTarget {
-  std::vector<int> indices;      // the parameter-vector entry moved in each block (Rp for "Rp+Rd")
-  bool total_resistance = false; // "Rp+Rd": indices are Rp; C and Rd follow (header)
-  std::vector<int> C, Rd;        // total_resistance only: the blocks' C and Rd entries
+  std::vector<int> indices;       // the parameter-vector entry moved in each block (Rp for "Rp+Rd")
+  bool total_resistance = false;  // "Rp+Rd": indices are Rp; C and Rd follow (header)
+  std::vector<int> C, Rd;         // total_resistance only: the blocks' C and Rd entries
   const Transform* transform = nullptr;
 };
 

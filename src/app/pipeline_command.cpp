@@ -12,11 +12,14 @@
 #include <filesystem>
 #include <iostream>
 
+#include "app/calibration_problem.hpp"
 #include "app/calibration_run.hpp"
 #include "app/cli.hpp"
+#include "app/help.hpp"
 #include "app/high_fidelity.hpp"
 #include "app/optimize_command.hpp"
 #include "app/pipeline_config.hpp"
+#include "app/report_command.hpp"
 #include "app/signals.hpp"
 #include "io/csv_output.hpp"
 #include "io/hash.hpp"
@@ -129,10 +132,11 @@ int smc_stage(const Context& c, int run, const std::string& model_bytes, Log& co
   const fs::path dir = c.stage(run == 0 ? 0 : 3);
   const json config = run_config(c.cfg, run);
   const std::string config_text = config.dump(2) + "\n";
-  const std::string data = (c.cfg.data_model_path.empty() ? "" : io::read_file_bytes(c.cfg.data_model_path)) +
-                           (c.cfg.data_file_path.empty() ? "" : io::read_file_bytes(c.cfg.data_file_path));
+  const std::string data = c.cfg.data_model_path.empty() ? "" : io::read_file_bytes(c.cfg.data_model_path);
+  const std::string measurements = c.cfg.data_file_path.empty() ? "" : io::read_file_bytes(c.cfg.data_file_path);
   // Run 2's file records the high-fidelity mode; run 1 does not depend on it.
-  const std::string identity = identity_of({config_text, model_bytes, data, run == 1 ? c.cfg.hf_mode : ""});
+  const std::string identity =
+      identity_of({config_text, model_bytes, data + measurements, run == 1 ? c.cfg.hf_mode : ""});
   if (stage_done(dir, identity, {"posterior.h5", "posterior_map.json", "posterior_mean.json"})) {
     console.print("[%s] unchanged, skipped\n", kStageNames[run == 0 ? 0 : 3]);
     return kExitOk;
@@ -436,7 +440,57 @@ void print_summary(const Context& c, Log& console) {
                   percent(errors.at(m).at("epsilon_P_max")), percent(errors.at(m).at("epsilon_Q_max")));
 }
 
+// The report is redone when a stage's record or output is newer than it: a rerun that skips
+// every stage costs nothing more.
+bool report_is_current(const Context& c) {
+  std::error_code ec;
+  const auto report = fs::last_write_time(c.workdir / "report.html", ec);
+  if (ec) return false;
+  for (int k = 0; k < 4; ++k)
+    for (const char* file : {"stage.json", "posterior.h5", "errors.json"}) {
+      const auto t = fs::last_write_time(c.stage(k) / file, ec);
+      if (!ec && t > report) return false;
+    }
+  return true;
+}
+
+// The results are complete without the report: a missing Python or matplotlib is a note.
+void write_pipeline_report(const Context& c, Log& console) {
+  const std::string page = (c.workdir / "report.html").string();
+  if (report_is_current(c)) {
+    console.print("  report: %s (up to date)\n", page.c_str());
+    return;
+  }
+  const ReportOutcome r = write_report(c.workdir.string(), c.workdir.string());
+  if (r.status == ReportStatus::kDone) return;
+  console.warn("kessel: note: no report written%s%s; the pipeline's results are complete "
+               "(`kessel report %s` writes it later)\n",
+               r.message.empty() ? "" : ": ", r.message.c_str(), c.workdir.string().c_str());
+}
+
 }  // namespace
+
+std::string pipeline_help() {
+  return std::string(kUsage) +
+         "\n\n"
+         "The paper's method end to end, one folder of DIR per stage: 1-smc-geometric (SMC on the\n"
+         "geometric 0D model), 2-high-fidelity (the simulation at the MAP: external 3D job, a\n"
+         "command, or a 0D surrogate), 3-optimization (Levenberg-Marquardt of the 0D model to it),\n"
+         "4-smc-optimized (SMC on the optimized model); then DIR/report.html. A rerun skips finished\n"
+         "stages; the SMC stages checkpoint and resume. Paths are relative to the config file.\n\n"
+         "options:\n"
+         "  --workdir DIR  the work folder (created; it belongs to this config from then on)\n"
+         "  --threads N    worker threads, 0 = all cores (default: smc.threads)\n\n"
+         "CONFIG.json keys:\n" +
+         key_line("top level", kPipelineKeys) +
+         key_line("high_fidelity", kHighFidelityKeys, "{", "}: mode external | command | surrogate") +
+         key_line("optimization", kCalibrationParameterKeys) +
+         key_line("smc", kSmcKeys) +
+         key_line("smc_geometric, smc_optimized", {"per-run overrides of smc (the optimized run's seed: the geometric's + 1)"}) +
+         problem_keys_help() + kExitCodesHelp +
+         "reference: docs/pipeline.md; parameters and observations: docs/calibrate.md; the report:\n"
+         "docs/report.md\n";
+}
 
 int pipeline_command(int argc, char** argv) {
   const Context c = parse_arguments(argc, argv);
@@ -463,6 +517,7 @@ int pipeline_command(int argc, char** argv) {
   const std::string optimized = io::read_file_bytes((c.stage(2) / "optimized_model.json").string());
   if (const int rc = smc_stage(c, 1, optimized, console); rc != kExitOk) return rc;
   print_summary(c, console);
+  write_pipeline_report(c, console);
   return kExitOk;
 }
 

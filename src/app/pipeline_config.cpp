@@ -57,7 +57,7 @@ void read_high_fidelity(const json& doc, PipelineConfig& c) {
   if (!doc.contains("high_fidelity"))
     throw io::InputError(c.file, "high_fidelity", "missing required stage setting (mode external, command or surrogate)");
   c.high_fidelity = doc.at("high_fidelity");
-  require_known_keys(c.high_fidelity, c.file, "high_fidelity", {"mode", "model", "command"});
+  require_known_keys(c.high_fidelity, c.file, "high_fidelity", kHighFidelityKeys);
   c.hf_mode = required_string(c.high_fidelity, "mode", c.file, "high_fidelity");
   if (c.hf_mode == "surrogate") {
     c.hf_model_path = resolve(c.file, required_string(c.high_fidelity, "model", c.file, "high_fidelity"));
@@ -162,8 +162,7 @@ PipelineConfig read_pipeline_config(const std::string& file, int threads) {
   PipelineConfig c;
   c.file = file;
   c.canonical = fs::weakly_canonical(fs::absolute(file)).string();
-  require_known_keys(doc, file, "", {"model", "parameters", "observations", "smc", "smc_geometric",
-                            "smc_optimized", "high_fidelity", "optimization"});
+  require_known_keys(doc, file, "", kPipelineKeys);
   c.model_path = resolve(file, required_string(doc, "model", file, ""));
   read_observations(doc, c);
   read_smc(doc, c);

@@ -11,11 +11,20 @@
 // Paths are relative to the config file. A list of parameters may name boundary conditions only:
 // stage 3 fits every vessel and junction parameter, which stage 4 then cannot also calibrate. Every problem throws io::InputError naming the file and
 // the JSON path; nothing is written before the whole config has been checked.
+#include <set>
 #include <string>
 
 #include <nlohmann/json.hpp>
 
 namespace kessel::app {
+
+// The keys of the config's top level and of high_fidelity (the one list of each); smc,
+// smc_geometric and smc_optimized take kSmcKeys (app/calibration_problem.hpp), optimization
+// kCalibrationParameterKeys (app/optimize_command.hpp).
+inline const std::set<std::string> kPipelineKeys = {"model", "parameters", "observations", "smc",
+                                                    "smc_geometric", "smc_optimized", "high_fidelity",
+                                                    "optimization"};
+inline const std::set<std::string> kHighFidelityKeys = {"mode", "model", "command"};
 
 struct PipelineConfig {
   std::string file;              // as given on the command line

@@ -3,11 +3,10 @@
 // the file, the JSON path and the rule broken. `path` is the value's own path ("smc.seed");
 // the (obj, path, key) forms read obj[key] where obj sits at path.
 #include <cmath>
+#include <nlohmann/json.hpp>
 #include <set>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 #include "io/input_error.hpp"
 #include "io/json_fields.hpp"
@@ -22,7 +21,8 @@ class JsonReader {
   [[noreturn]] void fail(const std::string& path, const std::string& problem) const {
     throw InputError(file_, path, problem);
   }
-  void only_keys(const json& obj, const std::string& path, const std::set<std::string>& keys) const {
+  void only_keys(const json& obj, const std::string& path,
+                 const std::set<std::string>& keys) const {
     require_known_keys(obj, file_, path, keys);
   }
   const json& member(const json& obj, const std::string& path, const char* key) const {
@@ -51,7 +51,8 @@ class JsonReader {
     return number(member(obj, path, key), join(path, key));
   }
   int integer(const json& v, const std::string& path, int min) const {
-    if (!v.is_number_integer() && !(v.is_number() && std::floor(v.get<double>()) == v.get<double>()))
+    if (!v.is_number_integer() &&
+        !(v.is_number() && std::floor(v.get<double>()) == v.get<double>()))
       fail(path, "must be an integer");
     const double x = v.get<double>();
     if (x < min || x > 1e9) fail(path, "must be an integer >= " + std::to_string(min));
@@ -65,7 +66,8 @@ class JsonReader {
   std::vector<double> numbers(const json& v, const std::string& path) const {
     if (!v.is_array() || v.empty()) fail(path, "must be a non-empty array of numbers");
     std::vector<double> out;
-    for (std::size_t k = 0; k < v.size(); ++k) out.push_back(number(v[k], path + "[" + std::to_string(k) + "]"));
+    for (std::size_t k = 0; k < v.size(); ++k)
+      out.push_back(number(v[k], path + "[" + std::to_string(k) + "]"));
     return out;
   }
   const std::string& file() const { return file_; }

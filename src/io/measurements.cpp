@@ -40,7 +40,9 @@ double parse_number(const std::string& text, const std::string& file, const std:
 MeasurementRow parse_row(const std::vector<std::string>& cells, int line, const std::string& file) {
   const std::string at = "line " + std::to_string(line);
   if (cells.size() != 5)
-    throw InputError(file, at, "needs 5 columns (" + std::string(kHeader) + "), got " + std::to_string(cells.size()));
+    throw InputError(
+        file, at,
+        "needs 5 columns (" + std::string(kHeader) + "), got " + std::to_string(cells.size()));
   MeasurementRow row;
   row.line = line;
   row.variable = cells[0];
@@ -63,7 +65,8 @@ std::vector<MeasurementRow> read_measurements(const std::string& path) {
   bool header = false;
   while (std::getline(in, line)) {
     ++number;
-    if (number == 1 && line.rfind("\xEF\xBB\xBF", 0) == 0) line.erase(0, 3);  // a UTF-8 byte-order mark
+    if (number == 1 && line.rfind("\xEF\xBB\xBF", 0) == 0)
+      line.erase(0, 3);  // a UTF-8 byte-order mark
     line = trim(line);
     if (line.empty() || line[0] == '#') continue;
     std::vector<std::string> cells = split(line);
@@ -71,11 +74,14 @@ std::vector<MeasurementRow> read_measurements(const std::string& path) {
     if (!header) {
       std::string joined;
       for (const auto& c : cells) joined += (joined.empty() ? "" : ",") + c;
-      if (joined != kHeader) throw InputError(path, "line " + std::to_string(number), std::string("the header must be ") + kHeader);
+      if (joined != kHeader)
+        throw InputError(path, "line " + std::to_string(number),
+                         std::string("the header must be ") + kHeader);
       header = true;
       continue;
     }
-    if (rows.size() >= kMaxRows) throw InputError(path, "line " + std::to_string(number), "more than 10^6 rows");
+    if (rows.size() >= kMaxRows)
+      throw InputError(path, "line " + std::to_string(number), "more than 10^6 rows");
     rows.push_back(parse_row(cells, number, path));
   }
   if (!header) throw InputError(path, "", std::string("empty; the header must be ") + kHeader);

@@ -86,6 +86,7 @@ void write_layout(netcdf::Group& root, const PosteriorData& data) {
     g.add_variable("theta", {"particle", "parameter"}, flat(data.particle_theta));
     g.add_variable("log_weight", {"particle"}, flat(data.particle_log_weight));
     g.add_variable("log_likelihood", {"particle"}, flat(data.particle_log_likelihood));
+    g.add_variable("log_prior", {"particle"}, flat(data.particle_log_prior));
   }
   {
     netcdf::Group g = root.create_group("observed_data");
@@ -154,7 +155,8 @@ bool PosteriorData::validate(std::string* why) const {
         vector_of(observed, m, "observed", "observable_names"),
         vector_of(sigma, m, "sigma", "observable_names"),
         vector_of(particle_log_weight, N, "particle_log_weight", "particle_theta"),
-        vector_of(particle_log_likelihood, N, "particle_log_likelihood", "particle_theta")})
+        vector_of(particle_log_likelihood, N, "particle_log_likelihood", "particle_theta"),
+        vector_of(particle_log_prior, N, "particle_log_prior", "particle_theta")})
     if (!problem.empty()) return fail(problem);
   for (std::size_t w = 0; w < waveforms.size(); ++w)
     if (waveforms[w].times.empty() || waveforms[w].first < 0 ||

@@ -1,5 +1,5 @@
 #pragma once
-// The posterior file of `kessel calibrate` (issue 5): one netCDF4-compatible HDF5 file in
+// The posterior file of `kessel calibrate`: one netCDF4-compatible HDF5 file in
 // ArviZ's InferenceData layout, so that every group opens directly with
 //   xr.open_dataset(path, group="posterior", engine="h5netcdf")
 // (or az.from_netcdf(path); smc_stages and smc_particles are kessel's own groups).
@@ -15,7 +15,7 @@
 //                          mcmc_steps, evaluations, failed_evaluations, surrogate_evaluations,
 //                          screened (int64), all (stage)
 //   /smc_particles         theta (particle, parameter), log_weight (particle),
-//                          log_likelihood (particle)
+//                          log_likelihood (particle), log_prior (particle)
 //   /observed_data         y (observable), sigma (observable); per waveform w (its samples are
 //                          also entries of `observable`): waveform_w, waveform_w_sigma (time_w),
 //                          attribute variable
@@ -81,6 +81,7 @@ struct PosteriorData {
   Eigen::MatrixXd particle_theta;           // d × N, the final weighted cloud
   Eigen::VectorXd particle_log_weight;      // N, unnormalized (−∞ = zero weight)
   Eigen::VectorXd particle_log_likelihood;  // N (−∞ = failed evaluation)
+  Eigen::VectorXd particle_log_prior;       // N (their sum's largest is the MAP)
 
   std::string config;  // the resolved config, JSON text
   std::string kessel_version = KESSEL_VERSION;

@@ -1,4 +1,4 @@
-// Bad input (issue 2): every kind of invalid svZeroDSolver file is refused with an InputError
+// Bad input: every kind of invalid svZeroDSolver file is refused with an InputError
 // whose json_path() and problem() name the offending value, and end to end `kessel simulate`
 // prints exactly one line naming the file, the JSON path and the problem, exits with 2, does
 // not crash and leaves no output file. Inputs are generated from a small valid model by editing

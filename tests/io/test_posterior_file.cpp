@@ -94,10 +94,12 @@ io::PosteriorData synthetic_data() {
   data.particle_theta.resize(d, N);
   data.particle_log_weight.resize(N);
   data.particle_log_likelihood.resize(N);
+  data.particle_log_prior.resize(N);
   for (int p = 0; p < N; ++p) {
     for (int j = 0; j < d; ++j) data.particle_theta(j, p) = 7.0 + j + p / 4.0;
     data.particle_log_weight(p) = -p / 2.0;
     data.particle_log_likelihood(p) = -p - 1.0;
+    data.particle_log_prior(p) = -0.5 * p;
   }
   data.particle_log_weight(4) = -std::numeric_limits<double>::infinity();
   data.config = R"({"model": "model.json", "smc": {"particles": 5, "seed": 7}})";
@@ -227,6 +229,7 @@ def check_file(engine):
         check(ds.log_weight.dims == ("particle",) and np.array_equal(w[:4], -p[:4] / 2.0)
               and np.isneginf(w[4]), f"log_weight {w!r}")
         check_var(ds, "log_likelihood", ("particle",), -p - 1.0)
+        check_var(ds, "log_prior", ("particle",), -0.5 * p)
 
     with open_group("observed_data") as ds:
         check(dict(ds.sizes) == {"observable": m}, f"observed_data {ds.sizes}")

@@ -29,7 +29,7 @@ app::OptimizeOutcome optimize(const json& doc, const std::string& name = "input.
   return out;
 }
 
-// The issue's rule: R and L within 1e-6 relative (1e-9 absolute where the reference is ~0), C
+// The accuracy rule: R and L within 1e-6 relative (1e-9 absolute where the reference is ~0), C
 // and S within 1e-6 of the largest reference value of their kind; junctions as the reference.
 void check_parameters(const json& out, const json& ref, double rel = 1e-6) {
   REQUIRE(out.at("vessels").size() == ref.at("vessels").size());

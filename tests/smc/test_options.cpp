@@ -19,7 +19,7 @@ void check_rejected(const SmcOptions& options, const std::string& field) {
 
 }  // namespace
 
-TEST_CASE("default options are valid and are those the issue asks for") {
+TEST_CASE("default options are valid and are the documented defaults") {
   const SmcOptions o;
   std::string why = "untouched";
   CHECK(o.validate(&why));

@@ -115,7 +115,7 @@ TEST_CASE("5-D Gaussian posterior: moments and log-evidence") {
   }
   CHECK(std::fabs(r.log_evidence() - target.log_z) < 0.3);
   CHECK(r.state.zeta == 1.0);
-  CHECK(r.state.evaluations() < 20L * options.particles);  // the budget per N
+  CHECK(r.state.evaluations() < 20L * options.particles);  // the evaluation budget per N
   CHECK(r.state.failed_evaluations() == 0);
   // Each intermediate stage ends exactly on the ESS target; the last one at or above it.
   const auto& st = r.stages();

@@ -1,0 +1,142 @@
+"""Reads a kessel posterior file (the layout of src/io/posterior_file.hpp) into numpy arrays."""
+import json
+from dataclasses import dataclass
+
+import h5py
+import numpy as np
+
+from kessel_report import InputError
+
+STAGE_VARIABLES = ("zeta", "beta", "ess", "acceptance_rate", "mcmc_steps", "evaluations",
+                   "surrogate_evaluations", "failed_evaluations", "screened",
+                   "log_evidence_increment")
+
+
+@dataclass
+class Waveform:
+    """One waveform observation over the cycle and its posterior predictive."""
+    variable: str
+    times: np.ndarray       # s from the cycle's start
+    observed: np.ndarray
+    sigma: np.ndarray
+    predictive: np.ndarray  # (draws, times)
+
+
+@dataclass
+class Posterior:
+    """A posterior file's contents; arrays are (draws, ·) / (particles, ·)."""
+    path: str
+    parameters: list            # θ names: "RCR_0", "RCR_0.Rp", "J0.R_poiseuille[1]"
+    theta: np.ndarray           # (n, d) equal-weight draws at ζ = 1
+    log_likelihood: np.ndarray  # (n,)
+    log_prior: np.ndarray       # (n,)
+    particle_theta: np.ndarray  # (N, d) the final weighted cloud, or None
+    particle_log_posterior: np.ndarray  # (N,) ℓ + log prior, or None (older files)
+    observables: list           # "max:pressure:INFLOW:branch0_seg0", "waveform:flow:…@0.25"
+    observed: np.ndarray        # (m,)
+    sigma: np.ndarray           # (m,)
+    predictive: np.ndarray      # (n, m)
+    waveforms: list             # of Waveform
+    stages: dict                # STAGE_VARIABLES name → (S,) array
+    attributes: dict            # the root attributes, strings decoded
+    config: dict                # the resolved config
+
+    @property
+    def synthetic(self):
+        return self.attributes.get("synthetic_data") == "true"
+
+    @property
+    def truth(self):
+        """θ behind synthetic data (NaN where the data model has no value), or None."""
+        text = self.attributes.get("truth")
+        if not self.synthetic or not text:
+            return None
+        return np.array([np.nan if v is None else v for v in json.loads(text)], dtype=float)
+
+    def map_theta(self):
+        """θ of the particle with the highest log posterior (that of the _map.json model), or,
+        for a file without the particles' prior, of the best draw; None if every one failed."""
+        if self.particle_log_posterior is not None:
+            values, thetas = self.particle_log_posterior, self.particle_theta
+        else:
+            values, thetas = self.log_likelihood + self.log_prior, self.theta
+        best = int(np.argmax(values))
+        return thetas[best] if np.isfinite(values[best]) else None
+
+
+def _decode(value):
+    if isinstance(value, bytes):
+        return value.decode("utf-8")
+    if isinstance(value, np.ndarray) and value.shape == ():
+        return _decode(value[()])
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _names(dataset):
+    return [_decode(v) for v in dataset[()]]
+
+
+def _optional(f, path):
+    return f[path][()] if path in f else None
+
+
+def _waveforms(f):
+    found, w = [], 0
+    while f"observed_data/waveform_{w}" in f:
+        observed = f[f"observed_data/waveform_{w}"]
+        found.append(Waveform(
+            variable=_decode(observed.attrs.get("variable", f"waveform {w}")),
+            times=f[f"observed_data/time_{w}"][()],
+            observed=observed[()],
+            sigma=f[f"observed_data/waveform_{w}_sigma"][()],
+            predictive=f[f"posterior_predictive/waveform_{w}"][0]))
+        w += 1
+    return found
+
+
+def _particle_log_posterior(f):
+    prior = _optional(f, "smc_particles/log_prior")
+    likelihood = _optional(f, "smc_particles/log_likelihood")
+    return None if prior is None or likelihood is None else likelihood + prior
+
+
+def _read(f, path):
+    attributes = {k: _decode(v) for k, v in f.attrs.items()}
+    try:
+        config = json.loads(attributes.get("config", "{}"))
+    except json.JSONDecodeError:
+        config = {}
+    return Posterior(
+        path=path,
+        parameters=_names(f["posterior/parameter"]),
+        theta=f["posterior/theta"][0],
+        log_likelihood=f["sample_stats/log_likelihood"][0],
+        log_prior=f["sample_stats/log_prior"][0],
+        particle_theta=_optional(f, "smc_particles/theta"),
+        particle_log_posterior=_particle_log_posterior(f),
+        observables=_names(f["observed_data/observable"]),
+        observed=f["observed_data/y"][()],
+        sigma=f["observed_data/sigma"][()],
+        predictive=f["posterior_predictive/y"][0],
+        waveforms=_waveforms(f),
+        stages={k: f[f"smc_stages/{k}"][()] for k in STAGE_VARIABLES if f"smc_stages/{k}" in f},
+        attributes=attributes,
+        config=config if isinstance(config, dict) else {})
+
+
+def read_posterior(path):
+    """The posterior file at path; InputError if it is not one."""
+    try:
+        f = h5py.File(path, "r")
+    except OSError as e:
+        raise InputError(f"{path}: not a readable HDF5 file ({e})") from None
+    with f:
+        for group in ("posterior", "sample_stats", "observed_data", "posterior_predictive"):
+            if group not in f:
+                raise InputError(f"{path}: not a kessel posterior file (no group '{group}')")
+        try:
+            return _read(f, path)
+        except (KeyError, IndexError, ValueError) as e:
+            raise InputError(f"{path}: not a kessel posterior file ({e})") from None
