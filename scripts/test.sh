@@ -6,7 +6,7 @@ cd "$(dirname "$0")/.."
 
 # The files describe the project as it is now; its history belongs in git log. Refuse the words
 # of a journal in every tracked text file (tests/data/ holds third-party files).
-forbidden='session|this VM|target met|target missed|issues? #?[0-9]'
+forbidden='sess''ion|this ''VM|target ''met|target ''missed|issues? #?[0-9]'
 if git rev-parse --is-inside-work-tree >/dev/null 2>&1; then
   hits=$(git ls-files -z | grep -zv -e '^tests/data/' -e '^scripts/test\.sh$' |
          xargs -0 -r grep -nsIiE "$forbidden" -- || true)
