@@ -21,6 +21,7 @@ void ObservableAccumulator::reset() {
   integral_.assign(n, 0.0);
   last_.assign(n, 0.0);
   at_.assign(n, NAN);
+  target_.assign(n, 0.0);
   count_ = 0;
 }
 
@@ -35,11 +36,15 @@ double ObservableAccumulator::target(std::size_t k) const {
 }
 
 void ObservableAccumulator::record(double t, const double* y, const double* /*ydot*/) {
-  if (count_ == 0) t_first_ = t;
+  if (count_ == 0) {
+    t_first_ = t;
+    for (std::size_t k = 0; k < observables_.size(); ++k)
+      if (observables_[k].statistic == Statistic::kAt) target_[k] = target(k);
+  }
   for (std::size_t k = 0; k < observables_.size(); ++k) {
     const double v = y[observables_[k].variable];
     if (observables_[k].statistic == Statistic::kAt && std::isnan(at_[k])) {
-      const double tk = target(k);
+      const double tk = target_[k];
       if (tk <= t) {
         const double w = count_ == 0 || t == t_last_ ? 1.0 : (tk - t_last_) / (t - t_last_);
         at_[k] = last_[k] + w * (v - last_[k]);

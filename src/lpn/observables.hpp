@@ -46,6 +46,7 @@ class ObservableAccumulator final : public StateObserver {
   const std::vector<Observable>& observables_;
   double period_, start_phase_ = 0.0;
   std::vector<double> min_, max_, integral_, last_, at_;  // at_: kAt's value (NaN until reached)
+  std::vector<double> target_;  // kAt: the absolute time of its phase, set at the first record
   double t_first_ = 0.0, t_last_ = 0.0;
   double target(std::size_t k) const;  // kAt: the absolute time of observable k's phase
   int count_ = 0;

@@ -24,8 +24,9 @@ double observable_change(const std::vector<double>& previous, const double* out,
 
 // The size each observable's errors are relative to: |its value|; for a value at a phase (kAt),
 // which passes through 0 where a flow reverses, the largest |value| among its variable's phases.
+// largest: scratch kept by the caller across cycles (no allocation per cycle).
 void observable_scales(const std::vector<Observable>& observables, const double* out,
-                       std::vector<double>& scale) {
+                       std::vector<double>& scale, std::vector<double>& largest) {
   const std::size_t n = observables.size();
   scale.resize(n);
   int top = -1;  // the largest variable observed at a phase
@@ -34,7 +35,7 @@ void observable_scales(const std::vector<Observable>& observables, const double*
     if (observables[k].statistic == Statistic::kAt) top = std::max(top, observables[k].variable);
   }
   if (top < 0) return;
-  std::vector<double> largest(static_cast<std::size_t>(top) + 1, 0.0);
+  largest.assign(static_cast<std::size_t>(top) + 1, 0.0);
   for (std::size_t k = 0; k < n; ++k)
     if (observables[k].statistic == Statistic::kAt) {
       double& m = largest[static_cast<std::size_t>(observables[k].variable)];
@@ -477,7 +478,7 @@ PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
   result.warm = warm;
   result.transferred = from != nullptr;
 
-  std::vector<double> previous(n_obs), y0(n), scale(n_obs);
+  std::vector<double> previous(n_obs), y0(n), scale(n_obs), largest;
   Anderson anderson(slow, observables);
   const int restart_after = from != nullptr ? options.transfer_cycles : warm ? options.warm_cycles : -1;
   while (result.cycles < options.max_cycles) {
@@ -485,7 +486,7 @@ PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
     y0 = ws.y;
     if (!runner.run(ws, steps, &acc, 0)) return result;
     if (!finite_values(acc, n_obs, out)) return fail(SolveStatus::kNonFinite);
-    observable_scales(observables, out, scale);
+    observable_scales(observables, out, scale, largest);
     double predicted = INFINITY;
     if (m > 0) {
       predicted = std::max(shooting.shoot(false, ws), observed_defect(observables, y0, ws.y, scale));
