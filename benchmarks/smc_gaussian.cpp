@@ -1,7 +1,9 @@
 // Acceptance benchmark of the SMC engine: prior U[−3, 3]⁵, Gaussian
 // likelihood N(θ; μ, Σ), so the posterior is N(μ, Σ) (the box holds all but ~1e−11 of it) and
 // log Z = −5 ln 6. Runs the sampler for K seeds and prints a table, then, as the last line, one
-// JSON object with the same figures.
+// JSON object with the same figures. Each run's single-run error estimates from its genealogy
+// (smc/diagnostics.hpp: sd of log Ẑ, sd of each posterior mean) are set against the spread of
+// those estimates over the K independent runs.
 //
 // Overhead = wall time of a run − time spent inside the likelihood batch calls (timed by the
 // engine around each evaluate_batch()). Runs single-threaded by default so that the overhead is
@@ -23,6 +25,7 @@
 #include <ctime>
 #include <vector>
 
+#include "smc/diagnostics.hpp"
 #include "smc/likelihood.hpp"
 #include "smc/options.hpp"
 #include "smc/prior.hpp"
@@ -161,7 +164,9 @@ int main(int argc, char** argv) {
               "cpu s");
 
   double sum_mean_err2 = 0.0, max_mean_err = 0.0, sum_sd_err2 = 0.0;
-  std::vector<double> logz_err, seconds, overhead, evals, cpu;
+  std::vector<double> logz_err, seconds, overhead, evals, cpu, genealogy_logz_var;
+  std::vector<Eigen::VectorXd> means, genealogy_mean_var;
+  std::vector<int> eves;
   for (int k = 0; k < seeds; ++k) {
     options.seed = first_seed + static_cast<unsigned long>(k);
     const double cpu_start = thread_cpu_seconds();
@@ -191,6 +196,17 @@ int main(int argc, char** argv) {
     int moves = 0;
     for (const auto& r : result.stages()) moves += r.mcmc_steps;
     logz_err.push_back(result.log_evidence() - log_z_true);
+    const kessel::smc::ParticleCloud& cloud = result.particles();
+    const Eigen::VectorXd W = cloud.normalized_weights();
+    int resamplings = 0;
+    for (const auto& r : result.stages()) resamplings += r.resampled ? 1 : 0;
+    eves.push_back(kessel::smc::genealogy_eves(cloud.eve, W));
+    genealogy_logz_var.push_back(kessel::smc::genealogy_log_evidence_variance(cloud.eve, W, resamplings));
+    means.push_back(mean);
+    Eigen::VectorXd gv(kDim);
+    for (int j = 0; j < kDim; ++j)
+      gv[j] = kessel::smc::genealogy_mean_variance(cloud.eve, W, cloud.theta.row(j).transpose());
+    genealogy_mean_var.push_back(gv);
     seconds.push_back(wall);
     overhead.push_back(wall - result.state.likelihood_seconds());
     evals.push_back(static_cast<double>(result.state.evaluations()));
@@ -212,6 +228,25 @@ int main(int argc, char** argv) {
     mean_evals += evals[k] / n;
   }
   const double rms_mean = std::sqrt(sum_mean_err2 / (n * kDim));
+  // Genealogy against the spread over runs: sd of log Ẑ, and per coordinate the sd of the mean.
+  double gen_logz = 0.0, mean_eves = 0.0;
+  Eigen::VectorXd mean_of_means = Eigen::VectorXd::Zero(kDim), gen_mean = Eigen::VectorXd::Zero(kDim);
+  for (int k = 0; k < seeds; ++k) {
+    gen_logz += genealogy_logz_var[static_cast<std::size_t>(k)] / n;
+    mean_eves += eves[static_cast<std::size_t>(k)] / n;
+    mean_of_means += means[static_cast<std::size_t>(k)] / n;
+    gen_mean += genealogy_mean_var[static_cast<std::size_t>(k)] / n;
+  }
+  Eigen::VectorXd spread_mean = Eigen::VectorXd::Zero(kDim);
+  for (int k = 0; k < seeds && seeds > 1; ++k)
+    spread_mean += (means[static_cast<std::size_t>(k)] - mean_of_means).array().square().matrix() / (n - 1.0);
+  const Eigen::ArrayXd mean_ratio = gen_mean.array().sqrt() / spread_mean.array().sqrt();
+  std::printf("\ngenealogy vs spread over the %d runs (%.0f distinct eves per run on average):\n"
+              "  sd of log Z: genealogy %.4f (rms over runs), runs %.4f\n"
+              "  sd of the posterior means, genealogy / runs per coordinate:", seeds, mean_eves,
+              std::sqrt(gen_logz), logz_sd);
+  for (int j = 0; j < kDim; ++j) std::printf(" %.2f", mean_ratio[j]);
+  std::printf("\n");
   const double rms_sd = std::sqrt(sum_sd_err2 / (n * kDim));
   std::printf("\nRMS mean error %.4f sd (max %.4f), RMS sd rel. error %.4f, log Z bias %+.4f "
               "sd %.4f, %.0f evaluations/run\n"
@@ -228,8 +263,9 @@ int main(int argc, char** argv) {
               median(cpu));
   std::printf("{\"rms_mean_err_sigma\": %.6f, \"max_mean_err_sigma\": %.6f, \"rms_sd_rel_err\": "
               "%.6f, \"logz_bias\": %.6f, \"logz_sd\": %.6f, \"evals_per_run\": %.1f, "
-              "\"seconds_per_run\": %.6f, \"overhead_seconds_per_run\": %.6f, \"seeds\": %d}\n",
+              "\"seconds_per_run\": %.6f, \"overhead_seconds_per_run\": %.6f, \"seeds\": %d, "
+              "\"genealogy_logz_sd\": %.6f, \"genealogy_mean_sd_ratio\": %.4f, \"eves_per_run\": %.1f}\n",
               rms_mean, max_mean_err, rms_sd, bias, logz_sd, mean_evals, mean_seconds,
-              mean_overhead, seeds);
+              mean_overhead, seeds, std::sqrt(gen_logz), mean_ratio.mean(), mean_eves);
   return 0;
 }

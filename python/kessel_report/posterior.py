@@ -19,15 +19,17 @@ class Waveform:
     times: np.ndarray       # s from the cycle's start
     observed: np.ndarray
     sigma: np.ndarray
-    predictive: np.ndarray  # (draws, times)
+    predictive: np.ndarray  # (draws of all chains, times)
 
 
 @dataclass
 class Posterior:
-    """A posterior file's contents; arrays are (draws, ·) / (particles, ·)."""
+    """A posterior file's contents; arrays are (draws, ·) / (particles, ·), the chains (independent
+    SMC runs) one after the other."""
     path: str
     parameters: list            # θ names: "RCR_0", "RCR_0.Rp", "J0.R_poiseuille[1]"
-    theta: np.ndarray           # (n, d) equal-weight draws at ζ = 1
+    chains: int                 # K
+    theta: np.ndarray           # (K·n, d) equal-weight draws at ζ = 1
     log_likelihood: np.ndarray  # (n,)
     log_prior: np.ndarray       # (n,)
     particle_theta: np.ndarray  # (N, d) the final weighted cloud, or None
@@ -37,7 +39,9 @@ class Posterior:
     sigma: np.ndarray           # (m,)
     predictive: np.ndarray      # (n, m)
     waveforms: list             # of Waveform
-    stages: dict                # STAGE_VARIABLES name → (S,) array
+    stages: dict                # STAGE_VARIABLES name → (S,) array of the first run
+    stage_totals: dict          # STAGE_VARIABLES name → the sum over every run's stages
+    diagnostics: dict           # the diagnostics group's arrays (R̂, ESS, MCSE, log Z per run), or {}
     attributes: dict            # the root attributes, strings decoded
     config: dict                # the resolved config
 
@@ -91,15 +95,44 @@ def _waveforms(f):
             times=f[f"observed_data/time_{w}"][()],
             observed=observed[()],
             sigma=f[f"observed_data/waveform_{w}_sigma"][()],
-            predictive=f[f"posterior_predictive/waveform_{w}"][0]))
+            predictive=_pooled(f[f"posterior_predictive/waveform_{w}"][()])))
         w += 1
     return found
+
+
+def _pooled(array):
+    """(chain, draw, ·) → (chain·draw, ·); (chain, draw) → (chain·draw,)."""
+    return array.reshape((-1,) + array.shape[2:])
 
 
 def _particle_log_posterior(f):
     prior = _optional(f, "smc_particles/log_prior")
     likelihood = _optional(f, "smc_particles/log_likelihood")
-    return None if prior is None or likelihood is None else likelihood + prior
+    return None if prior is None or likelihood is None else (likelihood + prior).reshape(-1)
+
+
+def _particle_theta(f, d):
+    theta = _optional(f, "smc_particles/theta")
+    return None if theta is None else theta.reshape(-1, d)
+
+
+def _stages(f):
+    """The first run's stages (NaN padding dropped) and the totals over every run."""
+    first, totals = {}, {}
+    for k in STAGE_VARIABLES:
+        if f"smc_stages/{k}" not in f:
+            continue
+        table = np.atleast_2d(f[f"smc_stages/{k}"][()].astype(float))
+        row = table[0]
+        first[k] = row[~np.isnan(row)]
+        totals[k] = float(np.nansum(table))
+    return first, totals
+
+
+def _diagnostics(f):
+    if "diagnostics" not in f:
+        return {}
+    return {k: v[()] for k, v in f["diagnostics"].items() if k not in ("chain", "parameter")}
 
 
 def _read(f, path):
@@ -108,20 +141,25 @@ def _read(f, path):
         config = json.loads(attributes.get("config", "{}"))
     except json.JSONDecodeError:
         config = {}
+    parameters = _names(f["posterior/parameter"])
+    stages, totals = _stages(f)
     return Posterior(
         path=path,
-        parameters=_names(f["posterior/parameter"]),
-        theta=f["posterior/theta"][0],
-        log_likelihood=f["sample_stats/log_likelihood"][0],
-        log_prior=f["sample_stats/log_prior"][0],
-        particle_theta=_optional(f, "smc_particles/theta"),
+        parameters=parameters,
+        chains=int(f["posterior/theta"].shape[0]),
+        theta=_pooled(f["posterior/theta"][()]),
+        log_likelihood=_pooled(f["sample_stats/log_likelihood"][()]),
+        log_prior=_pooled(f["sample_stats/log_prior"][()]),
+        particle_theta=_particle_theta(f, len(parameters)),
         particle_log_posterior=_particle_log_posterior(f),
         observables=_names(f["observed_data/observable"]),
         observed=f["observed_data/y"][()],
         sigma=f["observed_data/sigma"][()],
-        predictive=f["posterior_predictive/y"][0],
+        predictive=_pooled(f["posterior_predictive/y"][()]),
         waveforms=_waveforms(f),
-        stages={k: f[f"smc_stages/{k}"][()] for k in STAGE_VARIABLES if f"smc_stages/{k}" in f},
+        stages=stages,
+        stage_totals=totals,
+        diagnostics=_diagnostics(f),
         attributes=attributes,
         config=config if isinstance(config, dict) else {})
 

@@ -46,21 +46,35 @@ def overview(post):
              ("θ", f"{len(post.parameters)} parameter(s)"),
              ("observed values", len(post.observables)),
              ("particles N", smc.get("particles", len(post.theta))),
+             ("independent runs (chains)", post.chains),
              ("equal-weight draws", len(post.theta)),
-             ("SMC stages", len(post.stages.get("zeta", []))),
-             ("log-evidence", page.number(attributes.get("log_evidence"))),
+             ("SMC stages (first run)", len(post.stages.get("zeta", []))),
+             ("log-evidence", _evidence_text(post)),
              ("seed", attributes.get("seed", "?"))]
-    if "evaluations" in post.stages:
-        pairs.append(("likelihood evaluations", f"{int(post.stages['evaluations'].sum())} "
-                      f"({int(post.stages['failed_evaluations'].sum())} failed)"))
+    if "evaluations" in post.stage_totals:
+        pairs.append(("likelihood evaluations", f"{int(post.stage_totals['evaluations'])} "
+                      f"({int(post.stage_totals['failed_evaluations'])} failed)"))
     for key in ("pipeline_run", "high_fidelity_mode"):
         if key in attributes:
             pairs.append((key.replace("_", " "), attributes[key]))
     return page.definitions(pairs)
 
 
+def _evidence_text(post):
+    """log Z ± its standard error, and each run's."""
+    text = page.number(post.attributes.get("log_evidence"))
+    se = post.attributes.get("log_evidence_se")
+    if se is not None:
+        text += f" ± {page.number(se)}"
+    runs = post.diagnostics.get("log_evidence")
+    if runs is not None and len(runs) > 1:
+        text += " (runs: " + ", ".join(page.number(v) for v in runs) + ")"
+    return text
+
+
 def summary_table(post):
-    """Per θ_k: what it is, its prior, mean, sd, 5/50/95 %, MAP and truth."""
+    """Per θ_k: what it is, its prior, mean, sd, 5/50/95 %, MAP, truth, and the diagnostics R̂,
+    bulk and tail ESS and the Monte-Carlo standard error of the mean where the file has them."""
     meanings = parameter_rows(post.config, len(post.parameters))
     map_theta, truth = post.map_theta(), post.truth
     rows = []
@@ -71,11 +85,17 @@ def summary_table(post):
                None if map_theta is None else map_theta[k]]
         if truth is not None:
             row.append(truth[k])
+        row += [post.diagnostics[key][k] for key, _ in DIAGNOSTIC_COLUMNS if key in post.diagnostics]
         rows.append([row[0], row[1], row[2]] + [page.number(v) for v in row[3:]])
     header = ["θ", "meaning", "prior", "mean", "sd", "5 %", "50 %", "95 %", "MAP"]
     if truth is not None:
         header.append("truth")
+    header += [label for key, label in DIAGNOSTIC_COLUMNS if key in post.diagnostics]
     return page.table(header, rows, text_columns=(0, 1, 2))
+
+
+DIAGNOSTIC_COLUMNS = (("rhat", "R̂"), ("ess_bulk", "ESS bulk"), ("ess_tail", "ESS tail"),
+                      ("mcse_mean", "MCSE mean"))
 
 
 def pairs_section(post, figs, prefix, level):
@@ -153,7 +173,9 @@ def stages_section(post, figs, prefix, level):
     if "zeta" not in stages or len(stages["zeta"]) == 0:
         return html + page.paragraph("The file records no stages.", "note")
     path, src = figs.file(f"{prefix}stages.png")
-    figures.stages_plot(stages, post.config.get("smc", {}).get("particles"), path)
+    smc = post.config.get("smc", {})
+    per_run = smc["particles"] // smc.get("runs", 1) if "particles" in smc else None
+    figures.stages_plot(stages, per_run, path)
     html += page.figure(src, "Per stage: the tempering exponents ζ (and β of multifidelity "
                              "tempering), the ESS after reweighting, the MCMC acceptance rate and "
                              "steps, the likelihood evaluations and the log-evidence so far.")
@@ -165,8 +187,8 @@ def stages_section(post, figs, prefix, level):
     rows = [[s] + [page.number(stages[key][s].item()) for key, _ in columns]
             for s in range(len(stages["zeta"]))]
     html += page.table(["stage"] + [label for _, label in columns], rows, text_columns=())
-    log_z = page.number(post.attributes.get("log_evidence"))
-    return html + page.paragraph(f"log-evidence log Z = {log_z}")
+    note = " (the first run's stages)" if post.chains > 1 else ""
+    return html + page.paragraph(f"log-evidence log Z = {_evidence_text(post)}{note}")
 
 
 def posterior_sections(post, figs, prefix="", level=2):

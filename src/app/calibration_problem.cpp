@@ -599,8 +599,25 @@ std::uint64_t read_seed(const Reader& r, const json& v) {
   return static_cast<std::uint64_t>(x);
 }
 
+// smc.runs (K) and the particles per run: smc.particles_per_run, or smc.particles / K (the total).
+void read_runs(const Reader& r, const json& sm, CalibrationConfig& cfg) {
+  constexpr int kMaxRuns = 64;
+  cfg.runs = sm.contains("runs") ? r.integer(sm.at("runs"), "smc.runs", 1) : 4;
+  if (cfg.runs > kMaxRuns) r.fail("smc.runs", "must be at most " + std::to_string(kMaxRuns));
+  if (sm.contains("particles_per_run")) {
+    if (sm.contains("particles"))
+      r.fail("smc.particles_per_run", "give smc.particles (the total) or smc.particles_per_run, not both");
+    cfg.smc.particles = r.integer(sm.at("particles_per_run"), "smc.particles_per_run", 1);
+    return;
+  }
+  const int total = sm.contains("particles") ? r.integer(sm.at("particles"), "smc.particles", 1) : 10000;
+  if (total / cfg.runs < 2)
+    r.fail("smc.particles", std::to_string(total) + " particles leave fewer than 2 to each of the " +
+                                std::to_string(cfg.runs) + " runs (smc.runs)");
+  cfg.smc.particles = total / cfg.runs;
+}
+
 void read_sampler_options(const Reader& r, const json& sm, smc::SmcOptions& o) {
-  if (sm.contains("particles")) o.particles = r.integer(sm.at("particles"), "smc.particles", 1);
   if (sm.contains("ess_target")) o.ess_target = r.number(sm.at("ess_target"), "smc.ess_target");
   if (sm.contains("resampling") &&
       !smc::parse_resampling_scheme(r.string(sm.at("resampling"), "smc.resampling"), &o.resampling))
@@ -622,6 +639,7 @@ void read_smc(const Reader& r, const json& sm, CalibrationProblem& problem, int 
   r.only_keys(sm, "smc", kSmcKeys);
   auto& cfg = problem.config;
   auto& o = cfg.smc;
+  read_runs(r, sm, cfg);
   read_sampler_options(r, sm, o);
   cfg.warm_start = r.boolean(sm, "smc", "warm_start", false);
   const int steps = problem.loaded.settings.number_of_time_pts_per_cardiac_cycle - 1;
@@ -722,7 +740,9 @@ json resolved_config(const CalibrationConfig& cfg) {
           {"parameters", parameters_json(cfg)},
           {"observations", observations},
           {"smc",
-           {{"particles", o.particles},
+           {{"particles", o.particles * cfg.runs},
+            {"runs", cfg.runs},
+            {"particles_per_run", o.particles},
             {"ess_target", o.ess_target},
             {"resampling", std::string(smc::to_string(o.resampling))},
             {"kernel", std::string(smc::to_string(o.kernel))},

@@ -37,7 +37,8 @@ inline const std::set<std::string> kQuantityKeys = {"variable", "stat",  "value"
                                                     "values",   "sigma", "times"};
 inline const std::set<std::string> kSmcKeys = {
     "particles", "ess_target", "resampling",         "kernel",   "mcmc_steps",         "seed",
-    "threads",   "warm_start", "delayed_acceptance", "two_grid", "surrogate_tempering"};
+    "threads",   "warm_start", "delayed_acceptance", "two_grid", "surrogate_tempering",
+    "runs",      "particles_per_run"};
 
 // One θ_k.
 struct CalibrationParameter {
@@ -75,7 +76,10 @@ struct CalibrationConfig {
   std::vector<double> sigma;   // flat; NaN where σ = |y|/√SNR (filled in with the data)
   bool from_model = false;
   double snr = 100.0;
-  smc::SmcOptions smc;
+  smc::SmcOptions smc;  // smc.particles here is per run
+  // smc.runs: K independent SMC runs (smc/runs.hpp), the chains of the diagnostics; default 4.
+  // smc.particles (default 10000) is their total, N/K each, or smc.particles_per_run each.
+  int runs = 4;
   bool warm_start =
       false;  // smc.warm_start: MCMC proposals start from their parent's periodic state
   // smc.delayed_acceptance: the surrogate ℓ̃ takes every k-th time step of the file's grid; 0 =

@@ -4,6 +4,9 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstdio>
+#include <ctime>
+#include <limits>
 #include <cmath>
 #include <filesystem>
 #include <optional>
@@ -19,6 +22,8 @@
 #include "smc/prior.hpp"
 #include "smc/resampling.hpp"
 #include "smc/rng.hpp"
+#include "smc/diagnostics.hpp"
+#include "smc/runs.hpp"
 #include "smc/sampler.hpp"
 
 namespace kessel::app {
@@ -77,70 +82,87 @@ std::string stem_of(const std::string& output) {
   return (p.parent_path() / p.stem()).string();
 }
 
-long screened(const smc::SmcResult& result) {
-  long n = 0;
-  for (const auto& r : result.stages()) n += r.screened;
-  return n;
-}
-
 double seconds_since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
-// The posterior file's contents: equal-weight draws, their predictive observables, the stages.
-io::PosteriorData posterior_data(const WindkesselCalibration& problem, const smc::SmcResult& result) {
-  const auto& cfg = problem.config();
-  const smc::ParticleCloud& cloud = result.particles();
-  const std::vector<int> ancestors = posterior_ancestors(cloud, cfg.smc.seed);
-  const int n = static_cast<int>(ancestors.size());
-  const auto m = cfg.values.size();
-  // Posterior predictive: the observables of every distinct draw, those of the evaluation that gave
-  // its ℓ (kept in the particle's payload), else solved again (deterministic per draw).
-  Eigen::MatrixXd predictive_particle = Eigen::MatrixXd::Constant(static_cast<int>(m), cloud.size(), NAN);
+// The observables of the particles some draw takes: those of the evaluation that gave its ℓ (kept
+// in the particle's payload), else solved again (deterministic per draw); NaN where that fails.
+Eigen::MatrixXd particle_observables(const WindkesselCalibration& problem, const smc::ParticleCloud& cloud,
+                                     const std::vector<int>& ancestors) {
+  const auto m = static_cast<int>(problem.config().values.size());
+  Eigen::MatrixXd out = Eigen::MatrixXd::Constant(m, cloud.size(), NAN);
   std::vector<char> needed(static_cast<std::size_t>(cloud.size()), 0);
   for (int a : ancestors) needed[static_cast<std::size_t>(a)] = 1;
   const bool kept = cloud.payload.rows() == problem.payload_size() && problem.payload_size() > 0;
-  const int n_threads = smc::resolve_threads(cfg.smc.threads);
+  const int n_threads = smc::resolve_threads(problem.config().smc.threads);
 #pragma omp parallel for schedule(dynamic, 16) num_threads(n_threads)
   for (int i = 0; i < cloud.size(); ++i) {
     if (!needed[static_cast<std::size_t>(i)]) continue;
     const double* stored = kept ? problem.stored_observables(cloud.payload.col(i).data()) : nullptr;
     if (stored != nullptr) {
-      std::copy(stored, stored + m, predictive_particle.col(i).data());
-    } else if (!problem.observe(cloud.theta.col(i).data(), omp_get_thread_num(),
-                                predictive_particle.col(i).data())) {
-      predictive_particle.col(i).setConstant(NAN);
+      std::copy(stored, stored + m, out.col(i).data());
+    } else if (!problem.observe(cloud.theta.col(i).data(), omp_get_thread_num(), out.col(i).data())) {
+      out.col(i).setConstant(NAN);
     }
   }
+  return out;
+}
+
+std::vector<io::PosteriorStage> stages_of(const smc::SmcState& state) {
+  std::vector<io::PosteriorStage> out;
+  for (const auto& r : state.records)
+    out.push_back({r.zeta, r.ess, r.acceptance_rate, r.mcmc_steps, r.evaluations, r.failed_evaluations,
+                   r.log_evidence_increment, r.surrogate_evaluations, r.screened, r.beta});
+  return out;
+}
+
+// Chain k's equal-weight draws (with their ℓ, log prior and observables) and final cloud, written
+// into column block k of the file's arrays.
+void add_chain(const WindkesselCalibration& problem, const smc::SmcState& state, int k, io::PosteriorData& out) {
+  const smc::ParticleCloud& cloud = state.particles;
+  const std::vector<int> ancestors = posterior_ancestors(cloud, state.seed);
+  const Eigen::MatrixXd observables = particle_observables(problem, cloud, ancestors);
+  const int n = static_cast<int>(ancestors.size()), N = cloud.size();
+  for (int j = 0; j < n; ++j) {
+    const int a = ancestors[static_cast<std::size_t>(j)], col = k * n + j;
+    out.draws.col(col) = cloud.theta.col(a);
+    out.draw_log_likelihood(col) = cloud.log_likelihood(a);
+    out.draw_log_prior(col) = cloud.log_prior(a);
+    out.predictive.col(col) = observables.col(a);
+  }
+  out.particle_theta.middleCols(k * N, N) = cloud.theta;
+  out.particle_log_weight.segment(k * N, N) = cloud.log_weight;
+  out.particle_log_likelihood.segment(k * N, N) = cloud.log_likelihood;
+  out.particle_log_prior.segment(k * N, N) = cloud.log_prior;
+  out.stages.push_back(stages_of(state));
+}
+
+// The posterior file's contents: every run's equal-weight draws as a chain, their predictive
+// observables, the stages and final clouds.
+io::PosteriorData posterior_data(const WindkesselCalibration& problem, const std::vector<smc::SmcState>& states) {
+  const auto& cfg = problem.config();
+  const int K = static_cast<int>(states.size()), n = states[0].particles.size();
+  const int d = problem.dimension(), m = static_cast<int>(cfg.values.size());
   io::PosteriorData out;
   out.parameter_names = problem.parameter_names();
   out.observable_names = cfg.observable_names;
   for (const auto& q : cfg.quantities)
     if (q.stat == "waveform") out.waveforms.push_back({q.variable, q.times, q.first});
-  out.draws.resize(problem.dimension(), n);
-  out.draw_log_likelihood.resize(n);
-  out.draw_log_prior.resize(n);
-  out.predictive.resize(static_cast<int>(m), n);
-  for (int j = 0; j < n; ++j) {
-    const int a = ancestors[static_cast<std::size_t>(j)];
-    out.draws.col(j) = cloud.theta.col(a);
-    out.draw_log_likelihood(j) = cloud.log_likelihood(a);
-    out.draw_log_prior(j) = cloud.log_prior(a);
-    out.predictive.col(j) = predictive_particle.col(a);
-  }
-  out.observed = Eigen::Map<const Eigen::VectorXd>(cfg.values.data(), static_cast<int>(m));
-  out.sigma = Eigen::Map<const Eigen::VectorXd>(problem.sigma().data(), static_cast<int>(m));
-  for (const auto& r : result.stages())
-    out.stages.push_back({r.zeta, r.ess, r.acceptance_rate, r.mcmc_steps, r.evaluations,
-                          r.failed_evaluations, r.log_evidence_increment, r.surrogate_evaluations,
-                          r.screened, r.beta});
-  out.particle_theta = cloud.theta;
-  out.particle_log_weight = cloud.log_weight;
-  out.particle_log_likelihood = cloud.log_likelihood;
-  out.particle_log_prior = cloud.log_prior;
+  out.chains = K;
+  out.draws.resize(d, K * n);
+  out.draw_log_likelihood.resize(K * n);
+  out.draw_log_prior.resize(K * n);
+  out.predictive.resize(m, K * n);
+  out.particle_theta.resize(d, K * n);
+  out.particle_log_weight.resize(K * n);
+  out.particle_log_likelihood.resize(K * n);
+  out.particle_log_prior.resize(K * n);
+  for (int k = 0; k < K; ++k) add_chain(problem, states[static_cast<std::size_t>(k)], k, out);
+  out.observed = Eigen::Map<const Eigen::VectorXd>(cfg.values.data(), m);
+  out.sigma = Eigen::Map<const Eigen::VectorXd>(problem.sigma().data(), m);
   out.config = problem.resolved().dump();
   out.seed = static_cast<std::int64_t>(cfg.smc.seed);
-  out.log_evidence = result.log_evidence();
   out.attributes["snr"] = cfg.snr;
   out.attributes["synthetic_data"] = std::string(cfg.from_model ? "true" : "false");
   // θ behind synthetic data, as JSON text (null where the data model has no value), for plots.
@@ -148,42 +170,145 @@ io::PosteriorData posterior_data(const WindkesselCalibration& problem, const smc
   return out;
 }
 
-// The per-parameter table (mean, sd, 5/50/95 %, MAP, truth) and the prior-bound warnings;
-// returns the posterior mean.
-std::vector<double> summarize(const WindkesselCalibration& problem, const smc::ParticleCloud& cloud,
-                              io::PosteriorData& out, Log& log) {
-  const auto& cfg = problem.config();
-  const int d = problem.dimension(), n = static_cast<int>(out.draws.cols());
-  const int map = cloud.map_index();
-  const auto& truth = problem.truth();
-  std::vector<double> mean(static_cast<std::size_t>(d));
-  std::string warnings;
-  log.print("\n%-24s %9s %9s %9s %9s %9s %9s%s\n", "parameter", "mean", "sd", "5%", "50%", "95%",
-            "MAP", truth.empty() ? "" : "     truth");
-  for (int k = 0; k < d; ++k) {
-    std::vector<double> x(static_cast<std::size_t>(n));
-    for (int j = 0; j < n; ++j) x[static_cast<std::size_t>(j)] = out.draws(k, j);
-    double s = 0.0, ss = 0.0;
-    for (double v : x) s += v;
-    const double mu = s / n;
-    for (double v : x) ss += (v - mu) * (v - mu);
-    mean[static_cast<std::size_t>(k)] = mu;
-    log.print("%-24s %9.4f %9.4f %9.4f %9.4f %9.4f %9.4f", out.parameter_names[static_cast<std::size_t>(k)].c_str(),
-              mu, std::sqrt(ss / std::max(n - 1, 1)), quantile(x, 0.05), quantile(x, 0.5),
-              quantile(x, 0.95), map >= 0 ? cloud.theta(k, map) : NAN);
-    if (!truth.empty()) log.print(" %9.4f", truth[static_cast<std::size_t>(k)]);
-    log.print("\n");
-    const std::string w = bound_warning(cfg.parameters[static_cast<std::size_t>(k)], x);
-    if (!w.empty()) warnings += w + "\n";
+// R̂ above this: the runs have not converged to one posterior (Vehtari et al. 2021).
+constexpr double kRhatLimit = 1.01;
+
+// Fewer distinct eves than this make the genealogy's estimates meaningless (diagnostics.hpp).
+constexpr int kMinEves = 10;
+
+// Per run: log Ẑ, its genealogy sd (NaN unless `multinomial`: only that resampling's is
+// calibrated, diagnostics.hpp), the eves, the genealogy sd of each posterior mean.
+void chain_diagnostics(const std::vector<smc::SmcState>& states, io::PosteriorDiagnostics& x, int d,
+                       bool multinomial) {
+  const int K = static_cast<int>(states.size());
+  x.chain_log_evidence.resize(K);
+  x.chain_log_evidence_sd.resize(K);
+  x.chain_eves.resize(static_cast<std::size_t>(K));
+  x.genealogy_mcse_mean.resize(d, K);
+  for (int k = 0; k < K; ++k) {
+    const smc::SmcState& s = states[static_cast<std::size_t>(k)];
+    const Eigen::VectorXd W = s.particles.normalized_weights();
+    const auto& eve = s.particles.eve;
+    const int resamplings = static_cast<int>(std::count_if(s.records.begin(), s.records.end(),
+                                                           [](const smc::StageRecord& r) { return r.resampled; }));
+    const int eves = eve.size() == static_cast<std::size_t>(W.size()) ? smc::genealogy_eves(eve, W) : 0;
+    const bool usable = eves >= kMinEves;
+    x.chain_log_evidence(k) = s.log_evidence;
+    x.chain_eves[static_cast<std::size_t>(k)] = eves;
+    x.chain_log_evidence_sd(k) = usable && multinomial ? std::sqrt(smc::genealogy_log_evidence_variance(eve, W, resamplings)) : NAN;
+    for (int p = 0; p < d; ++p)
+      x.genealogy_mcse_mean(p, k) =
+          usable ? std::sqrt(smc::genealogy_mean_variance(eve, W, s.particles.theta.row(p).transpose())) : NAN;
   }
-  if (!warnings.empty()) log.warn("kessel: warning: posterior piles up against the prior box:\n%s", warnings.c_str());
-  out.warnings = warnings;
-  return mean;
 }
 
-// The checkpointed state to continue from, or an empty state.
-smc::SmcState initial_state(const CalibrationRunOptions& options, const smc::SmcOptions& smc_options,
-                            Log& log) {
+// R̂, ESS and MCSE per parameter over the chains; log Z's mean over the runs and its error.
+void diagnose(const std::vector<smc::SmcState>& states, bool multinomial, io::PosteriorData& out) {
+  io::PosteriorDiagnostics& x = out.diagnostics;
+  const int d = static_cast<int>(out.draws.rows()), K = out.chains;
+  const Eigen::Index n = out.draws.cols() / K;
+  for (Eigen::VectorXd* v : {&x.rhat, &x.ess_bulk, &x.ess_tail, &x.mcse_mean, &x.mean, &x.sd}) v->resize(d);
+  for (int p = 0; p < d; ++p) {
+    const Eigen::VectorXd row = out.draws.row(p).transpose();
+    const Eigen::Map<const Eigen::MatrixXd> chains(row.data(), n, K);  // n × K, a chain per column
+    x.rhat(p) = smc::split_rhat(chains);
+    x.ess_bulk(p) = smc::ess_bulk(chains);
+    x.ess_tail(p) = smc::ess_tail(chains);
+    x.mcse_mean(p) = smc::mcse_mean(chains);
+    x.mean(p) = row.mean();
+    x.sd(p) = std::sqrt((row.array() - x.mean(p)).square().sum() / static_cast<double>(std::max<Eigen::Index>(row.size() - 1, 1)));
+  }
+  chain_diagnostics(states, x, d, multinomial);
+  const Eigen::VectorXd& z = x.chain_log_evidence;
+  out.log_evidence = z.mean();
+  x.log_evidence_se = K > 1 ? std::sqrt((z.array() - z.mean()).square().sum() / (K - 1) / K)
+                            : x.chain_log_evidence_sd(0);
+}
+
+// The runs whose log Ẑ lies beyond 3 standard errors from the others' (smc/diagnostics.hpp), as
+// warning lines; the genealogies' errors only where they are calibrated (multinomial resampling).
+std::string evidence_warning(const io::PosteriorDiagnostics& x, bool genealogy) {
+  std::ostringstream out;
+  for (const smc::EvidenceOutlier& o :
+       smc::log_evidence_outliers(x.chain_log_evidence, x.chain_log_evidence_sd, genealogy))
+    out << "run " << o.run << ": log Z " << x.chain_log_evidence(o.run) << " lies " << o.distance
+        << " standard errors from the other runs' " << o.others << "\n";
+  return out.str();
+}
+
+// The particle with the highest p(θ) L(θ) over every run's final cloud (the MAP model's θ);
+// −1 if every evaluation failed.
+Eigen::Index map_column(const io::PosteriorData& out) {
+  Eigen::Index best = -1;
+  double best_value = -std::numeric_limits<double>::infinity();
+  for (Eigen::Index i = 0; i < out.particle_theta.cols(); ++i) {
+    const double v = out.particle_log_likelihood(i) + out.particle_log_prior(i);
+    if (v > best_value) best_value = v, best = i;
+  }
+  return best;
+}
+
+// The per-parameter table (mean, sd, 5/50/95 %, MAP, truth, R̂, ESS, MCSE) and the prior-bound
+// and convergence warnings.
+void summarize(const WindkesselCalibration& problem, io::PosteriorData& out, Log& log) {
+  const auto& cfg = problem.config();
+  const int d = problem.dimension();
+  const Eigen::Index n = out.draws.cols(), map = map_column(out);
+  const auto& truth = problem.truth();
+  const io::PosteriorDiagnostics& x = out.diagnostics;
+  std::string warnings, rhat_warnings;
+  log.print("\n%-24s %9s %9s %9s %9s %9s %9s%s %6s %7s %7s %8s\n", "parameter", "mean", "sd", "5%", "50%",
+            "95%", "MAP", truth.empty() ? "" : "     truth", "R-hat", "ESS", "ESStail", "MCSE");
+  for (int k = 0; k < d; ++k) {
+    std::vector<double> v(static_cast<std::size_t>(n));
+    for (Eigen::Index j = 0; j < n; ++j) v[static_cast<std::size_t>(j)] = out.draws(k, j);
+    const std::string& name = out.parameter_names[static_cast<std::size_t>(k)];
+    log.print("%-24s %9.4f %9.4f %9.4f %9.4f %9.4f %9.4f", name.c_str(), x.mean(k), x.sd(k), quantile(v, 0.05),
+              quantile(v, 0.5), quantile(v, 0.95), map >= 0 ? out.particle_theta(k, map) : NAN);
+    if (!truth.empty()) log.print(" %9.4f", truth[static_cast<std::size_t>(k)]);
+    log.print(" %6.3f %7.0f %7.0f %8.2g\n", x.rhat(k), x.ess_bulk(k), x.ess_tail(k), x.mcse_mean(k));
+    const std::string w = bound_warning(cfg.parameters[static_cast<std::size_t>(k)], v);
+    if (!w.empty()) warnings += w + "\n";
+    if (x.rhat(k) > kRhatLimit) rhat_warnings += name + ": R-hat " + std::to_string(x.rhat(k)) + "\n";
+  }
+  if (!warnings.empty()) log.warn("kessel: warning: posterior piles up against the prior box:\n%s", warnings.c_str());
+  if (!rhat_warnings.empty()) {
+    log.warn("kessel: warning: R-hat above %.2f, the runs (chains) disagree; raise smc.particles:\n%s", kRhatLimit,
+             rhat_warnings.c_str());
+    warnings += rhat_warnings;
+  }
+  const std::string evidence =
+      evidence_warning(out.diagnostics, cfg.smc.resampling == smc::ResamplingScheme::kMultinomial);
+  if (!evidence.empty()) {
+    log.warn("kessel: warning: the runs' log-evidences disagree:\n%s", evidence.c_str());
+    warnings += evidence;
+  }
+  out.warnings = warnings;
+}
+
+std::string number_or_na(double v, const char* format) {
+  if (!std::isfinite(v)) return "n/a";
+  char text[32];
+  std::snprintf(text, sizeof text, format, v);
+  return text;
+}
+
+// "log-evidence −39.61 ± 0.02 (runs −39.60 (sd 0.03, 412 eves), …)".
+void print_evidence(const io::PosteriorData& out, Log& log) {
+  const io::PosteriorDiagnostics& x = out.diagnostics;
+  log.print("log-evidence %.4f ± %s", out.log_evidence, number_or_na(x.log_evidence_se, "%.4f").c_str());
+  const Eigen::Index K = x.chain_log_evidence.size();
+  log.print(" (%s", K > 1 ? "runs" : "run");
+  for (Eigen::Index k = 0; k < K; ++k)
+    log.print("%s %.4f (sd %s, %lld eves)", k > 0 ? "," : "", x.chain_log_evidence(k),
+              number_or_na(x.chain_log_evidence_sd(k), "%.3f").c_str(),
+              static_cast<long long>(x.chain_eves[static_cast<std::size_t>(k)]));
+  log.print(")\n");
+}
+
+// The checkpointed states to continue from (one per run), or none.
+std::vector<smc::SmcState> initial_states(const CalibrationRunOptions& options, const CalibrationConfig& cfg,
+                                          Log& log) {
   if (options.checkpoint.empty()) return {};
   std::optional<io::SmcCheckpoint> checkpoint;
   try {
@@ -195,13 +320,22 @@ smc::SmcState initial_state(const CalibrationRunOptions& options, const smc::Smc
     return {};
   }
   if (!checkpoint) return {};
-  if (checkpoint->identity != options.identity || checkpoint->state.seed != smc_options.seed) {
+  bool same = checkpoint->identity == options.identity && static_cast<int>(checkpoint->states.size()) == cfg.runs;
+  for (int k = 0; same && k < cfg.runs; ++k) {
+    const smc::SmcState& s = checkpoint->states[static_cast<std::size_t>(k)];
+    same = s.stage < 0 || s.seed == smc::run_seed(cfg.smc.seed, k);
+  }
+  if (!same) {
     log.print("  checkpoint %s belongs to other inputs: starting afresh\n", options.checkpoint.c_str());
     return {};
   }
-  log.print("  resuming from checkpoint %s (stage %d, zeta %.4f, beta %.4f)\n", options.checkpoint.c_str(),
-            checkpoint->state.stage, checkpoint->state.zeta, checkpoint->state.beta);
-  return std::move(checkpoint->state);
+  for (int k = 0; k < cfg.runs; ++k) {
+    const smc::SmcState& s = checkpoint->states[static_cast<std::size_t>(k)];
+    if (s.stage >= 0)
+      log.print("  resuming from checkpoint %s (run %d: stage %d, zeta %.4f, beta %.4f%s)\n",
+                options.checkpoint.c_str(), k, s.stage, s.zeta, s.beta, s.finished() ? ", finished" : "");
+  }
+  return std::move(checkpoint->states);
 }
 
 }  // namespace
@@ -209,20 +343,13 @@ smc::SmcState initial_state(const CalibrationRunOptions& options, const smc::Smc
 std::string map_model_path(const std::string& output) { return stem_of(output) + "_map.json"; }
 std::string mean_model_path(const std::string& output) { return stem_of(output) + "_mean.json"; }
 
-CalibrationRunResult run_calibration(const WindkesselCalibration& problem,
-                                     const CalibrationRunOptions& options, Log& log) {
-  const auto t0 = std::chrono::steady_clock::now();
-  const auto& cfg = problem.config();
-  const smc::IndependentPrior prior = make_prior(cfg);
-  log.print("kessel calibrate: %s, %d parameter(s), %zu observable(s), SNR %g, %d particles, %d thread(s)\n",
-            cfg.model_path.c_str(), problem.dimension(), cfg.values.size(), cfg.snr,
-            cfg.smc.particles, smc::resolve_threads(cfg.smc.threads));
-  smc::SmcState start = initial_state(options, cfg.smc, log);
-  CalibrationRunResult run;
-  run.resumed = start.stage >= 0;
-  run.resumed_stage = start.stage;
-  smc::SmcCallbacks callbacks;
-  callbacks.progress = [&](const smc::StageRecord& r) {
+namespace {
+
+smc::RunsCallbacks runs_callbacks(const CalibrationConfig& cfg, const CalibrationRunOptions& options, Log& log,
+                                  std::chrono::steady_clock::time_point t0) {
+  smc::RunsCallbacks callbacks;
+  callbacks.progress = [&cfg, &log, t0](int k, const smc::StageRecord& r) {
+    if (cfg.runs > 1) log.print("  run %d", k);
     log.print("  stage %3d  zeta %.4f", r.stage, r.zeta);
     if (cfg.surrogate_tempering) log.print("  beta %.4f", r.beta);
     log.print("  ESS %7.0f  acceptance %.2f  steps %2d  evaluations %7ld (failed %ld)", r.ess,
@@ -231,17 +358,73 @@ CalibrationRunResult run_calibration(const WindkesselCalibration& problem,
       log.print("  surrogate %7ld (screened out %ld)", r.surrogate_evaluations, r.screened);
     log.print("  %7.1f s\n", seconds_since(t0));
   };
-  callbacks.stage = [&](const smc::SmcState& state) {
-    if (!options.checkpoint.empty()) io::write_smc_checkpoint(options.checkpoint, state, options.identity);
+  callbacks.stage = [&options](const std::vector<const smc::SmcState*>& states) {
+    if (!options.checkpoint.empty()) io::write_smc_checkpoint(options.checkpoint, states, options.identity);
     return stop_requested() == 0;
   };
-  const smc::SmcResult result = run.resumed ? smc::resume(start, prior, problem, cfg.smc, callbacks)
-                                            : smc::run(prior, problem, cfg.smc, callbacks);
-  for (const auto& r : result.stages()) run.evaluations += r.evaluations;
+  return callbacks;
+}
+
+// The evaluation counts, the surrogate's and transfer's, and the threads' utilization.
+void print_costs(const WindkesselCalibration& problem, const std::vector<smc::SmcState>& states,
+                 double wall, double cpu, int threads, Log& log) {
+  const auto& cfg = problem.config();
+  long evaluations = 0, failed = 0, surrogate = 0, screened_out = 0;
+  for (const auto& s : states) {
+    evaluations += s.evaluations();
+    failed += s.failed_evaluations();
+    surrogate += s.surrogate_evaluations();
+    for (const auto& r : s.records) screened_out += r.screened;
+  }
+  log.print("%ld likelihood evaluations (%ld failed), %.1f s, %d thread(s) busy %.0f %% of the time\n", evaluations,
+            failed, wall, threads, 100.0 * cpu / (wall * threads));
+  if (cfg.delayed_acceptance > 0)
+    log.print("delayed acceptance: %ld surrogate evaluations on every %d-th time step screened out %ld proposals\n",
+              surrogate, cfg.delayed_acceptance, screened_out);
+  if (cfg.two_grid > 0)
+    log.print("two-grid starts: full solves from the periodic state on every %d-th time step, %ld redone cold\n",
+              cfg.two_grid, problem.transfer_fallbacks());
+  if (problem.warm_starts())
+    log.print("warm starts (this process): %ld evaluations from the parent's periodic state, %ld of them fell back to a cold start\n",
+              problem.warm_evaluations(), problem.warm_fallbacks());
+}
+
+// The posterior file, the MAP and posterior-mean models.
+void write_outputs(const WindkesselCalibration& problem, const io::PosteriorData& out, CalibrationRunResult& run,
+                   Log& log) {
+  const auto& cfg = problem.config();
+  io::write_posterior_file(cfg.output, out);
+  const Eigen::Index map = map_column(out);
+  run.map_model = map_model_path(cfg.output);
+  run.mean_model = mean_model_path(cfg.output);
+  if (map >= 0)
+    io::write_file_atomically(run.map_model, problem.model_json(out.particle_theta.col(map).data()).dump(4) + "\n");
+  io::write_file_atomically(run.mean_model, problem.model_json(out.diagnostics.mean.data()).dump(4) + "\n");
+  log.print("wrote %s, %s, %s\n", cfg.output.c_str(), run.map_model.c_str(), run.mean_model.c_str());
+}
+
+}  // namespace
+
+CalibrationRunResult run_calibration(const WindkesselCalibration& problem,
+                                     const CalibrationRunOptions& options, Log& log) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const std::clock_t cpu0 = std::clock();
+  const auto& cfg = problem.config();
+  const smc::IndependentPrior prior = make_prior(cfg);
+  const int threads = smc::resolve_threads(cfg.smc.threads);
+  log.print("kessel calibrate: %s, %d parameter(s), %zu observable(s), SNR %g, %d run(s) × %d particles, %d thread(s)\n",
+            cfg.model_path.c_str(), problem.dimension(), cfg.values.size(), cfg.snr, cfg.runs, cfg.smc.particles,
+            threads);
+  std::vector<smc::SmcState> start = initial_states(options, cfg, log);
+  CalibrationRunResult run;
+  for (const auto& s : start)  // the last started run's stage
+    if (s.stage >= 0) run.resumed = true, run.resumed_stage = s.stage;
+  const smc::RunsResult result =
+      smc::run_independent(prior, problem, cfg.smc, cfg.runs, std::move(start), runs_callbacks(cfg, options, log, t0));
+  for (const auto& s : result.states) run.evaluations += s.evaluations();
   if (result.status == smc::SmcStatus::kStopped) {
     run.status = RunStatus::kStopped;
-    run.message = "stopped by signal " + std::to_string(stop_requested()) + " after stage " +
-                  std::to_string(result.state.stage) +
+    run.message = "stopped by signal " + std::to_string(stop_requested()) +
                   (options.checkpoint.empty() ? " (no checkpoint)" : "; checkpoint " + options.checkpoint);
     return run;
   }
@@ -249,28 +432,17 @@ CalibrationRunResult run_calibration(const WindkesselCalibration& problem,
     run.message = "SMC did not finish: " + result.message;
     return run;
   }
-  io::PosteriorData out = posterior_data(problem, result);
+  io::PosteriorData out = posterior_data(problem, result.states);
   for (const auto& [key, value] : options.attributes) out.attributes[key] = value;
-  const std::vector<double> mean = summarize(problem, result.particles(), out, log);
-  log.print("log-evidence %.4f, %ld likelihood evaluations (%ld failed), %.1f s\n", result.log_evidence(),
-            run.evaluations, result.state.failed_evaluations(), seconds_since(t0));
-  if (cfg.delayed_acceptance > 0)
-    log.print("delayed acceptance: %ld surrogate evaluations on every %d-th time step screened out %ld proposals\n",
-              result.state.surrogate_evaluations(), cfg.delayed_acceptance, screened(result));
-  if (cfg.two_grid > 0)
-    log.print("two-grid starts: full solves from the periodic state on every %d-th time step, %ld redone cold\n",
-              cfg.two_grid, problem.transfer_fallbacks());
-  if (problem.warm_starts())
-    log.print("warm starts (this process): %ld evaluations from the parent's periodic state, %ld of them fell back to a cold start\n",
-              problem.warm_evaluations(), problem.warm_fallbacks());
-  io::write_posterior_file(cfg.output, out);
-  const int map = result.particles().map_index();
-  run.map_model = map_model_path(cfg.output);
-  run.mean_model = mean_model_path(cfg.output);
-  if (map >= 0)
-    io::write_file_atomically(run.map_model, problem.model_json(result.particles().theta.col(map).data()).dump(4) + "\n");
-  io::write_file_atomically(run.mean_model, problem.model_json(mean.data()).dump(4) + "\n");
-  log.print("wrote %s, %s, %s\n", cfg.output.c_str(), run.map_model.c_str(), run.mean_model.c_str());
+  const bool multinomial = cfg.smc.resampling == smc::ResamplingScheme::kMultinomial;
+  diagnose(result.states, multinomial, out);
+  summarize(problem, out, log);
+  print_evidence(out, log);
+  const double cpu = static_cast<double>(std::clock() - cpu0) / CLOCKS_PER_SEC;
+  print_costs(problem, result.states, seconds_since(t0), cpu, threads, log);
+  write_outputs(problem, out, run, log);
+  run.log_evidence = out.log_evidence;
+  run.log_evidence_se = out.diagnostics.log_evidence_se;
   run.status = RunStatus::kDone;
   return run;
 }

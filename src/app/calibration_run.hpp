@@ -6,7 +6,12 @@
 // synthetic_data ("true" | "false"), truth (synthetic data only: θ behind the data as a JSON
 // array, null where the data model has no value), then CalibrationRunOptions::attributes.
 //
-// Checkpoints: with a checkpoint path, the state is written after every completed stage
+// Runs: CalibrationConfig::runs independent SMC runs (smc/runs.hpp), the file's chains, with
+// R̂, ESS and MCSE per parameter and log Z with its standard error (smc/diagnostics.hpp) in the
+// table, the file's diagnostics group, and warnings (R̂ > 1.01, a run's log Z beyond 3 standard
+// errors from the others').
+//
+// Checkpoints: with a checkpoint path, every run's state is written after every completed stage
 // (io/smc_checkpoint.hpp); an existing checkpoint of the same identity is resumed, one of
 // another identity is ignored and overwritten. A stop signal (app/signals.hpp) ends the run at
 // the next stage boundary with RunStatus::kStopped; resuming then gives the same bytes as an
@@ -37,6 +42,8 @@ struct CalibrationRunResult {
   bool resumed = false;    // continued from a checkpoint
   int resumed_stage = -1;  // the checkpoint's last completed stage
   long evaluations = 0;
+  double log_evidence = 0.0;     // the runs' mean log Ẑ (done only)
+  double log_evidence_se = 0.0;  // its standard error
 };
 
 CalibrationRunResult run_calibration(const WindkesselCalibration& problem,

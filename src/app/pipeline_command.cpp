@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <cmath>
 #include <csignal>
 
 #include <cstdlib>
@@ -162,7 +163,8 @@ int smc_stage(const Context& c, int run, const std::string& model_bytes, Log& co
     log.warn("kessel: %s: %s\n", dir.string().c_str(), r.message.c_str());
     return kExitNumerical;
   }
-  mark_done(dir, identity, {{"evaluations", r.evaluations}, {"resumed_from_stage", r.resumed_stage}});
+  mark_done(dir, identity, {{"evaluations", r.evaluations}, {"resumed_from_stage", r.resumed_stage},
+                            {"log_evidence", r.log_evidence}, {"log_evidence_se", r.log_evidence_se}});
   return kExitOk;
 }
 
@@ -429,6 +431,27 @@ Context parse_arguments(int argc, char** argv) {
   return c;
 }
 
+// The two SMC runs' log-evidences with their standard errors, and their difference: the log Bayes
+// factor of the optimized against the geometric 0D model on the same data, called a preference
+// only beyond 3 standard errors of the difference.
+void print_evidence_comparison(const Context& c, Log& console) {
+  double z[2], se[2];
+  for (int run = 0; run < 2; ++run) {
+    const json r = io::read_json_file((c.stage(run == 0 ? 0 : 3) / "stage.json").string());
+    z[run] = r.value("log_evidence", NAN);
+    se[run] = r.value("log_evidence_se", NAN);
+  }
+  const double gap = z[1] - z[0], gap_se = std::hypot(se[0], se[1]);
+  console.print("  log-evidence: geometric %.3f ± %.3f, optimized %.3f ± %.3f; optimized − geometric %+.3f ± %.3f",
+                z[0], se[0], z[1], se[1], gap, gap_se);
+  if (!std::isfinite(gap) || !std::isfinite(gap_se))
+    console.print("\n");
+  else if (std::fabs(gap) > 3.0 * gap_se)
+    console.print(" (the data prefer the %s model)\n", gap > 0 ? "optimized" : "geometric");
+  else
+    console.print(" (equal within Monte-Carlo error)\n");
+}
+
 void print_summary(const Context& c, Log& console) {
   const json errors = io::read_json_file((c.stage(2) / "errors.json").string());
   console.print("\nkessel pipeline: done. Final posterior: %s\n", (c.stage(3) / "posterior.h5").string().c_str());
@@ -438,6 +461,7 @@ void print_summary(const Context& c, Log& console) {
   for (const char* m : {"geometric", "optimized"})
     console.print("  %-9s 0D vs high fidelity: eps_P,max %.4f %%, eps_Q,max %.4f %%\n", m,
                   percent(errors.at(m).at("epsilon_P_max")), percent(errors.at(m).at("epsilon_Q_max")));
+  print_evidence_comparison(c, console);
 }
 
 // The report is redone when a stage's record or output is newer than it: a rerun that skips

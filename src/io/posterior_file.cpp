@@ -1,5 +1,7 @@
 #include "io/posterior_file.hpp"
 
+#include <algorithm>
+#include <limits>
 #include <set>
 #include <span>
 #include <stdexcept>
@@ -22,18 +24,54 @@ bool unique(const std::vector<std::string>& names) {
   return std::set<std::string>(names.begin(), names.end()).size() == names.size();
 }
 
+std::size_t longest(const std::vector<std::vector<PosteriorStage>>& runs) {
+  std::size_t S = 0;
+  for (const auto& r : runs) S = std::max(S, r.size());
+  return S;
+}
+
+// The (chain, stage) table of one stage variable, NaN after a shorter run's last stage.
 template <class Member>
-std::vector<std::int64_t> stage_column(const std::vector<PosteriorStage>& stages, Member m) {
-  std::vector<std::int64_t> out;
-  for (const PosteriorStage& s : stages) out.push_back(s.*m);
+std::vector<double> stage_table(const std::vector<std::vector<PosteriorStage>>& runs, Member m) {
+  const std::size_t S = longest(runs);
+  std::vector<double> out(runs.size() * S, std::numeric_limits<double>::quiet_NaN());
+  for (std::size_t k = 0; k < runs.size(); ++k)
+    for (std::size_t s = 0; s < runs[k].size(); ++s) out[k * S + s] = static_cast<double>(runs[k][s].*m);
   return out;
 }
 
-template <class Member>
-std::vector<double> stage_values(const std::vector<PosteriorStage>& stages, Member m) {
-  std::vector<double> out;
-  for (const PosteriorStage& s : stages) out.push_back(s.*m);
-  return out;
+void write_stages(netcdf::Group& root, const std::vector<std::vector<PosteriorStage>>& runs) {
+  netcdf::Group g = root.create_group("smc_stages");
+  g.add_index_dimension("chain", static_cast<std::int64_t>(runs.size()));
+  g.add_index_dimension("stage", static_cast<std::int64_t>(longest(runs)));
+  const std::vector<std::string> dims = {"chain", "stage"};
+  g.add_variable("zeta", dims, stage_table(runs, &PosteriorStage::zeta));
+  g.add_variable("beta", dims, stage_table(runs, &PosteriorStage::beta));
+  g.add_variable("ess", dims, stage_table(runs, &PosteriorStage::ess));
+  g.add_variable("acceptance_rate", dims, stage_table(runs, &PosteriorStage::acceptance_rate));
+  g.add_variable("mcmc_steps", dims, stage_table(runs, &PosteriorStage::mcmc_steps));
+  g.add_variable("evaluations", dims, stage_table(runs, &PosteriorStage::evaluations));
+  g.add_variable("failed_evaluations", dims, stage_table(runs, &PosteriorStage::failed_evaluations));
+  g.add_variable("log_evidence_increment", dims, stage_table(runs, &PosteriorStage::log_evidence_increment));
+  g.add_variable("surrogate_evaluations", dims, stage_table(runs, &PosteriorStage::surrogate_evaluations));
+  g.add_variable("screened", dims, stage_table(runs, &PosteriorStage::screened));
+}
+
+void write_diagnostics(netcdf::Group& root, const PosteriorData& data) {
+  const PosteriorDiagnostics& x = data.diagnostics;
+  netcdf::Group g = root.create_group("diagnostics");
+  g.add_index_dimension("chain", data.chains);
+  g.add_dimension("parameter", std::span<const std::string>(data.parameter_names));
+  g.add_variable("rhat", {"parameter"}, flat(x.rhat));
+  g.add_variable("ess_bulk", {"parameter"}, flat(x.ess_bulk));
+  g.add_variable("ess_tail", {"parameter"}, flat(x.ess_tail));
+  g.add_variable("mcse_mean", {"parameter"}, flat(x.mcse_mean));
+  g.add_variable("mean", {"parameter"}, flat(x.mean));
+  g.add_variable("sd", {"parameter"}, flat(x.sd));
+  g.add_variable("log_evidence", {"chain"}, flat(x.chain_log_evidence));
+  g.add_variable("log_evidence_sd", {"chain"}, flat(x.chain_log_evidence_sd));
+  g.add_variable("eves", {"chain"}, std::span<const std::int64_t>(x.chain_eves));
+  g.add_variable("genealogy_mcse_mean", {"chain", "parameter"}, flat(x.genealogy_mcse_mean));
 }
 
 void write_layout(netcdf::Group& root, const PosteriorData& data) {
@@ -42,51 +80,37 @@ void write_layout(netcdf::Group& root, const PosteriorData& data) {
   root.set_attribute("warnings", data.warnings);
   root.set_attribute("seed", data.seed);
   root.set_attribute("log_evidence", data.log_evidence);
+  root.set_attribute("log_evidence_se", data.diagnostics.log_evidence_se);
   for (const auto& [name, value] : data.attributes) root.set_attribute(name, value);
 
-  const std::int64_t n = data.draws.cols();
+  const std::int64_t K = data.chains, n = data.draws.cols() / K;
   const std::span<const std::string> parameters(data.parameter_names);
   const std::span<const std::string> observables(data.observable_names);
   {
     netcdf::Group g = root.create_group("posterior");
-    g.add_index_dimension("chain", 1);
+    g.add_index_dimension("chain", K);
     g.add_index_dimension("draw", n);
     g.add_dimension("parameter", parameters);
     g.add_variable("theta", {"chain", "draw", "parameter"}, flat(data.draws));
   }
   {
     netcdf::Group g = root.create_group("sample_stats");
-    g.add_index_dimension("chain", 1);
+    g.add_index_dimension("chain", K);
     g.add_index_dimension("draw", n);
     g.add_variable("log_likelihood", {"chain", "draw"}, flat(data.draw_log_likelihood));
     g.add_variable("log_prior", {"chain", "draw"}, flat(data.draw_log_prior));
   }
-  {
-    netcdf::Group g = root.create_group("smc_stages");
-    const auto& s = data.stages;
-    g.add_index_dimension("stage", static_cast<std::int64_t>(s.size()));
-    g.add_variable("zeta", {"stage"}, stage_values(s, &PosteriorStage::zeta));
-    g.add_variable("beta", {"stage"}, stage_values(s, &PosteriorStage::beta));
-    g.add_variable("ess", {"stage"}, stage_values(s, &PosteriorStage::ess));
-    g.add_variable("acceptance_rate", {"stage"}, stage_values(s, &PosteriorStage::acceptance_rate));
-    g.add_variable("mcmc_steps", {"stage"}, stage_column(s, &PosteriorStage::mcmc_steps));
-    g.add_variable("evaluations", {"stage"}, stage_column(s, &PosteriorStage::evaluations));
-    g.add_variable("failed_evaluations", {"stage"},
-                   stage_column(s, &PosteriorStage::failed_evaluations));
-    g.add_variable("log_evidence_increment", {"stage"},
-                   stage_values(s, &PosteriorStage::log_evidence_increment));
-    g.add_variable("surrogate_evaluations", {"stage"},
-                   stage_column(s, &PosteriorStage::surrogate_evaluations));
-    g.add_variable("screened", {"stage"}, stage_column(s, &PosteriorStage::screened));
-  }
+  write_diagnostics(root, data);
+  write_stages(root, data.stages);
   {
     netcdf::Group g = root.create_group("smc_particles");
-    g.add_index_dimension("particle", data.particle_theta.cols());
+    g.add_index_dimension("chain", K);
+    g.add_index_dimension("particle", data.particle_theta.cols() / K);
     g.add_dimension("parameter", parameters);
-    g.add_variable("theta", {"particle", "parameter"}, flat(data.particle_theta));
-    g.add_variable("log_weight", {"particle"}, flat(data.particle_log_weight));
-    g.add_variable("log_likelihood", {"particle"}, flat(data.particle_log_likelihood));
-    g.add_variable("log_prior", {"particle"}, flat(data.particle_log_prior));
+    g.add_variable("theta", {"chain", "particle", "parameter"}, flat(data.particle_theta));
+    g.add_variable("log_weight", {"chain", "particle"}, flat(data.particle_log_weight));
+    g.add_variable("log_likelihood", {"chain", "particle"}, flat(data.particle_log_likelihood));
+    g.add_variable("log_prior", {"chain", "particle"}, flat(data.particle_log_prior));
   }
   {
     netcdf::Group g = root.create_group("observed_data");
@@ -105,7 +129,7 @@ void write_layout(netcdf::Group& root, const PosteriorData& data) {
   }
   {
     netcdf::Group g = root.create_group("posterior_predictive");
-    g.add_index_dimension("chain", 1);
+    g.add_index_dimension("chain", K);
     g.add_index_dimension("draw", n);
     g.add_dimension("observable", observables);
     g.add_variable("y", {"chain", "draw", "observable"}, flat(data.predictive));
@@ -138,6 +162,18 @@ bool PosteriorData::validate(std::string* why) const {
            std::to_string(size);
   };
   if (d == 0) return fail("parameter_names is empty");
+  if (chains < 1 || n % chains != 0 || N % chains != 0)
+    return fail("chains = " + std::to_string(chains) + " does not divide the " + std::to_string(n) +
+                " draws and " + std::to_string(N) + " particles into equal blocks");
+  if (static_cast<int>(stages.size()) != chains)
+    return fail("stages has " + std::to_string(stages.size()) + " runs, chains is " + std::to_string(chains));
+  const PosteriorDiagnostics& x = diagnostics;
+  for (const Eigen::VectorXd* v : {&x.rhat, &x.ess_bulk, &x.ess_tail, &x.mcse_mean, &x.mean, &x.sd})
+    if (v->size() != d) return fail("diagnostics has a per-parameter vector of " + std::to_string(v->size()) + " entries, expected " + std::to_string(d));
+  if (x.chain_log_evidence.size() != chains || x.chain_log_evidence_sd.size() != chains ||
+      static_cast<int>(x.chain_eves.size()) != chains || x.genealogy_mcse_mean.rows() != d ||
+      x.genealogy_mcse_mean.cols() != chains)
+    return fail("diagnostics' per-chain arrays do not have chains = " + std::to_string(chains) + " entries");
   if (!unique(parameter_names)) return fail("parameter_names has duplicates");
   if (!unique(observable_names)) return fail("observable_names has duplicates");
   if (draws.rows() != d)
@@ -162,7 +198,7 @@ bool PosteriorData::validate(std::string* why) const {
     if (waveforms[w].times.empty() || waveforms[w].first < 0 ||
         waveforms[w].first + static_cast<Eigen::Index>(waveforms[w].times.size()) > m)
       return fail("waveforms[" + std::to_string(w) + "] lies outside the " + std::to_string(m) + " observables");
-  for (const char* fixed : {"config", "kessel_version", "warnings", "seed", "log_evidence"})
+  for (const char* fixed : {"config", "kessel_version", "warnings", "seed", "log_evidence", "log_evidence_se"})
     if (attributes.count(fixed) != 0)
       return fail(std::string("attributes[\"") + fixed + "\"] would replace a fixed attribute");
   return true;

@@ -4,30 +4,35 @@
 //   xr.open_dataset(path, group="posterior", engine="h5netcdf")
 // (or az.from_netcdf(path); smc_stages and smc_particles are kessel's own groups).
 //
-// Layout, for d parameters, n draws, m observables, S stages and N particles (groups in this
-// order; every dimension has a coordinate variable of its name, see io/netcdf_h5.hpp):
+// Layout, for d parameters, K chains (independent SMC runs) of n draws each, m observables, S
+// stages (the longest run's) and N particles per run (groups in this order; every dimension has a
+// coordinate variable of its name, see io/netcdf_h5.hpp):
 //   /                      attributes config (the resolved config as JSON text), kessel_version,
-//                          warnings (strings), seed (int64), log_evidence (double), then
-//                          PosteriorData::attributes in key order
+//                          warnings (strings), seed (int64), log_evidence (the runs' mean of
+//                          log Ẑ), log_evidence_se (its standard error: the runs' spread / √K, or
+//                          for K = 1 the genealogy's), then PosteriorData::attributes in key order
 //   /posterior             theta (chain, draw, parameter)
 //   /sample_stats          log_likelihood (chain, draw), log_prior (chain, draw)
-//   /smc_stages            zeta, beta, ess, acceptance_rate, log_evidence_increment (double),
-//                          mcmc_steps, evaluations, failed_evaluations, surrogate_evaluations,
-//                          screened (int64), all (stage)
-//   /smc_particles         theta (particle, parameter), log_weight (particle),
-//                          log_likelihood (particle), log_prior (particle)
+//   /diagnostics           rhat, ess_bulk, ess_tail, mcse_mean, mean, sd (parameter);
+//                          log_evidence, log_evidence_sd (genealogy), eves (int64) (chain);
+//                          genealogy_mcse_mean (chain, parameter) — smc/diagnostics.hpp
+//   /smc_stages            zeta, beta, ess, acceptance_rate, log_evidence_increment, mcmc_steps,
+//                          evaluations, failed_evaluations, surrogate_evaluations, screened, all
+//                          (chain, stage) doubles, NaN after a shorter run's last stage
+//   /smc_particles         theta (chain, particle, parameter), log_weight, log_likelihood,
+//                          log_prior (chain, particle): each run's final weighted cloud
 //   /observed_data         y (observable), sigma (observable); per waveform w (its samples are
 //                          also entries of `observable`): waveform_w, waveform_w_sigma (time_w),
 //                          attribute variable
 //   /posterior_predictive  y (chain, draw, observable); waveform_w (chain, draw, time_w)
 // Coordinates: time_w = the waveform's sample times (s from the cycle's start);
-// chain = [0] (SMC gives one chain of equal-weight draws), draw = 0…n−1,
-// stage = 0…S−1, particle = 0…N−1 (int64); parameter and observable are the names (strings).
+// chain = 0…K−1, draw = 0…n−1, stage = 0…S−1, particle = 0…N−1 (int64); parameter and observable
+// are the names (strings).
 //
-// Array layout: the matrices are Eigen's column-major with one column per draw or particle
-// (d × n, m × n, d × N), i.e. smc::ParticleCloud::theta's layout; its memory is then exactly the
-// row-major (draw, parameter) / (particle, parameter) array the file stores, so nothing is
-// transposed.
+// Array layout: the matrices are Eigen's column-major with one column per draw or particle,
+// chain after chain (d × Kn, m × Kn, d × KN; column k·n + j = draw j of chain k), i.e.
+// smc::ParticleCloud::theta's layout; its memory is then exactly the row-major (chain, draw,
+// parameter) / (chain, particle, parameter) array the file stores, so nothing is transposed.
 //
 // Reproducible: the same PosteriorData gives a byte-identical file (no timestamps, pinned HDF5
 // format, fixed order). Atomic: written to path + ".tmp" and renamed; on any error nothing is left
@@ -64,31 +69,43 @@ struct PosteriorWaveform {
   int first = 0;
 };
 
+// Convergence diagnostics and Monte-Carlo errors (smc/diagnostics.hpp).
+struct PosteriorDiagnostics {
+  Eigen::VectorXd rhat, ess_bulk, ess_tail, mcse_mean, mean, sd;  // d each, over all chains
+  Eigen::VectorXd chain_log_evidence;     // K, log Ẑ of each run
+  Eigen::VectorXd chain_log_evidence_sd;  // K, its sd from the run's genealogy
+  std::vector<std::int64_t> chain_eves;   // K, distinct eves left in each run
+  Eigen::MatrixXd genealogy_mcse_mean;    // d × K, sd of each run's posterior mean (genealogy)
+  double log_evidence_se = 0.0;           // the standard error of log_evidence
+};
+
 struct PosteriorData {
   std::vector<std::string> parameter_names;   // d, unique (e.g. "RCR_0", "RCR_0+RCR_1")
   std::vector<std::string> observable_names;  // m, unique
 
-  Eigen::MatrixXd draws;                // d × n: column k = draw k, equally weighted, ζ = 1
-  Eigen::VectorXd draw_log_likelihood;  // n
-  Eigen::VectorXd draw_log_prior;       // n
-  Eigen::MatrixXd predictive;           // m × n: column k = observables of draw k
+  int chains = 1;                       // K: draws, predictive and particles are K equal blocks
+  Eigen::MatrixXd draws;                // d × Kn: column k·n + j = draw j of chain k, ζ = 1
+  Eigen::VectorXd draw_log_likelihood;  // Kn
+  Eigen::VectorXd draw_log_prior;       // Kn
+  Eigen::MatrixXd predictive;           // m × Kn: the observables of each draw
 
   Eigen::VectorXd observed;  // m, y
   Eigen::VectorXd sigma;     // m, the likelihood's standard deviations
   std::vector<PosteriorWaveform> waveforms;  // also written over their own time dimension
 
-  std::vector<PosteriorStage> stages;       // S, in order
-  Eigen::MatrixXd particle_theta;           // d × N, the final weighted cloud
-  Eigen::VectorXd particle_log_weight;      // N, unnormalized (−∞ = zero weight)
-  Eigen::VectorXd particle_log_likelihood;  // N (−∞ = failed evaluation)
-  Eigen::VectorXd particle_log_prior;       // N (their sum's largest is the MAP)
+  std::vector<std::vector<PosteriorStage>> stages;  // K runs' stages, in order
+  Eigen::MatrixXd particle_theta;           // d × KN, each run's final weighted cloud
+  Eigen::VectorXd particle_log_weight;      // KN, unnormalized (−∞ = zero weight)
+  Eigen::VectorXd particle_log_likelihood;  // KN (−∞ = failed evaluation)
+  Eigen::VectorXd particle_log_prior;       // KN (their sum's largest is the MAP)
+  PosteriorDiagnostics diagnostics;
 
   std::string config;  // the resolved config, JSON text
   std::string kessel_version = KESSEL_VERSION;
   std::string warnings;  // one warning per line, empty if none
   std::int64_t seed = 0;
   double log_evidence = 0.0;
-  // More root attributes (e.g. "snr"); names must differ from the five above.
+  // More root attributes (e.g. "snr"); names must differ from the fixed ones above.
   std::map<std::string, netcdf::Attribute> attributes;
 
   // False, with the offending field and sizes in *why, if the sizes or names do not fit together.

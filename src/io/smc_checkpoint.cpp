@@ -17,8 +17,11 @@ namespace {
 static_assert(std::endian::native == std::endian::little, "checkpoints are little-endian");
 constexpr char kMagic[8] = {'K', 'S', 'L', 'C', 'K', 'P', 'T', '1'};
 // 2: with the particles' warm-start payloads; 3: with the surrogate ℓ̃ (delayed acceptance);
-// 4: with the fidelity exponent β (multifidelity tempering) in the state and every record
-constexpr std::uint32_t kFormatVersion = 4;
+// 4: with the fidelity exponent β (multifidelity tempering) in the state and every record;
+// 5: several runs' states, each with the particles' eves
+constexpr std::uint32_t kFormatVersion = 5;
+// Runs per checkpoint at most (smc.runs is bounded far below).
+constexpr std::uint32_t kMaxRuns = 4096;
 
 class Writer {
  public:
@@ -100,13 +103,7 @@ smc::StageRecord get_record(Reader& in) {
   return r;
 }
 
-}  // namespace
-
-void write_smc_checkpoint(const std::string& path, const smc::SmcState& s, std::uint64_t identity) {
-  Writer w;
-  w.bytes().append(kMagic, sizeof kMagic);
-  w.put(kFormatVersion);
-  w.put(identity);
+void put_state(Writer& w, const smc::SmcState& s) {
   w.put<std::int32_t>(s.stage);
   w.put(s.zeta);
   w.put(s.beta);
@@ -122,14 +119,71 @@ void write_smc_checkpoint(const std::string& path, const smc::SmcState& s, std::
             ? lt : Eigen::VectorXd::Constant(s.particles.size(), std::numeric_limits<double>::quiet_NaN()).eval());
   w.put<std::int32_t>(static_cast<std::int32_t>(s.particles.payload.rows()));
   w.put(s.particles.payload);
+  const bool eves = s.particles.eve.size() == static_cast<std::size_t>(s.particles.size());
+  w.put<std::uint8_t>(eves ? 1 : 0);
+  for (std::size_t i = 0; eves && i < s.particles.eve.size(); ++i) w.put<std::int32_t>(s.particles.eve[i]);
   w.put(s.adaptation.rw_scale);
   w.put(s.adaptation.imh_share);
   w.put(s.seed);
   w.put<std::int32_t>(s.stream_version);
   w.put<std::int32_t>(static_cast<std::int32_t>(s.records.size()));
   for (const auto& r : s.records) put_record(w, r);
+}
+
+smc::SmcState get_state(Reader& body, std::size_t file_size) {
+  smc::SmcState s;
+  s.stage = body.get<std::int32_t>();
+  s.zeta = body.get<double>();
+  s.beta = body.get<double>();
+  s.log_evidence = body.get<double>();
+  const int d = body.get<std::int32_t>(), n = body.get<std::int32_t>();
+  if (d < 0 || n < 0 || static_cast<double>(d) * n * 8.0 > static_cast<double>(file_size))
+    body.fail("SMC checkpoint has an impossible cloud size");
+  s.particles.resize(d, n);
+  body.get(s.particles.theta);
+  body.get(s.particles.log_weight);
+  body.get(s.particles.log_likelihood);
+  body.get(s.particles.log_prior);
+  body.get(s.particles.surrogate_log_likelihood);
+  const int p = body.get<std::int32_t>();
+  if (p < 0 || static_cast<double>(p) * n * 8.0 > static_cast<double>(file_size))
+    body.fail("SMC checkpoint has an impossible payload size");
+  s.particles.payload.resize(p, n);
+  body.get(s.particles.payload);
+  s.particles.eve.clear();
+  if (body.get<std::uint8_t>() != 0) {
+    for (int i = 0; i < n; ++i) {
+      const std::int32_t e = body.get<std::int32_t>();
+      if (e < 0 || e >= n) body.fail("SMC checkpoint has an eve outside the cloud");
+      s.particles.eve.push_back(e);
+    }
+  }
+  s.adaptation.rw_scale = body.get<double>();
+  s.adaptation.imh_share = body.get<double>();
+  s.seed = body.get<std::uint64_t>();
+  s.stream_version = body.get<std::int32_t>();
+  const int records = body.get<std::int32_t>();
+  if (records < 0 || records > 1000000) body.fail("SMC checkpoint has an impossible stage count");
+  for (int k = 0; k < records; ++k) s.records.push_back(get_record(body));
+  return s;
+}
+
+}  // namespace
+
+void write_smc_checkpoint(const std::string& path, const std::vector<const smc::SmcState*>& states,
+                          std::uint64_t identity) {
+  Writer w;
+  w.bytes().append(kMagic, sizeof kMagic);
+  w.put(kFormatVersion);
+  w.put(identity);
+  w.put<std::uint32_t>(static_cast<std::uint32_t>(states.size()));
+  for (const smc::SmcState* s : states) put_state(w, *s);
   w.put(fnv1a(w.bytes()));
   write_file_atomically(path, w.bytes());
+}
+
+void write_smc_checkpoint(const std::string& path, const smc::SmcState& state, std::uint64_t identity) {
+  write_smc_checkpoint(path, std::vector<const smc::SmcState*>{&state}, identity);
 }
 
 std::optional<SmcCheckpoint> read_smc_checkpoint(const std::string& path) {
@@ -148,32 +202,9 @@ std::optional<SmcCheckpoint> read_smc_checkpoint(const std::string& path) {
   if (body.get<std::uint32_t>() != kFormatVersion) in.fail("SMC checkpoint of another format version");
   SmcCheckpoint c;
   c.identity = body.get<std::uint64_t>();
-  smc::SmcState& s = c.state;
-  s.stage = body.get<std::int32_t>();
-  s.zeta = body.get<double>();
-  s.beta = body.get<double>();
-  s.log_evidence = body.get<double>();
-  const int d = body.get<std::int32_t>(), n = body.get<std::int32_t>();
-  if (d < 0 || n < 0 || static_cast<double>(d) * n * 8.0 > static_cast<double>(bytes.size()))
-    in.fail("SMC checkpoint has an impossible cloud size");
-  s.particles.resize(d, n);
-  body.get(s.particles.theta);
-  body.get(s.particles.log_weight);
-  body.get(s.particles.log_likelihood);
-  body.get(s.particles.log_prior);
-  body.get(s.particles.surrogate_log_likelihood);
-  const int p = body.get<std::int32_t>();
-  if (p < 0 || static_cast<double>(p) * n * 8.0 > static_cast<double>(bytes.size()))
-    in.fail("SMC checkpoint has an impossible payload size");
-  s.particles.payload.resize(p, n);
-  body.get(s.particles.payload);
-  s.adaptation.rw_scale = body.get<double>();
-  s.adaptation.imh_share = body.get<double>();
-  s.seed = body.get<std::uint64_t>();
-  s.stream_version = body.get<std::int32_t>();
-  const int records = body.get<std::int32_t>();
-  if (records < 0 || records > 1000000) in.fail("SMC checkpoint has an impossible stage count");
-  for (int k = 0; k < records; ++k) s.records.push_back(get_record(body));
+  const std::uint32_t runs = body.get<std::uint32_t>();
+  if (runs == 0 || runs > kMaxRuns) in.fail("SMC checkpoint has an impossible run count");
+  for (std::uint32_t k = 0; k < runs; ++k) c.states.push_back(get_state(body, bytes.size()));
   if (!body.at_end()) in.fail("SMC checkpoint has trailing bytes");
   return c;
 }

@@ -3,6 +3,7 @@
 #include <array>
 #include <cmath>
 #include <limits>
+#include <numeric>
 #include <vector>
 
 #include "smc/check.hpp"
@@ -18,6 +19,8 @@ void ParticleCloud::resize(int d, int n, int p) {
   log_weight.resize(n);
   log_likelihood.resize(n);
   log_prior.resize(n);
+  eve.resize(static_cast<std::size_t>(n));
+  std::iota(eve.begin(), eve.end(), 0);
 }
 
 Eigen::VectorXd ParticleCloud::normalized_weights() const {

@@ -8,6 +8,7 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
+#include <vector>
 
 namespace kessel::smc {
 
@@ -20,11 +21,15 @@ struct ParticleCloud {
   // N, ℓ̃(θ_i) of the likelihood's surrogate (delayed acceptance, mcmc.hpp); NaN = not yet
   // evaluated. Where ℓ̃ failed it holds ℓ (the surrogate is then defined as ℓ itself).
   Eigen::VectorXd surrogate_log_likelihood;
+  // N, the index of each particle's stage-0 ancestor (its eve): resampling copies it, moves keep
+  // it; the genealogy's error estimates use it (diagnostics.hpp). Empty: not known (a state
+  // resumed from a checkpoint without it).
+  std::vector<int> eve;
 
   int size() const { return static_cast<int>(theta.cols()); }
   int dimension() const { return static_cast<int>(theta.rows()); }
   // Sizes every member for n particles of dimension d and payloads of p values (set to zero;
-  // surrogate_log_likelihood to NaN).
+  // surrogate_log_likelihood to NaN; eve to 0…n−1, every particle its own eve).
   void resize(int d, int n, int p = 0);
 
   // W_i = w_i / Σ w_j.

@@ -32,7 +32,8 @@ constexpr std::uint64_t splitmix64(std::uint64_t x) noexcept {
 
 // What a stream is used for; part of the stream tuple so that streams of different purposes never
 // coincide.
-enum class StreamPurpose : std::uint64_t { kInit = 1, kResample = 2, kMove = 3 };
+// kRun derives the seeds of independent runs (runs.hpp).
+enum class StreamPurpose : std::uint64_t { kInit = 1, kResample = 2, kMove = 3, kRun = 4 };
 
 // Version of the stream derivation below; stored in checkpoints so that a checkpoint written by a
 // build with a different derivation is refused rather than silently continued.

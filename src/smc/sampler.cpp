@@ -373,6 +373,9 @@ class Engine {
         }
       });
       for (int i = 0; i < n_ && p_ > 0; ++i) next.payload.col(i) = c.payload.col(ancestors_[static_cast<std::size_t>(i)]);
+      next.eve.clear();  // the eves of a state that has them (cloud.hpp)
+      for (int i = 0; i < n_ && c.eve.size() == static_cast<std::size_t>(n_); ++i)
+        next.eve.push_back(c.eve[static_cast<std::size_t>(ancestors_[static_cast<std::size_t>(i)])]);
       next.log_weight.setZero();
       std::swap(c, next);
       record.resampled = true;

@@ -62,7 +62,7 @@ json read_posterior(const fs::path& file, const fs::path& dir) {
   const fs::path script = dir / "read.py", out = dir / "posterior.json";
   std::ofstream(script) << "import h5py, json, sys\n"
                            "f = h5py.File(sys.argv[1], 'r')\n"
-                           "t = f['posterior/theta'][0]\n"
+                           "t = f['posterior/theta'][()].reshape(-1, f['posterior/theta'].shape[2])\n"
                            "a = f.attrs.get('high_fidelity_mode', '')\n"
                            "json.dump({'mean': t.mean(axis=0).tolist(), 'sd': t.std(axis=0).tolist(),\n"
                            "           'mode': a.decode() if isinstance(a, bytes) else str(a)}, open(sys.argv[2], 'w'))\n";
@@ -346,7 +346,7 @@ TEST_CASE("pipeline: bad configs and foreign workdirs are refused with exit code
       {{{"smc_geometric", {{"partcles", 10}}}}, "smc_geometric.partcles: unknown key"},
       {{{"output", "x.h5"}}, "output: unknown key"},
       {{{"observations", {{"snr", -1}}}}, "observations.snr: must be > 0"},
-      {{{"smc_optimized", {{"particles", 1}}}}, "smc_optimized: "},
+      {{{"smc_optimized", {{"particles", 1}}}}, "smc_optimized.particles: 1 particles leave fewer than 2"},
       {{{"smc_geometric", {{"kernel", "magic"}}}}, "smc_geometric.kernel: unknown kernel"},
       {{{"parameters", json::array({{{"block", "branch1_seg0"}, {"name", "R_poiseuille"}, {"transform", "log_scale"},
                                       {"prior", {{"type", "uniform"}, {"lower", -1}, {"upper", 1}}}}})}},

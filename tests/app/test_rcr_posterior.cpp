@@ -279,8 +279,8 @@ TEST_CASE("calibrate: the posterior of a single RCR is that of quadrature") {
 p = sys.argv[1]
 post = xr.open_dataset(p, group="posterior", engine="h5netcdf")
 assert post.theta.dims == ("chain", "draw", "parameter"), post.theta.dims
-th = post.theta.values[0]
-ll = xr.open_dataset(p, group="sample_stats", engine="h5netcdf").log_likelihood.values[0]
+th = post.theta.stack(sample=("chain", "draw")).transpose("sample", ...).values
+ll = xr.open_dataset(p, group="sample_stats", engine="h5netcdf").log_likelihood.stack(sample=("chain", "draw")).transpose("sample", ...).values
 with open(sys.argv[2], "w") as f:
     f.write(repr(float(xr.open_dataset(p, engine="h5netcdf").attrs["log_evidence"])) + "\n")
     f.write(" ".join(str(n) for n in post.parameter.values) + "\n")

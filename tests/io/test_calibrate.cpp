@@ -59,8 +59,8 @@ void write(const fs::path& p, const json& j) { std::ofstream(p) << j.dump(2); }
 double predictive_vs_cold(const fs::path& config, const fs::path& h5, int stride, int* checked) {
   const fs::path draws = h5.string() + ".draws.txt", script = h5.string() + ".dump.py";
   std::ofstream(script) << R"(import sys, xarray as xr
-a = xr.open_dataset(sys.argv[1], group="posterior", engine="h5netcdf").theta.values[0]
-y = xr.open_dataset(sys.argv[1], group="posterior_predictive", engine="h5netcdf").y.values[0]
+a = xr.open_dataset(sys.argv[1], group="posterior", engine="h5netcdf").theta.stack(sample=("chain", "draw")).transpose("sample", ...).values
+y = xr.open_dataset(sys.argv[1], group="posterior_predictive", engine="h5netcdf").y.stack(sample=("chain", "draw")).transpose("sample", ...).values
 with open(sys.argv[2], "w") as f:
     for k in range(0, a.shape[0], int(sys.argv[3])):
         f.write(" ".join(repr(float(v)) for v in list(a[k]) + list(y[k])) + "\n")
@@ -112,9 +112,16 @@ th = post.theta.values.ravel()
 mu, sd = th.mean(), th.std()
 assert abs(mu - math.log(2000.0)) < 3 * sd + 1e-3, (mu, sd)
 stats = xr.open_dataset(p, group="sample_stats", engine="h5netcdf")
-assert stats.log_likelihood.shape == (1, 400)
+assert stats.log_likelihood.shape == (4, 100), stats.log_likelihood.shape
 stages = xr.open_dataset(p, group="smc_stages", engine="h5netcdf")
-assert abs(float(stages.zeta.values[-1]) - 1.0) < 1e-12
+import numpy as np
+assert stages.zeta.dims == ("chain", "stage") and stages.sizes["chain"] == 4
+for zeta in stages.zeta.values:  # every run ends at zeta = 1 (NaN after a shorter run's stages)
+    assert abs(zeta[~np.isnan(zeta)][-1] - 1.0) < 1e-12, zeta
+diag = xr.open_dataset(p, group="diagnostics", engine="h5netcdf")
+assert diag.rhat.dims == ("parameter",) and float(diag.rhat[0]) < 1.05, diag.rhat.values
+assert 100 < float(diag.ess_bulk[0]) < 800, diag.ess_bulk.values
+assert diag.log_evidence.shape == (4,)
 obs = xr.open_dataset(p, group="observed_data", engine="h5netcdf")
 assert obs.sizes["observable"] == 3
 pp = xr.open_dataset(p, group="posterior_predictive", engine="h5netcdf")
@@ -247,8 +254,8 @@ TEST_CASE("calibrate: warm-started likelihoods agree with cold solves of the sam
   std::ofstream(script) << R"(import sys, math, numpy as np, xarray as xr
 p = sys.argv[1]
 y_obs = xr.open_dataset(p, group="observed_data", engine="h5netcdf").y.values
-y = xr.open_dataset(p, group="posterior_predictive", engine="h5netcdf").y.values[0]
-ll = xr.open_dataset(p, group="sample_stats", engine="h5netcdf").log_likelihood.values[0]
+y = xr.open_dataset(p, group="posterior_predictive", engine="h5netcdf").y.stack(sample=("chain", "draw")).transpose("sample", ...).values
+ll = xr.open_dataset(p, group="sample_stats", engine="h5netcdf").log_likelihood.stack(sample=("chain", "draw")).transpose("sample", ...).values
 sigma = np.abs(y_obs) / math.sqrt(100.0)
 cold = -0.5 * (((y_obs - y) / sigma) ** 2).sum(axis=1) - np.log(sigma * math.sqrt(2 * math.pi)).sum()
 worst = np.abs(cold - ll).max()
@@ -290,8 +297,8 @@ TEST_CASE("calibrate: delayed acceptance keeps the posterior of the full model")
 on, off = sys.argv[1], sys.argv[2]
 def open_(p, g): return xr.open_dataset(p, group=g, engine="h5netcdf")
 y_obs = open_(on, "observed_data").y.values
-y = open_(on, "posterior_predictive").y.values[0]
-ll = open_(on, "sample_stats").log_likelihood.values[0]
+y = open_(on, "posterior_predictive").y.stack(sample=("chain", "draw")).transpose("sample", ...).values
+ll = open_(on, "sample_stats").log_likelihood.stack(sample=("chain", "draw")).transpose("sample", ...).values
 sigma = np.abs(y_obs) / math.sqrt(100.0)
 full = -0.5 * (((y_obs - y) / sigma) ** 2).sum(axis=1) - np.log(sigma * math.sqrt(2 * math.pi)).sum()
 worst = np.abs(full - ll).max()
@@ -301,13 +308,16 @@ st_on, st_off = open_(on, "smc_stages"), open_(off, "smc_stages")
 assert int(st_on.screened.sum()) > 0 and int(st_on.surrogate_evaluations.sum()) > 0
 assert int(st_off.screened.sum()) == 0 and int(st_off.surrogate_evaluations.sum()) == 0
 # On by default with delayed acceptance: multifidelity tempering (beta 0 until zeta = 1, then to 1).
-beta, zeta = st_on.beta.values, st_on.zeta.values
-assert beta[0] == 0.0 and beta[-1] == 1.0 and (zeta[beta > 0] == 1.0).all(), (zeta, beta)
-assert (st_off.beta.values == 1.0).all()
+for run in range(st_on.sizes["chain"]):  # each run's stages, the NaN after a shorter run's dropped
+    beta, zeta = st_on.beta.values[run], st_on.zeta.values[run]
+    beta, zeta = beta[~np.isnan(beta)], zeta[~np.isnan(zeta)]
+    assert beta[0] == 0.0 and beta[-1] == 1.0 and (zeta[beta > 0] == 1.0).all(), (zeta, beta)
+off_beta = st_off.beta.values
+assert (off_beta[~np.isnan(off_beta)] == 1.0).all()
 assert json.loads(xr.open_dataset(on, engine="h5netcdf").attrs["config"])["smc"]["surrogate_tempering"] is True
 assert json.loads(xr.open_dataset(on, engine="h5netcdf").attrs["config"])["smc"]["delayed_acceptance"] == 4
-a = open_(on, "posterior").theta.values[0]
-b = open_(off, "posterior").theta.values[0]
+a = open_(on, "posterior").theta.stack(sample=("chain", "draw")).transpose("sample", ...).values
+b = open_(off, "posterior").theta.stack(sample=("chain", "draw")).transpose("sample", ...).values
 print("means", a.mean(0), b.mean(0), "sds", a.std(0), b.std(0))
 assert (np.abs(a.mean(0) - b.mean(0)) < 0.5 * b.std(0)).all()
 assert (np.abs(a.std(0) / b.std(0) - 1) < 0.3).all()
@@ -355,12 +365,12 @@ assert json.loads(xr.open_dataset(off, engine="h5netcdf").attrs["config"])["smc"
 y_obs = open_(on, "observed_data").y.values
 sigma = np.abs(y_obs) / math.sqrt(100.0)
 for p in (on, off):
-    y = open_(p, "posterior_predictive").y.values[0]
-    ll = open_(p, "sample_stats").log_likelihood.values[0]
+    y = open_(p, "posterior_predictive").y.stack(sample=("chain", "draw")).transpose("sample", ...).values
+    ll = open_(p, "sample_stats").log_likelihood.stack(sample=("chain", "draw")).transpose("sample", ...).values
     full = -0.5 * (((y_obs - y) / sigma) ** 2).sum(axis=1) - np.log(sigma * math.sqrt(2 * math.pi)).sum()
     assert np.abs(full - ll).max() < 1e-6, np.abs(full - ll).max()
-a = open_(on, "posterior").theta.values[0]
-b = open_(off, "posterior").theta.values[0]
+a = open_(on, "posterior").theta.stack(sample=("chain", "draw")).transpose("sample", ...).values
+b = open_(off, "posterior").theta.stack(sample=("chain", "draw")).transpose("sample", ...).values
 print("means", a.mean(0), b.mean(0), "sds", a.std(0), b.std(0))
 assert (np.abs(a.mean(0) - b.mean(0)) < 0.2 * b.std(0)).all()
 assert (np.abs(a.std(0) / b.std(0) - 1) < 0.1).all()

@@ -50,20 +50,25 @@ std::string read_bytes(const std::string& path) {
 }
 
 // Synthetic content with exactly representable values, so that the Python check below can use
-// ==. Sizes d = 2 parameters, n = 6 draws, m = 3 observables, S = 4 stages, N = 5 particles:
+// ==. Sizes d = 2 parameters, K = 2 chains of 3 draws (n = 6 columns), m = 3 observables, S = 4
+// stages (the second run 3), N = 6 particles (3 per run):
 //   draws(j, k) = 10 + j + k/8           draw_log_likelihood(k) = −k − 1/2, draw_log_prior = −7/4
 //   predictive(i, k) = 100 i + k          observed(i) = 100 i + 1/4, sigma(i) = 1 + i/4
-//   stage s: zeta = s/4, ess = 5 − s/2, acceptance_rate = s/4, mcmc_steps = 2 s,
-//            evaluations = 5 + 10 s, failed_evaluations = s, log_evidence_increment = −s/8,
+//   stage s of run c: zeta = s/4, ess = 5 − s/2, acceptance_rate = s/4, mcmc_steps = 2 s,
+//            evaluations = 5 + 10 s + c, failed_evaluations = s, log_evidence_increment = −s/8,
 //            surrogate_evaluations = 20 s, screened = 3 s
 //   particle_theta(j, p) = 7 + j + p/4    log_weight(p) = −p/2 (p = 4: −∞),
 //                                         log_likelihood(p) = −p − 1
+//   diagnostics: rhat(j) = 1 + j/64, ess_bulk = 100 + j, ess_tail = 50 + j, mcse_mean = 1/8 + j,
+//            mean = 10 + j, sd = 1/2 + j; per chain c: log_evidence = −12 − c, sd = 1/4 + c,
+//            eves = 3 − c, genealogy_mcse_mean(j, c) = j + c/2; log_evidence_se = 1/2
 io::PosteriorData synthetic_data() {
   io::PosteriorData data;
   data.parameter_names = {"RCR_0", "RCR_1+RCR_2"};
   data.observable_names = {"pressure:INFLOW:branch0_seg0 min", "pressure:INFLOW:branch0_seg0 max",
                            "flow:RCR_0 mean"};
-  const int d = 2, n = 6, m = 3, S = 4, N = 5;
+  const int d = 2, n = 6, m = 3, S = 4, N = 6, K = 2;
+  data.chains = K;
   data.draws.resize(d, n);
   data.predictive.resize(m, n);
   data.draw_log_likelihood.resize(n);
@@ -80,17 +85,32 @@ io::PosteriorData synthetic_data() {
     data.observed(i) = 100.0 * i + 0.25;
     data.sigma(i) = 1.0 + i / 4.0;
   }
-  for (int s = 0; s < S; ++s)
-    data.stages.push_back({.zeta = s / 4.0,
-                           .ess = 5.0 - s / 2.0,
-                           .acceptance_rate = s / 4.0,
-                           .mcmc_steps = 2 * s,
-                           .evaluations = 5 + 10 * s,
-                           .failed_evaluations = s,
-                           .log_evidence_increment = -s / 8.0,
-                           .surrogate_evaluations = 20 * s,
-                           .screened = 3 * s,
-                           .beta = s / 8.0});
+  data.stages.resize(K);
+  for (int c = 0; c < K; ++c)
+    for (int s = 0; s < S - c; ++s)
+      data.stages[static_cast<std::size_t>(c)].push_back({.zeta = s / 4.0,
+                                                          .ess = 5.0 - s / 2.0,
+                                                          .acceptance_rate = s / 4.0,
+                                                          .mcmc_steps = 2 * s,
+                                                          .evaluations = 5 + 10 * s + c,
+                                                          .failed_evaluations = s,
+                                                          .log_evidence_increment = -s / 8.0,
+                                                          .surrogate_evaluations = 20 * s,
+                                                          .screened = 3 * s,
+                                                          .beta = s / 8.0});
+  io::PosteriorDiagnostics& x = data.diagnostics;
+  x.rhat = Eigen::Vector2d(1.0, 1.0 + 1.0 / 64.0);
+  x.ess_bulk = Eigen::Vector2d(100.0, 101.0);
+  x.ess_tail = Eigen::Vector2d(50.0, 51.0);
+  x.mcse_mean = Eigen::Vector2d(0.125, 1.125);
+  x.mean = Eigen::Vector2d(10.0, 11.0);
+  x.sd = Eigen::Vector2d(0.5, 1.5);
+  x.chain_log_evidence = Eigen::Vector2d(-12.0, -13.0);
+  x.chain_log_evidence_sd = Eigen::Vector2d(0.25, 1.25);
+  x.chain_eves = {3, 2};
+  x.genealogy_mcse_mean.resize(d, K);
+  x.genealogy_mcse_mean << 0.0, 0.5, 1.0, 1.5;
+  x.log_evidence_se = 0.5;
   data.particle_theta.resize(d, N);
   data.particle_log_weight.resize(N);
   data.particle_log_likelihood.resize(N);
@@ -133,13 +153,16 @@ def check(ok, what):
     if not ok:
         errors.append(what)
 
-d, n, m, S, N = 2, 6, 3, 4, 5
+d, n, m, S, N, K = 2, 6, 3, 4, 6, 2
 j, k, i, s, p = np.arange(d), np.arange(n), np.arange(m), np.arange(S), np.arange(N)
+c = np.arange(K)
+def by_chain(a):  # (K·x, ...) → (K, x, ...)
+    return a.reshape((K, -1) + a.shape[1:])
 parameters = ["RCR_0", "RCR_1+RCR_2"]
 observables = ["pressure:INFLOW:branch0_seg0 min", "pressure:INFLOW:branch0_seg0 max",
                "flow:RCR_0 mean"]
-groups = ["posterior", "sample_stats", "smc_stages", "smc_particles", "observed_data",
-          "posterior_predictive"]
+groups = ["posterior", "sample_stats", "diagnostics", "smc_stages", "smc_particles",
+          "observed_data", "posterior_predictive"]
 
 with h5netcdf.File(path, "r") as f:
     check(list(f.groups) == groups, f"groups {list(f.groups)}")
@@ -170,7 +193,8 @@ def check_file(engine):
         a = root.attrs
         check(len(root.variables) == 0, f"root variables {list(root.variables)}")
         check(list(a) == ["config", "kessel_version", "warnings", "seed", "log_evidence",
-                          "from_model", "note", "snr"], f"root attributes {list(a)}")
+                          "log_evidence_se", "from_model", "note", "snr"], f"root attributes {list(a)}")
+        check(a["log_evidence_se"] == 0.5, f"log_evidence_se {a['log_evidence_se']!r}")
         check(a["config"] == '{"model": "model.json", "smc": {"particles": 5, "seed": 7}}',
               f"config {a['config']!r}")
         check(a["kessel_version"] == "0.1.0-test", f"kessel_version {a['kessel_version']!r}")
@@ -183,53 +207,77 @@ def check_file(engine):
         check(extra == (100.0, 1, "Windkessel · ζ = 1"), f"extra attributes {extra!r}")
 
     with open_group("posterior") as ds:
-        check(dict(ds.sizes) == {"chain": 1, "draw": n, "parameter": d}, f"posterior {ds.sizes}")
+        check(dict(ds.sizes) == {"chain": K, "draw": n // K, "parameter": d}, f"posterior {ds.sizes}")
         check(list(ds.data_vars) == ["theta"], f"posterior variables {list(ds.data_vars)}")
-        check_index(ds, "chain", 1)
-        check_index(ds, "draw", n)
+        check_index(ds, "chain", K)
+        check_index(ds, "draw", n // K)
         check_names(ds, "parameter", parameters)
         check_var(ds, "theta", ("chain", "draw", "parameter"),
-                  (10.0 + j[None, :] + k[:, None] / 8.0)[None])
-        check(ds.theta.sel(chain=0, draw=3, parameter="RCR_1+RCR_2").item() == 11.375,
+                  by_chain(10.0 + j[None, :] + k[:, None] / 8.0))
+        check(ds.theta.sel(chain=1, draw=0, parameter="RCR_1+RCR_2").item() == 11.375,
               "posterior theta by label")
         check(float(ds.theta.sum()) == 2 * 6 * 10 + 6 + 2 * 15 / 8, "posterior theta sum")
 
     with open_group("sample_stats") as ds:
-        check(dict(ds.sizes) == {"chain": 1, "draw": n}, f"sample_stats {ds.sizes}")
-        check_index(ds, "chain", 1)
-        check_index(ds, "draw", n)
-        check_var(ds, "log_likelihood", ("chain", "draw"), (-k - 0.5)[None])
-        check_var(ds, "log_prior", ("chain", "draw"), np.full((1, n), -1.75))
+        check(dict(ds.sizes) == {"chain": K, "draw": n // K}, f"sample_stats {ds.sizes}")
+        check_index(ds, "chain", K)
+        check_index(ds, "draw", n // K)
+        check_var(ds, "log_likelihood", ("chain", "draw"), by_chain(-k - 0.5))
+        check_var(ds, "log_prior", ("chain", "draw"), np.full((K, n // K), -1.75))
+
+    with open_group("diagnostics") as ds:
+        check(dict(ds.sizes) == {"chain": K, "parameter": d}, f"diagnostics {ds.sizes}")
+        check_names(ds, "parameter", parameters)
+        check_var(ds, "rhat", ("parameter",), 1.0 + j / 64.0)
+        check_var(ds, "ess_bulk", ("parameter",), 100.0 + j)
+        check_var(ds, "ess_tail", ("parameter",), 50.0 + j)
+        check_var(ds, "mcse_mean", ("parameter",), 0.125 + j)
+        check_var(ds, "mean", ("parameter",), 10.0 + j)
+        check_var(ds, "sd", ("parameter",), 0.5 + j)
+        check_var(ds, "log_evidence", ("chain",), -12.0 - c)
+        check_var(ds, "log_evidence_sd", ("chain",), 0.25 + c)
+        check_var(ds, "eves", ("chain",), 3 - c, np.int64)
+        check_var(ds, "genealogy_mcse_mean", ("chain", "parameter"), j[None, :] + c[:, None] / 2.0)
 
     with open_group("smc_stages") as ds:
-        check(dict(ds.sizes) == {"stage": S}, f"smc_stages {ds.sizes}")
+        check(dict(ds.sizes) == {"chain": K, "stage": S}, f"smc_stages {ds.sizes}")
         check(list(ds.data_vars) == ["zeta", "beta", "ess", "acceptance_rate", "mcmc_steps",
                                      "evaluations", "failed_evaluations",
                                      "log_evidence_increment", "surrogate_evaluations", "screened"],
               f"smc_stages variables {list(ds.data_vars)}")
+        check_index(ds, "chain", K)
         check_index(ds, "stage", S)
-        check_var(ds, "zeta", ("stage",), s / 4.0)
-        check_var(ds, "beta", ("stage",), s / 8.0)
-        check_var(ds, "ess", ("stage",), 5.0 - s / 2.0)
-        check_var(ds, "acceptance_rate", ("stage",), s / 4.0)
-        check_var(ds, "mcmc_steps", ("stage",), 2 * s, np.int64)
-        check_var(ds, "evaluations", ("stage",), 5 + 10 * s, np.int64)
-        check_var(ds, "failed_evaluations", ("stage",), s, np.int64)
-        check_var(ds, "log_evidence_increment", ("stage",), -s / 8.0)
-        check_var(ds, "surrogate_evaluations", ("stage",), 20 * s, np.int64)
-        check_var(ds, "screened", ("stage",), 3 * s, np.int64)
-        check(int(ds.evaluations.sum()) == 80, "total evaluations")
+        def table(v):  # run 1 has one stage fewer: NaN after it
+            t = np.array([v, v], dtype=float)
+            t[1, S - 1] = np.nan
+            return t
+        def check_table(name, expected):
+            x = ds[name]
+            check(x.dims == ("chain", "stage") and x.dtype == np.float64 and
+                  np.array_equal(x.values, expected, equal_nan=True), f"{name} values {x.values!r}")
+        check_table("zeta", table(s / 4.0))
+        check_table("beta", table(s / 8.0))
+        check_table("ess", table(5.0 - s / 2.0))
+        check_table("acceptance_rate", table(s / 4.0))
+        check_table("mcmc_steps", table(2.0 * s))
+        check_table("evaluations", table(5.0 + 10 * s) + c[:, None])
+        check_table("failed_evaluations", table(1.0 * s))
+        check_table("log_evidence_increment", table(-s / 8.0))
+        check_table("surrogate_evaluations", table(20.0 * s))
+        check_table("screened", table(3.0 * s))
+        check(float(np.nansum(ds.evaluations)) == 80 + 48, "total evaluations")
 
     with open_group("smc_particles") as ds:
-        check(dict(ds.sizes) == {"particle": N, "parameter": d}, f"smc_particles {ds.sizes}")
-        check_index(ds, "particle", N)
+        check(dict(ds.sizes) == {"chain": K, "particle": N // K, "parameter": d}, f"smc_particles {ds.sizes}")
+        check_index(ds, "chain", K)
+        check_index(ds, "particle", N // K)
         check_names(ds, "parameter", parameters)
-        check_var(ds, "theta", ("particle", "parameter"), 7.0 + j[None, :] + p[:, None] / 4.0)
-        w = ds.log_weight.values
-        check(ds.log_weight.dims == ("particle",) and np.array_equal(w[:4], -p[:4] / 2.0)
-              and np.isneginf(w[4]), f"log_weight {w!r}")
-        check_var(ds, "log_likelihood", ("particle",), -p - 1.0)
-        check_var(ds, "log_prior", ("particle",), -0.5 * p)
+        check_var(ds, "theta", ("chain", "particle", "parameter"), by_chain(7.0 + j[None, :] + p[:, None] / 4.0))
+        w = ds.log_weight.values.reshape(-1)
+        check(ds.log_weight.dims == ("chain", "particle") and np.array_equal(w[:4], -p[:4] / 2.0)
+              and np.isneginf(w[4]) and w[5] == -2.5, f"log_weight {w!r}")
+        check_var(ds, "log_likelihood", ("chain", "particle"), by_chain(-p - 1.0))
+        check_var(ds, "log_prior", ("chain", "particle"), by_chain(-0.5 * p))
 
     with open_group("observed_data") as ds:
         check(dict(ds.sizes) == {"observable": m}, f"observed_data {ds.sizes}")
@@ -239,13 +287,13 @@ def check_file(engine):
         check(ds.y.sel(observable="flow:RCR_0 mean").item() == 200.25, "observed y by label")
 
     with open_group("posterior_predictive") as ds:
-        check(dict(ds.sizes) == {"chain": 1, "draw": n, "observable": m},
+        check(dict(ds.sizes) == {"chain": K, "draw": n // K, "observable": m},
               f"posterior_predictive {ds.sizes}")
-        check_index(ds, "chain", 1)
-        check_index(ds, "draw", n)
+        check_index(ds, "chain", K)
+        check_index(ds, "draw", n // K)
         check_names(ds, "observable", observables)
         check_var(ds, "y", ("chain", "draw", "observable"),
-                  (100.0 * i[None, :] + k[:, None])[None])
+                  by_chain(100.0 * i[None, :] + k[:, None]))
 
 engines = ["h5netcdf"]
 try:
@@ -387,6 +435,22 @@ TEST_CASE("posterior file: an unwritable path is a clear error and leaves no fil
                          doctest::Contains("draw_log_prior has 5 entries"), std::invalid_argument);
     CHECK_FALSE(fs::exists(file));
     CHECK_FALSE(fs::exists(file + ".tmp"));
+  }
+
+  SUBCASE("chains that do not fit the arrays are refused") {
+    std::string why;
+    io::PosteriorData bad = data;
+    bad.chains = 4;  // 6 draws are not 4 equal chains
+    CHECK_FALSE(bad.validate(&why));
+    CHECK(why.find("chains = 4") != std::string::npos);
+    bad = data;
+    bad.stages.pop_back();
+    CHECK_FALSE(bad.validate(&why));
+    CHECK(why == "stages has 1 runs, chains is 2");
+    bad = data;
+    bad.diagnostics.chain_eves.push_back(1);
+    CHECK_FALSE(bad.validate(&why));
+    CHECK(why.find("per-chain") != std::string::npos);
   }
 }
 

@@ -4,6 +4,7 @@
 #include <doctest/doctest.h>
 
 #include <cstring>
+#include <set>
 #include <filesystem>
 #include <fstream>
 
@@ -49,6 +50,7 @@ void check_same_state(const smc::SmcState& a, const smc::SmcState& b) {
   CHECK(same_bits(a.particles.log_prior, b.particles.log_prior));
   CHECK(same_bits(a.particles.payload, b.particles.payload));
   CHECK(same_bits(a.particles.surrogate_log_likelihood, b.particles.surrogate_log_likelihood));
+  CHECK(a.particles.eve == b.particles.eve);
   CHECK(a.adaptation.rw_scale == b.adaptation.rw_scale);
   CHECK(a.adaptation.imh_share == b.adaptation.imh_share);
   CHECK(a.seed == b.seed);
@@ -84,9 +86,30 @@ TEST_CASE("an SMC checkpoint stores the state bit for bit") {
   const auto back = io::read_smc_checkpoint(file.string());
   REQUIRE(back.has_value());
   CHECK(back->identity == 0x1234abcdULL);
-  check_same_state(state, back->state);
+  check_same_state(state, back->states.at(0));
   CHECK_FALSE(fs::exists(file.string() + ".tmp"));
   CHECK_FALSE(io::read_smc_checkpoint(scratch("missing.ckpt").string()).has_value());
+}
+
+TEST_CASE("a checkpoint of several runs keeps each run's state, eves included, in order") {
+  const smc::test::Gaussian5 target;
+  smc::SmcCallbacks cb;
+  cb.stage = [](const smc::SmcState& s) { return s.stage < 3; };
+  const smc::SmcResult a = smc::run(target.prior, target, small_options(), cb);
+  REQUIRE(a.state.particles.eve.size() == static_cast<std::size_t>(a.state.particles.size()));
+  // after 3 resamplings some eves have died out: the eves are not 0…N−1 any more
+  CHECK(std::set<int>(a.state.particles.eve.begin(), a.state.particles.eve.end()).size() <
+        a.state.particles.eve.size());
+  smc::SmcState without_eves = a.state, empty;
+  without_eves.particles.eve.clear();
+  const fs::path file = scratch("runs.ckpt");
+  io::write_smc_checkpoint(file.string(), {&a.state, &without_eves, &empty}, 9);
+  const auto back = io::read_smc_checkpoint(file.string());
+  REQUIRE(back.has_value());
+  REQUIRE(back->states.size() == 3);
+  check_same_state(a.state, back->states[0]);
+  check_same_state(without_eves, back->states[1]);
+  CHECK(back->states[2].stage == -1);
 }
 
 TEST_CASE("a run resumed from a checkpoint file ends as the uninterrupted run") {
@@ -102,10 +125,10 @@ TEST_CASE("a run resumed from a checkpoint file ends as the uninterrupted run") 
   REQUIRE(smc::run(target.prior, target, small_options(), cb).status == smc::SmcStatus::kStopped);
   const auto back = io::read_smc_checkpoint(file.string());
   REQUIRE(back.has_value());
-  CHECK(back->state.stage == 3);
+  CHECK(back->states.at(0).stage == 3);
   smc::SmcOptions two = small_options();
   two.threads = 2;
-  const smc::SmcResult resumed = smc::resume(back->state, target.prior, target, two);
+  const smc::SmcResult resumed = smc::resume(back->states.at(0), target.prior, target, two);
   REQUIRE(resumed.converged());
   check_same_state(full.state, resumed.state);
 }
