@@ -63,7 +63,7 @@ class LogLikelihood {
 
   // Delayed acceptance (optional; mcmc.hpp): a cheap approximation ℓ̃ of ℓ — any deterministic
   // function of θ, e.g. the same forward model on a coarser time grid — that screens MCMC
-  // proposals before ℓ is computed. The posterior stays exact whatever ℓ̃'s error; a good ℓ̃ only
+  // proposals before ℓ is computed. The kernel stays π_ζ-invariant whatever ℓ̃'s error; a good ℓ̃ only
   // makes the screening efficient. Null: none. The surrogate must outlive this object and is
   // called with the same thread ids (never concurrently with this likelihood's own batches).
   virtual const LogLikelihood* surrogate() const { return nullptr; }

@@ -58,8 +58,9 @@ struct SmcOptions {
   // λ ← λ · Φ⁻¹(a*/2) / Φ⁻¹(a/2), the ratio clipped to [1/2, 2]); in (0, 1).
   double rw_target_acceptance = 0.3;
   // Independent MH: proposal N(m, h² S) with h = imh_inflation ≥ 1. Inflation costs acceptance
-  // fast as d grows (measured, 10-D Gaussian, N = 3000, one move per stage: log Z error
-  // +0.03 ± 0.05 at h = 1, −0.20 ± 0.22 at h = 1.1, −0.6 ± 0.6 at h = 1.2); a light-tailed
+  // fast as d grows, which increases the error of log Z and its spread over seeds (measured,
+  // 10-D Gaussian, N = 3000, one move per stage: log Z error +0.03 ± 0.05 at h = 1,
+  // −0.20 ± 0.22 at h = 1.1, −0.6 ± 0.6 at h = 1.2); a light-tailed
   // proposal only slows mixing in heavier tails, where the random-walk share takes over.
   double imh_inflation = 1.0;
   // Mixture: each kernel's share never drops below this; in [0, 0.5].

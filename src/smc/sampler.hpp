@@ -16,9 +16,9 @@
 // π = π_β=1 through π_β ∝ p·L̃^(1−β)·L^β: the first such stage (the bridge) evaluates ℓ for
 // every particle (from its surrogate's handoff); each stage chooses β by the same ESS rule on the
 // incremental weights (L/L̃)^δ, adds their log mean to log Z, resamples and moves with delayed
-// acceptance at β (mcmc.hpp), until β = 1. Any ℓ̃ gives the exact posterior and an unbiased Z as
-// N grows (an SMC sampler on another path of distributions); a close ℓ̃ reaches β = 1 in one
-// stage with ESS ≈ N. The full ℓ is then computed only where ℓ̃ fails, at the bridge and in the
+// acceptance at β (mcmc.hpp), until β = 1. Any ℓ̃ gives consistent estimates of the posterior and
+// of Z as N grows (an SMC sampler on another path of distributions); a close ℓ̃ reaches β = 1 in
+// one stage with ESS ≈ N. The full ℓ is then computed only where ℓ̃ fails, at the bridge and in the
 // β stages' moves. The ζ stages call ℓ̃ (and ℓ where it fails) per particle through the default
 // batch loop, not through an evaluate_batch() override of either likelihood.
 //
