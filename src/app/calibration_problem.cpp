@@ -623,7 +623,6 @@ void read_smc(const Reader& r, const json& sm, CalibrationProblem& problem, int 
   auto& cfg = problem.config;
   auto& o = cfg.smc;
   read_sampler_options(r, sm, o);
-  cfg.warm_start = r.boolean(sm, "smc", "warm_start", false);
   const int steps = problem.loaded.settings.number_of_time_pts_per_cardiac_cycle - 1;
   cfg.two_grid = read_grid_factor(r, sm, "two_grid", steps);
   cfg.delayed_acceptance = read_grid_factor(r, sm, "delayed_acceptance", steps);
@@ -728,7 +727,6 @@ json resolved_config(const CalibrationConfig& cfg) {
             {"kernel", std::string(smc::to_string(o.kernel))},
             {"mcmc_steps", o.mcmc_steps == 0 ? json("adaptive") : json(o.mcmc_steps)},
             {"seed", o.seed},
-            {"warm_start", cfg.warm_start},
             {"delayed_acceptance", cfg.delayed_acceptance},
             {"two_grid", cfg.two_grid},
             {"surrogate_tempering", cfg.surrogate_tempering}}},

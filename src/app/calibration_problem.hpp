@@ -36,8 +36,8 @@ inline const std::set<std::string> kObservationKeys = {"quantities", "data", "va
 inline const std::set<std::string> kQuantityKeys = {"variable", "stat",  "value",
                                                     "values",   "sigma", "times"};
 inline const std::set<std::string> kSmcKeys = {
-    "particles", "ess_target", "resampling",         "kernel",   "mcmc_steps",         "seed",
-    "threads",   "warm_start", "delayed_acceptance", "two_grid", "surrogate_tempering"};
+    "particles", "ess_target", "resampling", "kernel",   "mcmc_steps",         "seed",
+    "threads",   "delayed_acceptance",       "two_grid", "surrogate_tempering"};
 
 // One θ_k.
 struct CalibrationParameter {
@@ -76,13 +76,11 @@ struct CalibrationConfig {
   bool from_model = false;
   double snr = 100.0;
   smc::SmcOptions smc;
-  bool warm_start =
-      false;  // smc.warm_start: MCMC proposals start from their parent's periodic state
   // smc.delayed_acceptance: the surrogate ℓ̃ takes every k-th time step of the file's grid; 0 =
   // off. "auto" or true (default): k = min(16, steps per cycle / 50), off below 2.
   int delayed_acceptance = 0;
   // smc.two_grid (same values): every full solve starts from the periodic state on every k-th
-  // time step (lpn::PeriodicOptions::two_grid); 0 = off. Not with warm_start's payloads.
+  // time step (lpn::PeriodicOptions::two_grid); 0 = off.
   int two_grid = 0;
   // smc.surrogate_tempering (default: on with delayed acceptance): ζ tempers ℓ̃ alone, then β
   // bridges to ℓ at ζ = 1 (smc/sampler.hpp, multifidelity tempering).

@@ -260,9 +260,6 @@ CalibrationRunResult run_calibration(const WindkesselCalibration& problem,
   if (cfg.two_grid > 0)
     log.print("two-grid starts: full solves from the periodic state on every %d-th time step, %ld redone cold\n",
               cfg.two_grid, problem.transfer_fallbacks());
-  if (problem.warm_starts())
-    log.print("warm starts (this process): %ld evaluations from the parent's periodic state, %ld of them fell back to a cold start\n",
-              problem.warm_evaluations(), problem.warm_fallbacks());
   io::write_posterior_file(cfg.output, out);
   const int map = result.particles().map_index();
   run.map_model = map_model_path(cfg.output);

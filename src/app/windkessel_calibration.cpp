@@ -18,11 +18,6 @@ WindkesselCalibration::WindkesselCalibration(CalibrationProblem problem)
     : config_(std::move(problem.config)), loaded_(std::move(problem.loaded)) {
   map_ = std::make_unique<ParameterMap>(*loaded_.model, std::move(problem.targets));
   set_coarse_grids();
-  // Warm starts while a cloud's payloads stay small (≤ kMaxPayload doubles per particle).
-  constexpr std::size_t kMaxPayload = 4096;
-  const std::size_t lpn_payload = lpn::payload_size(*loaded_.model);
-  if (config_.warm_start && lpn_payload > 0 && lpn_payload <= kMaxPayload)
-    lpn_payload_ = static_cast<int>(lpn_payload);
   scratch_.resize(static_cast<std::size_t>(smc::resolve_threads(config_.smc.threads)));
   for (auto& s : scratch_) {
     s.ws = std::make_unique<lpn::Workspace>(*loaded_.model);
@@ -72,11 +67,11 @@ class WindkesselCalibration::Coarse final : public smc::LogLikelihood {
  public:
   explicit Coarse(const WindkesselCalibration& full) : full_(full) {}
   double evaluate(const double* theta, int d, int thread_id) const override {
-    return evaluate_warm(theta, d, thread_id, nullptr, nullptr);
+    return evaluate_with_payload(theta, d, thread_id, nullptr, nullptr);
   }
   // With a handoff, the coarse solve at the full solve's tolerance leaves its transfer in payload.
-  double evaluate_warm(const double* theta, int /*d*/, int thread_id, const double* /*parent*/,
-                       double* payload) const override {
+  double evaluate_with_payload(const double* theta, int /*d*/, int thread_id, double* payload,
+                               const double* /*handoff*/) const override {
     std::vector<double>& out = full_.scratch_[static_cast<std::size_t>(thread_id)].out;
     // With a handoff ℓ̃ is always the full-tolerance coarse solve (one function of θ, also where
     // nothing is handed on, e.g. the refill on resume); the transfer then goes to scratch.
@@ -109,8 +104,8 @@ void WindkesselCalibration::set_coarse_grids() {
   coarse_periodic_.tolerance = 1e-3;
   coarse_periodic_.two_grid = 0;
   // The same coarse grid for both: the surrogate's solve (then at the full tolerance) hands its
-  // periodic state to the full solve of the same θ. Not with warm starts (their own payloads).
-  if (config_.two_grid == config_.delayed_acceptance && !config_.warm_start)
+  // periodic state to the full solve of the same θ.
+  if (config_.two_grid == config_.delayed_acceptance)
     handoff_size_ = static_cast<int>(lpn::transfer_size(*loaded_.model));
   coarse_ = std::make_unique<Coarse>(*this);
 }
@@ -161,12 +156,11 @@ void WindkesselCalibration::apply(const double* theta, std::vector<double>& para
 }
 
 bool WindkesselCalibration::observe(const double* theta, int thread_id, double* out,
-                                    const lpn::PeriodicStart& start,
                                     lpn::PeriodicSummary* summary) const {
   Scratch& s = scratch_[static_cast<std::size_t>(thread_id)];
   apply(theta, s.params);
   const auto result = lpn::simulate_periodic(*loaded_.model, loaded_.settings, s.params.data(),
-                                             periodic_, observables_, *s.ws, out, start);
+                                             periodic_, observables_, *s.ws, out);
   if (summary != nullptr) *summary = result;
   return result.simulation.status == lpn::SolveStatus::kOk;
 }
@@ -193,12 +187,7 @@ double WindkesselCalibration::log_likelihood_of(const double* out) const {
   return ll;
 }
 
-// Payload layout (header): observables part, then the warm-start part at warm_offset().
-int WindkesselCalibration::payload_size() const {
-  return warm_offset() + (lpn_payload_ > 0 ? 1 + dimension() + lpn_payload_ : 0);
-}
-
-int WindkesselCalibration::warm_offset() const { return 1 + static_cast<int>(observables_.size()); }
+int WindkesselCalibration::payload_size() const { return 1 + static_cast<int>(observables_.size()); }
 
 const double* WindkesselCalibration::stored_observables(const double* payload) const {
   return payload != nullptr && payload[0] == 1.0 ? payload + 1 : nullptr;
@@ -211,45 +200,20 @@ void WindkesselCalibration::store_observables(bool ok, const double* out, double
 }
 
 double WindkesselCalibration::evaluate(const double* theta, int d, int thread_id) const {
-  return evaluate_warm(theta, d, thread_id, nullptr, nullptr);
+  return evaluate_with_payload(theta, d, thread_id, nullptr, nullptr);
 }
 
-double WindkesselCalibration::evaluate_warm(const double* theta, int d, int thread_id,
-                                            const double* parent, double* payload) const {
+double WindkesselCalibration::evaluate_with_payload(const double* theta, int /*d*/, int thread_id,
+                                                    double* payload, const double* handoff) const {
   Scratch& s = scratch_[static_cast<std::size_t>(thread_id)];
-  const bool has_warm = lpn_payload_ > 0;
-  const double* warm_parent = has_warm && parent != nullptr ? parent + warm_offset() : nullptr;
-  double* warm = has_warm && payload != nullptr ? payload + warm_offset() : nullptr;
-  bool near = warm_parent != nullptr && warm_parent[0] == 1.0;
-  for (int k = 0; k < d && near; ++k) near = std::fabs(theta[k] - warm_parent[1 + k]) <= kWarmReach;
-  const lpn::PeriodicStart start{near ? warm_parent + 1 + d : nullptr,
-                                 warm != nullptr ? warm + 1 + d : nullptr};
-  lpn::PeriodicSummary summary;
-  const bool ok = observe(theta, thread_id, s.out.data(), start, &summary);
-  if (near) {
-    ++warm_evaluations_;
-    if (summary.warm_failed) ++warm_fallbacks_;
+  lpn::PeriodicSummary result;
+  if (handoff == nullptr || handoff_size_ == 0) {
+    observe(theta, thread_id, s.out.data(), &result);
+  } else {
+    apply(theta, s.params);
+    result = lpn::simulate_periodic_from(*loaded_.model, loaded_.settings, s.params.data(), periodic_,
+                                         observables_, *s.ws, s.out.data(), handoff);
   }
-  if (summary.transfer_failed) ++transfer_fallbacks_;
-  store_observables(ok, s.out.data(), payload);
-  if (warm != nullptr) {
-    warm[0] = ok ? 1.0 : 0.0;
-    const double* ref = summary.warm ? warm_parent + 1 : theta;  // where G and M come from
-    for (int k = 0; k < d; ++k) warm[1 + k] = ref[k];
-    if (!ok) std::fill(warm, payload + payload_size(), 0.0);
-  }
-  if (!ok) return -INFINITY;
-  return log_likelihood_of(s.out.data());
-}
-
-double WindkesselCalibration::evaluate_handoff(const double* theta, int d, int thread_id,
-                                               const double* parent, double* payload,
-                                               const double* handoff) const {
-  if (handoff == nullptr || handoff_size_ == 0) return evaluate_warm(theta, d, thread_id, parent, payload);
-  Scratch& s = scratch_[static_cast<std::size_t>(thread_id)];
-  apply(theta, s.params);
-  const auto result = lpn::simulate_periodic_from(*loaded_.model, loaded_.settings, s.params.data(),
-                                                  periodic_, observables_, *s.ws, s.out.data(), handoff);
   if (result.transfer_failed) ++transfer_fallbacks_;
   const bool ok = result.simulation.status == lpn::SolveStatus::kOk;
   store_observables(ok, s.out.data(), payload);

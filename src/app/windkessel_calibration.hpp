@@ -49,7 +49,7 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   void apply(const double* theta, std::vector<double>& params) const;
   // Observables at θ with the periodic-steady-state solver; false if the solve failed.
   bool observe(const double* theta, int thread_id, double* out,
-               const lpn::PeriodicStart& start = {}, lpn::PeriodicSummary* summary = nullptr) const;
+               lpn::PeriodicSummary* summary = nullptr) const;
   // The same on the delayed-acceptance surrogate's grid and periodic tolerance, cold; with
   // transfer (lpn::transfer_size doubles) at the full tolerance, leaving its periodic state there.
   bool observe_coarse(const double* theta, int thread_id, double* out, double* transfer = nullptr) const;
@@ -58,30 +58,21 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   double evaluate(const double* theta, int d, int thread_id) const override;
   // Payloads (smc::BatchPayloads), kept per particle by the SMC engine:
   //   [1 if the observables are valid, the observables (m)] — those that gave the particle's ℓ,
-  //   so the posterior predictive needs no second solve — then, with warm starts,
-  //   [1 if valid, θ_ref (d), lpn payload], θ_ref where the payload's G and M were computed; a
-  //   parent within kWarmReach of θ_ref in every θ_k starts the solve (lpn::PeriodicStart), else
-  //   it starts cold.
+  //   so the posterior predictive needs no second solve.
   int payload_size() const override;
   // The observables a payload holds, or null if it holds none.
   const double* stored_observables(const double* payload) const;
-  bool warm_starts() const { return lpn_payload_ > 0; }
-  double evaluate_warm(const double* theta, int d, int thread_id, const double* parent,
-                       double* payload) const override;
+  // ℓ(θ), its observables into payload; with the surrogate's handoff (smc::LogLikelihood::
+  // handoff_size: delayed acceptance and two-grid starts share the grid) the full solve of θ
+  // starts from the surrogate's coarse state.
+  double evaluate_with_payload(const double* theta, int d, int thread_id, double* payload,
+                               const double* handoff) const override;
   // Delayed acceptance (smc/mcmc.hpp): the same likelihood on a grid of every k-th time step
   // (config().delayed_acceptance = k), or null when off.
   const smc::LogLikelihood* surrogate() const override { return coarse_.get(); }
-  // The surrogate's handoff (smc::LogLikelihood::handoff_size): when delayed acceptance and
-  // two-grid starts share the grid, the full solve of θ starts from the surrogate's coarse state.
-  double evaluate_handoff(const double* theta, int d, int thread_id, const double* parent,
-                          double* payload, const double* handoff) const override;
   double surrogate_cost() const override;
-  // Evaluations so far that started warm, and of those the ones that fell back to a cold start.
-  long warm_evaluations() const { return warm_evaluations_; }
-  long warm_fallbacks() const { return warm_fallbacks_; }
   // Full solves whose two-grid start did not converge and that were redone cold.
   long transfer_fallbacks() const { return transfer_fallbacks_; }
-  static constexpr double kWarmReach = 1.0;
   // The model file's JSON with every calibrated value for θ (a ready-to-run svZeroDSolver input).
   nlohmann::json model_json(const double* theta) const;
 
@@ -100,9 +91,8 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   lpn::PeriodicOptions periodic_;
   std::vector<double> truth_;
   mutable std::vector<Scratch> scratch_;
-  int lpn_payload_ = 0;  // lpn::payload_size, 0 if warm starts are off
   int handoff_size_ = 0;  // lpn::transfer_size when the surrogate hands its coarse state on, else 0
-  mutable std::atomic<long> warm_evaluations_{0}, warm_fallbacks_{0}, transfer_fallbacks_{0};
+  mutable std::atomic<long> transfer_fallbacks_{0};
   std::unique_ptr<smc::LogLikelihood> coarse_;  // the delayed-acceptance surrogate, or null
   lpn::SimulationSettings coarse_settings_;
   lpn::PeriodicOptions coarse_periodic_;  // periodic_ with the tolerance 1e-3
@@ -110,7 +100,6 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   void synthesize();
   void synthesize_from();
   void set_noise();
-  int warm_offset() const;  // where a payload's warm-start part begins
   // Writes [1, out (m)] (or zeros if !ok) to payload's observables part, if payload is not null.
   void store_observables(bool ok, const double* out, double* payload) const;
   void set_coarse_grids();

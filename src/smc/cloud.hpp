@@ -16,7 +16,7 @@ struct ParticleCloud {
   Eigen::VectorXd log_weight;      // N
   Eigen::VectorXd log_likelihood;  // N, ℓ(θ_i)
   Eigen::VectorXd log_prior;       // N, log p(θ_i)
-  Eigen::MatrixXd payload;         // p × N warm-start payloads (likelihood.hpp), p = 0: none
+  Eigen::MatrixXd payload;         // p × N payloads (likelihood.hpp), p = 0: none
   // N, ℓ̃(θ_i) of the likelihood's surrogate (delayed acceptance, mcmc.hpp); NaN = not yet
   // evaluated. Where ℓ̃ failed it holds ℓ (the surrogate is then defined as ℓ itself).
   Eigen::VectorXd surrogate_log_likelihood;

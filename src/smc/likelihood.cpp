@@ -20,13 +20,11 @@ void LogLikelihood::evaluate_batch(const Eigen::Ref<const Eigen::MatrixXd>& thet
   // would leave one thread idle. The result does not depend on the schedule (one slot per j).
 #pragma omp parallel for schedule(dynamic, 1) num_threads(ctx.threads)
   for (int j = 0; j < n; ++j) {
-    const double* parent = p.parents != nullptr && p.parent != nullptr
-                               ? p.parents->col(p.parent[j]).data() : nullptr;
     double* payload = p.out != nullptr ? p.out->col(j).data() : nullptr;
     const double* handoff = p.handoff != nullptr ? p.handoff->col(j).data() : nullptr;
     double value;
     try {
-      value = evaluate_handoff(theta.col(j).data(), d, omp_get_thread_num(), parent, payload, handoff);
+      value = evaluate_with_payload(theta.col(j).data(), d, omp_get_thread_num(), payload, handoff);
     } catch (...) {
       value = std::numeric_limits<double>::quiet_NaN();
       if (payload != nullptr) p.out->col(j).setZero();
@@ -35,17 +33,10 @@ void LogLikelihood::evaluate_batch(const Eigen::Ref<const Eigen::MatrixXd>& thet
   }
 }
 
-double LogLikelihood::evaluate_warm(const double* theta, int d, int thread_id,
-                                    const double* /*parent*/, double* payload) const {
-  if (payload != nullptr)
-    std::fill(payload, payload + payload_size(), 0.0);
+double LogLikelihood::evaluate_with_payload(const double* theta, int d, int thread_id,
+                                            double* payload, const double* /*handoff*/) const {
+  if (payload != nullptr) std::fill(payload, payload + payload_size(), 0.0);
   return evaluate(theta, d, thread_id);
-}
-
-double LogLikelihood::evaluate_handoff(const double* theta, int d, int thread_id,
-                                       const double* parent, double* payload,
-                                       const double* /*handoff*/) const {
-  return evaluate_warm(theta, d, thread_id, parent, payload);
 }
 
 int resolve_threads(int requested) { return requested > 0 ? requested : omp_get_max_threads(); }

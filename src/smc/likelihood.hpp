@@ -5,7 +5,7 @@
 // proposal that lies inside the prior support — so that a later layer (MPI) can spread a batch
 // over ranks by overriding evaluate_batch() without touching the algorithm. The default
 // evaluate_batch() runs an OpenMP `parallel for schedule(dynamic, 1)` over the columns and calls
-// the per-particle evaluate_warm() (by default evaluate()) from each thread.
+// the per-particle evaluate_with_payload() (by default evaluate()) from each thread.
 //
 // Failure: a non-finite value (−∞, NaN, +∞) or an exception thrown by evaluate() marks a failed
 // evaluation. The engine counts it and treats it as ℓ = −∞ (zero likelihood: the particle gets
@@ -25,16 +25,14 @@
 
 namespace kessel::smc {
 
-// Warm-start payloads (optional). A likelihood whose evaluation is cheaper from a nearby earlier
-// one (a forward model's periodic state) declares payload_size() > 0. The engine then keeps one
-// payload per particle (ParticleCloud::payload, zeros = none), hands each MCMC proposal its
-// parent particle's, keeps the proposal's on acceptance, and copies payloads with resampling and
-// into checkpoints. ℓ may depend on the parent's payload only within the solver's tolerance; the
-// run stays reproducible because payloads travel with the particles, whatever the thread count.
+// Payloads (optional). A likelihood that keeps something of each evaluation with its particle
+// (the forward model's observables behind ℓ, for a posterior predictive without a second solve)
+// declares payload_size() > 0. The engine then keeps one payload per particle
+// (ParticleCloud::payload, zeros = none): every evaluation of ℓ writes its θ's, an accepted
+// proposal's replaces its particle's, resampling copies payloads with the particles, and
+// checkpoints store them. No evaluation reads a payload: ℓ(θ) depends on θ alone.
 struct BatchPayloads {
-  const Eigen::MatrixXd* parents = nullptr;  // payload_size × N, the cloud's; null: no parents
-  const int* parent = nullptr;               // column j's parent particle: parents->col(parent[j])
-  Eigen::MatrixXd* out = nullptr;            // payload_size × n: column j writes its own; or null
+  Eigen::MatrixXd* out = nullptr;  // payload_size × n: column j writes its own; or null
   // Delayed acceptance's handoff (below): column j is what the surrogate's evaluation of the same
   // θ left for this one (handoff_size × n), or null.
   const Eigen::MatrixXd* handoff = nullptr;
@@ -54,12 +52,13 @@ class LogLikelihood {
   // ℓ(θ) for one parameter vector theta[0..d). Thread-safe (see above).
   virtual double evaluate(const double* theta, int d, int thread_id) const = 0;
 
-  // Warm starts (see BatchPayloads): values per payload, 0 = none.
+  // Payloads (see BatchPayloads): values per payload, 0 = none.
   virtual int payload_size() const { return 0; }
-  // ℓ(θ) started from `parent` (a payload, or null) that writes this evaluation's payload to
-  // `payload` (if not null; zeros when it has none to give). Default: evaluate().
-  virtual double evaluate_warm(const double* theta, int d, int thread_id, const double* parent,
-                               double* payload) const;
+  // ℓ(θ) that writes this evaluation's payload to `payload` (if not null; zeros when it has none
+  // to give) and may start from `handoff`, the surrogate's handoff for the same θ (if not null;
+  // below). Default: evaluate(), zero payload.
+  virtual double evaluate_with_payload(const double* theta, int d, int thread_id, double* payload,
+                                       const double* handoff) const;
 
   // Delayed acceptance (optional; mcmc.hpp): a cheap approximation ℓ̃ of ℓ — any deterministic
   // function of θ, e.g. the same forward model on a coarser time grid — that screens MCMC
@@ -70,13 +69,11 @@ class LogLikelihood {
   // Cost of one ℓ̃ evaluation relative to one of ℓ (the mixture kernel's cost per jump).
   virtual double surrogate_cost() const { return 1.0; }
   // Handoff (optional, on a surrogate): ℓ̃(θ) may leave handoff_size() doubles (written where a
-  // payload goes, BatchPayloads::out) from which ℓ(θ) of the same θ is cheaper — a forward
-  // model's coarse-grid periodic state that starts the fine solve. ℓ may depend on it only within
-  // the solver's tolerance, and must give the same ℓ(θ) for the same handoff.
+  // payload goes: its evaluate_with_payload()'s payload, BatchPayloads::out) from which ℓ(θ) of
+  // the same θ is cheaper — a forward model's coarse-grid periodic state that starts the fine
+  // solve. ℓ may depend on it only within the solver's tolerance, and must give the same ℓ(θ) for
+  // the same handoff.
   virtual int handoff_size() const { return 0; }
-  // ℓ(θ) as evaluate_warm(), given the surrogate's handoff for θ (or null). Default: evaluate_warm().
-  virtual double evaluate_handoff(const double* theta, int d, int thread_id, const double* parent,
-                                  double* payload, const double* handoff) const;
 
   // theta: d × n, column j is one parameter vector. Writes ℓ of column j to loglik[j].
   virtual void evaluate_batch(const Eigen::Ref<const Eigen::MatrixXd>& theta,

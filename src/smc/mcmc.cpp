@@ -270,7 +270,7 @@ MoveStats Rejuvenator::move_impl(ParticleCloud& cloud, double zeta, double imh_s
   }
   BatchContext ctx{stage, move, threads_};
   if (surrogate_ != nullptr) n_eval = screen<D>(cloud, zeta, n_eval, ctx, surrogate_tally);
-  if (proposal_payload_.rows() > 0) ctx.payloads = {&cloud.payload, eval_index_.data(), &proposal_payload_};
+  if (proposal_payload_.rows() > 0) ctx.payloads.out = &proposal_payload_;
   if (surrogate_ != nullptr && handoff_.rows() > 0) ctx.payloads.handoff = &handoff_;
   evaluate_counted(loglik_, proposal_.leftCols(n_eval), batch_loglik_.head(n_eval), ctx, tally);
 

@@ -117,7 +117,7 @@ class Rejuvenator {
   Eigen::VectorXd white_proposal_norm2_;  // N, ‖z_i'‖² (same compaction as the proposals)
   Eigen::MatrixXd proposal_;        // d × N; after step 2 its first n_eval columns are the batch
   Eigen::MatrixXd white_proposal_;  // d × N, whitened proposals (same compaction)
-  Eigen::MatrixXd proposal_payload_;  // p × N, the batch's warm-start payloads (same compaction)
+  Eigen::MatrixXd proposal_payload_;  // p × N, the batch's payloads (same compaction)
   Eigen::VectorXd batch_loglik_;    // N
   Eigen::VectorXd batch_surrogate_;  // N, ℓ̃' of the batch (delayed acceptance)
   Eigen::MatrixXd handoff_;  // h × N, the surrogate's handoffs to ℓ for the batch (same compaction)

@@ -70,13 +70,13 @@ class SurrogateTarget final : public LogLikelihood {
     double* handoff = h.empty() ? nullptr : h.data();
     double v = -std::numeric_limits<double>::infinity();
     try {
-      v = surrogate_.evaluate_warm(theta, d, thread_id, nullptr, handoff);
+      v = surrogate_.evaluate_with_payload(theta, d, thread_id, handoff, nullptr);
     } catch (...) {  // a throwing ℓ̃ is a failed one; it leaves no handoff (zeros, as evaluate_batch)
       std::fill(h.begin(), h.end(), 0.0);
     }
     if (std::isfinite(v)) return v;
     ++full_calls_;
-    return full_.evaluate_handoff(theta, d, thread_id, nullptr, nullptr, handoff);
+    return full_.evaluate_with_payload(theta, d, thread_id, nullptr, handoff);
   }
   long full_calls() const { return full_calls_; }
 
@@ -116,7 +116,7 @@ class Engine {
     result.status = SmcStatus::kConverged;
     ParticleCloud& cloud = state.particles;
     if (state.stage >= 0 && (cloud.payload.rows() != p_ || cloud.payload.cols() != n_))
-      cloud.payload.setZero(p_, n_);  // a state without payloads: the next moves start cold
+      cloud.payload.setZero(p_, n_);  // a state without payloads: none until the next evaluations
     if (state.stage >= 0 && surrogate_ != nullptr && !surrogate_phase(state)) {  // a state without ℓ̃: evaluate it
       BatchTally unused;
       fill_surrogate(cloud, {state.stage, -1, threads_}, unused);
@@ -446,7 +446,7 @@ class Engine {
   const SmcCallbacks& callbacks_;
   int n_;
   int d_;
-  int p_;  // warm-start payload size (LogLikelihood::payload_size)
+  int p_;  // payload size (LogLikelihood::payload_size)
   const LogLikelihood* surrogate_;  // delayed acceptance's ℓ̃, or null
   int threads_;
   bool multifidelity_;  // SmcOptions::surrogate_tempering with a surrogate

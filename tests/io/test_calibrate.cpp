@@ -142,7 +142,7 @@ TEST_CASE("calibrate refuses bad configs with exit code 2 and writes nothing") {
       {"bad prior", [](json& c) { c["parameters"]["prior"] = {{"lower", 3.0}, {"upper", 2.0}}; },
        "parameters.prior"},
       {"snr", [](json& c) { c["observations"]["snr"] = 0; }, "observations.snr"},
-      {"warm_start", [](json& c) { c["smc"]["warm_start"] = "yes"; }, "smc.warm_start"},
+      {"warm_start (removed)", [](json& c) { c["smc"]["warm_start"] = true; }, "smc.warm_start"},
       {"delayed_acceptance 1", [](json& c) { c["smc"]["delayed_acceptance"] = 1; }, "smc.delayed_acceptance"},
       {"delayed_acceptance text", [](json& c) { c["smc"]["delayed_acceptance"] = "yes"; },
        "smc.delayed_acceptance"},
@@ -215,48 +215,6 @@ TEST_CASE("calibrate --checkpoint: a damaged checkpoint is set aside with a warn
   CHECK(err.find("moved to " + ckpt.string() + ".corrupt") != std::string::npos);
   CHECK(fs::exists(ckpt.string() + ".corrupt"));
   CHECK(fs::exists(dir / "posterior.h5"));
-}
-
-// Warm starts (smc.warm_start): MCMC proposals start their periodic solve from the
-// parent particle's state. The log-likelihoods the sampler kept must be those of cold solves of
-// the same θ: the posterior predictive (the observables of the evaluation that gave each draw's
-// ℓ) agrees with a cold re-solve of every draw to 1e-4, and ℓ recomputed from it is the stored ℓ.
-TEST_CASE("calibrate: warm-started likelihoods agree with cold solves of the same draws") {
-  const fs::path dir = scratch_dir("warm");
-  json cfg = small_config(dir / "warm.h5");  // two RCR outlets behind stenosed vessels
-  cfg["model"] = kessel::test::test_data("pipeline/geometric.json").string();
-  cfg["observations"]["from_model"] = kessel::test::test_data("pipeline/surrogate.json").string();
-  cfg["smc"]["warm_start"] = true;
-  cfg["smc"]["surrogate_tempering"] = false;  // full solves (warm or cold) in every stage
-  cfg["smc"]["particles"] = 200;
-  write(dir / "warm.json", cfg);
-  REQUIRE(run(dir / "warm.json", "--threads 2") == 0);
-  const std::string out = slurp(dir / "warm.json.stdout");
-  const auto at = out.find("warm starts (this process): ");
-  REQUIRE(at != std::string::npos);
-  const long warm = std::stol(out.substr(at + 28));
-  MESSAGE(out.substr(at, out.find('\n', at) - at));
-  CHECK(warm > 200);
-  int checked = 0;
-  const double worst = predictive_vs_cold(dir / "warm.json", dir / "warm.h5", 1, &checked);
-  MESSAGE("posterior predictive (warm solves) vs cold re-solves: " << checked << " draws, max rel. "
-          "difference " << worst);
-  CHECK(checked == 200);
-  CHECK(worst < 1e-4);
-  const fs::path script = dir / "check.py";
-  std::ofstream(script) << R"(import sys, math, numpy as np, xarray as xr
-p = sys.argv[1]
-y_obs = xr.open_dataset(p, group="observed_data", engine="h5netcdf").y.values
-y = xr.open_dataset(p, group="posterior_predictive", engine="h5netcdf").y.values[0]
-ll = xr.open_dataset(p, group="sample_stats", engine="h5netcdf").log_likelihood.values[0]
-sigma = np.abs(y_obs) / math.sqrt(100.0)
-cold = -0.5 * (((y_obs - y) / sigma) ** 2).sum(axis=1) - np.log(sigma * math.sqrt(2 * math.pi)).sum()
-worst = np.abs(cold - ll).max()
-print("max |l_stored - l(predictive)| =", worst)
-assert worst < 1e-6, worst
-)";
-  const std::string cmd = "/usr/bin/python3 " + script.string() + " " + (dir / "warm.h5").string();
-  CHECK(std::system(cmd.c_str()) == 0);
 }
 
 // Delayed acceptance (smc.delayed_acceptance, on by default: k = 4 on this model's 200 steps per

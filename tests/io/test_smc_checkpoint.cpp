@@ -75,7 +75,7 @@ TEST_CASE("an SMC checkpoint stores the state bit for bit") {
   const smc::SmcResult stopped = smc::run(target.prior, target, small_options(), cb);
   REQUIRE(stopped.status == smc::SmcStatus::kStopped);
   const fs::path file = scratch("state.ckpt");
-  smc::SmcState state = stopped.state;  // with warm-start payloads (smc/likelihood.hpp)
+  smc::SmcState state = stopped.state;  // with payloads (smc/likelihood.hpp)
   state.particles.payload = Eigen::MatrixXd::Random(7, state.particles.size());
   state.particles.surrogate_log_likelihood = Eigen::VectorXd::Random(state.particles.size());
   state.beta = 0.375;  // a multifidelity run's fidelity exponent (smc/sampler.hpp)

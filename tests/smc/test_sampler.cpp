@@ -418,28 +418,28 @@ TEST_CASE("dimension 1 and 10 (the run-time-dimension code path) recover an isot
 
 namespace {
 
-// Gaussian5 with warm-start payloads [θ of the evaluation, its chain length]: ℓ depends on the
-// parent's payload by 1e-12·length, as a forward solve started from a parent depends on it within
-// its tolerance.
-struct WarmGaussian5 final : LogLikelihood {
+// Gaussian5 with payloads [θ of the evaluation, its ℓ], as a forward model keeps the
+// observables behind ℓ.
+struct PayloadGaussian5 final : LogLikelihood {
   Gaussian5 base;
-  mutable std::atomic<long> with_parent{0}, without_parent{0};
+  mutable std::atomic<long> written{0};
   int payload_size() const override { return 6; }
   double evaluate(const double* theta, int d, int t) const override { return base.evaluate(theta, d, t); }
-  double evaluate_warm(const double* theta, int d, int t, const double* parent,
-                       double* payload) const override {
-    ++(parent != nullptr ? with_parent : without_parent);
-    const double length = parent != nullptr ? parent[5] + 1.0 : 0.0;
+  double evaluate_with_payload(const double* theta, int d, int t, double* payload,
+                               const double* /*handoff*/) const override {
+    const double v = base.evaluate(theta, d, t);
+    if (payload == nullptr) return v;
+    ++written;
     std::copy(theta, theta + d, payload);
-    payload[5] = length;
-    return base.evaluate(theta, d, t) + 1e-12 * length;
+    payload[5] = v;
+    return v;
   }
 };
 
 }  // namespace
 
-TEST_CASE("warm-start payloads travel with their particles, on any thread count") {
-  const WarmGaussian5 one_thread, three_threads;
+TEST_CASE("payloads travel with their particles, on any thread count") {
+  const PayloadGaussian5 one_thread, three_threads;
   SmcOptions options = small_options(2000, 13);
   const SmcResult a = run(one_thread.base.prior, one_thread, options);
   options.threads = 3;
@@ -448,13 +448,12 @@ TEST_CASE("warm-start payloads travel with their particles, on any thread count"
   check_identical(a, b);
   CHECK(same_bits(a.particles().payload, b.particles().payload));
   // Every particle's payload is the one its own θ produced (accepted moves and resampling copy
-  // it); every evaluation after the prior draws had a parent.
+  // it, a rejected proposal's is dropped), and every evaluation wrote one.
   const ParticleCloud& c = a.particles();
   REQUIRE(c.payload.rows() == 6);
   CHECK(same_bits(Eigen::MatrixXd(c.payload.topRows(5)), c.theta));
-  CHECK(c.payload.row(5).maxCoeff() >= 1.0);
-  CHECK(one_thread.without_parent == options.particles);
-  CHECK(one_thread.with_parent == a.state.evaluations() - options.particles);
+  CHECK(same_bits(Eigen::VectorXd(c.payload.row(5).transpose()), c.log_likelihood));
+  CHECK(one_thread.written == a.state.evaluations());
   // A resumed run gets the payloads back from the state and ends with the same bytes.
   std::vector<SmcState> states;
   SmcCallbacks keep;
@@ -463,7 +462,7 @@ TEST_CASE("warm-start payloads travel with their particles, on any thread count"
     return true;
   };
   options.threads = 1;
-  const WarmGaussian5 again;
+  const PayloadGaussian5 again;
   run(again.base.prior, again, options, keep);
   REQUIRE(states.size() > 3);
   const SmcResult resumed = resume(states[2], again.base.prior, again, options);
@@ -588,7 +587,8 @@ struct HandoffSurrogate5 final : LogLikelihood {
   Surrogate5 inner;
   HandoffSurrogate5(const Gaussian5& g, int kind) : inner(g, kind) {}
   double evaluate(const double* theta, int d, int t) const override { return inner.evaluate(theta, d, t); }
-  double evaluate_warm(const double* theta, int d, int t, const double* /*parent*/, double* payload) const override {
+  double evaluate_with_payload(const double* theta, int d, int t, double* payload,
+                               const double* /*handoff*/) const override {
     const double v = inner.evaluate(theta, d, t);
     if (payload != nullptr) {
       payload[0] = std::isfinite(v) ? 1.0 : 0.0;
@@ -608,14 +608,14 @@ struct HandoffGaussian5 final : LogLikelihood {
     ++calls;
     return base.evaluate(theta, d, t);
   }
-  double evaluate_handoff(const double* theta, int d, int t, const double* parent, double* payload,
-                          const double* handoff) const override {
+  double evaluate_with_payload(const double* theta, int d, int t, double* payload,
+                               const double* handoff) const override {
     if (handoff != nullptr) {
       ++handed;
       if (!std::equal(theta, theta + d, handoff + 1)) ++wrong;
       if (handoff[0] != (theta[0] > 0.5 ? 0.0 : 1.0)) ++invalid;
     }
-    return evaluate_warm(theta, d, t, parent, payload);
+    return LogLikelihood::evaluate_with_payload(theta, d, t, payload, nullptr);
   }
   const LogLikelihood* surrogate() const override { return &approx; }
   double surrogate_cost() const override { return 0.1; }
