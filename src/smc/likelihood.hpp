@@ -72,7 +72,7 @@ class LogLikelihood {
   // payload goes: its evaluate_with_payload()'s payload, BatchPayloads::out) from which ℓ(θ) of
   // the same θ is cheaper — a forward model's coarse-grid periodic state that starts the fine
   // solve. ℓ may depend on it only within the solver's tolerance, and must give the same ℓ(θ) for
-  // the same handoff.
+  // the same handoff. The engine zeroes the handoff before every call of ℓ̃: zeros = none.
   virtual int handoff_size() const { return 0; }
 
   // theta: d × n, column j is one parameter vector. Writes ℓ of column j to loglik[j].

@@ -214,7 +214,10 @@ int Rejuvenator::screen(const ParticleCloud& cloud, double zeta, int n_eval,
                         const BatchContext& ctx, BatchTally& tally) {
   BatchContext plain = ctx;
   plain.payloads = {};
-  if (handoff_.rows() > 0) plain.payloads.out = &handoff_;
+  if (handoff_.rows() > 0) {  // zeros where ℓ̃ writes none, not the previous move's handoff
+    handoff_.leftCols(n_eval).setZero();
+    plain.payloads.out = &handoff_;
+  }
   evaluate_counted(*surrogate_, proposal_.leftCols(n_eval), batch_surrogate_.head(n_eval), plain,
                    tally);
 #pragma omp parallel for schedule(static) num_threads(threads_)

@@ -69,6 +69,7 @@ class SurrogateTarget final : public LogLikelihood {
     std::vector<double>& h = handoff_[static_cast<std::size_t>(thread_id)];
     double* handoff = h.empty() ? nullptr : h.data();
     double v = -std::numeric_limits<double>::infinity();
+    std::fill(h.begin(), h.end(), 0.0);  // what an ℓ̃ that writes nothing leaves: no handoff
     try {
       v = surrogate_.evaluate_with_payload(theta, d, thread_id, handoff, nullptr);
     } catch (...) {  // a throwing ℓ̃ is a failed one; it leaves no handoff (zeros, as evaluate_batch)
@@ -173,9 +174,10 @@ class Engine {
     BatchTally tally, surrogate_tally;
     BatchContext ctx{0, -1, threads_};
     if (p_ > 0) ctx.payloads.out = &c.payload;
-    // With a handoff, ℓ̃ first (its handoffs then start ℓ); else ℓ, then ℓ̃.
+    // With a handoff, ℓ̃ first (its handoffs, zero where ℓ̃ writes none, then start ℓ); else ℓ,
+    // then ℓ̃.
     const int h = surrogate_ != nullptr ? surrogate_->handoff_size() : 0;
-    Eigen::MatrixXd handoff(h, h > 0 ? n_ : 0);
+    Eigen::MatrixXd handoff = Eigen::MatrixXd::Zero(h, h > 0 ? n_ : 0);
     Eigen::VectorXd surrogate_values(h > 0 ? n_ : 0);
     if (h > 0) {
       BatchContext first{0, -1, threads_};
@@ -289,7 +291,7 @@ class Engine {
     BatchContext ctx{s, -1, threads_};
     if (p_ > 0) ctx.payloads.out = &c.payload;
     const int h = surrogate_->handoff_size();
-    Eigen::MatrixXd handoff(h, h > 0 ? n_ : 0);
+    Eigen::MatrixXd handoff = Eigen::MatrixXd::Zero(h, h > 0 ? n_ : 0);  // zero where ℓ̃ writes none
     if (h > 0) {  // ℓ̃ again, for its handoffs (the same values: one function of θ)
       Eigen::VectorXd again(n_);
       BatchContext first{s, -1, threads_};

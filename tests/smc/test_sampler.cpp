@@ -1,5 +1,6 @@
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <cstring>
@@ -581,16 +582,17 @@ TEST_CASE("delayed acceptance: bit-identical on 1 and 3 threads and on resume") 
 namespace {
 
 // Delayed acceptance with a handoff: the surrogate leaves [1, θ] for the full evaluation of the
-// same θ ([0, …] where it fails); the full likelihood checks that what it is handed belongs to
-// its own θ.
+// same θ ([0, θ] where it fails, or, if `silent`, nothing at all there); the full likelihood
+// checks that what it is handed belongs to its own θ (all zeros after a silent failure).
 struct HandoffSurrogate5 final : LogLikelihood {
   Surrogate5 inner;
-  HandoffSurrogate5(const Gaussian5& g, int kind) : inner(g, kind) {}
+  bool silent;
+  HandoffSurrogate5(const Gaussian5& g, int kind, bool s) : inner(g, kind), silent(s) {}
   double evaluate(const double* theta, int d, int t) const override { return inner.evaluate(theta, d, t); }
   double evaluate_with_payload(const double* theta, int d, int t, double* payload,
                                const double* /*handoff*/) const override {
     const double v = inner.evaluate(theta, d, t);
-    if (payload != nullptr) {
+    if (payload != nullptr && !(silent && !std::isfinite(v))) {
       payload[0] = std::isfinite(v) ? 1.0 : 0.0;
       std::copy(theta, theta + d, payload + 1);
     }
@@ -602,8 +604,8 @@ struct HandoffSurrogate5 final : LogLikelihood {
 struct HandoffGaussian5 final : LogLikelihood {
   Gaussian5 base;
   HandoffSurrogate5 approx;
-  mutable std::atomic<long> calls{0}, handed{0}, wrong{0}, invalid{0};
-  explicit HandoffGaussian5(int kind) : approx(base, kind) {}
+  mutable std::atomic<long> calls{0}, handed{0}, wrong{0}, invalid{0}, zeros{0};
+  explicit HandoffGaussian5(int kind, bool silent = false) : approx(base, kind, silent) {}
   double evaluate(const double* theta, int d, int t) const override {
     ++calls;
     return base.evaluate(theta, d, t);
@@ -612,8 +614,14 @@ struct HandoffGaussian5 final : LogLikelihood {
                                const double* handoff) const override {
     if (handoff != nullptr) {
       ++handed;
-      if (!std::equal(theta, theta + d, handoff + 1)) ++wrong;
-      if (handoff[0] != (theta[0] > 0.5 ? 0.0 : 1.0)) ++invalid;
+      const bool failed = theta[0] > 0.5;  // where kind 2's ℓ̃ fails
+      if (approx.silent && failed) {
+        if (std::all_of(handoff, handoff + approx.handoff_size(), [](double x) { return x == 0.0; })) ++zeros;
+        else ++wrong;
+      } else if (!std::equal(theta, theta + d, handoff + 1)) {
+        ++wrong;
+      }
+      if (handoff[0] != (failed ? 0.0 : 1.0)) ++invalid;
     }
     return LogLikelihood::evaluate_with_payload(theta, d, t, payload, nullptr);
   }
@@ -782,4 +790,22 @@ TEST_CASE("multifidelity tempering hands every full evaluation its own θ's surr
   check_identical(a, r, false);
   CHECK(a.state.evaluations() == r.state.evaluations());
   CHECK(a.state.surrogate_evaluations() + 2000 == r.state.surrogate_evaluations());
+}
+
+// A surrogate that fails without writing its handoff: the engine zeroes every handoff before the
+// surrogate's call, so ℓ receives zeros there, never another θ's handoff (with delayed
+// acceptance alone and with multifidelity tempering, whose ζ stages call ℓ where ℓ̃ fails).
+TEST_CASE("a surrogate that fails without writing hands zeros, not the previous θ's handoff") {
+  for (bool multifidelity : {false, true}) {
+    CAPTURE(multifidelity);
+    const HandoffGaussian5 handed(2, true);
+    SmcOptions options = multifidelity ? multifidelity_options(2000, 41) : small_options(2000, 41);
+    options.threads = 3;
+    const SmcResult r = run(handed.base.prior, handed, options);
+    REQUIRE(r.converged());
+    CHECK(handed.handed == handed.calls);
+    CHECK(handed.wrong == 0);
+    CHECK(handed.invalid == 0);
+    CHECK(handed.zeros > 100);  // ℓ̃ fails on half of the prior
+  }
 }
