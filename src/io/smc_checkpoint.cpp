@@ -17,8 +17,9 @@ namespace {
 static_assert(std::endian::native == std::endian::little, "checkpoints are little-endian");
 constexpr char kMagic[8] = {'K', 'S', 'L', 'C', 'K', 'P', 'T', '1'};
 // 2: with the particles' warm-start payloads; 3: with the surrogate ℓ̃ (delayed acceptance);
-// 4: with the fidelity exponent β (multifidelity tempering) in the state and every record
-constexpr std::uint32_t kFormatVersion = 4;
+// 4: with the fidelity exponent β (multifidelity tempering) in the state and every record;
+// 5: with the run's options (smc::SmcState::options, checked by smc::resume)
+constexpr std::uint32_t kFormatVersion = 5;
 
 class Writer {
  public:
@@ -81,6 +82,32 @@ void put_record(Writer& w, const smc::StageRecord& r) {
   for (double x : {r.log_evidence_increment, r.log_evidence, r.seconds, r.likelihood_seconds}) w.put(x);
 }
 
+void put_options(Writer& w, const smc::SmcOptions& o) {
+  for (int x : {o.particles, static_cast<int>(o.resampling), static_cast<int>(o.kernel), o.mcmc_steps,
+                o.min_mcmc_steps, o.max_mcmc_steps, o.surrogate_tempering ? 1 : 0, o.threads, o.max_stages})
+    w.put<std::int32_t>(x);
+  for (double x : {o.ess_target, o.resample_threshold, o.decorrelation_target, o.final_decorrelation_target,
+                   o.rw_target_acceptance, o.imh_inflation, o.min_kernel_share})
+    w.put(x);
+  w.put(o.seed);
+}
+
+smc::SmcOptions get_options(Reader& in) {
+  smc::SmcOptions o;
+  int resampling = 0, kernel = 0, tempering = 0;
+  for (int* x : {&o.particles, &resampling, &kernel, &o.mcmc_steps, &o.min_mcmc_steps, &o.max_mcmc_steps,
+                 &tempering, &o.threads, &o.max_stages})
+    *x = in.get<std::int32_t>();
+  o.resampling = static_cast<smc::ResamplingScheme>(resampling);
+  o.kernel = static_cast<smc::KernelType>(kernel);
+  o.surrogate_tempering = tempering != 0;
+  for (double* x : {&o.ess_target, &o.resample_threshold, &o.decorrelation_target, &o.final_decorrelation_target,
+                    &o.rw_target_acceptance, &o.imh_inflation, &o.min_kernel_share})
+    *x = in.get<double>();
+  o.seed = in.get<std::uint64_t>();
+  return o;
+}
+
 smc::StageRecord get_record(Reader& in) {
   smc::StageRecord r;
   r.stage = in.get<std::int32_t>();
@@ -126,6 +153,7 @@ void write_smc_checkpoint(const std::string& path, const smc::SmcState& s, std::
   w.put(s.adaptation.imh_share);
   w.put(s.seed);
   w.put<std::int32_t>(s.stream_version);
+  put_options(w, s.options);
   w.put<std::int32_t>(static_cast<std::int32_t>(s.records.size()));
   for (const auto& r : s.records) put_record(w, r);
   w.put(fnv1a(w.bytes()));
@@ -171,6 +199,7 @@ std::optional<SmcCheckpoint> read_smc_checkpoint(const std::string& path) {
   s.adaptation.imh_share = body.get<double>();
   s.seed = body.get<std::uint64_t>();
   s.stream_version = body.get<std::int32_t>();
+  s.options = get_options(body);
   const int records = body.get<std::int32_t>();
   if (records < 0 || records > 1000000) in.fail("SMC checkpoint has an impossible stage count");
   for (int k = 0; k < records; ++k) s.records.push_back(get_record(body));

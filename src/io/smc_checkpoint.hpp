@@ -3,8 +3,8 @@
 // binary file, so that a run killed or stopped at any point resumes bit for bit (smc::resume).
 //
 // Layout (little-endian, doubles as IEEE-754 bit patterns, so nothing is rounded):
-//   "KSLCKPT1" · u32 format version (4) · u64 identity · the state's fields (with the particles'
-//   payloads) · u64 FNV-1a of all preceding bytes.
+//   "KSLCKPT1" · u32 format version (5) · u64 identity · the state's fields (with the particles'
+//   payloads and the run's options) · u64 FNV-1a of all preceding bytes.
 // `identity` is the caller's hash of everything the run depends on (config, model, data): a
 // checkpoint with another identity belongs to another run and is not resumed. Written
 // atomically (temporary file, flush, rename), so a kill during the write leaves the previous

@@ -115,9 +115,12 @@ class Engine {
     SmcResult result;
     result.threads = threads_;
     result.status = SmcStatus::kConverged;
+    state.options = options_;
     ParticleCloud& cloud = state.particles;
     if (state.stage >= 0 && (cloud.payload.rows() != p_ || cloud.payload.cols() != n_))
       cloud.payload.setZero(p_, n_);  // a state without payloads: none until the next evaluations
+    if (state.stage >= 0 && cloud.surrogate_log_likelihood.size() != n_)  // a state without ℓ̃
+      cloud.surrogate_log_likelihood.setConstant(n_, std::numeric_limits<double>::quiet_NaN());
     if (state.stage >= 0 && surrogate_ != nullptr && !surrogate_phase(state)) {  // a state without ℓ̃: evaluate it
       BatchTally unused;
       fill_surrogate(cloud, {state.stage, -1, threads_}, unused);
@@ -463,6 +466,51 @@ class Engine {
   std::vector<int> ancestors_;
 };
 
+// The first per-particle array of the state without N entries (ℓ̃ and payloads may also be
+// absent: ℓ̃ is then refilled, payloads zeroed), as "state particles.A has n entries for N
+// particles"; empty if none.
+std::string per_particle_mismatch(const ParticleCloud& c) {
+  const Eigen::Index n = c.size();
+  auto wrong = [&](const char* name, Eigen::Index size) {
+    return "state particles." + std::string(name) + " has " + std::to_string(size) + " entries for " +
+           std::to_string(n) + " particles";
+  };
+  if (c.log_weight.size() != n) return wrong("log_weight", c.log_weight.size());
+  if (c.log_likelihood.size() != n) return wrong("log_likelihood", c.log_likelihood.size());
+  if (c.log_prior.size() != n) return wrong("log_prior", c.log_prior.size());
+  const Eigen::Index lt = c.surrogate_log_likelihood.size();
+  if (lt != 0 && lt != n) return wrong("surrogate_log_likelihood", lt);
+  if (c.payload.size() != 0 && c.payload.cols() != n) return wrong("payload (columns)", c.payload.cols());
+  return {};
+}
+
+// The first option of the run's path (all but threads and max_stages: the result does not depend
+// on the threads, and max_stages says where a run stops, not where it goes) on which the state's
+// run and this one differ, as "state options.F = a differs from options.F = b"; empty if none.
+std::string path_option_mismatch(const SmcOptions& was, const SmcOptions& now) {
+  std::ostringstream msg;
+  msg.precision(17);
+  auto differ = [&](const char* field, const auto& a, const auto& b) {
+    if (a != b && msg.tellp() == 0)
+      msg << "state options." << field << " = " << a << " differs from options." << field << " = " << b;
+  };
+  differ("particles", was.particles, now.particles);
+  differ("ess_target", was.ess_target, now.ess_target);
+  differ("resample_threshold", was.resample_threshold, now.resample_threshold);
+  differ("resampling", to_string(was.resampling), to_string(now.resampling));
+  differ("kernel", to_string(was.kernel), to_string(now.kernel));
+  differ("mcmc_steps", was.mcmc_steps, now.mcmc_steps);
+  differ("decorrelation_target", was.decorrelation_target, now.decorrelation_target);
+  differ("final_decorrelation_target", was.final_decorrelation_target, now.final_decorrelation_target);
+  differ("min_mcmc_steps", was.min_mcmc_steps, now.min_mcmc_steps);
+  differ("max_mcmc_steps", was.max_mcmc_steps, now.max_mcmc_steps);
+  differ("rw_target_acceptance", was.rw_target_acceptance, now.rw_target_acceptance);
+  differ("imh_inflation", was.imh_inflation, now.imh_inflation);
+  differ("min_kernel_share", was.min_kernel_share, now.min_kernel_share);
+  differ("surrogate_tempering", was.surrogate_tempering, now.surrogate_tempering);
+  return msg.str();
+}
+
 SmcResult invalid(SmcStatus status, std::string message) {
   SmcResult result;
   result.status = status;
@@ -535,18 +583,19 @@ SmcResult resume(const SmcState& state, const Prior& prior, const LogLikelihood&
   if (!options.validate(&why)) return invalid(SmcStatus::kInvalidOptions, why);
   std::ostringstream msg;
   const ParticleCloud& c = state.particles;
+  const std::string sizes = state.stage >= 0 ? per_particle_mismatch(c) : "";
+  const std::string changed = state.stage >= 0 ? path_option_mismatch(state.options, options) : "";
   if (state.stream_version != kStreamDerivationVersion) {
     msg << "state stream_version " << state.stream_version << " differs from this build's "
         << kStreamDerivationVersion;
   } else if (state.seed != options.seed) {
     msg << "state seed " << state.seed << " differs from options.seed " << options.seed;
-  } else if (state.stage >= 0 &&
-             (c.size() != options.particles || c.dimension() != prior.dimension() ||
-              c.log_weight.size() != c.size() || c.log_likelihood.size() != c.size() ||
-              c.log_prior.size() != c.size())) {
+  } else if (state.stage >= 0 && (c.size() != options.particles || c.dimension() != prior.dimension())) {
     msg << "state particles are " << c.dimension() << " x " << c.size()
         << ", expected prior dimension " << prior.dimension() << " x options.particles "
-        << options.particles << " with matching per-particle vectors";
+        << options.particles;
+  } else if (!sizes.empty()) {
+    msg << sizes;
   } else if (state.stage >= 0 && static_cast<int>(state.records.size()) != state.stage + 1) {
     msg << "state has " << state.records.size() << " stage records for stage " << state.stage;
   } else if (!(state.zeta >= 0.0 && state.zeta <= 1.0)) {
@@ -559,6 +608,8 @@ SmcResult resume(const SmcState& state, const Prior& prior, const LogLikelihood&
   } else if (state.beta < 1.0 && !(options.surrogate_tempering && loglik.surrogate() != nullptr)) {
     msg << "state beta = " << state.beta
         << " is a multifidelity run's (options.surrogate_tempering with a surrogate)";
+  } else if (!changed.empty()) {
+    msg << changed << " (the run's path depends on it)";
   }
   if (!msg.str().empty()) return invalid(SmcStatus::kInvalidState, msg.str());
   Engine engine(prior, loglik, options, callbacks);

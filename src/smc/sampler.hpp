@@ -78,8 +78,11 @@ SmcResult run(const Prior& prior, const LogLikelihood& loglik, const SmcOptions&
               const SmcCallbacks& callbacks = {});
 
 // Continues from a state delivered by a stage callback (or result.state of a stopped run). The
-// prior, likelihood and options must be those of the original run (options.seed and
-// options.particles are checked) for the bit-identical guarantee.
+// prior, likelihood and options must be those of the original run for the bit-identical
+// guarantee. Refused with kInvalidState and a message naming the field: another seed, particle
+// count or dimension, a per-particle array without N entries (ℓ̃ and payloads may be absent), or
+// another value of an option the path depends on (SmcState::options; threads and max_stages may
+// differ).
 SmcResult resume(const SmcState& state, const Prior& prior, const LogLikelihood& loglik,
                  const SmcOptions& options, const SmcCallbacks& callbacks = {});
 

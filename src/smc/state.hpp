@@ -8,6 +8,7 @@
 
 #include "smc/cloud.hpp"
 #include "smc/mcmc.hpp"
+#include "smc/options.hpp"
 #include "smc/rng.hpp"
 
 namespace kessel::smc {
@@ -51,6 +52,9 @@ struct SmcState {
   // the seed and the derivation version are all the RNG state there is.
   std::uint64_t seed = 0;
   int stream_version = kStreamDerivationVersion;
+  // The options of the run that made this state; resume() refuses other values of those the
+  // path depends on (all but threads and max_stages).
+  SmcOptions options;
   std::vector<StageRecord> records;  // one per completed stage, in order
 
   bool finished() const { return stage >= 1 && zeta >= 1.0 && beta >= 1.0; }

@@ -52,6 +52,13 @@ void check_same_state(const smc::SmcState& a, const smc::SmcState& b) {
   CHECK(a.adaptation.rw_scale == b.adaptation.rw_scale);
   CHECK(a.adaptation.imh_share == b.adaptation.imh_share);
   CHECK(a.seed == b.seed);
+  CHECK(a.options.particles == b.options.particles);
+  CHECK(a.options.kernel == b.options.kernel);
+  CHECK(a.options.resampling == b.options.resampling);
+  CHECK(a.options.ess_target == b.options.ess_target);
+  CHECK(a.options.imh_inflation == b.options.imh_inflation);
+  CHECK(a.options.surrogate_tempering == b.options.surrogate_tempering);
+  CHECK(a.options.seed == b.options.seed);
   REQUIRE(a.records.size() == b.records.size());
   for (std::size_t k = 0; k < a.records.size(); ++k) {
     const auto &x = a.records[k], &y = b.records[k];

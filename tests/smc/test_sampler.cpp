@@ -264,6 +264,73 @@ TEST_CASE("resume refuses a state that does not fit") {
   CHECK(resume(bad, target.prior, target, options).status == SmcStatus::kInvalidState);
 }
 
+// Every per-particle array must have N entries (ℓ̃ and payloads may be absent), and every option
+// the path depends on must be the state's; the message names the field. threads and max_stages
+// may differ.
+TEST_CASE("resume refuses per-particle arrays of another size and other path options, naming them") {
+  const Gaussian5 target;
+  const SmcOptions options = small_options(1000, 3);
+  SmcCallbacks stop;
+  stop.stage = [](const SmcState& s) { return s.stage < 2; };
+  const SmcResult stopped = run(target.prior, target, options, stop);
+  REQUIRE(stopped.status == SmcStatus::kStopped);
+  struct Array {
+    const char* name;
+    void (*edit)(ParticleCloud&);
+  };
+  const Array arrays[] = {
+      {"log_weight", [](ParticleCloud& c) { c.log_weight.resize(999); }},
+      {"log_likelihood", [](ParticleCloud& c) { c.log_likelihood.resize(1001); }},
+      {"log_prior", [](ParticleCloud& c) { c.log_prior.resize(0); }},
+      {"surrogate_log_likelihood", [](ParticleCloud& c) { c.surrogate_log_likelihood.setZero(5); }},
+      {"payload", [](ParticleCloud& c) { c.payload.setZero(3, 7); }},
+  };
+  for (const Array& a : arrays) {
+    CAPTURE(a.name);
+    SmcState bad = stopped.state;
+    a.edit(bad.particles);
+    const SmcResult r = resume(bad, target.prior, target, options);
+    CHECK(r.status == SmcStatus::kInvalidState);
+    CHECK(r.message.find(std::string("particles.") + a.name) != std::string::npos);
+  }
+  struct Option {
+    const char* name;
+    void (*edit)(SmcOptions&);
+  };
+  const Option changed[] = {
+      {"ess_target", [](SmcOptions& o) { o.ess_target = 0.7; }},
+      {"resample_threshold", [](SmcOptions& o) { o.resample_threshold = 0.5; }},
+      {"resampling", [](SmcOptions& o) { o.resampling = ResamplingScheme::kResidual; }},
+      {"kernel", [](SmcOptions& o) { o.kernel = KernelType::kRandomWalk; }},
+      {"mcmc_steps", [](SmcOptions& o) { o.mcmc_steps = 2; }},
+      {"decorrelation_target", [](SmcOptions& o) { o.decorrelation_target = 0.6; }},
+      {"final_decorrelation_target", [](SmcOptions& o) { o.final_decorrelation_target = 2.0; }},
+      {"min_mcmc_steps", [](SmcOptions& o) { o.min_mcmc_steps = 2; }},
+      {"max_mcmc_steps", [](SmcOptions& o) { o.max_mcmc_steps = 10; }},
+      {"rw_target_acceptance", [](SmcOptions& o) { o.rw_target_acceptance = 0.25; }},
+      {"imh_inflation", [](SmcOptions& o) { o.imh_inflation = 1.1; }},
+      {"min_kernel_share", [](SmcOptions& o) { o.min_kernel_share = 0.1; }},
+      {"surrogate_tempering", [](SmcOptions& o) { o.surrogate_tempering = true; }},
+  };
+  for (const Option& k : changed) {
+    CAPTURE(k.name);
+    SmcOptions other = options;
+    k.edit(other);
+    REQUIRE(other.validate(nullptr));
+    const SmcResult r = resume(stopped.state, target.prior, target, other);
+    CHECK(r.status == SmcStatus::kInvalidState);
+    CHECK(r.message.find(std::string("options.") + k.name + " = ") != std::string::npos);
+  }
+  // Absent ℓ̃ and payloads, another thread count and a higher max_stages resume the same run.
+  SmcState bare = stopped.state;
+  bare.particles.surrogate_log_likelihood.resize(0);
+  bare.particles.payload.resize(0, 0);
+  SmcOptions other = options;
+  other.threads = 2;
+  other.max_stages = 1000;
+  check_identical(run(target.prior, target, options), resume(bare, target.prior, target, other));
+}
+
 TEST_CASE("invalid options are reported with the field, nothing runs") {
   const Gaussian5 target;
   SmcOptions options;
