@@ -564,9 +564,8 @@ void read_observations(const Reader& r, const json& obs, CalibrationProblem& pro
 
 // ---- smc ----
 
-// A coarse-grid step factor (smc.delayed_acceptance, smc.two_grid): "auto" or true, false/0 (off)
-// or k ≥ 2, the coarse grid keeping ≥ 10 steps. Auto: k = min(16, steps per cycle / 50), off
-// below 2.
+// A coarse-grid step factor (smc.coarse_grid): "auto" or true, false/0 (off) or k ≥ 2, the
+// coarse grid keeping ≥ 10 steps. Auto: k = min(16, steps per cycle / 50), off below 2.
 int read_grid_factor(const Reader& r, const json& sm, const std::string& key, int steps) {
   constexpr int kAutoFactor = 16, kAutoMinSteps = 50, kMinSteps = 10;
   int k = std::min(kAutoFactor, steps / kAutoMinSteps);
@@ -586,6 +585,23 @@ int read_grid_factor(const Reader& r, const json& sm, const std::string& key, in
     }
   }
   return k >= 2 ? k : 0;
+}
+
+// smc.coarse_grid or its aliases (kCoarseGridAliases); those given must agree.
+int read_coarse_grid(const Reader& r, const json& sm, int steps) {
+  std::string first;
+  int k = read_grid_factor(r, sm, "coarse_grid", steps);  // "auto" when absent
+  if (sm.contains("coarse_grid")) first = "coarse_grid";
+  for (const std::string& alias : kCoarseGridAliases) {
+    if (!sm.contains(alias)) continue;
+    const int v = read_grid_factor(r, sm, alias, steps);
+    if (!first.empty() && v != k)
+      r.fail("smc." + alias, "k = " + std::to_string(v) + " differs from smc." + first + "'s k = " +
+                                 std::to_string(k) + " (they name one option, smc.coarse_grid)");
+    if (first.empty()) first = alias;
+    k = v;
+  }
+  return k;
 }
 
 // A seed: an integer in [0, 2^64), as a JSON integer or an integral number up to 2^53.
@@ -624,12 +640,10 @@ void read_smc(const Reader& r, const json& sm, CalibrationProblem& problem, int 
   auto& o = cfg.smc;
   read_sampler_options(r, sm, o);
   const int steps = problem.loaded.settings.number_of_time_pts_per_cardiac_cycle - 1;
-  cfg.two_grid = read_grid_factor(r, sm, "two_grid", steps);
-  cfg.delayed_acceptance = read_grid_factor(r, sm, "delayed_acceptance", steps);
-  cfg.surrogate_tempering = r.boolean(sm, "smc", "surrogate_tempering", cfg.delayed_acceptance > 0);
-  if (cfg.surrogate_tempering && cfg.delayed_acceptance == 0)
-    r.fail("smc.surrogate_tempering",
-           "needs the surrogate of smc.delayed_acceptance, which is off");
+  cfg.coarse_grid = read_coarse_grid(r, sm, steps);
+  cfg.surrogate_tempering = r.boolean(sm, "smc", "surrogate_tempering", cfg.coarse_grid > 0);
+  if (cfg.surrogate_tempering && cfg.coarse_grid == 0)
+    r.fail("smc.surrogate_tempering", "needs the surrogate of smc.coarse_grid, which is off");
   o.surrogate_tempering = cfg.surrogate_tempering;
   o.threads = threads > 0 ? threads : 0;
   if (sm.contains("threads") && threads <= 0)
@@ -727,8 +741,7 @@ json resolved_config(const CalibrationConfig& cfg) {
             {"kernel", std::string(smc::to_string(o.kernel))},
             {"mcmc_steps", o.mcmc_steps == 0 ? json("adaptive") : json(o.mcmc_steps)},
             {"seed", o.seed},
-            {"delayed_acceptance", cfg.delayed_acceptance},
-            {"two_grid", cfg.two_grid},
+            {"coarse_grid", cfg.coarse_grid},
             {"surrogate_tempering", cfg.surrogate_tempering}}},
           {"output", cfg.output_written}};
 }

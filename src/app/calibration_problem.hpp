@@ -36,8 +36,10 @@ inline const std::set<std::string> kObservationKeys = {"quantities", "data", "va
 inline const std::set<std::string> kQuantityKeys = {"variable", "stat",  "value",
                                                     "values",   "sigma", "times"};
 inline const std::set<std::string> kSmcKeys = {
-    "particles", "ess_target", "resampling", "kernel",   "mcmc_steps",         "seed",
-    "threads",   "delayed_acceptance",       "two_grid", "surrogate_tempering"};
+    "particles", "ess_target",  "resampling",         "kernel",   "mcmc_steps", "seed",
+    "threads",   "coarse_grid", "delayed_acceptance", "two_grid", "surrogate_tempering"};
+// The old names of smc.coarse_grid, still accepted (giving two that differ is an error).
+inline const std::vector<std::string> kCoarseGridAliases = {"delayed_acceptance", "two_grid"};
 
 // One θ_k.
 struct CalibrationParameter {
@@ -76,12 +78,12 @@ struct CalibrationConfig {
   bool from_model = false;
   double snr = 100.0;
   smc::SmcOptions smc;
-  // smc.delayed_acceptance: the surrogate ℓ̃ takes every k-th time step of the file's grid; 0 =
-  // off. "auto" or true (default): k = min(16, steps per cycle / 50), off below 2.
-  int delayed_acceptance = 0;
-  // smc.two_grid (same values): every full solve starts from the periodic state on every k-th
-  // time step (lpn::PeriodicOptions::two_grid); 0 = off.
-  int two_grid = 0;
+  // smc.coarse_grid (aliases smc.delayed_acceptance, smc.two_grid): the delayed-acceptance
+  // surrogate ℓ̃ solves on every k-th time step of the file's grid and hands its periodic state
+  // to the full solve of the same θ, whose every solve starts from the periodic state on that
+  // grid (lpn::PeriodicOptions::two_grid); 0 = off. "auto" or true (default): k = min(16, steps
+  // per cycle / 50), off below 2.
+  int coarse_grid = 0;
   // smc.surrogate_tempering (default: on with delayed acceptance): ζ tempers ℓ̃ alone, then β
   // bridges to ℓ at ζ = 1 (smc/sampler.hpp, multifidelity tempering).
   bool surrogate_tempering = false;

@@ -254,12 +254,12 @@ CalibrationRunResult run_calibration(const WindkesselCalibration& problem,
   const std::vector<double> mean = summarize(problem, result.particles(), out, log);
   log.print("log-evidence %.4f, %ld likelihood evaluations (%ld failed), %.1f s\n", result.log_evidence(),
             run.evaluations, result.state.failed_evaluations(), seconds_since(t0));
-  if (cfg.delayed_acceptance > 0)
+  if (cfg.coarse_grid > 0) {
     log.print("delayed acceptance: %ld surrogate evaluations on every %d-th time step screened out %ld proposals\n",
-              result.state.surrogate_evaluations(), cfg.delayed_acceptance, screened(result));
-  if (cfg.two_grid > 0)
+              result.state.surrogate_evaluations(), cfg.coarse_grid, screened(result));
     log.print("two-grid starts: full solves from the periodic state on every %d-th time step, %ld redone cold\n",
-              cfg.two_grid, problem.transfer_fallbacks());
+              cfg.coarse_grid, problem.transfer_fallbacks());
+  }
   io::write_posterior_file(cfg.output, out);
   const int map = result.particles().map_index();
   run.map_model = map_model_path(cfg.output);

@@ -91,27 +91,26 @@ class WindkesselCalibration::Coarse final : public smc::LogLikelihood {
   const WindkesselCalibration& full_;
 };
 
-// smc.delayed_acceptance: the surrogate ℓ̃ on every k-th step; smc.two_grid: the full solve starts
-// from the periodic state on every k-th step (lpn/periodic.hpp, step 5).
+// smc.coarse_grid = k: the surrogate ℓ̃ on every k-th step, and the full solve starting from the
+// periodic state on every k-th step (lpn/periodic.hpp, step 5), the surrogate's when it has one.
 void WindkesselCalibration::set_coarse_grids() {
-  periodic_.two_grid = config_.two_grid;
+  periodic_.two_grid = config_.coarse_grid;
   const int steps = loaded_.settings.number_of_time_pts_per_cardiac_cycle - 1;
-  if (config_.delayed_acceptance == 0) return;
+  if (config_.coarse_grid == 0) return;
   coarse_settings_ = loaded_.settings;
-  coarse_settings_.number_of_time_pts_per_cardiac_cycle = steps / config_.delayed_acceptance + 1;
+  coarse_settings_.number_of_time_pts_per_cardiac_cycle = steps / config_.coarse_grid + 1;
   // The coarse grid's own error is ~1e-3 on the observables: a tighter periodic state buys nothing.
   coarse_periodic_ = periodic_;
   coarse_periodic_.tolerance = 1e-3;
   coarse_periodic_.two_grid = 0;
-  // The same coarse grid for both: the surrogate's solve (then at the full tolerance) hands its
-  // periodic state to the full solve of the same θ.
-  if (config_.two_grid == config_.delayed_acceptance)
-    handoff_size_ = static_cast<int>(lpn::transfer_size(*loaded_.model));
+  // The surrogate's solve (then at the full tolerance) hands its periodic state to the full solve
+  // of the same θ.
+  handoff_size_ = static_cast<int>(lpn::transfer_size(*loaded_.model));
   coarse_ = std::make_unique<Coarse>(*this);
 }
 
 double WindkesselCalibration::surrogate_cost() const {
-  return config_.delayed_acceptance > 0 ? 1.0 / config_.delayed_acceptance : 1.0;
+  return config_.coarse_grid > 0 ? 1.0 / config_.coarse_grid : 1.0;
 }
 
 // Synthetic data from another model file (e.g. a higher-fidelity surrogate): its observables at
@@ -170,7 +169,7 @@ bool WindkesselCalibration::observe_coarse(const double* theta, int thread_id, d
   Scratch& s = scratch_[static_cast<std::size_t>(thread_id)];
   apply(theta, s.params);
   if (transfer != nullptr)
-    return lpn::simulate_periodic_coarse(*loaded_.model, loaded_.settings, config_.delayed_acceptance,
+    return lpn::simulate_periodic_coarse(*loaded_.model, loaded_.settings, config_.coarse_grid,
                                          s.params.data(), periodic_, observables_, *s.ws, out, transfer)
                .simulation.status == lpn::SolveStatus::kOk;
   return lpn::simulate_periodic(*loaded_.model, coarse_settings_, s.params.data(), coarse_periodic_,

@@ -63,12 +63,12 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   // The observables a payload holds, or null if it holds none.
   const double* stored_observables(const double* payload) const;
   // ℓ(θ), its observables into payload; with the surrogate's handoff (smc::LogLikelihood::
-  // handoff_size: delayed acceptance and two-grid starts share the grid) the full solve of θ
-  // starts from the surrogate's coarse state.
+  // handoff_size, with smc.coarse_grid) the full solve of θ starts from the surrogate's coarse
+  // state.
   double evaluate_with_payload(const double* theta, int d, int thread_id, double* payload,
                                const double* handoff) const override;
   // Delayed acceptance (smc/mcmc.hpp): the same likelihood on a grid of every k-th time step
-  // (config().delayed_acceptance = k), or null when off.
+  // (config().coarse_grid = k), or null when off.
   const smc::LogLikelihood* surrogate() const override { return coarse_.get(); }
   double surrogate_cost() const override;
   // Full solves whose two-grid start did not converge and that were redone cold.

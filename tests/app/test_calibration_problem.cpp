@@ -550,8 +550,8 @@ TEST_CASE("calibration problem: the object form writes pinned bytes") {
   json grouped = base;
   grouped["parameters"] = {
       {"kind", "log_scale"}, {"groups", {{"OUT2"}}}, {"prior", {{"lower", -0.7}, {"upper", 0.8}}}};
-  const std::pair<json, const char*> runs[] = {{base, "f4808621854ed30d"},
-                                               {grouped, "ef7c2f1ca0613c87"}};
+  const std::pair<json, const char*> runs[] = {{base, "a8141b6f3bad553a"},
+                                               {grouped, "6ecd00b1f885e251"}};
   for (const auto& [cfg, expected] : runs) {
     std::ofstream(dir / "calibrate.json") << cfg.dump(2);
     const std::string cmd = std::string(KESSEL_BINARY) + " calibrate " +

@@ -149,11 +149,25 @@ TEST_CASE("calibrate refuses bad configs with exit code 2 and writes nothing") {
       {"delayed_acceptance negative", [](json& c) { c["smc"]["delayed_acceptance"] = -4; },
        "smc.delayed_acceptance"},
       {"two_grid 1", [](json& c) { c["smc"]["two_grid"] = 1; }, "smc.two_grid"},
+      {"coarse_grid 1", [](json& c) { c["smc"]["coarse_grid"] = 1; }, "smc.coarse_grid"},
+      {"coarse_grid text", [](json& c) { c["smc"]["coarse_grid"] = "fine"; }, "smc.coarse_grid"},
+      {"aliases that differ",
+       [](json& c) {
+         c["smc"]["delayed_acceptance"] = 4;
+         c["smc"]["two_grid"] = 8;
+       },
+       "smc.two_grid: k = 8 differs from smc.delayed_acceptance's k = 4"},
+      {"an alias that differs from coarse_grid",
+       [](json& c) {
+         c["smc"]["coarse_grid"] = false;
+         c["smc"]["delayed_acceptance"] = "auto";
+       },
+       "smc.delayed_acceptance: k = 4 differs from smc.coarse_grid's k = 0"},
       {"surrogate_tempering text", [](json& c) { c["smc"]["surrogate_tempering"] = "yes"; },
        "smc.surrogate_tempering"},
       {"surrogate_tempering without a surrogate",
        [](json& c) {
-         c["smc"]["delayed_acceptance"] = false;
+         c["smc"]["coarse_grid"] = false;
          c["smc"]["surrogate_tempering"] = true;
        },
        "smc.surrogate_tempering"},
@@ -217,8 +231,9 @@ TEST_CASE("calibrate --checkpoint: a damaged checkpoint is set aside with a warn
   CHECK(fs::exists(dir / "posterior.h5"));
 }
 
-// Delayed acceptance (smc.delayed_acceptance, on by default: k = 4 on this model's 200 steps per
-// cycle): the surrogate ℓ̃ on every k-th time step screens proposals, the posterior stays that of
+// The coarse grid (smc.coarse_grid, on by default: k = 4 on this model's 200 steps per cycle):
+// the delayed-acceptance surrogate ℓ̃ on every k-th time step screens proposals and hands its
+// periodic state to the full solve of the same θ (a two-grid start); the posterior stays that of
 // ℓ. Checked: the stored ℓ of every draw is the likelihood of its posterior predictive, which a
 // cold full-grid re-solve of a tenth of the draws reproduces to 1e-4, the screening did happen, and the posterior agrees with a run without
 // it (means within 0.5 posterior sd, sds within 30 %, at 300 particles each). With delayed
@@ -230,7 +245,7 @@ TEST_CASE("calibrate: delayed acceptance keeps the posterior of the full model")
   cfg["model"] = kessel::test::test_data("pipeline/geometric.json").string();
   cfg["observations"]["from_model"] = kessel::test::test_data("pipeline/surrogate.json").string();
   cfg["smc"]["particles"] = 300;
-  cfg["smc"]["delayed_acceptance"] = true;  // = "auto"
+  cfg["smc"]["coarse_grid"] = true;  // = "auto"
   write(dir / "on.json", cfg);
   REQUIRE(run(dir / "on.json", "--threads 2") == 0);
   const std::string out = slurp(dir / "on.json.stdout");
@@ -238,11 +253,13 @@ TEST_CASE("calibrate: delayed acceptance keeps the posterior of the full model")
   REQUIRE(at != std::string::npos);
   MESSAGE(out.substr(at, out.find('\n', at) - at));
   CHECK(out.find("on every 4-th time step") != std::string::npos);
-  cfg["smc"]["delayed_acceptance"] = false;
+  CHECK(out.find("two-grid starts: full solves from the periodic state on every 4-th") != std::string::npos);
+  cfg["smc"]["coarse_grid"] = false;
   cfg["output"] = (dir / "off.h5").string();
   write(dir / "off.json", cfg);
   REQUIRE(run(dir / "off.json", "--threads 2") == 0);
   CHECK(slurp(dir / "off.json.stdout").find("delayed acceptance: ") == std::string::npos);
+  CHECK(slurp(dir / "off.json.stdout").find("two-grid starts") == std::string::npos);
   const fs::path script = dir / "check.py";
   std::ofstream(script) << R"(import sys, json, math, numpy as np, xarray as xr
 on, off = sys.argv[1], sys.argv[2]
@@ -263,7 +280,8 @@ beta, zeta = st_on.beta.values, st_on.zeta.values
 assert beta[0] == 0.0 and beta[-1] == 1.0 and (zeta[beta > 0] == 1.0).all(), (zeta, beta)
 assert (st_off.beta.values == 1.0).all()
 assert json.loads(xr.open_dataset(on, engine="h5netcdf").attrs["config"])["smc"]["surrogate_tempering"] is True
-assert json.loads(xr.open_dataset(on, engine="h5netcdf").attrs["config"])["smc"]["delayed_acceptance"] == 4
+assert json.loads(xr.open_dataset(on, engine="h5netcdf").attrs["config"])["smc"]["coarse_grid"] == 4
+assert json.loads(xr.open_dataset(off, engine="h5netcdf").attrs["config"])["smc"]["coarse_grid"] == 0
 a = open_(on, "posterior").theta.values[0]
 b = open_(off, "posterior").theta.values[0]
 print("means", a.mean(0), b.mean(0), "sds", a.std(0), b.std(0))
@@ -281,49 +299,4 @@ assert st_on.evaluations.sum() < 0.8 * st_off.evaluations.sum()
   MESSAGE("posterior predictive vs cold re-solves: " << checked << " draws, max rel. difference " << worst);
   CHECK(checked >= 25);
   CHECK(worst < 1e-4);
-}
-
-// Two-grid starts (smc.two_grid, on by default: k = 4 on this model's 200 steps per cycle): every
-// full solve starts from the periodic state on every 4-th step. The likelihood is the cold
-// solve's within the periodic tolerance, so the stored ℓ of every draw equals the one recomputed
-// from its posterior predictive, and the posterior agrees with a run without two-grid starts
-// (same seed, delayed acceptance off in both: means within 0.2 sd, sds within 10 %).
-TEST_CASE("calibrate: two-grid starts keep the posterior of the cold solves") {
-  const fs::path dir = scratch_dir("two_grid");
-  json cfg = small_config(dir / "on.h5");
-  cfg["model"] = kessel::test::test_data("pipeline/geometric.json").string();
-  cfg["observations"]["from_model"] = kessel::test::test_data("pipeline/surrogate.json").string();
-  cfg["smc"]["particles"] = 300;
-  cfg["smc"]["delayed_acceptance"] = false;
-  write(dir / "on.json", cfg);
-  REQUIRE(run(dir / "on.json", "--threads 2") == 0);
-  CHECK(slurp(dir / "on.json.stdout").find("two-grid starts: full solves from the periodic state on every 4-th") !=
-        std::string::npos);
-  cfg["smc"]["two_grid"] = false;
-  cfg["output"] = (dir / "off.h5").string();
-  write(dir / "off.json", cfg);
-  REQUIRE(run(dir / "off.json", "--threads 2") == 0);
-  CHECK(slurp(dir / "off.json.stdout").find("two-grid starts") == std::string::npos);
-  const fs::path script = dir / "check.py";
-  std::ofstream(script) << R"(import sys, json, math, numpy as np, xarray as xr
-on, off = sys.argv[1], sys.argv[2]
-def open_(p, g): return xr.open_dataset(p, group=g, engine="h5netcdf")
-assert json.loads(xr.open_dataset(on, engine="h5netcdf").attrs["config"])["smc"]["two_grid"] == 4
-assert json.loads(xr.open_dataset(off, engine="h5netcdf").attrs["config"])["smc"]["two_grid"] == 0
-y_obs = open_(on, "observed_data").y.values
-sigma = np.abs(y_obs) / math.sqrt(100.0)
-for p in (on, off):
-    y = open_(p, "posterior_predictive").y.values[0]
-    ll = open_(p, "sample_stats").log_likelihood.values[0]
-    full = -0.5 * (((y_obs - y) / sigma) ** 2).sum(axis=1) - np.log(sigma * math.sqrt(2 * math.pi)).sum()
-    assert np.abs(full - ll).max() < 1e-6, np.abs(full - ll).max()
-a = open_(on, "posterior").theta.values[0]
-b = open_(off, "posterior").theta.values[0]
-print("means", a.mean(0), b.mean(0), "sds", a.std(0), b.std(0))
-assert (np.abs(a.mean(0) - b.mean(0)) < 0.2 * b.std(0)).all()
-assert (np.abs(a.std(0) / b.std(0) - 1) < 0.1).all()
-)";
-  const std::string cmd = "/usr/bin/python3 " + script.string() + " " + (dir / "on.h5").string() +
-                          " " + (dir / "off.h5").string();
-  CHECK(std::system(cmd.c_str()) == 0);
 }
