@@ -182,7 +182,7 @@ TEST_CASE("optimize command: the written model runs in the forward solver and ke
   CHECK(fs::exists(csv));
 }
 
-TEST_CASE("optimize command: the kessel binary, once wired, exits 2 with one line on bad input") {
+TEST_CASE("optimize command: the kessel binary exits 2 with one line on bad input") {
   const fs::path dir = scratch(), in = dir / "binary_bad.json", out = dir / "binary_bad.out.json",
                  err = dir / "binary_bad.err";
   json doc = steady();
@@ -196,10 +196,7 @@ TEST_CASE("optimize command: the kessel binary, once wired, exits 2 with one lin
   std::stringstream buffer;
   buffer << f.rdbuf();
   const std::string text = buffer.str();
-  if (contains(text, "unknown command")) {
-    MESSAGE("kessel optimize is not wired into the CLI yet; checked through run() only");
-    return;
-  }
+  CHECK(!contains(text, "unknown command"));
   CHECK(status == app::kExitBadInput);
   CHECK(contains(text, "'flow:branch0_seg0:OUT'"));
   CHECK(std::count(text.begin(), text.end(), '\n') == 1);

@@ -6,6 +6,7 @@
 #include <cstring>
 #include <mutex>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "smc/sampler.hpp"
@@ -219,9 +220,15 @@ TEST_CASE("resuming from the state after stage k reproduces the uninterrupted ru
     REQUIRE(resumed.converged());
     check_identical(full, resumed);
   }
-  // Resuming a finished state is a no-op that reports convergence.
-  const SmcResult done = resume(full.state, target.prior, target, options);
+  // Resuming a finished state is a no-op that reports convergence: not one likelihood call.
+  std::atomic<long> calls{0};
+  const FunctionLogLikelihood counted([&](const double* theta, int d, int t) {
+    ++calls;
+    return target.evaluate(theta, d, t);
+  });
+  const SmcResult done = resume(full.state, target.prior, counted, options);
   CHECK(done.converged());
+  CHECK(calls == 0);
   check_identical(full, done);
 }
 
@@ -562,10 +569,17 @@ struct DelayedGaussian5 final : LogLikelihood {
   Gaussian5 base;
   Surrogate5 approx;
   mutable std::atomic<long> calls{0};
+  // Batches of ℓ outside the moves (move −1): (stage, columns), in call order.
+  mutable std::vector<std::pair<int, long>> unmoved_batches;
   explicit DelayedGaussian5(int kind) : approx(base, kind) {}
   double evaluate(const double* theta, int d, int t) const override {
     ++calls;
     return base.evaluate(theta, d, t);
+  }
+  void evaluate_batch(const Eigen::Ref<const Eigen::MatrixXd>& theta, Eigen::Ref<Eigen::VectorXd> loglik,
+                      const BatchContext& ctx) const override {
+    if (ctx.move < 0) unmoved_batches.emplace_back(ctx.stage, static_cast<long>(theta.cols()));
+    LogLikelihood::evaluate_batch(theta, loglik, ctx);
   }
   const LogLikelihood* surrogate() const override { return &approx; }
   double surrogate_cost() const override { return 0.1; }
@@ -609,6 +623,7 @@ TEST_CASE("delayed acceptance with a wrong or failing surrogate still samples th
     const SmcOptions options = small_options(4000, 2024);
     const SmcResult r = run(target.base.prior, target, options);
     REQUIRE_MESSAGE(r.converged(), r.brief_report());
+    const long full_calls = target.calls, surrogate_calls = target.approx.calls;
     check_gaussian5_posterior(r, target.base);
     // Stored ℓ̃ is the surrogate's value, or ℓ where it failed.
     const ParticleCloud& c = r.particles();
@@ -620,7 +635,11 @@ TEST_CASE("delayed acceptance with a wrong or failing surrogate still samples th
     long screened = 0;
     for (const StageRecord& s : r.stages()) screened += s.screened;
     CHECK(screened > 0);
-    CHECK(r.state.surrogate_evaluations() > r.state.evaluations() - options.particles);
+    // The calls the likelihoods counted themselves: ℓ̃ once per prior draw and per in-support
+    // proposal, ℓ once per prior draw and per proposal stage 1 let through.
+    CHECK(r.state.evaluations() == full_calls);
+    CHECK(r.state.surrogate_evaluations() == surrogate_calls);
+    CHECK(surrogate_calls == full_calls + screened);
   }
 }
 
@@ -768,7 +787,9 @@ TEST_CASE("multifidelity tempering: a wrong surrogate's path still ends at the e
     for (std::size_t s = 0; s < b; ++s) before += r.stages()[s].evaluations;
     if (kind == 1) CHECK(before == 0);
     if (kind == 2) CHECK(before > 0);
-    CHECK(r.stages()[b].evaluations >= 4000);
+    // The bridge is the only batch of ℓ outside the moves: every particle once, at stage b.
+    REQUIRE(target.unmoved_batches.size() == 1);
+    CHECK(target.unmoved_batches[0] == std::pair<int, long>(static_cast<int>(b), 4000L));
     CHECK(r.state.evaluations() == target.calls);
     // Final cloud: ℓ and ℓ̃ (ℓ where ℓ̃ failed) of each particle.
     const ParticleCloud& c = r.particles();
@@ -794,13 +815,17 @@ TEST_CASE("multifidelity tempering with an exact surrogate bridges in one stage 
   REQUIRE(b + 1 == r.stages().size());  // one β stage, straight to 1
   CHECK(r.stages()[b].beta == 1.0);
   CHECK(r.stages()[b].ess == doctest::Approx(2000.0).epsilon(1e-12));
+  // ... after a bridge that evaluated ℓ for every particle (ESS = N holds even without one).
+  REQUIRE(target.unmoved_batches.size() == 1);
+  CHECK(target.unmoved_batches[0] == std::pair<int, long>(static_cast<int>(b), 2000L));
   // Resampling at ESS = N copies nobody: the ζ = 1 stage on ℓ̃ made the final target's moves, the
   // bridge the ordinary target's.
   const SmcOptions defaults;
   CHECK(r.stages()[b - 1].decorrelation >= defaults.final_decorrelation_target);
   CHECK(r.stages()[b].decorrelation >= defaults.decorrelation_target);
   CHECK(r.stages()[b].mcmc_steps <= 2);
-  CHECK(r.stages()[b].log_evidence_increment == doctest::Approx(0.0).scale(1.0).epsilon(1e-12));
+  // The ζ stages on ℓ̃ = ℓ alone already estimate the analytic log Z (the bridge adds ≈ 0).
+  CHECK(std::fabs(r.stages()[b - 1].log_evidence - target.base.log_z) < 0.3);
   // ℓ̃ = ℓ: stage 2 never rejects, so every full evaluation of the moves is an acceptance.
   const StageRecord& last = r.stages()[b];
   const double accepted = last.acceptance_rate * 2000.0 * last.mcmc_steps;
