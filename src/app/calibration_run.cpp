@@ -378,15 +378,12 @@ void print_costs(const WindkesselCalibration& problem, const std::vector<smc::Sm
   }
   log.print("%ld likelihood evaluations (%ld failed), %.1f s, %d thread(s) busy %.0f %% of the time\n", evaluations,
             failed, wall, threads, 100.0 * cpu / (wall * threads));
-  if (cfg.delayed_acceptance > 0)
+  if (cfg.coarse_grid > 0) {
     log.print("delayed acceptance: %ld surrogate evaluations on every %d-th time step screened out %ld proposals\n",
-              surrogate, cfg.delayed_acceptance, screened_out);
-  if (cfg.two_grid > 0)
+              surrogate, cfg.coarse_grid, screened_out);
     log.print("two-grid starts: full solves from the periodic state on every %d-th time step, %ld redone cold\n",
-              cfg.two_grid, problem.transfer_fallbacks());
-  if (problem.warm_starts())
-    log.print("warm starts (this process): %ld evaluations from the parent's periodic state, %ld of them fell back to a cold start\n",
-              problem.warm_evaluations(), problem.warm_fallbacks());
+              cfg.coarse_grid, problem.transfer_fallbacks());
+  }
 }
 
 // The posterior file, the MAP and posterior-mean models.

@@ -214,7 +214,10 @@ int Rejuvenator::screen(const ParticleCloud& cloud, double zeta, int n_eval,
                         const BatchContext& ctx, BatchTally& tally) {
   BatchContext plain = ctx;
   plain.payloads = {};
-  if (handoff_.rows() > 0) plain.payloads.out = &handoff_;
+  if (handoff_.rows() > 0) {  // zeros where ℓ̃ writes none, not the previous move's handoff
+    handoff_.leftCols(n_eval).setZero();
+    plain.payloads.out = &handoff_;
+  }
   evaluate_counted(*surrogate_, proposal_.leftCols(n_eval), batch_surrogate_.head(n_eval), plain,
                    tally);
 #pragma omp parallel for schedule(static) num_threads(threads_)
@@ -270,7 +273,7 @@ MoveStats Rejuvenator::move_impl(ParticleCloud& cloud, double zeta, double imh_s
   }
   BatchContext ctx{stage, move, threads_};
   if (surrogate_ != nullptr) n_eval = screen<D>(cloud, zeta, n_eval, ctx, surrogate_tally);
-  if (proposal_payload_.rows() > 0) ctx.payloads = {&cloud.payload, eval_index_.data(), &proposal_payload_};
+  if (proposal_payload_.rows() > 0) ctx.payloads.out = &proposal_payload_;
   if (surrogate_ != nullptr && handoff_.rows() > 0) ctx.payloads.handoff = &handoff_;
   evaluate_counted(loglik_, proposal_.leftCols(n_eval), batch_loglik_.head(n_eval), ctx, tally);
 

@@ -16,9 +16,9 @@
 // π = π_β=1 through π_β ∝ p·L̃^(1−β)·L^β: the first such stage (the bridge) evaluates ℓ for
 // every particle (from its surrogate's handoff); each stage chooses β by the same ESS rule on the
 // incremental weights (L/L̃)^δ, adds their log mean to log Z, resamples and moves with delayed
-// acceptance at β (mcmc.hpp), until β = 1. Any ℓ̃ gives the exact posterior and an unbiased Z as
-// N grows (an SMC sampler on another path of distributions); a close ℓ̃ reaches β = 1 in one
-// stage with ESS ≈ N. The full ℓ is then computed only where ℓ̃ fails, at the bridge and in the
+// acceptance at β (mcmc.hpp), until β = 1. Any ℓ̃ gives consistent estimates of the posterior and
+// of Z as N grows (an SMC sampler on another path of distributions); a close ℓ̃ reaches β = 1 in
+// one stage with ESS ≈ N. The full ℓ is then computed only where ℓ̃ fails, at the bridge and in the
 // β stages' moves. The ζ stages call ℓ̃ (and ℓ where it fails) per particle through the default
 // batch loop, not through an evaluate_batch() override of either likelihood.
 //
@@ -78,8 +78,11 @@ SmcResult run(const Prior& prior, const LogLikelihood& loglik, const SmcOptions&
               const SmcCallbacks& callbacks = {});
 
 // Continues from a state delivered by a stage callback (or result.state of a stopped run). The
-// prior, likelihood and options must be those of the original run (options.seed and
-// options.particles are checked) for the bit-identical guarantee.
+// prior, likelihood and options must be those of the original run for the bit-identical
+// guarantee. Refused with kInvalidState and a message naming the field: another seed, particle
+// count or dimension, a per-particle array without N entries (ℓ̃ and payloads may be absent), or
+// another value of an option the path depends on (SmcState::options; threads and max_stages may
+// differ).
 SmcResult resume(const SmcState& state, const Prior& prior, const LogLikelihood& loglik,
                  const SmcOptions& options, const SmcCallbacks& callbacks = {});
 

@@ -149,18 +149,32 @@ TEST_CASE("calibrate refuses bad configs with exit code 2 and writes nothing") {
       {"bad prior", [](json& c) { c["parameters"]["prior"] = {{"lower", 3.0}, {"upper", 2.0}}; },
        "parameters.prior"},
       {"snr", [](json& c) { c["observations"]["snr"] = 0; }, "observations.snr"},
-      {"warm_start", [](json& c) { c["smc"]["warm_start"] = "yes"; }, "smc.warm_start"},
+      {"warm_start (removed)", [](json& c) { c["smc"]["warm_start"] = true; }, "smc.warm_start"},
       {"delayed_acceptance 1", [](json& c) { c["smc"]["delayed_acceptance"] = 1; }, "smc.delayed_acceptance"},
       {"delayed_acceptance text", [](json& c) { c["smc"]["delayed_acceptance"] = "yes"; },
        "smc.delayed_acceptance"},
       {"delayed_acceptance negative", [](json& c) { c["smc"]["delayed_acceptance"] = -4; },
        "smc.delayed_acceptance"},
       {"two_grid 1", [](json& c) { c["smc"]["two_grid"] = 1; }, "smc.two_grid"},
+      {"coarse_grid 1", [](json& c) { c["smc"]["coarse_grid"] = 1; }, "smc.coarse_grid"},
+      {"coarse_grid text", [](json& c) { c["smc"]["coarse_grid"] = "fine"; }, "smc.coarse_grid"},
+      {"aliases that differ",
+       [](json& c) {
+         c["smc"]["delayed_acceptance"] = 4;
+         c["smc"]["two_grid"] = 8;
+       },
+       "smc.two_grid: k = 8 differs from smc.delayed_acceptance's k = 4"},
+      {"an alias that differs from coarse_grid",
+       [](json& c) {
+         c["smc"]["coarse_grid"] = false;
+         c["smc"]["delayed_acceptance"] = "auto";
+       },
+       "smc.delayed_acceptance: k = 4 differs from smc.coarse_grid's k = 0"},
       {"surrogate_tempering text", [](json& c) { c["smc"]["surrogate_tempering"] = "yes"; },
        "smc.surrogate_tempering"},
       {"surrogate_tempering without a surrogate",
        [](json& c) {
-         c["smc"]["delayed_acceptance"] = false;
+         c["smc"]["coarse_grid"] = false;
          c["smc"]["surrogate_tempering"] = true;
        },
        "smc.surrogate_tempering"},
@@ -224,50 +238,9 @@ TEST_CASE("calibrate --checkpoint: a damaged checkpoint is set aside with a warn
   CHECK(fs::exists(dir / "posterior.h5"));
 }
 
-// Warm starts (smc.warm_start): MCMC proposals start their periodic solve from the
-// parent particle's state. The log-likelihoods the sampler kept must be those of cold solves of
-// the same θ: the posterior predictive (the observables of the evaluation that gave each draw's
-// ℓ) agrees with a cold re-solve of every draw to 1e-4, and ℓ recomputed from it is the stored ℓ.
-TEST_CASE("calibrate: warm-started likelihoods agree with cold solves of the same draws") {
-  const fs::path dir = scratch_dir("warm");
-  json cfg = small_config(dir / "warm.h5");  // two RCR outlets behind stenosed vessels
-  cfg["model"] = kessel::test::test_data("pipeline/geometric.json").string();
-  cfg["observations"]["from_model"] = kessel::test::test_data("pipeline/surrogate.json").string();
-  cfg["smc"]["warm_start"] = true;
-  cfg["smc"]["surrogate_tempering"] = false;  // full solves (warm or cold) in every stage
-  cfg["smc"]["particles"] = 200;
-  write(dir / "warm.json", cfg);
-  REQUIRE(run(dir / "warm.json", "--threads 2") == 0);
-  const std::string out = slurp(dir / "warm.json.stdout");
-  const auto at = out.find("warm starts (this process): ");
-  REQUIRE(at != std::string::npos);
-  const long warm = std::stol(out.substr(at + 28));
-  MESSAGE(out.substr(at, out.find('\n', at) - at));
-  CHECK(warm > 200);
-  int checked = 0;
-  const double worst = predictive_vs_cold(dir / "warm.json", dir / "warm.h5", 1, &checked);
-  MESSAGE("posterior predictive (warm solves) vs cold re-solves: " << checked << " draws, max rel. "
-          "difference " << worst);
-  CHECK(checked == 200);
-  CHECK(worst < 1e-4);
-  const fs::path script = dir / "check.py";
-  std::ofstream(script) << R"(import sys, math, numpy as np, xarray as xr
-p = sys.argv[1]
-y_obs = xr.open_dataset(p, group="observed_data", engine="h5netcdf").y.values
-y = xr.open_dataset(p, group="posterior_predictive", engine="h5netcdf").y.stack(sample=("chain", "draw")).transpose("sample", ...).values
-ll = xr.open_dataset(p, group="sample_stats", engine="h5netcdf").log_likelihood.stack(sample=("chain", "draw")).transpose("sample", ...).values
-sigma = np.abs(y_obs) / math.sqrt(100.0)
-cold = -0.5 * (((y_obs - y) / sigma) ** 2).sum(axis=1) - np.log(sigma * math.sqrt(2 * math.pi)).sum()
-worst = np.abs(cold - ll).max()
-print("max |l_stored - l(predictive)| =", worst)
-assert worst < 1e-6, worst
-)";
-  const std::string cmd = "/usr/bin/python3 " + script.string() + " " + (dir / "warm.h5").string();
-  CHECK(std::system(cmd.c_str()) == 0);
-}
-
-// Delayed acceptance (smc.delayed_acceptance, on by default: k = 4 on this model's 200 steps per
-// cycle): the surrogate ℓ̃ on every k-th time step screens proposals, the posterior stays that of
+// The coarse grid (smc.coarse_grid, on by default: k = 4 on this model's 200 steps per cycle):
+// the delayed-acceptance surrogate ℓ̃ on every k-th time step screens proposals and hands its
+// periodic state to the full solve of the same θ (a two-grid start); the posterior stays that of
 // ℓ. Checked: the stored ℓ of every draw is the likelihood of its posterior predictive, which a
 // cold full-grid re-solve of a tenth of the draws reproduces to 1e-4, the screening did happen, and the posterior agrees with a run without
 // it (means within 0.5 posterior sd, sds within 30 %, at 300 particles each). With delayed
@@ -279,7 +252,7 @@ TEST_CASE("calibrate: delayed acceptance keeps the posterior of the full model")
   cfg["model"] = kessel::test::test_data("pipeline/geometric.json").string();
   cfg["observations"]["from_model"] = kessel::test::test_data("pipeline/surrogate.json").string();
   cfg["smc"]["particles"] = 300;
-  cfg["smc"]["delayed_acceptance"] = true;  // = "auto"
+  cfg["smc"]["coarse_grid"] = true;  // = "auto"
   write(dir / "on.json", cfg);
   REQUIRE(run(dir / "on.json", "--threads 2") == 0);
   const std::string out = slurp(dir / "on.json.stdout");
@@ -287,11 +260,13 @@ TEST_CASE("calibrate: delayed acceptance keeps the posterior of the full model")
   REQUIRE(at != std::string::npos);
   MESSAGE(out.substr(at, out.find('\n', at) - at));
   CHECK(out.find("on every 4-th time step") != std::string::npos);
-  cfg["smc"]["delayed_acceptance"] = false;
+  CHECK(out.find("two-grid starts: full solves from the periodic state on every 4-th") != std::string::npos);
+  cfg["smc"]["coarse_grid"] = false;
   cfg["output"] = (dir / "off.h5").string();
   write(dir / "off.json", cfg);
   REQUIRE(run(dir / "off.json", "--threads 2") == 0);
   CHECK(slurp(dir / "off.json.stdout").find("delayed acceptance: ") == std::string::npos);
+  CHECK(slurp(dir / "off.json.stdout").find("two-grid starts") == std::string::npos);
   const fs::path script = dir / "check.py";
   std::ofstream(script) << R"(import sys, json, math, numpy as np, xarray as xr
 on, off = sys.argv[1], sys.argv[2]
@@ -315,7 +290,8 @@ for run in range(st_on.sizes["chain"]):  # each run's stages, the NaN after a sh
 off_beta = st_off.beta.values
 assert (off_beta[~np.isnan(off_beta)] == 1.0).all()
 assert json.loads(xr.open_dataset(on, engine="h5netcdf").attrs["config"])["smc"]["surrogate_tempering"] is True
-assert json.loads(xr.open_dataset(on, engine="h5netcdf").attrs["config"])["smc"]["delayed_acceptance"] == 4
+assert json.loads(xr.open_dataset(on, engine="h5netcdf").attrs["config"])["smc"]["coarse_grid"] == 4
+assert json.loads(xr.open_dataset(off, engine="h5netcdf").attrs["config"])["smc"]["coarse_grid"] == 0
 a = open_(on, "posterior").theta.stack(sample=("chain", "draw")).transpose("sample", ...).values
 b = open_(off, "posterior").theta.stack(sample=("chain", "draw")).transpose("sample", ...).values
 print("means", a.mean(0), b.mean(0), "sds", a.std(0), b.std(0))
@@ -333,49 +309,4 @@ assert st_on.evaluations.sum() < 0.8 * st_off.evaluations.sum()
   MESSAGE("posterior predictive vs cold re-solves: " << checked << " draws, max rel. difference " << worst);
   CHECK(checked >= 25);
   CHECK(worst < 1e-4);
-}
-
-// Two-grid starts (smc.two_grid, on by default: k = 4 on this model's 200 steps per cycle): every
-// full solve starts from the periodic state on every 4-th step. The likelihood is the cold
-// solve's within the periodic tolerance, so the stored ℓ of every draw equals the one recomputed
-// from its posterior predictive, and the posterior agrees with a run without two-grid starts
-// (same seed, delayed acceptance off in both: means within 0.2 sd, sds within 10 %).
-TEST_CASE("calibrate: two-grid starts keep the posterior of the cold solves") {
-  const fs::path dir = scratch_dir("two_grid");
-  json cfg = small_config(dir / "on.h5");
-  cfg["model"] = kessel::test::test_data("pipeline/geometric.json").string();
-  cfg["observations"]["from_model"] = kessel::test::test_data("pipeline/surrogate.json").string();
-  cfg["smc"]["particles"] = 300;
-  cfg["smc"]["delayed_acceptance"] = false;
-  write(dir / "on.json", cfg);
-  REQUIRE(run(dir / "on.json", "--threads 2") == 0);
-  CHECK(slurp(dir / "on.json.stdout").find("two-grid starts: full solves from the periodic state on every 4-th") !=
-        std::string::npos);
-  cfg["smc"]["two_grid"] = false;
-  cfg["output"] = (dir / "off.h5").string();
-  write(dir / "off.json", cfg);
-  REQUIRE(run(dir / "off.json", "--threads 2") == 0);
-  CHECK(slurp(dir / "off.json.stdout").find("two-grid starts") == std::string::npos);
-  const fs::path script = dir / "check.py";
-  std::ofstream(script) << R"(import sys, json, math, numpy as np, xarray as xr
-on, off = sys.argv[1], sys.argv[2]
-def open_(p, g): return xr.open_dataset(p, group=g, engine="h5netcdf")
-assert json.loads(xr.open_dataset(on, engine="h5netcdf").attrs["config"])["smc"]["two_grid"] == 4
-assert json.loads(xr.open_dataset(off, engine="h5netcdf").attrs["config"])["smc"]["two_grid"] == 0
-y_obs = open_(on, "observed_data").y.values
-sigma = np.abs(y_obs) / math.sqrt(100.0)
-for p in (on, off):
-    y = open_(p, "posterior_predictive").y.stack(sample=("chain", "draw")).transpose("sample", ...).values
-    ll = open_(p, "sample_stats").log_likelihood.stack(sample=("chain", "draw")).transpose("sample", ...).values
-    full = -0.5 * (((y_obs - y) / sigma) ** 2).sum(axis=1) - np.log(sigma * math.sqrt(2 * math.pi)).sum()
-    assert np.abs(full - ll).max() < 1e-6, np.abs(full - ll).max()
-a = open_(on, "posterior").theta.stack(sample=("chain", "draw")).transpose("sample", ...).values
-b = open_(off, "posterior").theta.stack(sample=("chain", "draw")).transpose("sample", ...).values
-print("means", a.mean(0), b.mean(0), "sds", a.std(0), b.std(0))
-assert (np.abs(a.mean(0) - b.mean(0)) < 0.2 * b.std(0)).all()
-assert (np.abs(a.std(0) / b.std(0) - 1) < 0.1).all()
-)";
-  const std::string cmd = "/usr/bin/python3 " + script.string() + " " + (dir / "on.h5").string() +
-                          " " + (dir / "off.h5").string();
-  CHECK(std::system(cmd.c_str()) == 0);
 }

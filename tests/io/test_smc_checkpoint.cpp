@@ -54,6 +54,13 @@ void check_same_state(const smc::SmcState& a, const smc::SmcState& b) {
   CHECK(a.adaptation.rw_scale == b.adaptation.rw_scale);
   CHECK(a.adaptation.imh_share == b.adaptation.imh_share);
   CHECK(a.seed == b.seed);
+  CHECK(a.options.particles == b.options.particles);
+  CHECK(a.options.kernel == b.options.kernel);
+  CHECK(a.options.resampling == b.options.resampling);
+  CHECK(a.options.ess_target == b.options.ess_target);
+  CHECK(a.options.imh_inflation == b.options.imh_inflation);
+  CHECK(a.options.surrogate_tempering == b.options.surrogate_tempering);
+  CHECK(a.options.seed == b.options.seed);
   REQUIRE(a.records.size() == b.records.size());
   for (std::size_t k = 0; k < a.records.size(); ++k) {
     const auto &x = a.records[k], &y = b.records[k];
@@ -77,7 +84,7 @@ TEST_CASE("an SMC checkpoint stores the state bit for bit") {
   const smc::SmcResult stopped = smc::run(target.prior, target, small_options(), cb);
   REQUIRE(stopped.status == smc::SmcStatus::kStopped);
   const fs::path file = scratch("state.ckpt");
-  smc::SmcState state = stopped.state;  // with warm-start payloads (smc/likelihood.hpp)
+  smc::SmcState state = stopped.state;  // with payloads (smc/likelihood.hpp)
   state.particles.payload = Eigen::MatrixXd::Random(7, state.particles.size());
   state.particles.surrogate_log_likelihood = Eigen::VectorXd::Random(state.particles.size());
   state.beta = 0.375;  // a multifidelity run's fidelity exponent (smc/sampler.hpp)

@@ -1,10 +1,12 @@
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <cstring>
 #include <mutex>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "smc/sampler.hpp"
@@ -218,9 +220,15 @@ TEST_CASE("resuming from the state after stage k reproduces the uninterrupted ru
     REQUIRE(resumed.converged());
     check_identical(full, resumed);
   }
-  // Resuming a finished state is a no-op that reports convergence.
-  const SmcResult done = resume(full.state, target.prior, target, options);
+  // Resuming a finished state is a no-op that reports convergence: not one likelihood call.
+  std::atomic<long> calls{0};
+  const FunctionLogLikelihood counted([&](const double* theta, int d, int t) {
+    ++calls;
+    return target.evaluate(theta, d, t);
+  });
+  const SmcResult done = resume(full.state, target.prior, counted, options);
   CHECK(done.converged());
+  CHECK(calls == 0);
   check_identical(full, done);
 }
 
@@ -261,6 +269,73 @@ TEST_CASE("resume refuses a state that does not fit") {
   bad = stopped.state;
   bad.records.pop_back();
   CHECK(resume(bad, target.prior, target, options).status == SmcStatus::kInvalidState);
+}
+
+// Every per-particle array must have N entries (ℓ̃ and payloads may be absent), and every option
+// the path depends on must be the state's; the message names the field. threads and max_stages
+// may differ.
+TEST_CASE("resume refuses per-particle arrays of another size and other path options, naming them") {
+  const Gaussian5 target;
+  const SmcOptions options = small_options(1000, 3);
+  SmcCallbacks stop;
+  stop.stage = [](const SmcState& s) { return s.stage < 2; };
+  const SmcResult stopped = run(target.prior, target, options, stop);
+  REQUIRE(stopped.status == SmcStatus::kStopped);
+  struct Array {
+    const char* name;
+    void (*edit)(ParticleCloud&);
+  };
+  const Array arrays[] = {
+      {"log_weight", [](ParticleCloud& c) { c.log_weight.resize(999); }},
+      {"log_likelihood", [](ParticleCloud& c) { c.log_likelihood.resize(1001); }},
+      {"log_prior", [](ParticleCloud& c) { c.log_prior.resize(0); }},
+      {"surrogate_log_likelihood", [](ParticleCloud& c) { c.surrogate_log_likelihood.setZero(5); }},
+      {"payload", [](ParticleCloud& c) { c.payload.setZero(3, 7); }},
+  };
+  for (const Array& a : arrays) {
+    CAPTURE(a.name);
+    SmcState bad = stopped.state;
+    a.edit(bad.particles);
+    const SmcResult r = resume(bad, target.prior, target, options);
+    CHECK(r.status == SmcStatus::kInvalidState);
+    CHECK(r.message.find(std::string("particles.") + a.name) != std::string::npos);
+  }
+  struct Option {
+    const char* name;
+    void (*edit)(SmcOptions&);
+  };
+  const Option changed[] = {
+      {"ess_target", [](SmcOptions& o) { o.ess_target = 0.7; }},
+      {"resample_threshold", [](SmcOptions& o) { o.resample_threshold = 0.5; }},
+      {"resampling", [](SmcOptions& o) { o.resampling = ResamplingScheme::kResidual; }},
+      {"kernel", [](SmcOptions& o) { o.kernel = KernelType::kRandomWalk; }},
+      {"mcmc_steps", [](SmcOptions& o) { o.mcmc_steps = 2; }},
+      {"decorrelation_target", [](SmcOptions& o) { o.decorrelation_target = 0.6; }},
+      {"final_decorrelation_target", [](SmcOptions& o) { o.final_decorrelation_target = 2.0; }},
+      {"min_mcmc_steps", [](SmcOptions& o) { o.min_mcmc_steps = 2; }},
+      {"max_mcmc_steps", [](SmcOptions& o) { o.max_mcmc_steps = 10; }},
+      {"rw_target_acceptance", [](SmcOptions& o) { o.rw_target_acceptance = 0.25; }},
+      {"imh_inflation", [](SmcOptions& o) { o.imh_inflation = 1.1; }},
+      {"min_kernel_share", [](SmcOptions& o) { o.min_kernel_share = 0.1; }},
+      {"surrogate_tempering", [](SmcOptions& o) { o.surrogate_tempering = true; }},
+  };
+  for (const Option& k : changed) {
+    CAPTURE(k.name);
+    SmcOptions other = options;
+    k.edit(other);
+    REQUIRE(other.validate(nullptr));
+    const SmcResult r = resume(stopped.state, target.prior, target, other);
+    CHECK(r.status == SmcStatus::kInvalidState);
+    CHECK(r.message.find(std::string("options.") + k.name + " = ") != std::string::npos);
+  }
+  // Absent ℓ̃ and payloads, another thread count and a higher max_stages resume the same run.
+  SmcState bare = stopped.state;
+  bare.particles.surrogate_log_likelihood.resize(0);
+  bare.particles.payload.resize(0, 0);
+  SmcOptions other = options;
+  other.threads = 2;
+  other.max_stages = 1000;
+  check_identical(run(target.prior, target, options), resume(bare, target.prior, target, other));
 }
 
 TEST_CASE("invalid options are reported with the field, nothing runs") {
@@ -418,28 +493,28 @@ TEST_CASE("dimension 1 and 10 (the run-time-dimension code path) recover an isot
 
 namespace {
 
-// Gaussian5 with warm-start payloads [θ of the evaluation, its chain length]: ℓ depends on the
-// parent's payload by 1e-12·length, as a forward solve started from a parent depends on it within
-// its tolerance.
-struct WarmGaussian5 final : LogLikelihood {
+// Gaussian5 with payloads [θ of the evaluation, its ℓ], as a forward model keeps the
+// observables behind ℓ.
+struct PayloadGaussian5 final : LogLikelihood {
   Gaussian5 base;
-  mutable std::atomic<long> with_parent{0}, without_parent{0};
+  mutable std::atomic<long> written{0};
   int payload_size() const override { return 6; }
   double evaluate(const double* theta, int d, int t) const override { return base.evaluate(theta, d, t); }
-  double evaluate_warm(const double* theta, int d, int t, const double* parent,
-                       double* payload) const override {
-    ++(parent != nullptr ? with_parent : without_parent);
-    const double length = parent != nullptr ? parent[5] + 1.0 : 0.0;
+  double evaluate_with_payload(const double* theta, int d, int t, double* payload,
+                               const double* /*handoff*/) const override {
+    const double v = base.evaluate(theta, d, t);
+    if (payload == nullptr) return v;
+    ++written;
     std::copy(theta, theta + d, payload);
-    payload[5] = length;
-    return base.evaluate(theta, d, t) + 1e-12 * length;
+    payload[5] = v;
+    return v;
   }
 };
 
 }  // namespace
 
-TEST_CASE("warm-start payloads travel with their particles, on any thread count") {
-  const WarmGaussian5 one_thread, three_threads;
+TEST_CASE("payloads travel with their particles, on any thread count") {
+  const PayloadGaussian5 one_thread, three_threads;
   SmcOptions options = small_options(2000, 13);
   const SmcResult a = run(one_thread.base.prior, one_thread, options);
   options.threads = 3;
@@ -448,13 +523,12 @@ TEST_CASE("warm-start payloads travel with their particles, on any thread count"
   check_identical(a, b);
   CHECK(same_bits(a.particles().payload, b.particles().payload));
   // Every particle's payload is the one its own θ produced (accepted moves and resampling copy
-  // it); every evaluation after the prior draws had a parent.
+  // it, a rejected proposal's is dropped), and every evaluation wrote one.
   const ParticleCloud& c = a.particles();
   REQUIRE(c.payload.rows() == 6);
   CHECK(same_bits(Eigen::MatrixXd(c.payload.topRows(5)), c.theta));
-  CHECK(c.payload.row(5).maxCoeff() >= 1.0);
-  CHECK(one_thread.without_parent == options.particles);
-  CHECK(one_thread.with_parent == a.state.evaluations() - options.particles);
+  CHECK(same_bits(Eigen::VectorXd(c.payload.row(5).transpose()), c.log_likelihood));
+  CHECK(one_thread.written == a.state.evaluations());
   // A resumed run gets the payloads back from the state and ends with the same bytes.
   std::vector<SmcState> states;
   SmcCallbacks keep;
@@ -463,7 +537,7 @@ TEST_CASE("warm-start payloads travel with their particles, on any thread count"
     return true;
   };
   options.threads = 1;
-  const WarmGaussian5 again;
+  const PayloadGaussian5 again;
   run(again.base.prior, again, options, keep);
   REQUIRE(states.size() > 3);
   const SmcResult resumed = resume(states[2], again.base.prior, again, options);
@@ -495,10 +569,17 @@ struct DelayedGaussian5 final : LogLikelihood {
   Gaussian5 base;
   Surrogate5 approx;
   mutable std::atomic<long> calls{0};
+  // Batches of ℓ outside the moves (move −1): (stage, columns), in call order.
+  mutable std::vector<std::pair<int, long>> unmoved_batches;
   explicit DelayedGaussian5(int kind) : approx(base, kind) {}
   double evaluate(const double* theta, int d, int t) const override {
     ++calls;
     return base.evaluate(theta, d, t);
+  }
+  void evaluate_batch(const Eigen::Ref<const Eigen::MatrixXd>& theta, Eigen::Ref<Eigen::VectorXd> loglik,
+                      const BatchContext& ctx) const override {
+    if (ctx.move < 0) unmoved_batches.emplace_back(ctx.stage, static_cast<long>(theta.cols()));
+    LogLikelihood::evaluate_batch(theta, loglik, ctx);
   }
   const LogLikelihood* surrogate() const override { return &approx; }
   double surrogate_cost() const override { return 0.1; }
@@ -542,6 +623,7 @@ TEST_CASE("delayed acceptance with a wrong or failing surrogate still samples th
     const SmcOptions options = small_options(4000, 2024);
     const SmcResult r = run(target.base.prior, target, options);
     REQUIRE_MESSAGE(r.converged(), r.brief_report());
+    const long full_calls = target.calls, surrogate_calls = target.approx.calls;
     check_gaussian5_posterior(r, target.base);
     // Stored ℓ̃ is the surrogate's value, or ℓ where it failed.
     const ParticleCloud& c = r.particles();
@@ -553,7 +635,11 @@ TEST_CASE("delayed acceptance with a wrong or failing surrogate still samples th
     long screened = 0;
     for (const StageRecord& s : r.stages()) screened += s.screened;
     CHECK(screened > 0);
-    CHECK(r.state.surrogate_evaluations() > r.state.evaluations() - options.particles);
+    // The calls the likelihoods counted themselves: ℓ̃ once per prior draw and per in-support
+    // proposal, ℓ once per prior draw and per proposal stage 1 let through.
+    CHECK(r.state.evaluations() == full_calls);
+    CHECK(r.state.surrogate_evaluations() == surrogate_calls);
+    CHECK(surrogate_calls == full_calls + screened);
   }
 }
 
@@ -582,15 +668,17 @@ TEST_CASE("delayed acceptance: bit-identical on 1 and 3 threads and on resume") 
 namespace {
 
 // Delayed acceptance with a handoff: the surrogate leaves [1, θ] for the full evaluation of the
-// same θ ([0, …] where it fails); the full likelihood checks that what it is handed belongs to
-// its own θ.
+// same θ ([0, θ] where it fails, or, if `silent`, nothing at all there); the full likelihood
+// checks that what it is handed belongs to its own θ (all zeros after a silent failure).
 struct HandoffSurrogate5 final : LogLikelihood {
   Surrogate5 inner;
-  HandoffSurrogate5(const Gaussian5& g, int kind) : inner(g, kind) {}
+  bool silent;
+  HandoffSurrogate5(const Gaussian5& g, int kind, bool s) : inner(g, kind), silent(s) {}
   double evaluate(const double* theta, int d, int t) const override { return inner.evaluate(theta, d, t); }
-  double evaluate_warm(const double* theta, int d, int t, const double* /*parent*/, double* payload) const override {
+  double evaluate_with_payload(const double* theta, int d, int t, double* payload,
+                               const double* /*handoff*/) const override {
     const double v = inner.evaluate(theta, d, t);
-    if (payload != nullptr) {
+    if (payload != nullptr && !(silent && !std::isfinite(v))) {
       payload[0] = std::isfinite(v) ? 1.0 : 0.0;
       std::copy(theta, theta + d, payload + 1);
     }
@@ -602,20 +690,26 @@ struct HandoffSurrogate5 final : LogLikelihood {
 struct HandoffGaussian5 final : LogLikelihood {
   Gaussian5 base;
   HandoffSurrogate5 approx;
-  mutable std::atomic<long> calls{0}, handed{0}, wrong{0}, invalid{0};
-  explicit HandoffGaussian5(int kind) : approx(base, kind) {}
+  mutable std::atomic<long> calls{0}, handed{0}, wrong{0}, invalid{0}, zeros{0};
+  explicit HandoffGaussian5(int kind, bool silent = false) : approx(base, kind, silent) {}
   double evaluate(const double* theta, int d, int t) const override {
     ++calls;
     return base.evaluate(theta, d, t);
   }
-  double evaluate_handoff(const double* theta, int d, int t, const double* parent, double* payload,
-                          const double* handoff) const override {
+  double evaluate_with_payload(const double* theta, int d, int t, double* payload,
+                               const double* handoff) const override {
     if (handoff != nullptr) {
       ++handed;
-      if (!std::equal(theta, theta + d, handoff + 1)) ++wrong;
-      if (handoff[0] != (theta[0] > 0.5 ? 0.0 : 1.0)) ++invalid;
+      const bool failed = theta[0] > 0.5;  // where kind 2's ℓ̃ fails
+      if (approx.silent && failed) {
+        if (std::all_of(handoff, handoff + approx.handoff_size(), [](double x) { return x == 0.0; })) ++zeros;
+        else ++wrong;
+      } else if (!std::equal(theta, theta + d, handoff + 1)) {
+        ++wrong;
+      }
+      if (handoff[0] != (failed ? 0.0 : 1.0)) ++invalid;
     }
-    return evaluate_warm(theta, d, t, parent, payload);
+    return LogLikelihood::evaluate_with_payload(theta, d, t, payload, nullptr);
   }
   const LogLikelihood* surrogate() const override { return &approx; }
   double surrogate_cost() const override { return 0.1; }
@@ -693,7 +787,9 @@ TEST_CASE("multifidelity tempering: a wrong surrogate's path still ends at the e
     for (std::size_t s = 0; s < b; ++s) before += r.stages()[s].evaluations;
     if (kind == 1) CHECK(before == 0);
     if (kind == 2) CHECK(before > 0);
-    CHECK(r.stages()[b].evaluations >= 4000);
+    // The bridge is the only batch of ℓ outside the moves: every particle once, at stage b.
+    REQUIRE(target.unmoved_batches.size() == 1);
+    CHECK(target.unmoved_batches[0] == std::pair<int, long>(static_cast<int>(b), 4000L));
     CHECK(r.state.evaluations() == target.calls);
     // Final cloud: ℓ and ℓ̃ (ℓ where ℓ̃ failed) of each particle.
     const ParticleCloud& c = r.particles();
@@ -719,13 +815,17 @@ TEST_CASE("multifidelity tempering with an exact surrogate bridges in one stage 
   REQUIRE(b + 1 == r.stages().size());  // one β stage, straight to 1
   CHECK(r.stages()[b].beta == 1.0);
   CHECK(r.stages()[b].ess == doctest::Approx(2000.0).epsilon(1e-12));
+  // ... after a bridge that evaluated ℓ for every particle (ESS = N holds even without one).
+  REQUIRE(target.unmoved_batches.size() == 1);
+  CHECK(target.unmoved_batches[0] == std::pair<int, long>(static_cast<int>(b), 2000L));
   // Resampling at ESS = N copies nobody: the ζ = 1 stage on ℓ̃ made the final target's moves, the
   // bridge the ordinary target's.
   const SmcOptions defaults;
   CHECK(r.stages()[b - 1].decorrelation >= defaults.final_decorrelation_target);
   CHECK(r.stages()[b].decorrelation >= defaults.decorrelation_target);
   CHECK(r.stages()[b].mcmc_steps <= 2);
-  CHECK(r.stages()[b].log_evidence_increment == doctest::Approx(0.0).scale(1.0).epsilon(1e-12));
+  // The ζ stages on ℓ̃ = ℓ alone already estimate the analytic log Z (the bridge adds ≈ 0).
+  CHECK(std::fabs(r.stages()[b - 1].log_evidence - target.base.log_z) < 0.3);
   // ℓ̃ = ℓ: stage 2 never rejects, so every full evaluation of the moves is an acceptance.
   const StageRecord& last = r.stages()[b];
   const double accepted = last.acceptance_rate * 2000.0 * last.mcmc_steps;
@@ -782,4 +882,22 @@ TEST_CASE("multifidelity tempering hands every full evaluation its own θ's surr
   check_identical(a, r, false);
   CHECK(a.state.evaluations() == r.state.evaluations());
   CHECK(a.state.surrogate_evaluations() + 2000 == r.state.surrogate_evaluations());
+}
+
+// A surrogate that fails without writing its handoff: the engine zeroes every handoff before the
+// surrogate's call, so ℓ receives zeros there, never another θ's handoff (with delayed
+// acceptance alone and with multifidelity tempering, whose ζ stages call ℓ where ℓ̃ fails).
+TEST_CASE("a surrogate that fails without writing hands zeros, not the previous θ's handoff") {
+  for (bool multifidelity : {false, true}) {
+    CAPTURE(multifidelity);
+    const HandoffGaussian5 handed(2, true);
+    SmcOptions options = multifidelity ? multifidelity_options(2000, 41) : small_options(2000, 41);
+    options.threads = 3;
+    const SmcResult r = run(handed.base.prior, handed, options);
+    REQUIRE(r.converged());
+    CHECK(handed.handed == handed.calls);
+    CHECK(handed.wrong == 0);
+    CHECK(handed.invalid == 0);
+    CHECK(handed.zeros > 100);  // ℓ̃ fails on half of the prior
+  }
 }
