@@ -13,20 +13,37 @@ function(kessel_module name)
 endfunction()
 
 # kessel_test_module(<name> DEPS <targets...>): one doctest executable per
-# tests/ folder; every TEST_CASE is discovered as its own CTest test.
+# tests/ folder; every TEST_CASE is discovered as its own CTest test. The
+# folder's slow/ subfolder, if any, becomes a second executable test_<name>_slow
+# whose tests are named "<name> slow: …" and labelled `slow` (the sanitizer tree
+# skips them with ctest -LE slow).
 function(kessel_test_module name)
   cmake_parse_arguments(ARG "" "" "DEPS" ${ARGN})
   file(GLOB_RECURSE sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
-  if(NOT sources)
-    return()
+  file(GLOB_RECURSE slow_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/slow/*.cpp)
+  if(slow_sources)
+    list(REMOVE_ITEM sources ${slow_sources})
+    kessel_test_executable(test_${name}_slow "${name} slow: " "${slow_sources}" "${ARG_DEPS}" slow)
   endif()
-  add_executable(test_${name} ${sources} ${PROJECT_SOURCE_DIR}/tests/doctest_main.cpp)
-  target_link_libraries(test_${name} PRIVATE kessel_options doctest::doctest ${ARG_DEPS})
-  target_compile_definitions(test_${name} PRIVATE
+  if(sources)
+    kessel_test_executable(test_${name} "${name}: " "${sources}" "${ARG_DEPS}" "")
+  endif()
+endfunction()
+
+# One doctest executable from <sources>, its tests discovered with <prefix> and,
+# if <labels> is not empty, given those CTest labels.
+function(kessel_test_executable target prefix sources deps labels)
+  add_executable(${target} ${sources} ${PROJECT_SOURCE_DIR}/tests/doctest_main.cpp)
+  target_link_libraries(${target} PRIVATE kessel_options doctest::doctest ${deps})
+  target_compile_definitions(${target} PRIVATE
     KESSEL_TEST_DATA="${PROJECT_SOURCE_DIR}/tests/data"
     KESSEL_SHARED_CASES="${PROJECT_SOURCE_DIR}/../shared/cases"
     KESSEL_BINARY="$<TARGET_FILE:kessel>")
-  add_dependencies(test_${name} kessel)
-  doctest_discover_tests(test_${name} TEST_PREFIX "${name}: "
-    WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+  add_dependencies(${target} kessel)
+  set(properties "")
+  if(labels)
+    set(properties PROPERTIES LABELS ${labels})
+  endif()
+  doctest_discover_tests(${target} TEST_PREFIX "${prefix}"
+    WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR} ${properties})
 endfunction()
