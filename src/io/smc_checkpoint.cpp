@@ -18,7 +18,7 @@ static_assert(std::endian::native == std::endian::little, "checkpoints are littl
 constexpr char kMagic[8] = {'K', 'S', 'L', 'C', 'K', 'P', 'T', '1'};
 // 2: with the particles' warm-start payloads; 3: with the surrogate ℓ̃ (delayed acceptance);
 // 4: with the fidelity exponent β (multifidelity tempering) in the state and every record
-constexpr std::uint32_t kFormatVersion = 4;
+constexpr std::uint32_t kFormatVersion = 5;
 
 class Writer {
  public:
@@ -124,6 +124,7 @@ void write_smc_checkpoint(const std::string& path, const smc::SmcState& s, std::
   w.put(s.particles.payload);
   w.put(s.adaptation.rw_scale);
   w.put(s.adaptation.imh_share);
+  w.put(s.adaptation.t_share);
   w.put(s.seed);
   w.put<std::int32_t>(s.stream_version);
   w.put<std::int32_t>(static_cast<std::int32_t>(s.records.size()));
@@ -169,6 +170,7 @@ std::optional<SmcCheckpoint> read_smc_checkpoint(const std::string& path) {
   body.get(s.particles.payload);
   s.adaptation.rw_scale = body.get<double>();
   s.adaptation.imh_share = body.get<double>();
+  s.adaptation.t_share = body.get<double>();
   s.seed = body.get<std::uint64_t>();
   s.stream_version = body.get<std::int32_t>();
   const int records = body.get<std::int32_t>();

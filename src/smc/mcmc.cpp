@@ -25,7 +25,18 @@ MoveStats& MoveStats::operator+=(const MoveStats& o) {
   screened += o.screened;
   jump_rw += o.jump_rw;
   jump_imh += o.jump_imh;
+  proposals_t += o.proposals_t;
+  accepted_t += o.accepted_t;
+  evaluations_t += o.evaluations_t;
+  surrogate_evaluations_t += o.surrogate_evaluations_t;
+  jump_t += o.jump_t;
   return *this;
+}
+
+double student_t_log_density(double r2, int d, double nu) {
+  const double half = 0.5 * (nu + d);
+  return std::lgamma(half) - std::lgamma(0.5 * nu) - 0.5 * d * std::log(nu * M_PI) -
+         half * std::log1p(r2 / nu);
 }
 
 Rejuvenator::Rejuvenator(const Prior& prior, const LogLikelihood& loglik, int particles,
@@ -98,6 +109,19 @@ void Rejuvenator::whiten(const ParticleCloud& cloud, const std::vector<double>& 
 
 namespace {
 
+// The kernel of one particle's proposal (Rejuvenator::independent_).
+enum Kernel : unsigned char { kRw = 0, kGaussian = 1, kStudent = 2 };
+
+// One uniform u picks Student-t on [0, pτ), Gaussian on [pτ, p), random walk on [p, 1); none is
+// drawn when the choice is certain, so τ = 0 gives the Gaussian-only kernel's streams.
+Kernel pick_kernel(Rng& rng, double p, double tau) {
+  if (p <= 0.0) return kRw;
+  if (p >= 1.0 && (tau <= 0.0 || tau >= 1.0)) return tau >= 1.0 ? kStudent : kGaussian;
+  const double u = uniform01(rng);
+  if (p < 1.0 && u >= p) return kRw;
+  return u < p * tau ? kStudent : kGaussian;
+}
+
 // What one proposal writes; everything else is read-only for the loop.
 struct ProposalSlot {
   double* x;             // θ', d values
@@ -112,24 +136,34 @@ struct ProposalSlot {
 // The independent proposal is N(m, h²S) truncated to the prior support, drawn by retrying up to
 // kIndependentTries times: q(θ') ∝ N(θ'; m, h²S) 1_support(θ'), whose normalization cancels in
 // the MH ratio. The chance that all tries fail does not depend on the current particle, so the
-// kernel stays a π-invariant mixture of "independent MH" and "stay".
+// kernel stays a π-invariant mixture of "independent MH" and "stay". The Student-t proposal is
+// truncated the same way.
 constexpr int kIndependentTries = 8;
 
 template <int D>
 [[gnu::flatten]] inline bool propose_one(Rng& rng, int run_time_d, const ProposalSlot& slot,
-                                         bool independent, const Prior& prior, double h,
+                                         Kernel kernel, const Prior& prior, double h,
                                          double rw_scale, const double* m, const double* hl,
                                          double& jump2, double& norm2) {
   const int d = D > 0 ? D : run_time_d;
   boost::random::normal_distribution<double> normal;
   double* w = slot.w;
-  const int tries = independent ? kIndependentTries : 1;
+  const int tries = kernel != kRw ? kIndependentTries : 1;
   for (int t = 0; t < tries; ++t) {
     jump2 = 0.0;  // ‖L⁻¹(θ' − θ)‖²
     norm2 = 0.0;  // ‖z'‖²
-    if (independent) {
+    if (kernel != kRw) {
+      for (int a = 0; a < d; ++a) w[a] = normal(rng);
+      if (kernel == kStudent) {  // z' = z / √(χ²_ν/ν)
+        double chi2 = 0.0;
+        for (int k = 0; k < kStudentNu; ++k) {
+          const double g = normal(rng);
+          chi2 += g * g;
+        }
+        const double scale = std::sqrt(kStudentNu / chi2);
+        for (int a = 0; a < d; ++a) w[a] *= scale;
+      }
       for (int a = 0; a < d; ++a) {
-        w[a] = normal(rng);
         const double step = w[a] - slot.w_cur[a];
         jump2 += step * step;
         norm2 += w[a] * w[a];
@@ -161,7 +195,7 @@ template <int D>
 }  // namespace
 
 template <int D>
-void Rejuvenator::propose(double imh_share, double rw_scale, std::uint64_t prefix) {
+void Rejuvenator::propose(double imh_share, double t_share, double rw_scale, std::uint64_t prefix) {
   const int d = D > 0 ? D : d_;
   const double h = inflation_;
   const double* m = mean_.data();
@@ -171,15 +205,15 @@ void Rejuvenator::propose(double imh_share, double rw_scale, std::uint64_t prefi
     Rng rng(stream_key(prefix, static_cast<std::uint64_t>(i)));
     const ProposalSlot slot{proposal_.col(i).data(), white_proposal_.col(i).data(),
                             white_.col(i).data()};
-    const bool independent = imh_share >= 1.0 || (imh_share > 0.0 && uniform01(rng) < imh_share);
+    const Kernel kernel = pick_kernel(rng, imh_share, t_share);
     double jump2, norm2;
     const bool inside =
-        propose_one<D>(rng, d, slot, independent, prior_, h, rw_scale, m, hl, jump2, norm2);
+        propose_one<D>(rng, d, slot, kernel, prior_, h, rw_scale, m, hl, jump2, norm2);
     white_proposal_norm2_[i] = norm2;
     u_[i] = uniform01(rng);
     if (surrogate_ != nullptr) u2_[i] = uniform01(rng);
     jump_[i] = jump2 / (2.0 * d);
-    independent_[i] = independent ? 1 : 0;
+    independent_[i] = kernel;
     inside_[i] = inside ? 1 : 0;
     accepted_[i] = 0;
     screened_[i] = 0;
@@ -188,10 +222,10 @@ void Rejuvenator::propose(double imh_share, double rw_scale, std::uint64_t prefi
 
 MoveStats Rejuvenator::move(ParticleCloud& cloud, double zeta, double imh_share, double rw_scale,
                             std::uint64_t seed, int stage, int move, BatchTally& tally,
-                            BatchTally& surrogate_tally, double beta) {
+                            BatchTally& surrogate_tally, double beta, double t_share) {
   return with_dimension(d_, [&](auto dim) {
-    return move_impl<decltype(dim)::value>(cloud, zeta, imh_share, rw_scale, seed, stage, move,
-                                           tally, surrogate_tally, beta);
+    return move_impl<decltype(dim)::value>(cloud, zeta, imh_share, t_share, rw_scale, seed, stage,
+                                           move, tally, surrogate_tally, beta);
   });
 }
 
@@ -199,7 +233,13 @@ double Rejuvenator::log_prior_proposal_ratio(const ParticleCloud& cloud, int k, 
                                              double* lp) const {
   *lp = prior_.log_density(proposal_.col(k).data());
   double log_ratio = *lp - cloud.log_prior[i];
-  if (independent_[i]) log_ratio += 0.5 * (white_proposal_norm2_[k] - white_norm2_[i]);
+  if (independent_[i] == kGaussian) {
+    log_ratio += 0.5 * (white_proposal_norm2_[k] - white_norm2_[i]);
+  } else if (independent_[i] == kStudent) {  // −((ν+d)/2) log(1 + ‖z‖²/ν), at θ_i minus at θ'
+    const double half = 0.5 * (kStudentNu + d_);
+    log_ratio += half * (std::log1p(white_proposal_norm2_[k] / kStudentNu) -
+                         std::log1p(white_norm2_[i] / kStudentNu));
+  }
   return log_ratio;
 }
 
@@ -246,7 +286,8 @@ int Rejuvenator::screen(const ParticleCloud& cloud, double zeta, int n_eval,
 
 template <int D>
 MoveStats Rejuvenator::move_impl(ParticleCloud& cloud, double zeta, double imh_share,
-                                 double rw_scale, std::uint64_t seed, int stage, int move,
+                                 double t_share, double rw_scale, std::uint64_t seed, int stage,
+                                 int move,
                                  BatchTally& tally, BatchTally& surrogate_tally, double beta) {
   KESSEL_SMC_CHECK(surrogate_ == nullptr || cloud.surrogate_log_likelihood.size() == n_,
                    "delayed acceptance needs the cloud's surrogate_log_likelihood (N values)");
@@ -254,7 +295,7 @@ MoveStats Rejuvenator::move_impl(ParticleCloud& cloud, double zeta, double imh_s
   const std::uint64_t prefix = stream_prefix(seed, StreamPurpose::kMove,
                                              static_cast<std::uint64_t>(stage),
                                              static_cast<std::uint64_t>(move));
-  propose<D>(imh_share, rw_scale, prefix);
+  propose<D>(imh_share, t_share, rw_scale, prefix);
 
   // 2. Compact the in-support proposals in place (columns only move left) and evaluate them in
   //    one batch.
@@ -319,6 +360,13 @@ MoveStats Rejuvenator::move_impl(ParticleCloud& cloud, double zeta, double imh_s
       stats.surrogate_evaluations_imh += surrogate_calls;
       stats.accepted_imh += accepted_[i];
       stats.jump_imh += jump;
+      if (independent_[i] == kStudent) {
+        ++stats.proposals_t;
+        stats.evaluations_t += calls;
+        stats.surrogate_evaluations_t += surrogate_calls;
+        stats.accepted_t += accepted_[i];
+        stats.jump_t += jump;
+      }
     } else {
       ++stats.proposals_rw;
       stats.evaluations_rw += calls;

@@ -23,7 +23,9 @@ enum class KernelType {
   // π-invariant kernels with state-independent weights is π-invariant). p is adapted after
   // every move to the kernels' measured jump distance per likelihood evaluation, within
   // [min_kernel_share, 1 − min_kernel_share]: near 1 on unimodal targets, where the fitted
-  // Gaussian is an excellent proposal, lower where it is poor (multimodal, curved).
+  // Gaussian is an excellent proposal, lower where it is poor (multimodal, curved). An
+  // independent proposal is Student-t t_5(m, h²S) with probability τ, else N(m, h²S); τ follows
+  // the same rule between the two families (higher on heavy-tailed targets).
   kMixture,
 };
 

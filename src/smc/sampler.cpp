@@ -55,6 +55,21 @@ double adapted_imh_share(double share, const MoveStats& s, double min_share, dou
   return std::clamp(e_imh * e_imh / denom, min_share, 1.0 - min_share);
 }
 
+// The Student-t family's share of the independent proposals by the same rule, between the t and
+// the Gaussian proposals: τ = e_t² / (e_t² + e_g²) within [min_share, 1 − min_share].
+double adapted_t_share(double share, const MoveStats& s, double min_share, double surrogate_cost) {
+  MoveStats pair;  // t as "imh", Gaussian as "rw"
+  pair.proposals_imh = s.proposals_t;
+  pair.evaluations_imh = s.evaluations_t;
+  pair.surrogate_evaluations_imh = s.surrogate_evaluations_t;
+  pair.jump_imh = s.jump_t;
+  pair.proposals_rw = s.proposals_imh - s.proposals_t;
+  pair.evaluations_rw = s.evaluations_imh - s.evaluations_t;
+  pair.surrogate_evaluations_rw = s.surrogate_evaluations_imh - s.surrogate_evaluations_t;
+  pair.jump_rw = s.jump_imh - s.jump_t;
+  return adapted_imh_share(share, pair, min_share, surrogate_cost);
+}
+
 // Multifidelity tempering's first phase (β = 0): ℓ̃ as the likelihood, and ℓ where ℓ̃ fails (the
 // surrogate is defined as ℓ there, mcmc.hpp), reached the way the moves reach it (through the
 // failed surrogate's handoff), so that ℓ is one function of θ; counts the calls of ℓ.
@@ -397,7 +412,8 @@ class Engine {
       if (options_.kernel == KernelType::kIndependent) share = 1.0;
       record.rw_scale = adapt.rw_scale;
       const MoveStats m = rejuvenator.move(c, zeta, share, adapt.rw_scale, state.seed, s, moves,
-                                           tally, surrogate_tally, state.beta);
+                                           tally, surrogate_tally, state.beta,
+                                           options_.kernel == KernelType::kMixture ? adapt.t_share : 0.0);
       ++moves;
       total += m;
       decorrelation += (m.jump_rw + m.jump_imh) / n_;
@@ -408,6 +424,7 @@ class Engine {
       }
       if (options_.kernel == KernelType::kMixture) {
         adapt.imh_share = adapted_imh_share(adapt.imh_share, m, options_.min_kernel_share, cost);
+        adapt.t_share = adapted_t_share(adapt.t_share, m, options_.min_kernel_share, cost);
       }
       const bool done = options_.mcmc_steps > 0
                             ? moves >= options_.mcmc_steps

@@ -51,6 +51,7 @@ void check_same_state(const smc::SmcState& a, const smc::SmcState& b) {
   CHECK(same_bits(a.particles.surrogate_log_likelihood, b.particles.surrogate_log_likelihood));
   CHECK(a.adaptation.rw_scale == b.adaptation.rw_scale);
   CHECK(a.adaptation.imh_share == b.adaptation.imh_share);
+  CHECK(a.adaptation.t_share == b.adaptation.t_share);
   CHECK(a.seed == b.seed);
   REQUIRE(a.records.size() == b.records.size());
   for (std::size_t k = 0; k < a.records.size(); ++k) {

@@ -37,6 +37,7 @@ void check_identical(const SmcResult& a, const SmcResult& b, bool same_calls = t
   CHECK(same_bits(a.particles().log_prior, b.particles().log_prior));
   CHECK(same_bits(a.state.adaptation.rw_scale, b.state.adaptation.rw_scale));
   CHECK(same_bits(a.state.adaptation.imh_share, b.state.adaptation.imh_share));
+  CHECK(same_bits(a.state.adaptation.t_share, b.state.adaptation.t_share));
   REQUIRE(a.stages().size() == b.stages().size());
   for (std::size_t s = 0; s < a.stages().size(); ++s) {
     CAPTURE(s);
