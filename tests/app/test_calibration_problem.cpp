@@ -534,7 +534,8 @@ TEST_CASE(
 // The paper's object form is pinned: the posterior file, MAP and mean models of two small runs
 // (per-outlet ln(Rp + Rd), and a log-scale group of one outlet) hash to fixed values, those of
 // the object form's own code path before the list form shared it. Only a deliberate change of
-// the file's layout may change them.
+// the file's layout or of the sampler's draws may change them (the last: the mixture kernel's
+// Student-t independent proposal).
 TEST_CASE("calibration problem: the object form writes pinned bytes") {
   const fs::path dir = scratch_dir("problem_golden");
   json m = json::parse(
@@ -550,8 +551,8 @@ TEST_CASE("calibration problem: the object form writes pinned bytes") {
   json grouped = base;
   grouped["parameters"] = {
       {"kind", "log_scale"}, {"groups", {{"OUT2"}}}, {"prior", {{"lower", -0.7}, {"upper", 0.8}}}};
-  const std::pair<json, const char*> runs[] = {{base, "54134a3d5d90a669"},
-                                               {grouped, "0e6edbbba9f7745c"}};
+  const std::pair<json, const char*> runs[] = {{base, "e9a1ba51741a6a32"},
+                                               {grouped, "958ef482e268ad01"}};
   for (const auto& [cfg, expected] : runs) {
     std::ofstream(dir / "calibrate.json") << cfg.dump(2);
     const std::string cmd = std::string(KESSEL_BINARY) + " calibrate " +
