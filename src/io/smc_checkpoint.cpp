@@ -19,7 +19,8 @@ constexpr char kMagic[8] = {'K', 'S', 'L', 'C', 'K', 'P', 'T', '1'};
 // 2: with the particles' warm-start payloads; 3: with the surrogate ℓ̃ (delayed acceptance);
 // 4: with the fidelity exponent β (multifidelity tempering) in the state and every record;
 // 5: with the run's options (smc::SmcState::options, checked by smc::resume);
-// 6: several runs' states, each with the particles' eves
+// 6: several runs' states, each with the particles' eves, and the Student-t share of the
+// independent proposals (smc::KernelAdaptation::t_share)
 constexpr std::uint32_t kFormatVersion = 6;
 // Runs per checkpoint at most (smc.runs is bounded far below).
 constexpr std::uint32_t kMaxRuns = 4096;
@@ -151,6 +152,7 @@ void put_state(Writer& w, const smc::SmcState& s) {
   for (std::size_t i = 0; eves && i < s.particles.eve.size(); ++i) w.put<std::int32_t>(s.particles.eve[i]);
   w.put(s.adaptation.rw_scale);
   w.put(s.adaptation.imh_share);
+  w.put(s.adaptation.t_share);
   w.put(s.seed);
   w.put<std::int32_t>(s.stream_version);
   put_options(w, s.options);
@@ -188,6 +190,7 @@ smc::SmcState get_state(Reader& body, std::size_t file_size) {
   }
   s.adaptation.rw_scale = body.get<double>();
   s.adaptation.imh_share = body.get<double>();
+  s.adaptation.t_share = body.get<double>();
   s.seed = body.get<std::uint64_t>();
   s.stream_version = body.get<std::int32_t>();
   s.options = get_options(body);

@@ -534,7 +534,8 @@ TEST_CASE(
 // The paper's object form is pinned: the posterior file, MAP and mean models of two small runs
 // (per-outlet ln(Rp + Rd), and a log-scale group of one outlet) hash to fixed values, those of
 // the object form's own code path before the list form shared it. Only a deliberate change of
-// the file's layout may change them.
+// the file's layout or of the sampler's draws may change them (the last: the mixture kernel's
+// Student-t independent proposal).
 TEST_CASE("calibration problem: the object form writes pinned bytes") {
   const fs::path dir = scratch_dir("problem_golden");
   json m = json::parse(

@@ -53,6 +53,7 @@ void check_same_state(const smc::SmcState& a, const smc::SmcState& b) {
   CHECK(a.particles.eve == b.particles.eve);
   CHECK(a.adaptation.rw_scale == b.adaptation.rw_scale);
   CHECK(a.adaptation.imh_share == b.adaptation.imh_share);
+  CHECK(a.adaptation.t_share == b.adaptation.t_share);
   CHECK(a.seed == b.seed);
   CHECK(a.options.particles == b.options.particles);
   CHECK(a.options.kernel == b.options.kernel);
