@@ -50,14 +50,6 @@ std::vector<int> posterior_ancestors(const smc::ParticleCloud& cloud, std::uint6
   return ancestors;
 }
 
-double quantile(std::vector<double> v, double q) {
-  std::sort(v.begin(), v.end());
-  const double pos = q * static_cast<double>(v.size() - 1);
-  const auto lo = static_cast<std::size_t>(std::floor(pos));
-  const auto hi = std::min(lo + 1, v.size() - 1);
-  return v[lo] + (pos - static_cast<double>(lo)) * (v[hi] - v[lo]);
-}
-
 // More than 5 % of the draws within 2 % of the prior's central 99.9 % range from a bound of its
 // support: the posterior is shaped by the prior bound, not by the data (e.g. an outlet whose flow
 // vanishes as R grows).
@@ -263,8 +255,8 @@ void summarize(const WindkesselCalibration& problem, io::PosteriorData& out, Log
     std::vector<double> v(static_cast<std::size_t>(n));
     for (Eigen::Index j = 0; j < n; ++j) v[static_cast<std::size_t>(j)] = out.draws(k, j);
     const std::string& name = out.parameter_names[static_cast<std::size_t>(k)];
-    log.print("%-24s %9.4f %9.4f %9.4f %9.4f %9.4f %9.4f", name.c_str(), x.mean(k), x.sd(k), quantile(v, 0.05),
-              quantile(v, 0.5), quantile(v, 0.95), map >= 0 ? out.particle_theta(k, map) : NAN);
+    log.print("%-24s %9.4f %9.4f %9.4f %9.4f %9.4f %9.4f", name.c_str(), x.mean(k), x.sd(k), smc::quantile(v, 0.05),
+              smc::quantile(v, 0.5), smc::quantile(v, 0.95), map >= 0 ? out.particle_theta(k, map) : NAN);
     if (!truth.empty()) log.print(" %9.4f", truth[static_cast<std::size_t>(k)]);
     log.print(" %6.3f %7.0f %7.0f %8.2g\n", x.rhat(k), x.ess_bulk(k), x.ess_tail(k), x.mcse_mean(k));
     const std::string w = bound_warning(cfg.parameters[static_cast<std::size_t>(k)], v);

@@ -59,16 +59,6 @@ Eigen::MatrixXd rank_normalize(const Eigen::Ref<const Eigen::MatrixXd>& x) {
   return z;
 }
 
-double quantile(const Eigen::Ref<const Eigen::MatrixXd>& x, double q) {
-  const Eigen::MatrixXd copy = x;  // contiguous whatever x's strides
-  std::vector<double> v(copy.data(), copy.data() + copy.size());
-  std::sort(v.begin(), v.end());
-  const double pos = q * static_cast<double>(v.size() - 1);
-  const auto lo = static_cast<std::size_t>(std::floor(pos));
-  const auto hi = std::min(lo + 1, v.size() - 1);
-  return v[lo] + (pos - static_cast<double>(lo)) * (v[hi] - v[lo]);
-}
-
 // Classic potential scale reduction of M chains (columns) of n draws: √(var⁺ / W).
 double basic_rhat(const Eigen::Ref<const Eigen::MatrixXd>& x) {
   const double n = static_cast<double>(x.rows());
@@ -100,6 +90,20 @@ class Autocovariance {
 };
 
 }  // namespace
+
+double quantile(std::vector<double> v, double q) {
+  if (v.empty()) return kNaN;
+  std::sort(v.begin(), v.end());
+  const double pos = q * static_cast<double>(v.size() - 1);
+  const auto lo = static_cast<std::size_t>(std::floor(pos));
+  const auto hi = std::min(lo + 1, v.size() - 1);
+  return v[lo] + (pos - static_cast<double>(lo)) * (v[hi] - v[lo]);
+}
+
+double quantile(const Eigen::Ref<const Eigen::MatrixXd>& x, double q) {
+  const Eigen::MatrixXd copy = x;  // contiguous whatever x's strides
+  return quantile(std::vector<double>(copy.data(), copy.data() + copy.size()), q);
+}
 
 double effective_size(const Eigen::Ref<const Eigen::MatrixXd>& x) {
   if (!usable(x)) return kNaN;

@@ -49,6 +49,10 @@ double ess_tail(const Eigen::Ref<const Eigen::MatrixXd>& x);
 double ess_mean(const Eigen::Ref<const Eigen::MatrixXd>& x);
 double mcse_mean(const Eigen::Ref<const Eigen::MatrixXd>& x);
 
+// The q-quantile of all entries, linear between order statistics (type 7); NaN if empty.
+double quantile(std::vector<double> v, double q);
+double quantile(const Eigen::Ref<const Eigen::MatrixXd>& x, double q);
+
 // ESS of the chains as they are (no split, no normalization): the estimator the ones above share.
 double effective_size(const Eigen::Ref<const Eigen::MatrixXd>& x);
 
