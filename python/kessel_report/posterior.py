@@ -30,14 +30,14 @@ class Posterior:
     parameters: list            # θ names: "RCR_0", "RCR_0.Rp", "J0.R_poiseuille[1]"
     chains: int                 # K
     theta: np.ndarray           # (K·n, d) equal-weight draws at ζ = 1
-    log_likelihood: np.ndarray  # (n,)
-    log_prior: np.ndarray       # (n,)
-    particle_theta: np.ndarray  # (N, d) the final weighted cloud, or None
-    particle_log_posterior: np.ndarray  # (N,) ℓ + log prior, or None (older files)
+    log_likelihood: np.ndarray  # (K·n,)
+    log_prior: np.ndarray       # (K·n,)
+    particle_theta: np.ndarray  # (K·N, d) every run's final weighted cloud, or None
+    particle_log_posterior: np.ndarray  # (K·N,) ℓ + log prior, or None (older files)
     observables: list           # "max:pressure:INFLOW:branch0_seg0", "waveform:flow:…@0.25"
     observed: np.ndarray        # (m,)
     sigma: np.ndarray           # (m,)
-    predictive: np.ndarray      # (n, m)
+    predictive: np.ndarray      # (K·n, m)
     waveforms: list             # of Waveform
     stages: dict                # STAGE_VARIABLES name → (S,) array of the first run
     stage_totals: dict          # STAGE_VARIABLES name → the sum over every run's stages

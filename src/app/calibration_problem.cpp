@@ -624,6 +624,8 @@ void read_runs(const Reader& r, const json& sm, CalibrationConfig& cfg) {
     if (sm.contains("particles"))
       r.fail("smc.particles_per_run", "give smc.particles (the total) or smc.particles_per_run, not both");
     cfg.smc.particles = r.integer(sm.at("particles_per_run"), "smc.particles_per_run", 1);
+    if (static_cast<double>(cfg.smc.particles) * cfg.runs > 1e9)
+      r.fail("smc.particles_per_run", "times smc.runs must be at most 1e9 particles");
     return;
   }
   const int total = sm.contains("particles") ? r.integer(sm.at("particles"), "smc.particles", 1) : 10000;
@@ -755,7 +757,6 @@ json resolved_config(const CalibrationConfig& cfg) {
           {"smc",
            {{"particles", o.particles * cfg.runs},
             {"runs", cfg.runs},
-            {"particles_per_run", o.particles},
             {"ess_target", o.ess_target},
             {"resampling", std::string(smc::to_string(o.resampling))},
             {"kernel", std::string(smc::to_string(o.kernel))},

@@ -211,8 +211,10 @@ void diagnose(const std::vector<smc::SmcState>& states, bool multinomial, io::Po
     x.sd(p) = std::sqrt((row.array() - x.mean(p)).square().sum() / static_cast<double>(std::max<Eigen::Index>(row.size() - 1, 1)));
   }
   chain_diagnostics(states, x, d, multinomial);
+  // log of the runs' mean Ẑ (each Ẑ_k is consistent for Z; the mean of the logs would keep a
+  // −σ²/2 Jensen bias that does not shrink with K); its standard error from the logs' spread.
   const Eigen::VectorXd& z = x.chain_log_evidence;
-  out.log_evidence = z.mean();
+  out.log_evidence = z.maxCoeff() + std::log((z.array() - z.maxCoeff()).exp().mean());
   x.log_evidence_se = K > 1 ? std::sqrt((z.array() - z.mean()).square().sum() / (K - 1) / K)
                             : x.chain_log_evidence_sd(0);
 }
@@ -221,8 +223,8 @@ void diagnose(const std::vector<smc::SmcState>& states, bool multinomial, io::Po
 // warning lines; the genealogies' errors only where they are calibrated (multinomial resampling).
 std::string evidence_warning(const io::PosteriorDiagnostics& x, bool genealogy) {
   std::ostringstream out;
-  for (const smc::EvidenceOutlier& o :
-       smc::log_evidence_outliers(x.chain_log_evidence, x.chain_log_evidence_sd, genealogy))
+  const bool use_sd = genealogy && x.chain_log_evidence_sd.allFinite();
+  for (const smc::EvidenceOutlier& o : smc::log_evidence_outliers(x.chain_log_evidence, x.chain_log_evidence_sd, use_sd))
     out << "run " << o.run << ": log Z " << x.chain_log_evidence(o.run) << " lies " << o.distance
         << " standard errors from the other runs' " << o.others << "\n";
   return out.str();

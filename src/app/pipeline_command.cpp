@@ -438,8 +438,11 @@ void print_evidence_comparison(const Context& c, Log& console) {
   double z[2], se[2];
   for (int run = 0; run < 2; ++run) {
     const json r = io::read_json_file((c.stage(run == 0 ? 0 : 3) / "stage.json").string());
-    z[run] = r.value("log_evidence", NAN);
-    se[run] = r.value("log_evidence_se", NAN);
+    const auto number = [&](const char* key) {  // NaN is written as null
+      return r.contains(key) && r.at(key).is_number() ? r.at(key).get<double>() : NAN;
+    };
+    z[run] = number("log_evidence");
+    se[run] = number("log_evidence_se");
   }
   const double gap = z[1] - z[0], gap_se = std::hypot(se[0], se[1]);
   console.print("  log-evidence: geometric %.3f ± %.3f, optimized %.3f ± %.3f; optimized − geometric %+.3f ± %.3f",

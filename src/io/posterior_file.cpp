@@ -137,7 +137,7 @@ void write_layout(netcdf::Group& root, const PosteriorData& data) {
       const PosteriorWaveform& wf = data.waveforms[w];
       const std::string name = "waveform_" + std::to_string(w), time = "time_" + std::to_string(w);
       g.add_dimension(time, std::span<const double>(wf.times));
-      // m × n column-major rows [first, first + size): the (draw, time) array, row-major.
+      // m × Kn column-major rows [first, first + size): the (chain, draw, time) array, row-major.
       const Eigen::MatrixXd rows = data.predictive.middleRows(wf.first, static_cast<Eigen::Index>(wf.times.size()));
       g.add_variable(name, {"chain", "draw", time}, flat(rows));
       g.set_variable_attribute(name, "variable", wf.variable);

@@ -8,9 +8,10 @@
 // stages (the longest run's) and N particles per run (groups in this order; every dimension has a
 // coordinate variable of its name, see io/netcdf_h5.hpp):
 //   /                      attributes config (the resolved config as JSON text), kessel_version,
-//                          warnings (strings), seed (int64), log_evidence (the runs' mean of
-//                          log Ẑ), log_evidence_se (its standard error: the runs' spread / √K, or
-//                          for K = 1 the genealogy's), then PosteriorData::attributes in key order
+//                          warnings (strings), seed (int64), log_evidence (log of the runs'
+//                          mean Ẑ), log_evidence_se (its standard error: the spread of the runs'
+//                          log Ẑ / √K, or for K = 1 the genealogy's), then
+//                          PosteriorData::attributes in key order
 //   /posterior             theta (chain, draw, parameter)
 //   /sample_stats          log_likelihood (chain, draw), log_prior (chain, draw)
 //   /diagnostics           rhat, ess_bulk, ess_tail, mcse_mean, mean, sd (parameter);

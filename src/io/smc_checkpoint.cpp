@@ -167,7 +167,8 @@ smc::SmcState get_state(Reader& body, std::size_t file_size) {
   s.beta = body.get<double>();
   s.log_evidence = body.get<double>();
   const int d = body.get<std::int32_t>(), n = body.get<std::int32_t>();
-  if (d < 0 || n < 0 || static_cast<double>(d) * n * 8.0 > static_cast<double>(file_size))
+  // θ and the four per-particle vectors take at least (d + 4)·n·8 bytes of the file.
+  if (d < 0 || n < 0 || (static_cast<double>(d) + 4.0) * n * 8.0 > static_cast<double>(file_size))
     body.fail("SMC checkpoint has an impossible cloud size");
   s.particles.resize(d, n);
   body.get(s.particles.theta);

@@ -191,6 +191,7 @@ std::vector<double> per_eve(const std::vector<int>& eve, const Eigen::Ref<const 
 }  // namespace
 
 int genealogy_eves(const std::vector<int>& eve, const Eigen::Ref<const Eigen::VectorXd>& W) {
+  if (eve.size() != static_cast<std::size_t>(W.size())) return 0;
   return static_cast<int>(per_eve(eve, W, W).size());
 }
 

@@ -16,7 +16,8 @@
 // ancestors after resampling), so the autocorrelation measures what the genealogy leaves.
 //
 // Layout: x is n × M, column m = chain m (Eigen column-major: each chain contiguous). Every
-// function needs n ≥ 4 and finite values; otherwise it returns NaN. Pure functions.
+// function needs finite values and n ≥ 4 (n ≥ 8 for the ESS of split chains); otherwise it
+// returns NaN. Pure functions.
 //
 // Genealogy (one run): each particle carries the index of its stage-0 ancestor, its eve
 // (ParticleCloud::eve). With the final normalized weights W and the eves' masses S_e = Σ_{eve_i = e} W_i
@@ -34,7 +35,8 @@
 // Runs that disagree: run k's log Ẑ against the mean of the others, in standard errors — from the
 // runs' genealogy sds (use_sd, where they are calibrated), compared with 3; else from the other
 // runs' spread, compared with the Student-t quantile (K − 2 degrees of freedom) of a normal's 3-sd
-// tail probability, so that either flags a run that agrees by chance 0.27 % of the time (K ≥ 3).
+// tail probability, so that either flags a run that agrees by chance 0.27 % of the time (K ≥ 3;
+// a set of K agreeing runs, about K × 0.27 %).
 // The farthest run is flagged and left out, then the rest tested again (an outlier would
 // otherwise shift the others' mean and make them look far too).
 

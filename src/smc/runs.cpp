@@ -26,11 +26,13 @@ RunsResult run_independent(const Prior& prior, const LogLikelihood& loglik, cons
     o.seed = run_seed(options.seed, k);
     SmcCallbacks c;
     if (callbacks.progress) c.progress = [&, k](const StageRecord& r) { callbacks.progress(k, r); };
+    bool stop = false;  // a stop asked for at a run's last stage ends before the next run
     if (callbacks.stage)
       c.stage = [&, k](const SmcState& s) {
         view[static_cast<std::size_t>(k)] = &s;
         const bool go_on = callbacks.stage(view);
         view[static_cast<std::size_t>(k)] = &out.states[static_cast<std::size_t>(k)];
+        stop = stop || !go_on;
         return go_on;
       };
     SmcState& state = out.states[static_cast<std::size_t>(k)];
@@ -40,6 +42,11 @@ RunsResult run_independent(const Prior& prior, const LogLikelihood& loglik, cons
     if (!r.converged()) {
       out.status = r.status;
       out.message = runs > 1 ? "run " + std::to_string(k) + ": " + r.message : r.message;
+      return out;
+    }
+    if (stop && k + 1 < runs) {
+      out.status = SmcStatus::kStopped;
+      out.message = "stopped by the stage callback after run " + std::to_string(k);
       return out;
     }
   }

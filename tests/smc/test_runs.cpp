@@ -65,3 +65,15 @@ TEST_CASE("independent runs refuse a resume list of another length") {
   const RunsResult r = run_independent(target.prior, target, small_options(), 3, std::vector<SmcState>(2));
   CHECK(r.status == SmcStatus::kInvalidState);
 }
+
+TEST_CASE("a stop asked for at a run's last stage ends before the next run starts") {
+  const test::Gaussian5 target;
+  RunsCallbacks stop_at_end;
+  stop_at_end.stage = [](const std::vector<const SmcState*>& states) { return !states[0]->finished(); };
+  const RunsResult r = run_independent(target.prior, target, small_options(), 3, {}, stop_at_end);
+  CHECK(r.status == SmcStatus::kStopped);
+  CHECK(r.states[0].finished());
+  CHECK(r.states[1].stage == -1);  // not one prior evaluation of run 1
+  const RunsResult resumed = run_independent(target.prior, target, small_options(), 3, r.states);
+  CHECK(resumed.converged());
+}
