@@ -233,13 +233,7 @@ std::string evidence_warning(const io::PosteriorDiagnostics& x, bool genealogy) 
 // The particle with the highest p(θ) L(θ) over every run's final cloud (the MAP model's θ);
 // −1 if every evaluation failed.
 Eigen::Index map_column(const io::PosteriorData& out) {
-  Eigen::Index best = -1;
-  double best_value = -std::numeric_limits<double>::infinity();
-  for (Eigen::Index i = 0; i < out.particle_theta.cols(); ++i) {
-    const double v = out.particle_log_likelihood(i) + out.particle_log_prior(i);
-    if (v > best_value) best_value = v, best = i;
-  }
-  return best;
+  return smc::map_index(out.particle_log_likelihood, out.particle_log_prior);
 }
 
 // The per-parameter table (mean, sd, 5/50/95 %, MAP, truth, R̂, ESS, MCSE) and the prior-bound

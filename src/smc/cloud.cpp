@@ -37,14 +37,17 @@ Eigen::MatrixXd ParticleCloud::covariance() const {
   return cloud_moments(theta, normalized_weights()).covariance;
 }
 
-int ParticleCloud::map_index() const {
+int ParticleCloud::map_index() const { return smc::map_index(log_likelihood, log_prior); }
+
+int map_index(const Eigen::Ref<const Eigen::VectorXd>& log_likelihood,
+              const Eigen::Ref<const Eigen::VectorXd>& log_prior) {
   int best = -1;
   double best_value = -std::numeric_limits<double>::infinity();
-  for (int i = 0; i < size(); ++i) {
+  for (Eigen::Index i = 0; i < log_likelihood.size(); ++i) {
     const double value = log_prior[i] + log_likelihood[i];
     if (value > best_value) {
       best_value = value;
-      best = i;
+      best = static_cast<int>(i);
     }
   }
   return best;

@@ -42,6 +42,11 @@ struct ParticleCloud {
   int map_index() const;
 };
 
+// The index of the largest log_prior + log_likelihood (ParticleCloud::map_index() of arrays,
+// e.g. several runs' clouds side by side); −1 if none is finite.
+int map_index(const Eigen::Ref<const Eigen::VectorXd>& log_likelihood,
+              const Eigen::Ref<const Eigen::VectorXd>& log_prior);
+
 // Weighted mean and covariance of the columns of theta with normalized weights W, summed on one
 // thread in particle order (reproducible), and the Cholesky factor of the covariance. A covariance
 // that is not positive definite (a degenerate or collapsed cloud) gets a diagonal jitter, growing
