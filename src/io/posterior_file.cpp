@@ -74,7 +74,7 @@ void write_diagnostics(netcdf::Group& root, const PosteriorData& data) {
   g.add_variable("genealogy_mcse_mean", {"chain", "parameter"}, flat(x.genealogy_mcse_mean));
 }
 
-void write_layout(netcdf::Group& root, const PosteriorData& data) {
+void write_root_attributes(netcdf::Group& root, const PosteriorData& data) {
   root.set_attribute("config", data.config);
   root.set_attribute("kessel_version", data.kessel_version);
   root.set_attribute("warnings", data.warnings);
@@ -82,67 +82,80 @@ void write_layout(netcdf::Group& root, const PosteriorData& data) {
   root.set_attribute("log_evidence", data.log_evidence);
   root.set_attribute("log_evidence_se", data.diagnostics.log_evidence_se);
   for (const auto& [name, value] : data.attributes) root.set_attribute(name, value);
+}
 
+// posterior and sample_stats: the draws, (chain, draw).
+void write_draws(netcdf::Group& root, const PosteriorData& data) {
   const std::int64_t K = data.chains, n = data.draws.cols() / K;
-  const std::span<const std::string> parameters(data.parameter_names);
-  const std::span<const std::string> observables(data.observable_names);
   {
     netcdf::Group g = root.create_group("posterior");
     g.add_index_dimension("chain", K);
     g.add_index_dimension("draw", n);
-    g.add_dimension("parameter", parameters);
+    g.add_dimension("parameter", std::span<const std::string>(data.parameter_names));
     g.add_variable("theta", {"chain", "draw", "parameter"}, flat(data.draws));
   }
-  {
-    netcdf::Group g = root.create_group("sample_stats");
-    g.add_index_dimension("chain", K);
-    g.add_index_dimension("draw", n);
-    g.add_variable("log_likelihood", {"chain", "draw"}, flat(data.draw_log_likelihood));
-    g.add_variable("log_prior", {"chain", "draw"}, flat(data.draw_log_prior));
+  netcdf::Group g = root.create_group("sample_stats");
+  g.add_index_dimension("chain", K);
+  g.add_index_dimension("draw", n);
+  g.add_variable("log_likelihood", {"chain", "draw"}, flat(data.draw_log_likelihood));
+  g.add_variable("log_prior", {"chain", "draw"}, flat(data.draw_log_prior));
+}
+
+void write_particles(netcdf::Group& root, const PosteriorData& data) {
+  const std::int64_t K = data.chains;
+  netcdf::Group g = root.create_group("smc_particles");
+  g.add_index_dimension("chain", K);
+  g.add_index_dimension("particle", data.particle_theta.cols() / K);
+  g.add_dimension("parameter", std::span<const std::string>(data.parameter_names));
+  g.add_variable("theta", {"chain", "particle", "parameter"}, flat(data.particle_theta));
+  g.add_variable("log_weight", {"chain", "particle"}, flat(data.particle_log_weight));
+  g.add_variable("log_likelihood", {"chain", "particle"}, flat(data.particle_log_likelihood));
+  g.add_variable("log_prior", {"chain", "particle"}, flat(data.particle_log_prior));
+}
+
+void write_observed(netcdf::Group& root, const PosteriorData& data) {
+  netcdf::Group g = root.create_group("observed_data");
+  g.add_dimension("observable", std::span<const std::string>(data.observable_names));
+  g.add_variable("y", {"observable"}, flat(data.observed));
+  g.add_variable("sigma", {"observable"}, flat(data.sigma));
+  for (std::size_t w = 0; w < data.waveforms.size(); ++w) {
+    const PosteriorWaveform& wf = data.waveforms[w];
+    const std::string name = "waveform_" + std::to_string(w), time = "time_" + std::to_string(w);
+    const auto size = static_cast<Eigen::Index>(wf.times.size());
+    g.add_dimension(time, std::span<const double>(wf.times));
+    g.add_variable(name, {time}, flat(Eigen::VectorXd(data.observed.segment(wf.first, size))));
+    g.add_variable(name + "_sigma", {time}, flat(Eigen::VectorXd(data.sigma.segment(wf.first, size))));
+    g.set_variable_attribute(name, "variable", wf.variable);
   }
+}
+
+void write_predictive(netcdf::Group& root, const PosteriorData& data) {
+  const std::int64_t K = data.chains, n = data.draws.cols() / K;
+  netcdf::Group g = root.create_group("posterior_predictive");
+  g.add_index_dimension("chain", K);
+  g.add_index_dimension("draw", n);
+  g.add_dimension("observable", std::span<const std::string>(data.observable_names));
+  g.add_variable("y", {"chain", "draw", "observable"}, flat(data.predictive));
+  for (std::size_t w = 0; w < data.waveforms.size(); ++w) {
+    const PosteriorWaveform& wf = data.waveforms[w];
+    const std::string name = "waveform_" + std::to_string(w), time = "time_" + std::to_string(w);
+    g.add_dimension(time, std::span<const double>(wf.times));
+    // m × Kn column-major rows [first, first + size): the (chain, draw, time) array, row-major.
+    const Eigen::MatrixXd rows = data.predictive.middleRows(wf.first, static_cast<Eigen::Index>(wf.times.size()));
+    g.add_variable(name, {"chain", "draw", time}, flat(rows));
+    g.set_variable_attribute(name, "variable", wf.variable);
+  }
+}
+
+// The groups in the order of posterior_file.hpp.
+void write_layout(netcdf::Group& root, const PosteriorData& data) {
+  write_root_attributes(root, data);
+  write_draws(root, data);
   write_diagnostics(root, data);
   write_stages(root, data.stages);
-  {
-    netcdf::Group g = root.create_group("smc_particles");
-    g.add_index_dimension("chain", K);
-    g.add_index_dimension("particle", data.particle_theta.cols() / K);
-    g.add_dimension("parameter", parameters);
-    g.add_variable("theta", {"chain", "particle", "parameter"}, flat(data.particle_theta));
-    g.add_variable("log_weight", {"chain", "particle"}, flat(data.particle_log_weight));
-    g.add_variable("log_likelihood", {"chain", "particle"}, flat(data.particle_log_likelihood));
-    g.add_variable("log_prior", {"chain", "particle"}, flat(data.particle_log_prior));
-  }
-  {
-    netcdf::Group g = root.create_group("observed_data");
-    g.add_dimension("observable", observables);
-    g.add_variable("y", {"observable"}, flat(data.observed));
-    g.add_variable("sigma", {"observable"}, flat(data.sigma));
-    for (std::size_t w = 0; w < data.waveforms.size(); ++w) {
-      const PosteriorWaveform& wf = data.waveforms[w];
-      const std::string name = "waveform_" + std::to_string(w), time = "time_" + std::to_string(w);
-      const auto size = static_cast<Eigen::Index>(wf.times.size());
-      g.add_dimension(time, std::span<const double>(wf.times));
-      g.add_variable(name, {time}, flat(Eigen::VectorXd(data.observed.segment(wf.first, size))));
-      g.add_variable(name + "_sigma", {time}, flat(Eigen::VectorXd(data.sigma.segment(wf.first, size))));
-      g.set_variable_attribute(name, "variable", wf.variable);
-    }
-  }
-  {
-    netcdf::Group g = root.create_group("posterior_predictive");
-    g.add_index_dimension("chain", K);
-    g.add_index_dimension("draw", n);
-    g.add_dimension("observable", observables);
-    g.add_variable("y", {"chain", "draw", "observable"}, flat(data.predictive));
-    for (std::size_t w = 0; w < data.waveforms.size(); ++w) {
-      const PosteriorWaveform& wf = data.waveforms[w];
-      const std::string name = "waveform_" + std::to_string(w), time = "time_" + std::to_string(w);
-      g.add_dimension(time, std::span<const double>(wf.times));
-      // m × Kn column-major rows [first, first + size): the (chain, draw, time) array, row-major.
-      const Eigen::MatrixXd rows = data.predictive.middleRows(wf.first, static_cast<Eigen::Index>(wf.times.size()));
-      g.add_variable(name, {"chain", "draw", time}, flat(rows));
-      g.set_variable_attribute(name, "variable", wf.variable);
-    }
-  }
+  write_particles(root, data);
+  write_observed(root, data);
+  write_predictive(root, data);
 }
 
 }  // namespace
