@@ -84,19 +84,22 @@ void write_root_attributes(netcdf::Group& root, const PosteriorData& data) {
   for (const auto& [name, value] : data.attributes) root.set_attribute(name, value);
 }
 
+// A group over (chain, draw): K chains of the draws' n = columns / K each.
+netcdf::Group create_draws_group(netcdf::Group& root, const std::string& name, const PosteriorData& data) {
+  netcdf::Group g = root.create_group(name);
+  g.add_index_dimension("chain", data.chains);
+  g.add_index_dimension("draw", data.draws.cols() / data.chains);
+  return g;
+}
+
 // posterior and sample_stats: the draws, (chain, draw).
 void write_draws(netcdf::Group& root, const PosteriorData& data) {
-  const std::int64_t K = data.chains, n = data.draws.cols() / K;
   {
-    netcdf::Group g = root.create_group("posterior");
-    g.add_index_dimension("chain", K);
-    g.add_index_dimension("draw", n);
+    netcdf::Group g = create_draws_group(root, "posterior", data);
     g.add_dimension("parameter", std::span<const std::string>(data.parameter_names));
     g.add_variable("theta", {"chain", "draw", "parameter"}, flat(data.draws));
   }
-  netcdf::Group g = root.create_group("sample_stats");
-  g.add_index_dimension("chain", K);
-  g.add_index_dimension("draw", n);
+  netcdf::Group g = create_draws_group(root, "sample_stats", data);
   g.add_variable("log_likelihood", {"chain", "draw"}, flat(data.draw_log_likelihood));
   g.add_variable("log_prior", {"chain", "draw"}, flat(data.draw_log_prior));
 }
@@ -130,10 +133,7 @@ void write_observed(netcdf::Group& root, const PosteriorData& data) {
 }
 
 void write_predictive(netcdf::Group& root, const PosteriorData& data) {
-  const std::int64_t K = data.chains, n = data.draws.cols() / K;
-  netcdf::Group g = root.create_group("posterior_predictive");
-  g.add_index_dimension("chain", K);
-  g.add_index_dimension("draw", n);
+  netcdf::Group g = create_draws_group(root, "posterior_predictive", data);
   g.add_dimension("observable", std::span<const std::string>(data.observable_names));
   g.add_variable("y", {"chain", "draw", "observable"}, flat(data.predictive));
   for (std::size_t w = 0; w < data.waveforms.size(); ++w) {
