@@ -2,7 +2,13 @@
 // 100, synthetic data from the file's own values, 2 threads; and the speed-up from 1 to 2 threads.
 //
 //   calibrate_vmr [--particles N] [--scaling-particles M] [--model FILE] [--skip-scaling]
-//                 [--problem paper|rcr15]
+//                 [--problem paper|rcr15] [--waste-free P] [--sweep K]
+//
+// --sweep K: instead, for seeds 1..K, one run of N particles with standard stages and one
+// waste-free with chains of P states (default 10), alternating, 2 threads; reports per sampler
+// the spread over seeds of the posterior means (in units of the pooled posterior sd) and of
+// log Z, and that spread's variance times the CPU seconds of a run (accuracy per unit of work:
+// lower is better), plus the mean log Z of each against the other's.
 //
 // Runs N particles with 2 threads (the target run), then M particles (default 2000) with 1 and
 // with 2 threads for the speed-up (the same seed, so both make exactly the same evaluations).
@@ -20,6 +26,10 @@
 #include <cmath>
 #include <cstdlib>
 #include <string>
+#include <utility>
+#include <vector>
+
+#include <Eigen/Core>
 
 #include <nlohmann/json.hpp>
 
@@ -45,6 +55,8 @@ struct Run {
   long evaluations = 0, surrogate_evaluations = 0;
   double wall = 0.0, cpu = 0.0;
   bool converged = false;
+  Eigen::VectorXd mean, sd;  // posterior
+  double log_evidence = 0.0;
 };
 
 // The rcr15 problem's parameters and observations for a model file.
@@ -71,15 +83,19 @@ void make_rcr15(const std::string& model, json& config) {
   config["observations"]["quantities"] = quantities;
 }
 
-Run calibrate(const std::string& model, const std::string& problem_kind, int particles, int threads) {
+Run calibrate(const std::string& model, const std::string& problem_kind, int particles, int threads,
+              int seed = 1, int waste_free = -1) {
   json config = {{"model", model},
                  {"observations", {{"from_model", true}, {"snr", 100}}},
-                 {"smc", {{"particles", particles}, {"seed", 1}}}};
+                 {"smc", {{"particles", particles}, {"seed", seed}}}};
+  if (waste_free >= 0) config["smc"]["waste_free"] = waste_free;
   if (problem_kind == "rcr15") make_rcr15(model, config);
   const app::WindkesselCalibration problem(config, "calibrate_vmr", threads);
   const auto& cfg = problem.config();
   const smc::IndependentPrior prior = app::make_prior(cfg);
-  Run r{particles, threads};
+  Run r;
+  r.particles = particles;
+  r.threads = threads;
   const double cpu0 = process_cpu_seconds();
   const auto t0 = std::chrono::steady_clock::now();
   const smc::SmcResult result = smc::run(prior, problem, cfg.smc);
@@ -89,6 +105,9 @@ Run calibrate(const std::string& model, const std::string& problem_kind, int par
   r.evaluations = result.state.evaluations();
   r.surrogate_evaluations = result.state.surrogate_evaluations();
   r.stages = result.state.stage;
+  r.mean = result.particles().mean();
+  r.sd = result.particles().covariance().diagonal().cwiseSqrt();
+  r.log_evidence = result.log_evidence();
   return r;
 }
 
@@ -109,11 +128,74 @@ json to_json(const Run& r) {
           {"stages", r.stages}, {"converged", r.converged}};
 }
 
+// Spread over seeds of one sampler's runs: sd of each posterior mean in pooled posterior sds
+// (rms over the parameters), sd of log Z, and the mean CPU seconds and log Z.
+struct Spread {
+  double mean_sd = 0.0, logz_sd = 0.0, logz = 0.0, cpu = 0.0, evaluations = 0.0, surrogates = 0.0;
+};
+
+Spread spread(const std::vector<Run>& runs, const Eigen::VectorXd& pooled_sd) {
+  const double n = static_cast<double>(runs.size());
+  Spread s;
+  Eigen::VectorXd m = Eigen::VectorXd::Zero(pooled_sd.size());
+  for (const Run& r : runs) {
+    m += r.mean / n;
+    s.logz += r.log_evidence / n;
+    s.cpu += r.cpu / n;
+    s.evaluations += static_cast<double>(r.evaluations) / n;
+    s.surrogates += static_cast<double>(r.surrogate_evaluations) / n;
+  }
+  double v = 0.0, vz = 0.0;
+  for (const Run& r : runs) {
+    v += ((r.mean - m).array() / pooled_sd.array()).square().sum() / (n - 1.0);
+    vz += (r.log_evidence - s.logz) * (r.log_evidence - s.logz) / (n - 1.0);
+  }
+  s.mean_sd = std::sqrt(v / static_cast<double>(pooled_sd.size()));
+  s.logz_sd = std::sqrt(vz);
+  return s;
+}
+
+int sweep(const std::string& model, const std::string& problem, int particles, int seeds, int waste_free) {
+  std::printf("| seed | sampler | wall s | CPU s | evaluations | surrogate evaluations | stages | log Z |\n");
+  std::printf("|---|---|---|---|---|---|---|---|\n");
+  std::vector<Run> standard, chains;
+  for (int seed = 1; seed <= seeds; ++seed) {
+    for (int wf : {0, waste_free}) {
+      const Run r = calibrate(model, problem, particles, 2, seed, wf);
+      if (!r.converged) return 1;
+      std::printf("| %d | %s | %.1f | %.1f | %ld | %ld | %d | %.4f |\n", seed,
+                  wf == 0 ? "standard" : "waste-free", r.wall, r.cpu, r.evaluations, r.surrogate_evaluations,
+                  r.stages, r.log_evidence);
+      std::fflush(stdout);
+      (wf == 0 ? standard : chains).push_back(r);
+    }
+  }
+  Eigen::VectorXd pooled = Eigen::VectorXd::Zero(standard[0].sd.size());
+  for (const auto* runs : {&standard, &chains})
+    for (const Run& r : *runs) pooled += r.sd.cwiseAbs2() / (2.0 * seeds);
+  pooled = pooled.cwiseSqrt();
+  const Spread a = spread(standard, pooled), b = spread(chains, pooled);
+  std::printf("\n| sampler | CPU s / run | evaluations | surrogate evaluations | sd of means (post. sd) | "
+              "sd of log Z | mean log Z | var(means) x CPU s | var(log Z) x CPU s |\n|---|---|---|---|---|---|---|---|---|\n");
+  json out = {{"benchmark", "calibrate_vmr sweep"}, {"model", model}, {"particles", particles},
+              {"seeds", seeds}, {"waste_free", waste_free}};
+  for (const auto& [name, s] : {std::pair{"standard", a}, std::pair{"waste-free", b}}) {
+    std::printf("| %s | %.2f | %.0f | %.0f | %.4f | %.4f | %.4f | %.5f | %.5f |\n", name, s.cpu, s.evaluations,
+                s.surrogates, s.mean_sd, s.logz_sd, s.logz, s.mean_sd * s.mean_sd * s.cpu,
+                s.logz_sd * s.logz_sd * s.cpu);
+    out[name] = {{"cpu_s", s.cpu}, {"evaluations", s.evaluations}, {"surrogate_evaluations", s.surrogates},
+                 {"mean_sd_post_sd", s.mean_sd}, {"logz_sd", s.logz_sd}, {"logz", s.logz}};
+  }
+  std::printf("%s\n", out.dump().c_str());
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   int particles = 10000, scaling = 2000;
   bool skip_scaling = false;
+  int seeds = 0, waste_free = 10;
   std::string problem = "paper";
   std::string model = std::string(KESSEL_EXAMPLES) + "/0104_0001/model.json";
   for (int i = 1; i < argc; ++i) {
@@ -122,12 +204,19 @@ int main(int argc, char** argv) {
     else if (a == "--scaling-particles" && i + 1 < argc) scaling = std::atoi(argv[++i]);
     else if (a == "--model" && i + 1 < argc) model = argv[++i];
     else if (a == "--skip-scaling") skip_scaling = true;
+    else if (a == "--sweep" && i + 1 < argc) seeds = std::atoi(argv[++i]);
+    else if (a == "--waste-free" && i + 1 < argc) waste_free = std::atoi(argv[++i]);
     else if (a == "--problem" && i + 1 < argc && (std::string(argv[i + 1]) == "paper" || std::string(argv[i + 1]) == "rcr15"))
       problem = argv[++i];
     else {
-      std::fprintf(stderr, "usage: calibrate_vmr [--particles N] [--scaling-particles M] [--model FILE] [--skip-scaling] [--problem paper|rcr15]\n");
+      std::fprintf(stderr, "usage: calibrate_vmr [--particles N] [--scaling-particles M] [--model FILE] [--skip-scaling] [--problem paper|rcr15] [--waste-free P] [--sweep K]\n");
       return 2;
     }
+  }
+  if (seeds >= 2) {
+    std::printf("calibrate_vmr sweep: %s, problem %s, SNR 100, synthetic data, %d particles, seeds 1..%d, "
+                "standard vs waste-free P = %d\n\n", model.c_str(), problem.c_str(), particles, seeds, waste_free);
+    return sweep(model, problem, particles, seeds, waste_free);
   }
   std::printf("calibrate_vmr: %s, problem %s, SNR 100, synthetic data, seed 1\n\n", model.c_str(), problem.c_str());
   std::printf("| particles | threads | wall s | CPU s | evaluations | surrogate evaluations | CPU ms / eval | CPU ms / call | stages | converged |\n");

@@ -11,7 +11,13 @@
 //
 //   smc_gaussian [--seeds K] [--first-seed S] [--threads T] [--particles N] [--kernel K]
 //                [--mcmc-steps M] [--decorrelation D] [--final-decorrelation D]
-//                [--imh-inflation H] [--ess-target A] [--resampling R] [--verbose]
+//                [--imh-inflation H] [--ess-target A] [--resampling R] [--waste-free P]
+//                [--verbose]
+//
+// Accuracy per evaluation: the mean squared error (of the posterior means in units of the sd,
+// and of log Z) times the evaluations of a run, so that samplers of different cost compare
+// (lower is better). With --waste-free P the sd of each posterior mean is also estimated from the
+// final stage's chains (smc/diagnostics.hpp, chain_mean_variance) and set against the spread.
 
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
@@ -84,7 +90,7 @@ class GaussianLogLikelihood final : public kessel::smc::LogLikelihood {
                "smc_gaussian: %s\nusage: smc_gaussian [--seeds K] [--first-seed S] [--threads T] "
                "[--particles N] [--kernel rw|independent|mixture] [--mcmc-steps M] "
                "[--decorrelation D] [--final-decorrelation D] [--imh-inflation H] "
-               "[--ess-target A] [--resampling R] [--verbose]\n",
+               "[--ess-target A] [--resampling R] [--waste-free P] [--verbose]\n",
                why);
   std::exit(2);
 }
@@ -129,6 +135,8 @@ int main(int argc, char** argv) {
       options.imh_inflation = std::atof(value());
     } else if (arg == "--ess-target") {
       options.ess_target = std::atof(value());
+    } else if (arg == "--waste-free") {
+      options.waste_free = std::atoi(value());
     } else if (arg == "--kernel") {
       if (!kessel::smc::parse_kernel_type(value(), &options.kernel)) usage("unknown kernel");
     } else if (arg == "--resampling") {
@@ -165,7 +173,7 @@ int main(int argc, char** argv) {
 
   double sum_mean_err2 = 0.0, max_mean_err = 0.0, sum_sd_err2 = 0.0;
   std::vector<double> logz_err, seconds, overhead, evals, cpu, genealogy_logz_var;
-  std::vector<Eigen::VectorXd> means, genealogy_mean_var;
+  std::vector<Eigen::VectorXd> means, genealogy_mean_var, chain_mean_var;
   std::vector<int> eves;
   for (int k = 0; k < seeds; ++k) {
     options.seed = first_seed + static_cast<unsigned long>(k);
@@ -207,6 +215,10 @@ int main(int argc, char** argv) {
     for (int j = 0; j < kDim; ++j)
       gv[j] = kessel::smc::genealogy_mean_variance(cloud.eve, W, cloud.theta.row(j).transpose());
     genealogy_mean_var.push_back(gv);
+    Eigen::VectorXd cv(kDim);
+    for (int j = 0; j < kDim; ++j)
+      cv[j] = kessel::smc::chain_mean_variance(W, cloud.theta.row(j).transpose(), options.waste_free);
+    chain_mean_var.push_back(cv);
     seconds.push_back(wall);
     overhead.push_back(wall - result.state.likelihood_seconds());
     evals.push_back(static_cast<double>(result.state.evaluations()));
@@ -231,22 +243,36 @@ int main(int argc, char** argv) {
   // Genealogy against the spread over runs: sd of log Ẑ, and per coordinate the sd of the mean.
   double gen_logz = 0.0, mean_eves = 0.0;
   Eigen::VectorXd mean_of_means = Eigen::VectorXd::Zero(kDim), gen_mean = Eigen::VectorXd::Zero(kDim);
+  Eigen::VectorXd chain_mean = Eigen::VectorXd::Zero(kDim);
   for (int k = 0; k < seeds; ++k) {
     gen_logz += genealogy_logz_var[static_cast<std::size_t>(k)] / n;
     mean_eves += eves[static_cast<std::size_t>(k)] / n;
     mean_of_means += means[static_cast<std::size_t>(k)] / n;
     gen_mean += genealogy_mean_var[static_cast<std::size_t>(k)] / n;
+    chain_mean += chain_mean_var[static_cast<std::size_t>(k)] / n;
   }
   Eigen::VectorXd spread_mean = Eigen::VectorXd::Zero(kDim);
   for (int k = 0; k < seeds && seeds > 1; ++k)
     spread_mean += (means[static_cast<std::size_t>(k)] - mean_of_means).array().square().matrix() / (n - 1.0);
   const Eigen::ArrayXd mean_ratio = gen_mean.array().sqrt() / spread_mean.array().sqrt();
+  const Eigen::ArrayXd chain_ratio = chain_mean.array().sqrt() / spread_mean.array().sqrt();
   std::printf("\ngenealogy vs spread over the %d runs (%.0f distinct eves per run on average):\n"
               "  sd of log Z: genealogy %.4f (rms over runs), runs %.4f\n"
               "  sd of the posterior means, genealogy / runs per coordinate:", seeds, mean_eves,
               std::sqrt(gen_logz), logz_sd);
   for (int j = 0; j < kDim; ++j) std::printf(" %.2f", mean_ratio[j]);
   std::printf("\n");
+  if (options.waste_free > 0) {
+    std::printf("  sd of the posterior means, final chains / runs per coordinate:");
+    for (int j = 0; j < kDim; ++j) std::printf(" %.2f", chain_ratio[j]);
+    std::printf("\n");
+  }
+  // Accuracy per evaluation: mean squared error × evaluations per run.
+  const double mse_mean = sum_mean_err2 / (n * kDim);
+  double mse_logz = 0.0;
+  for (double e : logz_err) mse_logz += e * e / n;
+  std::printf("  MSE x evaluations: posterior means %.2f sd^2, log Z %.2f\n", mse_mean * mean_evals,
+              mse_logz * mean_evals);
   const double rms_sd = std::sqrt(sum_sd_err2 / (n * kDim));
   std::printf("\nRMS mean error %.4f sd (max %.4f), RMS sd rel. error %.4f, log Z bias %+.4f "
               "sd %.4f, %.0f evaluations/run\n"
@@ -264,8 +290,12 @@ int main(int argc, char** argv) {
   std::printf("{\"rms_mean_err_sigma\": %.6f, \"max_mean_err_sigma\": %.6f, \"rms_sd_rel_err\": "
               "%.6f, \"logz_bias\": %.6f, \"logz_sd\": %.6f, \"evals_per_run\": %.1f, "
               "\"seconds_per_run\": %.6f, \"overhead_seconds_per_run\": %.6f, \"seeds\": %d, "
-              "\"genealogy_logz_sd\": %.6f, \"genealogy_mean_sd_ratio\": %.4f, \"eves_per_run\": %.1f}\n",
+              "\"genealogy_logz_sd\": %.6f, \"genealogy_mean_sd_ratio\": %.4f, \"eves_per_run\": %.1f, "
+              "\"waste_free\": %d, \"chain_mean_sd_ratio\": %.4f, \"mse_mean_x_evals\": %.4f, "
+              "\"mse_logz_x_evals\": %.4f}\n",
               rms_mean, max_mean_err, rms_sd, bias, logz_sd, mean_evals, mean_seconds,
-              mean_overhead, seeds, std::sqrt(gen_logz), mean_ratio.mean(), mean_eves);
+              mean_overhead, seeds, std::sqrt(gen_logz), mean_ratio.mean(), mean_eves,
+              options.waste_free, options.waste_free > 0 ? chain_ratio.mean() : 0.0, mse_mean * mean_evals,
+              mse_logz * mean_evals);
   return 0;
 }

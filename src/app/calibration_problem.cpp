@@ -650,6 +650,16 @@ void read_sampler_options(const Reader& r, const json& sm, smc::SmcOptions& o) {
     else
       o.mcmc_steps = r.integer(m, "smc.mcmc_steps", 1);
   }
+  if (sm.contains("waste_free")) {
+    o.waste_free = r.integer(sm.at("waste_free"), "smc.waste_free", 0);
+    if (o.waste_free == 1) r.fail("smc.waste_free", "must be 0 (standard stages) or a chain length of at least 2");
+    if (o.waste_free > o.particles / 2)
+      r.fail("smc.waste_free", "a chain of " + std::to_string(o.waste_free) + " states leaves fewer than 2 chains in a run of " +
+                                   std::to_string(o.particles) + " particles");
+    if (o.waste_free > 0 && sm.contains("mcmc_steps"))
+      r.fail("smc.mcmc_steps", "does not apply to waste-free stages (smc.waste_free = " +
+                                   std::to_string(o.waste_free) + " makes P - 1 moves per stage)");
+  }
   if (sm.contains("seed")) o.seed = read_seed(r, sm.at("seed"));
 }
 
@@ -761,6 +771,7 @@ json resolved_config(const CalibrationConfig& cfg) {
             {"resampling", std::string(smc::to_string(o.resampling))},
             {"kernel", std::string(smc::to_string(o.kernel))},
             {"mcmc_steps", o.mcmc_steps == 0 ? json("adaptive") : json(o.mcmc_steps)},
+            {"waste_free", o.waste_free},
             {"seed", o.seed},
             {"coarse_grid", cfg.coarse_grid},
             {"surrogate_tempering", cfg.surrogate_tempering}}},

@@ -38,7 +38,7 @@ inline const std::set<std::string> kQuantityKeys = {"variable", "stat",  "value"
 inline const std::set<std::string> kSmcKeys = {
     "particles", "ess_target",  "resampling",         "kernel",   "mcmc_steps", "seed",
     "threads",   "coarse_grid", "delayed_acceptance", "two_grid", "surrogate_tempering",
-    "runs",      "particles_per_run"};
+    "runs",      "particles_per_run", "waste_free"};
 // The old names of smc.coarse_grid, still accepted (giving two that differ is an error).
 inline const std::vector<std::string> kCoarseGridAliases = {"delayed_acceptance", "two_grid"};
 

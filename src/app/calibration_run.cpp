@@ -419,7 +419,8 @@ CalibrationRunResult run_calibration(const WindkesselCalibration& problem,
   }
   io::PosteriorData out = posterior_data(problem, result.states);
   for (const auto& [key, value] : options.attributes) out.attributes[key] = value;
-  const bool multinomial = cfg.smc.resampling == smc::ResamplingScheme::kMultinomial;
+  // The genealogy's log Z variance is calibrated for standard stages with multinomial resampling only.
+  const bool multinomial = cfg.smc.resampling == smc::ResamplingScheme::kMultinomial && cfg.smc.waste_free == 0;
   diagnose(result.states, multinomial, out);
   summarize(problem, out, log);
   print_evidence(out, log);

@@ -21,7 +21,7 @@ constexpr char kMagic[8] = {'K', 'S', 'L', 'C', 'K', 'P', 'T', '1'};
 // 5: with the run's options (smc::SmcState::options, checked by smc::resume);
 // 6: several runs' states, each with the particles' eves, and the Student-t share of the
 // independent proposals (smc::KernelAdaptation::t_share)
-constexpr std::uint32_t kFormatVersion = 6;
+constexpr std::uint32_t kFormatVersion = 7;
 // Runs per checkpoint at most (smc.runs is bounded far below).
 constexpr std::uint32_t kMaxRuns = 4096;
 
@@ -88,7 +88,8 @@ void put_record(Writer& w, const smc::StageRecord& r) {
 
 void put_options(Writer& w, const smc::SmcOptions& o) {
   for (int x : {o.particles, static_cast<int>(o.resampling), static_cast<int>(o.kernel), o.mcmc_steps,
-                o.min_mcmc_steps, o.max_mcmc_steps, o.surrogate_tempering ? 1 : 0, o.threads, o.max_stages})
+                o.min_mcmc_steps, o.max_mcmc_steps, o.surrogate_tempering ? 1 : 0, o.threads, o.max_stages,
+                o.waste_free})
     w.put<std::int32_t>(x);
   for (double x : {o.ess_target, o.resample_threshold, o.decorrelation_target, o.final_decorrelation_target,
                    o.rw_target_acceptance, o.imh_inflation, o.min_kernel_share})
@@ -100,7 +101,7 @@ smc::SmcOptions get_options(Reader& in) {
   smc::SmcOptions o;
   int resampling = 0, kernel = 0, tempering = 0;
   for (int* x : {&o.particles, &resampling, &kernel, &o.mcmc_steps, &o.min_mcmc_steps, &o.max_mcmc_steps,
-                 &tempering, &o.threads, &o.max_stages})
+                 &tempering, &o.threads, &o.max_stages, &o.waste_free})
     *x = in.get<std::int32_t>();
   o.resampling = static_cast<smc::ResamplingScheme>(resampling);
   o.kernel = static_cast<smc::KernelType>(kernel);

@@ -3,7 +3,7 @@
 // binary file, so that a run killed or stopped at any point resumes bit for bit (smc::resume).
 //
 // Layout (little-endian, doubles as IEEE-754 bit patterns, so nothing is rounded):
-//   "KSLCKPT1" · u32 format version (6) · u64 identity · u32 number of runs · per run the
+//   "KSLCKPT1" · u32 format version (7) · u64 identity · u32 number of runs · per run the
 //   state's fields (with the particles' payloads and eves, and the run's options) · u64 FNV-1a
 //   of all preceding bytes.
 // Several runs: the states of smc::run_independent's runs, in run order (finished, current and

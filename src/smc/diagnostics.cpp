@@ -216,6 +216,14 @@ double genealogy_mean_variance(const std::vector<int>& eve, const Eigen::Ref<con
   return v;
 }
 
+double chain_mean_variance(const Eigen::Ref<const Eigen::VectorXd>& W,
+                           const Eigen::Ref<const Eigen::VectorXd>& phi, int chain_length) {
+  if (chain_length < 1) return kNaN;
+  std::vector<int> chain(static_cast<std::size_t>(W.size()));
+  for (std::size_t i = 0; i < chain.size(); ++i) chain[i] = static_cast<int>(i) / chain_length;
+  return genealogy_mean_variance(chain, W, phi);
+}
+
 namespace {
 
 // Run k's distance from the mean of the other runs in `in` (indices into log_z), in standard errors.

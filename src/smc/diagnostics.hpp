@@ -66,6 +66,12 @@ double genealogy_log_evidence_variance(const std::vector<int>& eve,
 // var(Σ W_i φ_i) from the genealogy (above), φ_i = phi[i].
 double genealogy_mean_variance(const std::vector<int>& eve, const Eigen::Ref<const Eigen::VectorXd>& W,
                                const Eigen::Ref<const Eigen::VectorXd>& phi);
+// Waste-free SMC (options.hpp, waste_free = P): var(Σ W_i φ_i) with the final cloud's chains
+// (particles jP … jP + P − 1) as independent blocks, Σ_j (Σ_{i∈j} W_i (φ_i − φ̄))² — the
+// genealogy estimate with the chains as eves; it counts the correlation along each chain,
+// not what the chains' starts share through earlier stages. NaN if P < 1 or sizes differ.
+double chain_mean_variance(const Eigen::Ref<const Eigen::VectorXd>& W,
+                           const Eigen::Ref<const Eigen::VectorXd>& phi, int chain_length);
 
 struct EvidenceOutlier {
   int run = 0;

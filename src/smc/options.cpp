@@ -46,6 +46,9 @@ bool SmcOptions::validate(std::string* why) const {
     return fail("resample_threshold", resample_threshold,
                 "must be at least ess_target, or a stage could start below its own ESS target");
   }
+  if (waste_free != 0 && !(waste_free >= 2 && waste_free <= particles / 2)) {
+    return fail("waste_free", waste_free, "must be 0 (standard SMC) or a chain length in [2, particles/2]");
+  }
   if (mcmc_steps < 0) return fail("mcmc_steps", mcmc_steps, "must be 0 (adaptive) or positive");
   if (!(finite(decorrelation_target) && decorrelation_target > 0.0)) {
     return fail("decorrelation_target", decorrelation_target, "must be positive and finite");

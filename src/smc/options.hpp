@@ -44,6 +44,13 @@ struct SmcOptions {
   ResamplingScheme resampling = ResamplingScheme::kSystematic;
   KernelType kernel = KernelType::kMixture;
 
+  // Waste-free SMC (Dau & Chopin 2022, JRSS-B 84:114): P = waste_free ≥ 2 resamples
+  // M = ⌈N/P⌉ particles at every stage and runs each for P − 1 MCMC moves, keeping every state
+  // (chain j's states are particles jP … jP + P − 1; the last chain is cut at N): the next cloud
+  // is the N states, equally weighted. Every stage then makes P − 1 moves of M particles, and the
+  // adaptive-move fields below and resample_threshold do not apply. 0 = the standard stage:
+  // resample N, then mcmc_steps moves of all N.
+  int waste_free = 0;
   // MCMC moves per stage: 0 = adaptive, > 0 = exactly that many (the peer uses 2).
   int mcmc_steps = 0;
   // Adaptive moves: after each move the stage's decorrelation D = Σ_moves mean_i J_i is updated,

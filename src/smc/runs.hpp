@@ -4,9 +4,17 @@
 // options.particles particles and the seed run_seed(options.seed, k): run 0 keeps the seed, so
 // one run is the plain run, and every run is reproducible on its own.
 //
-// The runs go one after the other, each with all of options.threads: a batch of one run holds
-// N proposals, which keeps the threads busy (the mean thread utilization is in the
-// calibration's summary), and a run is a unit a checkpoint can hold.
+// The runs go together, one thread each, and their likelihood batches are joined: a run's batch
+// call waits until every unfinished run has one, then they are evaluated as one batch per kind
+// (ℓ, the surrogate ℓ̃; with the same payload shapes), with options.threads OpenMP threads — so
+// a batch holds all runs' proposals (K·N prior draws, K·M proposals of a move) and the
+// likelihood sees one batch at a time, as from a single run. Which batches meet depends only on
+// the runs' sequences of calls, and every evaluation is a function of its θ (likelihood.hpp), so
+// every run's result is the one it has alone, bit for bit (tested). A merged call carries the
+// first request's stage and move. The callbacks are called one at a time: the stage callback
+// after every completed stage of any run, with each run's last completed state; when it returns
+// false, every run stops at its next stage boundary. A run that ends without converging leaves
+// the others to finish; the result names the first such run (by index).
 //
 // Resuming: `start` holds a state per run (from the stage callback): a finished run is kept as it
 // is, a started one resumed, an empty one (stage −1) run from the beginning.
@@ -24,10 +32,11 @@ namespace kessel::smc {
 std::uint64_t run_seed(std::uint64_t seed, int k);
 
 struct RunsCallbacks {
-  // After every completed stage of run `run`.
+  // After every completed stage of run `run` (one call at a time, runs interleaved).
   std::function<void(int run, const StageRecord&)> progress;
-  // After every completed stage of any run, with every run's state (finished, current, and empty
-  // ones not yet started). Returning false stops with SmcStatus::kStopped.
+  // After every completed stage of any run, with every run's last completed state (finished ones,
+  // and empty ones, stage −1, not yet past their prior draws). Returning false stops every run at
+  // its next stage boundary, with SmcStatus::kStopped.
   std::function<bool(const std::vector<const SmcState*>&)> stage;
 };
 

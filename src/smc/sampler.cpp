@@ -72,19 +72,16 @@ double adapted_t_share(double share, const MoveStats& s, double min_share, doubl
 
 // Multifidelity tempering's first phase (β = 0): ℓ̃ as the likelihood, and ℓ where ℓ̃ fails (the
 // surrogate is defined as ℓ there, mcmc.hpp), reached the way the moves reach it (through the
-// failed surrogate's handoff), so that ℓ is one function of θ; counts the calls of ℓ.
+// failed surrogate's handoff), so that ℓ is one function of θ; counts the calls of ℓ. A batch is
+// one batch of ℓ̃, then one of ℓ for the columns where ℓ̃ failed, both through evaluate_batch.
 class SurrogateTarget final : public LogLikelihood {
  public:
-  SurrogateTarget(const LogLikelihood& full, const LogLikelihood& surrogate, int threads)
-      : full_(full),
-        surrogate_(surrogate),
-        handoff_(static_cast<std::size_t>(threads),
-                 std::vector<double>(static_cast<std::size_t>(surrogate.handoff_size()))) {}
+  SurrogateTarget(const LogLikelihood& full, const LogLikelihood& surrogate)
+      : full_(full), surrogate_(surrogate) {}
   double evaluate(const double* theta, int d, int thread_id) const override {
-    std::vector<double>& h = handoff_[static_cast<std::size_t>(thread_id)];
+    std::vector<double> h(static_cast<std::size_t>(surrogate_.handoff_size()), 0.0);
     double* handoff = h.empty() ? nullptr : h.data();
     double v = -std::numeric_limits<double>::infinity();
-    std::fill(h.begin(), h.end(), 0.0);  // what an ℓ̃ that writes nothing leaves: no handoff
     try {
       v = surrogate_.evaluate_with_payload(theta, d, thread_id, handoff, nullptr);
     } catch (...) {  // a throwing ℓ̃ is a failed one; it leaves no handoff (zeros, as evaluate_batch)
@@ -94,12 +91,35 @@ class SurrogateTarget final : public LogLikelihood {
     ++full_calls_;
     return full_.evaluate_with_payload(theta, d, thread_id, nullptr, handoff);
   }
+  void evaluate_batch(const Eigen::Ref<const Eigen::MatrixXd>& theta, Eigen::Ref<Eigen::VectorXd> loglik,
+                      const BatchContext& ctx) const override {
+    const Eigen::Index n = theta.cols();
+    Eigen::MatrixXd handoff = Eigen::MatrixXd::Zero(surrogate_.handoff_size(), n);  // zeros = none
+    BatchContext first{ctx.stage, ctx.move, ctx.threads};
+    if (handoff.rows() > 0) first.payloads.out = &handoff;
+    surrogate_.evaluate_batch(theta, loglik, first);
+    std::vector<Eigen::Index> failed;
+    for (Eigen::Index j = 0; j < n; ++j)
+      if (!std::isfinite(loglik[j])) failed.push_back(j);
+    if (failed.empty()) return;
+    const auto m = static_cast<Eigen::Index>(failed.size());
+    Eigen::MatrixXd theta_f(theta.rows(), m), handoff_f(handoff.rows(), m);
+    for (Eigen::Index k = 0; k < m; ++k) {
+      theta_f.col(k) = theta.col(failed[static_cast<std::size_t>(k)]);
+      handoff_f.col(k) = handoff.col(failed[static_cast<std::size_t>(k)]);
+    }
+    BatchContext second{ctx.stage, ctx.move, ctx.threads};
+    if (handoff.rows() > 0) second.payloads.handoff = &handoff_f;
+    Eigen::VectorXd values(m);
+    full_.evaluate_batch(theta_f, values, second);
+    full_calls_ += m;
+    for (Eigen::Index k = 0; k < m; ++k) loglik[failed[static_cast<std::size_t>(k)]] = values[k];
+  }
   long full_calls() const { return full_calls_; }
 
  private:
   const LogLikelihood& full_;
   const LogLikelihood& surrogate_;
-  mutable std::vector<std::vector<double>> handoff_;  // per thread
   mutable std::atomic<long> full_calls_{0};
 };
 
@@ -117,12 +137,14 @@ class Engine {
         surrogate_(loglik.surrogate()),
         threads_(resolve_threads(options.threads)),
         multifidelity_(options.surrogate_tempering && surrogate_ != nullptr),
-        rejuvenator_(prior, loglik, n_, threads_),
+        chains_(options.waste_free > 0 ? (n_ + options.waste_free - 1) / options.waste_free : 0),
+        rejuvenator_(prior, loglik, chains_ > 0 ? chains_ : n_, threads_),
         W_(n_),
         W_next_(n_) {
     if (multifidelity_) {
-      surrogate_target_ = std::make_unique<SurrogateTarget>(loglik, *surrogate_, threads_);
-      surrogate_rejuvenator_ = std::make_unique<Rejuvenator>(prior, *surrogate_target_, n_, threads_);
+      surrogate_target_ = std::make_unique<SurrogateTarget>(loglik, *surrogate_);
+      surrogate_rejuvenator_ =
+          std::make_unique<Rejuvenator>(prior, *surrogate_target_, chains_ > 0 ? chains_ : n_, threads_);
     }
   }
 
@@ -359,6 +381,127 @@ class Engine {
     return true;
   }
 
+  // Standard resampling (sampler.hpp, step 4): N offspring of the weighted cloud, in place;
+  // returns the offspring beyond the first of their ancestor.
+  int resample_cloud(SmcState& state, int s) {
+    ParticleCloud& c = state.particles;
+    Rng rng(state.seed, StreamPurpose::kResample, static_cast<std::uint64_t>(s), 0, 0);
+    resample_offspring(options_.resampling, W_, n_, rng, counts_);
+    offspring_to_ancestors(counts_, ancestors_);
+    const int duplicates =
+        n_ - static_cast<int>(std::count_if(counts_.begin(), counts_.end(), [](int k) { return k > 0; }));
+    ParticleCloud& next = spare_;
+    next.resize(d_, n_, p_);
+    detail::with_dimension(d_, [&](auto dim) {
+      for (int i = 0; i < n_; ++i) {
+        const int a = ancestors_[static_cast<std::size_t>(i)];
+        detail::copy_coordinates<decltype(dim)::value>(c.theta.col(a).data(),
+                                                       next.theta.col(i).data(), d_);
+        next.log_likelihood[i] = c.log_likelihood[a];
+        next.log_prior[i] = c.log_prior[a];
+        next.surrogate_log_likelihood[i] = c.surrogate_log_likelihood[a];
+      }
+    });
+    for (int i = 0; i < n_ && p_ > 0; ++i) next.payload.col(i) = c.payload.col(ancestors_[static_cast<std::size_t>(i)]);
+    next.eve.clear();  // the eves of a state that has them (cloud.hpp)
+    for (int i = 0; i < n_ && c.eve.size() == static_cast<std::size_t>(n_); ++i)
+      next.eve.push_back(c.eve[static_cast<std::size_t>(ancestors_[static_cast<std::size_t>(i)])]);
+    next.log_weight.setZero();
+    std::swap(c, next);
+    return duplicates;
+  }
+
+  // Particle a of `from` into slot i of `to`: every per-particle array (the eve if both have them).
+  void copy_particle(const ParticleCloud& from, int a, ParticleCloud& to, int i) const {
+    to.theta.col(i) = from.theta.col(a);
+    to.log_likelihood[i] = from.log_likelihood[a];
+    to.log_prior[i] = from.log_prior[a];
+    to.surrogate_log_likelihood[i] = from.surrogate_log_likelihood[a];
+    if (p_ > 0) to.payload.col(i) = from.payload.col(a);
+    if (!to.eve.empty() && !from.eve.empty()) to.eve[static_cast<std::size_t>(i)] = from.eve[static_cast<std::size_t>(a)];
+  }
+
+  // Waste-free resampling (options.hpp, waste_free): M = ⌈N/P⌉ chain starts drawn from the
+  // weighted cloud by the run's scheme, into chain_cloud_; they are the chains' first states.
+  void start_chains(SmcState& state, int s) {
+    ParticleCloud& c = state.particles;
+    Rng rng(state.seed, StreamPurpose::kResample, static_cast<std::uint64_t>(s), 0, 0);
+    resample_offspring(options_.resampling, W_, chains_, rng, counts_);
+    offspring_to_ancestors(counts_, ancestors_);
+    chain_cloud_.resize(d_, chains_, p_);
+    if (c.eve.size() != static_cast<std::size_t>(n_)) chain_cloud_.eve.clear();
+    for (int j = 0; j < chains_; ++j) copy_particle(c, ancestors_[static_cast<std::size_t>(j)], chain_cloud_, j);
+    chain_cloud_.log_weight.setZero();
+    keep_chain_states(c, 0);
+  }
+
+  // Slots jP + step of the cloud ← the chains' current states; the last chain is cut at N.
+  void keep_chain_states(ParticleCloud& c, int step) const {
+    for (int j = 0; j < chains_; ++j) {
+      const long i = static_cast<long>(j) * options_.waste_free + step;
+      if (i < n_) copy_particle(chain_cloud_, j, c, static_cast<int>(i));
+    }
+  }
+
+  // One move of every particle of `cloud` (rejuvenator's), then the kernels' adaptation
+  // (options.hpp: random-walk scale, mixture and Student-t shares).
+  MoveStats move_once(Rejuvenator& rejuvenator, ParticleCloud& cloud, SmcState& state, int s, int move,
+                      double cost, BatchTally& tally, BatchTally& surrogate_tally, StageRecord& record) {
+    KernelAdaptation& adapt = state.adaptation;
+    if (!(adapt.rw_scale > 0.0)) adapt.rw_scale = 2.38 / std::sqrt(static_cast<double>(d_));
+    double share = adapt.imh_share;
+    if (options_.kernel == KernelType::kRandomWalk) share = 0.0;
+    if (options_.kernel == KernelType::kIndependent) share = 1.0;
+    record.rw_scale = adapt.rw_scale;
+    const MoveStats m = rejuvenator.move(cloud, state.zeta, share, adapt.rw_scale, state.seed, s, move,
+                                         tally, surrogate_tally, state.beta,
+                                         options_.kernel == KernelType::kMixture ? adapt.t_share : 0.0);
+    if (m.proposals_rw > 0) {
+      adapt.rw_scale = adapted_rw_scale(adapt.rw_scale, static_cast<double>(m.accepted_rw) / m.proposals_rw,
+                                        options_.rw_target_acceptance);
+    }
+    if (options_.kernel == KernelType::kMixture) {
+      adapt.imh_share = adapted_imh_share(adapt.imh_share, m, options_.min_kernel_share, cost);
+      adapt.t_share = adapted_t_share(adapt.t_share, m, options_.min_kernel_share, cost);
+    }
+    return m;
+  }
+
+  // Step 5, standard: moves of the whole cloud until the stage's decorrelation target (or
+  // exactly mcmc_steps); returns the moves made, their sums in *total, D in *decorrelation.
+  int standard_moves(Rejuvenator& rejuvenator, SmcState& state, int s, double target, double cost,
+                     BatchTally& tally, BatchTally& surrogate_tally, StageRecord& record,
+                     MoveStats* total, double* decorrelation) {
+    int moves = 0;
+    for (;;) {
+      const MoveStats m = move_once(rejuvenator, state.particles, state, s, moves, cost, tally,
+                                    surrogate_tally, record);
+      ++moves;
+      *total += m;
+      *decorrelation += (m.jump_rw + m.jump_imh) / n_;
+      const bool done = options_.mcmc_steps > 0
+                            ? moves >= options_.mcmc_steps
+                            : moves >= options_.max_mcmc_steps ||
+                                  (moves >= options_.min_mcmc_steps && *decorrelation >= target);
+      if (done) return moves;
+    }
+  }
+
+  // Step 5, waste-free: P − 1 moves of the M chains, every state kept in the cloud.
+  int waste_free_moves(Rejuvenator& rejuvenator, SmcState& state, int s, double cost, BatchTally& tally,
+                       BatchTally& surrogate_tally, StageRecord& record, MoveStats* total,
+                       double* decorrelation) {
+    const int moves = options_.waste_free - 1;
+    for (int k = 0; k < moves; ++k) {
+      const MoveStats m = move_once(rejuvenator, chain_cloud_, state, s, k, cost, tally, surrogate_tally, record);
+      *total += m;
+      *decorrelation += (m.jump_rw + m.jump_imh) / chains_;
+      keep_chain_states(state.particles, k + 1);
+    }
+    state.particles.log_weight.setZero();
+    return moves;
+  }
+
   bool advance(SmcState& state, StageRecord& record) {
     const auto start = Clock::now();
     const int s = state.stage + 1;
@@ -370,89 +513,51 @@ class Engine {
     // 1. Tempering and reweighting.
     const double beta_before = state.beta;
     if (!reweight(state, record, tally, surrogate_tally)) return false;
-    const double zeta = state.zeta;
 
-    // 2.–3. Proposal geometry from the weighted cloud, then resampling.
+    // 2.–4. Proposal geometry from the weighted cloud, then resampling (waste-free: the chain
+    // starts).
     const CloudMoments moments = cloud_moments(c.theta, W_);
     int duplicates = 0;  // offspring beyond the first of their ancestor
-    if (record.ess < options_.resample_threshold * n_) {
-      Rng rng(state.seed, StreamPurpose::kResample, static_cast<std::uint64_t>(s), 0, 0);
-      resample_offspring(options_.resampling, W_, n_, rng, counts_);
-      offspring_to_ancestors(counts_, ancestors_);
-      duplicates = n_ - static_cast<int>(std::count_if(counts_.begin(), counts_.end(), [](int k) { return k > 0; }));
-      ParticleCloud& next = spare_;
-      next.resize(d_, n_, p_);
-      detail::with_dimension(d_, [&](auto dim) {
-        for (int i = 0; i < n_; ++i) {
-          const int a = ancestors_[static_cast<std::size_t>(i)];
-          detail::copy_coordinates<decltype(dim)::value>(c.theta.col(a).data(),
-                                                         next.theta.col(i).data(), d_);
-          next.log_likelihood[i] = c.log_likelihood[a];
-          next.log_prior[i] = c.log_prior[a];
-          next.surrogate_log_likelihood[i] = c.surrogate_log_likelihood[a];
-        }
-      });
-      for (int i = 0; i < n_ && p_ > 0; ++i) next.payload.col(i) = c.payload.col(ancestors_[static_cast<std::size_t>(i)]);
-      next.eve.clear();  // the eves of a state that has them (cloud.hpp)
-      for (int i = 0; i < n_ && c.eve.size() == static_cast<std::size_t>(n_); ++i)
-        next.eve.push_back(c.eve[static_cast<std::size_t>(ancestors_[static_cast<std::size_t>(i)])]);
-      next.log_weight.setZero();
-      std::swap(c, next);
+    if (chains_ > 0) {
+      start_chains(state, s);
+      record.resampled = true;
+    } else if (record.ess < options_.resample_threshold * n_) {
+      duplicates = resample_cloud(state, s);
       record.resampled = true;
     }
 
-    // 4. Rejuvenation: while β = 0 on ℓ̃ alone, else with delayed acceptance at β.
+    // 5. Rejuvenation: while β = 0 on ℓ̃ alone, else with delayed acceptance at β.
     const bool on_surrogate = surrogate_phase(state);
     Rejuvenator& rejuvenator = on_surrogate ? *surrogate_rejuvenator_ : rejuvenator_;
-    rejuvenator.begin_stage(c, moments, options_.imh_inflation);
-    KernelAdaptation& adapt = state.adaptation;
-    if (!(adapt.rw_scale > 0.0)) adapt.rw_scale = 2.38 / std::sqrt(static_cast<double>(d_));
+    rejuvenator.begin_stage(chains_ > 0 ? chain_cloud_ : c, moments, options_.imh_inflation);
     const double target = final_moves(state, on_surrogate, duplicates, beta_before)
                               ? options_.final_decorrelation_target
                               : options_.decorrelation_target;
     const double cost = surrogate_ != nullptr && !on_surrogate ? loglik_.surrogate_cost() : 0.0;
     MoveStats total;
     double decorrelation = 0.0;
-    int moves = 0;
-    for (;;) {
-      double share = adapt.imh_share;
-      if (options_.kernel == KernelType::kRandomWalk) share = 0.0;
-      if (options_.kernel == KernelType::kIndependent) share = 1.0;
-      record.rw_scale = adapt.rw_scale;
-      const MoveStats m = rejuvenator.move(c, zeta, share, adapt.rw_scale, state.seed, s, moves,
-                                           tally, surrogate_tally, state.beta,
-                                           options_.kernel == KernelType::kMixture ? adapt.t_share : 0.0);
-      ++moves;
-      total += m;
-      decorrelation += (m.jump_rw + m.jump_imh) / n_;
-      if (m.proposals_rw > 0) {
-        adapt.rw_scale = adapted_rw_scale(
-            adapt.rw_scale, static_cast<double>(m.accepted_rw) / m.proposals_rw,
-            options_.rw_target_acceptance);
-      }
-      if (options_.kernel == KernelType::kMixture) {
-        adapt.imh_share = adapted_imh_share(adapt.imh_share, m, options_.min_kernel_share, cost);
-        adapt.t_share = adapted_t_share(adapt.t_share, m, options_.min_kernel_share, cost);
-      }
-      const bool done = options_.mcmc_steps > 0
-                            ? moves >= options_.mcmc_steps
-                            : moves >= options_.max_mcmc_steps ||
-                                  (moves >= options_.min_mcmc_steps && decorrelation >= target);
-      if (done) break;
-    }
+    const int moves = chains_ > 0 ? waste_free_moves(rejuvenator, state, s, cost, tally, surrogate_tally,
+                                                     record, &total, &decorrelation)
+                                  : standard_moves(rejuvenator, state, s, target, cost, tally,
+                                                   surrogate_tally, record, &total, &decorrelation);
     if (on_surrogate) {  // the moves' calls were of ℓ̃ (and of ℓ where it failed)
       surrogate_tally.evaluations += tally.evaluations;
       tally.evaluations = surrogate_target_->full_calls() - full_before;
     }
+    finish_record(total, moves, decorrelation, tally, surrogate_tally, record);
+    state.stage = s;
+    record.seconds = seconds_since(start);
+    return true;
+  }
 
+  static void finish_record(const MoveStats& total, int moves, double decorrelation, const BatchTally& tally,
+                            const BatchTally& surrogate_tally, StageRecord& record) {
+    auto ratio = [](long a, long b) { return b > 0 ? static_cast<double>(a) / b : 0.0; };
     record.mcmc_steps = moves;
     record.decorrelation = decorrelation;
     record.acceptance_rate = static_cast<double>(total.accepted()) / total.proposals();
-    record.rw_acceptance =
-        total.proposals_rw > 0 ? static_cast<double>(total.accepted_rw) / total.proposals_rw : 0.0;
-    record.imh_acceptance = total.proposals_imh > 0
-                                ? static_cast<double>(total.accepted_imh) / total.proposals_imh
-                                : 0.0;
+    record.rw_acceptance = ratio(total.accepted_rw, total.proposals_rw);
+    record.imh_acceptance = ratio(total.accepted_imh, total.proposals_imh);
     record.imh_share = static_cast<double>(total.proposals_imh) / total.proposals();
     record.evaluations = tally.evaluations;
     record.failed_evaluations = tally.failed;
@@ -460,9 +565,6 @@ class Engine {
     record.surrogate_evaluations = surrogate_tally.evaluations;
     record.screened = total.screened;
     record.likelihood_seconds = tally.seconds + surrogate_tally.seconds;
-    state.stage = s;
-    record.seconds = seconds_since(start);
-    return true;
   }
 
   const Prior& prior_;
@@ -475,7 +577,9 @@ class Engine {
   const LogLikelihood* surrogate_;  // delayed acceptance's ℓ̃, or null
   int threads_;
   bool multifidelity_;  // SmcOptions::surrogate_tempering with a surrogate
-  Rejuvenator rejuvenator_;
+  int chains_;          // waste-free: M = ⌈N/P⌉ chains per stage; 0 = standard stages
+  ParticleCloud chain_cloud_;  // waste-free: the M chains' current states
+  Rejuvenator rejuvenator_;    // moves N particles, or the M chains
   std::unique_ptr<SurrogateTarget> surrogate_target_;       // multifidelity: ℓ̃ as the likelihood
   std::unique_ptr<Rejuvenator> surrogate_rejuvenator_;      // ... and its moves (β = 0)
   Eigen::VectorXd gap_;     // ℓ − ℓ̃ per particle (β stages)
@@ -519,6 +623,7 @@ std::string path_option_mismatch(const SmcOptions& was, const SmcOptions& now) {
   differ("resample_threshold", was.resample_threshold, now.resample_threshold);
   differ("resampling", to_string(was.resampling), to_string(now.resampling));
   differ("kernel", to_string(was.kernel), to_string(now.kernel));
+  differ("waste_free", was.waste_free, now.waste_free);
   differ("mcmc_steps", was.mcmc_steps, now.mcmc_steps);
   differ("decorrelation_target", was.decorrelation_target, now.decorrelation_target);
   differ("final_decorrelation_target", was.final_decorrelation_target, now.final_decorrelation_target);

@@ -133,6 +133,32 @@ assert "log_evidence" in root.attrs and "config" in root.attrs
   CHECK(std::system(cmd.c_str()) == 0);
 }
 
+// Waste-free stages (smc.waste_free): the same bytes on 1 and 2 threads, the truth covered, and
+// the resolved config records the chain length.
+TEST_CASE("calibrate with waste-free stages: reproducible for any thread count, the truth covered") {
+  const fs::path dir = scratch_dir("waste_free");
+  json c = small_config(dir / "one.h5");
+  c["smc"]["waste_free"] = 10;
+  write(dir / "one.json", c);
+  REQUIRE(run(dir / "one.json", "--threads 1") == 0);
+  fs::rename(dir / "one.h5", dir / "a.h5");
+  REQUIRE(run(dir / "one.json", "--threads 2") == 0);
+  CHECK(slurp(dir / "a.h5") == slurp(dir / "one.h5"));
+  const fs::path script = dir / "check.py";
+  std::ofstream(script) << R"(import sys, json, math, xarray as xr
+p = sys.argv[1]
+th = xr.open_dataset(p, group="posterior", engine="h5netcdf").theta.values.ravel()
+assert abs(th.mean() - math.log(2000.0)) < 3 * th.std() + 1e-3, (th.mean(), th.std())
+stages = xr.open_dataset(p, group="smc_stages", engine="h5netcdf")
+steps = stages.mcmc_steps.values[:, 1:].ravel()
+assert set(steps[steps == steps].tolist()) == {9.0}, steps  # P - 1 moves at every stage
+cfg = json.loads(xr.open_dataset(p, engine="h5netcdf").attrs["config"])
+assert cfg["smc"]["waste_free"] == 10, cfg["smc"]
+)";
+  const std::string cmd = "/usr/bin/python3 " + script.string() + " " + (dir / "one.h5").string();
+  CHECK(std::system(cmd.c_str()) == 0);
+}
+
 TEST_CASE("calibrate refuses bad configs with exit code 2 and writes nothing") {
   const fs::path dir = scratch_dir("bad");
   struct Case {
@@ -149,7 +175,30 @@ TEST_CASE("calibrate refuses bad configs with exit code 2 and writes nothing") {
       {"bad prior", [](json& c) { c["parameters"]["prior"] = {{"lower", 3.0}, {"upper", 2.0}}; },
        "parameters.prior"},
       {"snr", [](json& c) { c["observations"]["snr"] = 0; }, "observations.snr"},
-      {"warm_start (removed)", [](json& c) { c["smc"]["warm_start"] = true; }, "smc.warm_start"},
+      {"warm_start (not a key)", [](json& c) { c["smc"]["warm_start"] = true; }, "smc.warm_start"},
+      {"runs 0", [](json& c) { c["smc"]["runs"] = 0; }, "smc.runs"},
+      {"runs 65", [](json& c) { c["smc"]["runs"] = 65; }, "smc.runs: must be at most 64"},
+      {"runs 2.5", [](json& c) { c["smc"]["runs"] = 2.5; }, "smc.runs"},
+      {"particles and particles_per_run",
+       [](json& c) { c["smc"]["particles_per_run"] = 100; }, "smc.particles_per_run: give smc.particles"},
+      {"particles_per_run huge",
+       [](json& c) {
+         c["smc"].erase("particles");
+         c["smc"]["particles_per_run"] = 1000000000;
+       },
+       "smc.particles_per_run: times smc.runs"},
+      {"fewer than 2 particles a run", [](json& c) { c["smc"]["particles"] = 7; }, "leave fewer than 2"},
+      {"waste_free 1", [](json& c) { c["smc"]["waste_free"] = 1; }, "smc.waste_free"},
+      {"waste_free text", [](json& c) { c["smc"]["waste_free"] = "yes"; }, "smc.waste_free"},
+      {"waste_free 2.5", [](json& c) { c["smc"]["waste_free"] = 2.5; }, "smc.waste_free"},
+      {"waste_free longer than half a run", [](json& c) { c["smc"]["waste_free"] = 51; },
+       "smc.waste_free: a chain of 51 states leaves fewer than 2 chains in a run of 100 particles"},
+      {"waste_free with mcmc_steps",
+       [](json& c) {
+         c["smc"]["waste_free"] = 10;
+         c["smc"]["mcmc_steps"] = 2;
+       },
+       "smc.mcmc_steps: does not apply to waste-free stages"},
       {"delayed_acceptance 1", [](json& c) { c["smc"]["delayed_acceptance"] = 1; }, "smc.delayed_acceptance"},
       {"delayed_acceptance text", [](json& c) { c["smc"]["delayed_acceptance"] = "yes"; },
        "smc.delayed_acceptance"},

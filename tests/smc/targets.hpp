@@ -3,8 +3,12 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
+#include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <limits>
+#include <utility>
+#include <vector>
 
 #include "smc/likelihood.hpp"
 #include "smc/prior.hpp"
@@ -68,5 +72,94 @@ struct FailingHalf final : LogLikelihood {
     return -std::log(2.0 * M_PI) - 0.5 * (theta[0] * theta[0] + theta[1] * theta[1]);
   }
 };
+
+
+// Gaussian5 with a surrogate for delayed acceptance: `kind` 0 the exact ℓ (ℓ̃ = ℓ), 1 a
+// deliberately wrong one (mean shifted by half an sd, sds inflated by 30 %, offset 3), 2 that
+// wrong one failing (NaN) for θ₀ > 0.5.
+struct Surrogate5 final : LogLikelihood {
+  const Gaussian5& exact;
+  int kind;
+  mutable std::atomic<long> calls{0};
+  Surrogate5(const Gaussian5& g, int k) : exact(g), kind(k) {}
+  double evaluate(const double* theta, int d, int t) const override {
+    ++calls;
+    if (kind == 0) return exact.evaluate(theta, d, t);
+    if (kind == 2 && theta[0] > 0.5) return std::numeric_limits<double>::quiet_NaN();
+    const Eigen::Map<const Eigen::VectorXd> x(theta, d);
+    return 3.0 + exact.log_norm -
+           0.5 * (exact.inv_chol * (x - exact.mu - 0.5 * exact.sd)).squaredNorm() / (1.3 * 1.3);
+  }
+};
+
+struct DelayedGaussian5 final : LogLikelihood {
+  Gaussian5 base;
+  Surrogate5 approx;
+  mutable std::atomic<long> calls{0};
+  // Batches of ℓ outside the moves (move −1): (stage, columns), in call order.
+  mutable std::vector<std::pair<int, long>> unmoved_batches;
+  explicit DelayedGaussian5(int kind) : approx(base, kind) {}
+  double evaluate(const double* theta, int d, int t) const override {
+    ++calls;
+    return base.evaluate(theta, d, t);
+  }
+  void evaluate_batch(const Eigen::Ref<const Eigen::MatrixXd>& theta, Eigen::Ref<Eigen::VectorXd> loglik,
+                      const BatchContext& ctx) const override {
+    if (ctx.move < 0) unmoved_batches.emplace_back(ctx.stage, static_cast<long>(theta.cols()));
+    LogLikelihood::evaluate_batch(theta, loglik, ctx);
+  }
+  const LogLikelihood* surrogate() const override { return &approx; }
+  double surrogate_cost() const override { return 0.1; }
+};
+
+
+// Delayed acceptance with a handoff: the surrogate leaves [1, θ] for the full evaluation of the
+// same θ ([0, θ] where it fails, or, if `silent`, nothing at all there); the full likelihood
+// checks that what it is handed belongs to its own θ (all zeros after a silent failure).
+struct HandoffSurrogate5 final : LogLikelihood {
+  Surrogate5 inner;
+  bool silent;
+  HandoffSurrogate5(const Gaussian5& g, int kind, bool s) : inner(g, kind), silent(s) {}
+  double evaluate(const double* theta, int d, int t) const override { return inner.evaluate(theta, d, t); }
+  double evaluate_with_payload(const double* theta, int d, int t, double* payload,
+                               const double* /*handoff*/) const override {
+    const double v = inner.evaluate(theta, d, t);
+    if (payload != nullptr && !(silent && !std::isfinite(v))) {
+      payload[0] = std::isfinite(v) ? 1.0 : 0.0;
+      std::copy(theta, theta + d, payload + 1);
+    }
+    return v;
+  }
+  int handoff_size() const override { return 6; }
+};
+
+struct HandoffGaussian5 final : LogLikelihood {
+  Gaussian5 base;
+  HandoffSurrogate5 approx;
+  mutable std::atomic<long> calls{0}, handed{0}, wrong{0}, invalid{0}, zeros{0};
+  explicit HandoffGaussian5(int kind, bool silent = false) : approx(base, kind, silent) {}
+  double evaluate(const double* theta, int d, int t) const override {
+    ++calls;
+    return base.evaluate(theta, d, t);
+  }
+  double evaluate_with_payload(const double* theta, int d, int t, double* payload,
+                               const double* handoff) const override {
+    if (handoff != nullptr) {
+      ++handed;
+      const bool failed = theta[0] > 0.5;  // where kind 2's ℓ̃ fails
+      if (approx.silent && failed) {
+        if (std::all_of(handoff, handoff + approx.handoff_size(), [](double x) { return x == 0.0; })) ++zeros;
+        else ++wrong;
+      } else if (!std::equal(theta, theta + d, handoff + 1)) {
+        ++wrong;
+      }
+      if (handoff[0] != (failed ? 0.0 : 1.0)) ++invalid;
+    }
+    return LogLikelihood::evaluate_with_payload(theta, d, t, payload, nullptr);
+  }
+  const LogLikelihood* surrogate() const override { return &approx; }
+  double surrogate_cost() const override { return 0.1; }
+};
+
 
 }  // namespace kessel::smc::test

@@ -146,3 +146,34 @@ TEST_CASE("runs whose log Z disagree: flagged beyond 3 standard errors, rarely b
   CHECK(sets_flagged > 0.002 * 4000);
   CHECK(log_evidence_outliers(Eigen::Vector2d(0.0, 5.0), Eigen::Vector2d::Constant(NAN), false).empty());  // K = 2: no spread
 }
+
+// Waste-free chains as blocks: M stationary AR(1) chains of P states (unit variance), laid out as
+// a waste-free cloud (chain j = entries jP … jP + P − 1, equal weights). The variance of the
+// overall mean is (1/(M P²)) Σ_{s,t} φ^|s−t|; the estimate's mean over 2000 replicates must match
+// it (and the replicates' own spread) within 10 %. Its expectation is (M − 1)/M of the truth.
+TEST_CASE("waste-free chains: chain_mean_variance matches the variance of AR(1) chains' mean") {
+  const int M = 100, P = 10, replicates = 2000;
+  for (double phi : {0.0, 0.6, 0.95}) {
+    CAPTURE(phi);
+    double truth = 0.0;
+    for (int s = 0; s < P; ++s)
+      for (int t = 0; t < P; ++t) truth += std::pow(phi, std::abs(s - t));
+    truth /= static_cast<double>(M) * P * P;
+    const Eigen::VectorXd W = Eigen::VectorXd::Constant(M * P, 1.0 / (M * P));
+    double sum_est = 0.0, sum_m = 0.0, sum_m2 = 0.0;
+    for (int r = 0; r < replicates; ++r) {
+      const Eigen::MatrixXd x = ar1_chains(P, M, phi, 1000 + static_cast<std::uint64_t>(r));
+      const Eigen::Map<const Eigen::VectorXd> cloud(x.data(), M * P);  // column m = chain m
+      sum_est += chain_mean_variance(W, cloud, P);
+      sum_m += cloud.mean(), sum_m2 += cloud.mean() * cloud.mean();
+    }
+    const double spread = sum_m2 / replicates - std::pow(sum_m / replicates, 2);
+    CHECK(sum_est / replicates == doctest::Approx(truth * (M - 1.0) / M).epsilon(0.10));
+    CHECK(spread == doctest::Approx(truth).epsilon(0.10));
+    // Independent states counted as chains of one: the iid variance, too small for φ > 0.
+    const Eigen::MatrixXd x = ar1_chains(P, M, phi, 7);
+    const Eigen::Map<const Eigen::VectorXd> cloud(x.data(), M * P);
+    if (phi > 0.5) CHECK(chain_mean_variance(W, cloud, 1) < 0.5 * truth);
+  }
+  CHECK(std::isnan(chain_mean_variance(Eigen::VectorXd::Constant(4, 0.25), Eigen::VectorXd::Zero(4), 0)));
+}

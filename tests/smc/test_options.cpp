@@ -50,6 +50,11 @@ TEST_CASE("validate names the offending field") {
   o = {};
   o.mcmc_steps = -1;
   check_rejected(o, "mcmc_steps");
+  for (int p : {1, -3, 5001}) {  // a chain of one state moves nothing; M = ⌈N/P⌉ ≥ 2 chains
+    o = {};
+    o.waste_free = p;
+    check_rejected(o, "waste_free");
+  }
   o = {};
   o.decorrelation_target = 0.0;
   check_rejected(o, "decorrelation_target");

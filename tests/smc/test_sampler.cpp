@@ -15,7 +15,9 @@
 using namespace kessel::smc;
 using kessel::smc::test::Bimodal2;
 using kessel::smc::test::FailingHalf;
+using kessel::smc::test::DelayedGaussian5;
 using kessel::smc::test::Gaussian5;
+using kessel::smc::test::HandoffGaussian5;
 
 namespace {
 
@@ -546,47 +548,6 @@ TEST_CASE("payloads travel with their particles, on any thread count") {
   CHECK(same_bits(a.particles().payload, resumed.particles().payload));
 }
 
-namespace {
-
-// Gaussian5 with a surrogate for delayed acceptance: `kind` 0 the exact ℓ (ℓ̃ = ℓ), 1 a
-// deliberately wrong one (mean shifted by half an sd, sds inflated by 30 %, offset 3), 2 that
-// wrong one failing (NaN) for θ₀ > 0.5.
-struct Surrogate5 final : LogLikelihood {
-  const Gaussian5& exact;
-  int kind;
-  mutable std::atomic<long> calls{0};
-  Surrogate5(const Gaussian5& g, int k) : exact(g), kind(k) {}
-  double evaluate(const double* theta, int d, int t) const override {
-    ++calls;
-    if (kind == 0) return exact.evaluate(theta, d, t);
-    if (kind == 2 && theta[0] > 0.5) return std::numeric_limits<double>::quiet_NaN();
-    const Eigen::Map<const Eigen::VectorXd> x(theta, d);
-    return 3.0 + exact.log_norm -
-           0.5 * (exact.inv_chol * (x - exact.mu - 0.5 * exact.sd)).squaredNorm() / (1.3 * 1.3);
-  }
-};
-
-struct DelayedGaussian5 final : LogLikelihood {
-  Gaussian5 base;
-  Surrogate5 approx;
-  mutable std::atomic<long> calls{0};
-  // Batches of ℓ outside the moves (move −1): (stage, columns), in call order.
-  mutable std::vector<std::pair<int, long>> unmoved_batches;
-  explicit DelayedGaussian5(int kind) : approx(base, kind) {}
-  double evaluate(const double* theta, int d, int t) const override {
-    ++calls;
-    return base.evaluate(theta, d, t);
-  }
-  void evaluate_batch(const Eigen::Ref<const Eigen::MatrixXd>& theta, Eigen::Ref<Eigen::VectorXd> loglik,
-                      const BatchContext& ctx) const override {
-    if (ctx.move < 0) unmoved_batches.emplace_back(ctx.stage, static_cast<long>(theta.cols()));
-    LogLikelihood::evaluate_batch(theta, loglik, ctx);
-  }
-  const LogLikelihood* surrogate() const override { return &approx; }
-  double surrogate_cost() const override { return 0.1; }
-};
-
-}  // namespace
 
 TEST_CASE("delayed acceptance with an exact surrogate makes the plain run's moves") {
   // ℓ̃ = ℓ: stage 1 is the plain MH test with the same uniform and stage 2 always accepts, so
@@ -666,57 +627,6 @@ TEST_CASE("delayed acceptance: bit-identical on 1 and 3 threads and on resume") 
   CHECK(same_bits(one.particles().theta, refilled.particles().theta));
 }
 
-namespace {
-
-// Delayed acceptance with a handoff: the surrogate leaves [1, θ] for the full evaluation of the
-// same θ ([0, θ] where it fails, or, if `silent`, nothing at all there); the full likelihood
-// checks that what it is handed belongs to its own θ (all zeros after a silent failure).
-struct HandoffSurrogate5 final : LogLikelihood {
-  Surrogate5 inner;
-  bool silent;
-  HandoffSurrogate5(const Gaussian5& g, int kind, bool s) : inner(g, kind), silent(s) {}
-  double evaluate(const double* theta, int d, int t) const override { return inner.evaluate(theta, d, t); }
-  double evaluate_with_payload(const double* theta, int d, int t, double* payload,
-                               const double* /*handoff*/) const override {
-    const double v = inner.evaluate(theta, d, t);
-    if (payload != nullptr && !(silent && !std::isfinite(v))) {
-      payload[0] = std::isfinite(v) ? 1.0 : 0.0;
-      std::copy(theta, theta + d, payload + 1);
-    }
-    return v;
-  }
-  int handoff_size() const override { return 6; }
-};
-
-struct HandoffGaussian5 final : LogLikelihood {
-  Gaussian5 base;
-  HandoffSurrogate5 approx;
-  mutable std::atomic<long> calls{0}, handed{0}, wrong{0}, invalid{0}, zeros{0};
-  explicit HandoffGaussian5(int kind, bool silent = false) : approx(base, kind, silent) {}
-  double evaluate(const double* theta, int d, int t) const override {
-    ++calls;
-    return base.evaluate(theta, d, t);
-  }
-  double evaluate_with_payload(const double* theta, int d, int t, double* payload,
-                               const double* handoff) const override {
-    if (handoff != nullptr) {
-      ++handed;
-      const bool failed = theta[0] > 0.5;  // where kind 2's ℓ̃ fails
-      if (approx.silent && failed) {
-        if (std::all_of(handoff, handoff + approx.handoff_size(), [](double x) { return x == 0.0; })) ++zeros;
-        else ++wrong;
-      } else if (!std::equal(theta, theta + d, handoff + 1)) {
-        ++wrong;
-      }
-      if (handoff[0] != (failed ? 0.0 : 1.0)) ++invalid;
-    }
-    return LogLikelihood::evaluate_with_payload(theta, d, t, payload, nullptr);
-  }
-  const LogLikelihood* surrogate() const override { return &approx; }
-  double surrogate_cost() const override { return 0.1; }
-};
-
-}  // namespace
 
 // Every full evaluation (prior draws and MCMC proposals that pass stage 1, after the batch's
 // compaction) receives the handoff of its own θ, and handing it on changes nothing else: the
@@ -788,9 +698,15 @@ TEST_CASE("multifidelity tempering: a wrong surrogate's path still ends at the e
     for (std::size_t s = 0; s < b; ++s) before += r.stages()[s].evaluations;
     if (kind == 1) CHECK(before == 0);
     if (kind == 2) CHECK(before > 0);
-    // The bridge is the only batch of ℓ outside the moves: every particle once, at stage b.
-    REQUIRE(target.unmoved_batches.size() == 1);
-    CHECK(target.unmoved_batches[0] == std::pair<int, long>(static_cast<int>(b), 4000L));
+    // Outside the moves, ℓ is evaluated in the bridge (every particle once, at stage b) and, for
+    // kind 2, in one batch of the prior draws whose ℓ̃ failed (θ₀ > 0.5: 2.5/6 of U[−3, 3]).
+    REQUIRE(target.unmoved_batches.size() == (kind == 2 ? 2u : 1u));
+    CHECK(target.unmoved_batches.back() == std::pair<int, long>(static_cast<int>(b), 4000L));
+    if (kind == 2) {
+      CHECK(target.unmoved_batches[0].first == 0);
+      CHECK(target.unmoved_batches[0].second == r.stages()[0].evaluations);
+      CHECK(std::abs(target.unmoved_batches[0].second - 4000L * 2.5 / 6.0) < 100.0);  // 3 binomial sds
+    }
     CHECK(r.state.evaluations() == target.calls);
     // Final cloud: ℓ and ℓ̃ (ℓ where ℓ̃ failed) of each particle.
     const ParticleCloud& c = r.particles();
@@ -900,5 +816,100 @@ TEST_CASE("a surrogate that fails without writing hands zeros, not the previous 
     CHECK(handed.wrong == 0);
     CHECK(handed.invalid == 0);
     CHECK(handed.zeros > 100);  // ℓ̃ fails on half of the prior
+  }
+}
+
+namespace {
+
+SmcOptions waste_free_options(int particles, std::uint64_t seed, int chain_length) {
+  SmcOptions o = small_options(particles, seed);
+  o.waste_free = chain_length;
+  return o;
+}
+
+// The layout of a waste-free stage's output (options.hpp): chain j is particles jP … jP + P − 1,
+// one eve per chain, and the moves the record counts as accepted are exactly the chains' changes
+// of state from one particle to the next.
+void check_chain_layout(const SmcResult& r, int chain_length) {
+  const ParticleCloud& c = r.particles();
+  const int n = c.size(), chains = (n + chain_length - 1) / chain_length;
+  long changes = 0, steps = 0;
+  for (int j = 0; j < chains; ++j) {
+    for (int i = j * chain_length + 1; i < std::min(n, (j + 1) * chain_length); ++i) {
+      CHECK(c.eve[static_cast<std::size_t>(i)] == c.eve[static_cast<std::size_t>(i - 1)]);
+      changes += c.theta.col(i) != c.theta.col(i - 1) ? 1 : 0;
+      ++steps;
+    }
+  }
+  const StageRecord& last = r.stages().back();
+  CHECK(last.mcmc_steps == chain_length - 1);
+  CHECK(last.resampled);
+  const long proposals = static_cast<long>(chains) * (chain_length - 1);
+  // Every state is kept except the last chain's tail beyond N, so the cut changes are not seen.
+  const double accepted = last.acceptance_rate * static_cast<double>(proposals);
+  CHECK(static_cast<double>(changes) <= accepted + 1e-6);
+  CHECK(static_cast<double>(changes) >= accepted - (proposals - steps) - 1e-6);
+}
+
+}  // namespace
+
+// Waste-free SMC: ⌈N/P⌉ resampled chain starts, P − 1 moves each, every state kept. The analytic
+// posterior and log Z of Gaussian5, for N a multiple of P and not.
+TEST_CASE("waste-free SMC: the Gaussian posterior and log Z, P − 1 moves of the chains per stage") {
+  const Gaussian5 target;
+  for (const auto& [n, p] : {std::pair{4000, 10}, std::pair{3995, 10}, std::pair{4000, 40}}) {
+    CAPTURE(n);
+    CAPTURE(p);
+    const SmcResult r = run(target.prior, target, waste_free_options(n, 2024, p));
+    REQUIRE_MESSAGE(r.converged(), r.brief_report());
+    check_gaussian5_posterior(r, target);
+    const int chains = (n + p - 1) / p;
+    for (std::size_t s = 1; s < r.stages().size(); ++s) {
+      const StageRecord& st = r.stages()[s];
+      CAPTURE(s);
+      CHECK(st.mcmc_steps == p - 1);
+      CHECK(st.evaluations + st.outside_support == static_cast<long>(chains) * (p - 1));
+    }
+    check_chain_layout(r, p);
+  }
+}
+
+TEST_CASE("waste-free SMC: bit-identical on 1 and 3 threads and on resume; the option is part of the path") {
+  const Gaussian5 target;
+  SmcOptions options = waste_free_options(2000, 13, 8);
+  std::vector<SmcState> states;
+  const SmcResult one = run_keeping_states(target.prior, target, options, states);
+  REQUIRE(one.converged());
+  options.threads = 3;
+  const SmcResult three = run(target.prior, target, options);
+  check_identical(one, three);
+  CHECK(one.particles().eve == three.particles().eve);
+  options.threads = 1;
+  for (std::size_t k : {std::size_t{0}, std::size_t{2}, states.size() - 2}) {
+    CAPTURE(k);
+    const SmcResult resumed = resume(states[k], target.prior, target, options);
+    check_identical(one, resumed);
+  }
+  options.waste_free = 0;
+  const SmcResult refused = resume(states[2], target.prior, target, options);
+  CHECK(refused.status == SmcStatus::kInvalidState);
+  CHECK(refused.message.find("waste_free") != std::string::npos);
+}
+
+TEST_CASE("waste-free SMC with multifidelity tempering: a wrong surrogate still gives the posterior") {
+  for (int kind : {1, 2}) {
+    CAPTURE(kind);
+    const DelayedGaussian5 target(kind);
+    SmcOptions options = multifidelity_options(4000, 2024);
+    options.waste_free = 10;
+    const SmcResult r = run(target.base.prior, target, options);
+    REQUIRE_MESSAGE(r.converged(), r.brief_report());
+    check_gaussian5_posterior(r, target.base);
+    CHECK(r.state.beta == 1.0);
+    CHECK(r.state.evaluations() == target.calls);
+    check_chain_layout(r, 10);
+    options.threads = 3;
+    const DelayedGaussian5 again(kind);
+    check_identical(r, run(again.base.prior, again, options));
   }
 }

@@ -29,19 +29,31 @@ namespace {
 
 constexpr int kSeeds = 200;
 
-SmcOptions study_options(int particles, int seed, KernelType kernel) {
+// The samplers studied: the mixture kernel with standard and with waste-free stages (chains of
+// 10), and the random walk with standard stages.
+struct Variant {
+  KernelType kernel;
+  int waste_free;
+  std::string name() const {
+    return std::string(to_string(kernel)) + (waste_free > 0 ? ", waste-free " + std::to_string(waste_free) : "");
+  }
+};
+const Variant kVariants[] = {{KernelType::kMixture, 0}, {KernelType::kMixture, 10}, {KernelType::kRandomWalk, 0}};
+
+SmcOptions study_options(int particles, int seed, KernelType kernel, int waste_free) {
   SmcOptions o;
   o.particles = particles;
   o.kernel = kernel;
+  o.waste_free = waste_free;
   o.seed = 1000 + static_cast<std::uint64_t>(seed);
   o.threads = 1;
   return o;
 }
 
 // Mean, sd and log Z of every seed's run (then `extra` of its cloud, if given); the truths and
-// σ_iid are filled in by the caller.
+// σ_iid are filled in by the caller. waste_free: SmcOptions::waste_free (0 = standard stages).
 std::vector<Series> run_seeds(const Prior& prior, const LogLikelihood& loglik, int particles,
-                              KernelType kernel,
+                              KernelType kernel, int waste_free,
                               const std::function<double(const ParticleCloud&)>& extra = {}) {
   const int d = prior.dimension();
   std::vector<Series> out(static_cast<std::size_t>(2 * d + 1 + (extra ? 1 : 0)));
@@ -52,7 +64,7 @@ std::vector<Series> run_seeds(const Prior& prior, const LogLikelihood& loglik, i
   out[static_cast<std::size_t>(2 * d)].name = "log Z";
   if (extra) out.back().name = "extra";
   for (int seed = 0; seed < kSeeds; ++seed) {
-    const SmcResult r = run(prior, loglik, study_options(particles, seed, kernel));
+    const SmcResult r = run(prior, loglik, study_options(particles, seed, kernel, waste_free));
     REQUIRE_MESSAGE(r.converged(), r.brief_report());
     const Eigen::VectorXd mean = r.particles().mean();
     const Eigen::VectorXd sd = r.particles().covariance().diagonal().cwiseSqrt();
@@ -130,16 +142,16 @@ struct ConjugateGaussian5 final : LogLikelihood {
 TEST_CASE("200 seeds, conjugate 5-D Gaussian: posterior mean, sd and log Z are unbiased") {
   const ConjugateGaussian5 g;
   constexpr int kN = 2000;
-  for (const KernelType kernel : {KernelType::kMixture, KernelType::kRandomWalk}) {
-  CAPTURE(to_string(kernel));
-  std::vector<Series> s = run_seeds(g.prior, g, kN, kernel);
+  for (const Variant& v : kVariants) {
+  CAPTURE(v.name());
+  std::vector<Series> s = run_seeds(g.prior, g, kN, v.kernel, v.waste_free);
   const Eigen::MatrixXd T = g.tau.array().square().matrix().asDiagonal();
   const Eigen::MatrixXd V = (g.sigma.inverse() + T.inverse()).inverse();
   const Eigen::VectorXd m = V * (g.sigma.inverse() * g.y + T.inverse() * g.mu0);
   const Eigen::VectorXd var = V.diagonal();
   const Eigen::VectorXd mu4 = 3.0 * var.array().square();
   set_truths(s, m, var, mu4, log_normal_density(g.y, g.mu0, g.sigma + T), kN);
-  check_series(s, SpreadBounds{}, to_string(kernel));
+  check_series(s, SpreadBounds{}, v.name());
   }
 }
 
@@ -161,9 +173,9 @@ struct Banana final : LogLikelihood {
 TEST_CASE("200 seeds, curved banana: posterior mean, sd and log Z against quadrature") {
   const Banana banana;
   constexpr int kN = 2000;
-  for (const KernelType kernel : {KernelType::kMixture, KernelType::kRandomWalk}) {
-  CAPTURE(to_string(kernel));
-  std::vector<Series> s = run_seeds(banana.prior, banana, kN, kernel);
+  for (const Variant& v : kVariants) {
+  CAPTURE(v.name());
+  std::vector<Series> s = run_seeds(banana.prior, banana, kN, v.kernel, v.waste_free);
   const double log_p = -std::log(12.0 * 18.0);
   // Spacing 0.01 × 0.015: the ridge is ≥ s / (2 b · 6) ≈ 0.05 wide across θ₀ where it is steepest.
   const GridMoments q = simpson_moments(
@@ -173,7 +185,7 @@ TEST_CASE("200 seeds, curved banana: posterior mean, sd and log Z against quadra
       },
       Eigen::Vector2d(-6.0, -4.0), Eigen::Vector2d(6.0, 14.0), 1200);
   set_truths(s, q.mean, q.var, q.mu4, q.log_z, kN);
-  check_series(s, SpreadBounds{}, to_string(kernel));
+  check_series(s, SpreadBounds{}, v.name());
   }
 }
 
@@ -222,8 +234,9 @@ TEST_CASE("200 seeds, two separated modes: weight, mean, sd and log Z against th
   constexpr int kN = 2000;
   // The mixture kernel only: a random walk cannot cross between the modes, so its mode weights
   // stay those of the tempering path (unbiased, but κ ≈ 4.5 for the weight, measured).
-  const KernelType kernel = KernelType::kMixture;
-  std::vector<Series> s = run_seeds(t.prior, t, kN, kernel, [](const ParticleCloud& c) {
+  for (const Variant& v : {kVariants[0], kVariants[1]}) {
+  CAPTURE(v.name());
+  std::vector<Series> s = run_seeds(t.prior, t, kN, v.kernel, v.waste_free, [](const ParticleCloud& c) {
     const Eigen::VectorXd W = c.normalized_weights();
     double w1 = 0.0;
     for (int i = 0; i < c.size(); ++i) w1 += c.theta.col(i).sum() > 0.0 ? W[i] : 0.0;
@@ -242,11 +255,12 @@ TEST_CASE("200 seeds, two separated modes: weight, mean, sd and log Z against th
     mean[a] = w[0] * t.mk(0)[a] + w[1] * t.mk(1)[a];
     var[a] = mu4[a] = 0.0;
     for (int k = 0; k < 2; ++k) {
-      const double dk = t.mk(k)[a] - mean[a], v = t.vk(k)[a];
-      var[a] += w[k] * (v + dk * dk);
-      mu4[a] += w[k] * (dk * dk * dk * dk + 6.0 * dk * dk * v + 3.0 * v * v);
+      const double dk = t.mk(k)[a] - mean[a], vka = t.vk(k)[a];
+      var[a] += w[k] * (vka + dk * dk);
+      mu4[a] += w[k] * (dk * dk * dk * dk + 6.0 * dk * dk * vka + 3.0 * vka * vka);
     }
   }
   set_truths(s, mean, var, mu4, log_z, kN);
-  check_series(s, SpreadBounds{}, to_string(kernel));
+  check_series(s, SpreadBounds{}, v.name());
+  }
 }
