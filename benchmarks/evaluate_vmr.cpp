@@ -5,7 +5,7 @@
 // Reports per model the median thread CPU time of one evaluation (median over the repeats of
 // each draw, then median over draws), cycles integrated, and the largest relative error on any
 // observable against a 60-cycle plain run. Last output line: one JSON object with the figures.
-// --two-grid K: every evaluation is the two-grid solve (lpn/periodic.hpp, step 5) in its two
+// --two-grid K: every evaluation is the two-grid solve (lpn/periodic.hpp, step 4) in its two
 // halves, timed apart: the coarse solve on every K-th step (what delayed acceptance's surrogate
 // costs; it leaves the transfer) and the fine solve from its transfer (what a full evaluation
 // costs beyond its surrogate); ms/eval is their sum.
@@ -51,11 +51,9 @@ struct Row {
   double ms_coarse = 0.0, ms_fine = 0.0;  // --two-grid: the halves (medians over draws)
 };
 
-// With warm > 0: draw d's θ is a child of a parent at θ − warm·N(0, 1) per outlet, and the
-// child's evaluation starts from the parent's periodic P_c (lpn::PeriodicStart), as an MCMC
-// random-walk proposal does in the samplers.
-Row measure(const std::string& name, int draws, int repeats, double target_ms, double warm,
-            int two_grid) {
+// The draws' stream gives each outlet a uniform variate (its θ_k), then a standard normal one,
+// unused, so that the draws are those of the tables in benchmarks/README.md.
+Row measure(const std::string& name, int draws, int repeats, double target_ms, int two_grid) {
   const io::LoadedModel m = io::load_model_file(model_path(name).string());
   const lpn::Model& model = *m.model;
   lpn::SimulationSettings long_run = m.settings;
@@ -73,22 +71,15 @@ Row measure(const std::string& name, int draws, int repeats, double target_ms, d
   double worst_error = 0.0, cycles = 0.0;
   int failures = 0;
   for (int d = 0; d < draws; ++d) {
-    auto params = fm.defaults(), parent = fm.defaults();
+    auto params = fm.defaults();
     for (int k = 0; k < static_cast<int>(fm.windkessels().size()); ++k) {
       const auto& o = fm.windkessels()[static_cast<std::size_t>(k)];
       const double theta = d == 0 ? 0.0 : uniform(gen);
-      const double s = std::exp(theta), sp = std::exp(theta - warm * normal(gen));
+      normal(gen);
+      const double s = std::exp(theta);
       fm.set_windkessel(params, k, params[o.Rp] * s, params[o.C] / s, params[o.Rd] * s);
-      fm.set_windkessel(parent, k, parent[o.Rp] * sp, parent[o.C] / sp, parent[o.Rd] * sp);
     }
     std::vector<double> reference(obs.size()), out(obs.size());
-    std::vector<double> payload(lpn::payload_size(model));
-    lpn::PeriodicStart start;
-    if (warm > 0.0) {
-      lpn::simulate_periodic(model, m.settings, parent.data(), {}, obs, ws, out.data(),
-                             {nullptr, payload.data()});
-      start.start = payload.data();
-    }
     if (fm.evaluate(params.data(), obs, ws, reference.data()).status != lpn::SolveStatus::kOk) ++failures;
     std::vector<double> seconds, coarse_seconds, fine_seconds, transfer(lpn::transfer_size(model));
     lpn::PeriodicSummary summary;
@@ -96,7 +87,7 @@ Row measure(const std::string& name, int draws, int repeats, double target_ms, d
     for (int r = 0; r < repeats; ++r) {
       const double c0 = thread_cpu_seconds();
       if (two_grid == 0) {
-        summary = lpn::simulate_periodic(model, m.settings, params.data(), options, obs, ws, out.data(), start);
+        summary = lpn::simulate_periodic(model, m.settings, params.data(), options, obs, ws, out.data());
       } else {
         lpn::simulate_periodic_coarse(model, m.settings, two_grid, params.data(), options, obs, ws,
                                       out.data(), transfer.data());
@@ -136,18 +127,16 @@ Row measure(const std::string& name, int draws, int repeats, double target_ms, d
 
 int main(int argc, char** argv) {
   int repeats = 5, draws = 8;
-  double warm = 0.0;
   int two_grid = 0;
   std::string only;
   for (int i = 1; i + 1 < argc; ++i) {
     if (std::string(argv[i]) == "--repeats") repeats = std::stoi(argv[i + 1]);
     if (std::string(argv[i]) == "--draws") draws = std::stoi(argv[i + 1]);
     if (std::string(argv[i]) == "--only") only = argv[i + 1];
-    if (std::string(argv[i]) == "--warm") warm = std::stod(argv[i + 1]);
     if (std::string(argv[i]) == "--two-grid") two_grid = std::stoi(argv[i + 1]);
   }
-  if (two_grid == 1 || two_grid < 0 || (two_grid > 0 && warm > 0.0)) {
-    std::fprintf(stderr, "evaluate_vmr: --two-grid needs K >= 2 and no --warm\n");
+  if (two_grid == 1 || two_grid < 0) {
+    std::fprintf(stderr, "evaluate_vmr: --two-grid needs K >= 2\n");
     return 2;
   }
   struct Case {
@@ -156,7 +145,7 @@ int main(int argc, char** argv) {
   };
   std::vector<Row> rows;
   for (const Case& c : {Case{"0104_0001", 5.0}, Case{"0140_2001", 0.0}, Case{"0080_0001", 0.0}})
-    if (only.empty() || only == c.name) rows.push_back(measure(c.name, draws, repeats, c.target_ms, warm, two_grid));
+    if (only.empty() || only == c.name) rows.push_back(measure(c.name, draws, repeats, c.target_ms, two_grid));
   std::printf("%-10s %8s %7s %13s %12s %10s %14s %9s %8s\n", "model", "unknowns", "outlets",
               "ms/eval (med)", "ms (slowest)", "cycles", "max rel. err", "failures", "target");
   for (const Row& r : rows)

@@ -92,7 +92,7 @@ class WindkesselCalibration::Coarse final : public smc::LogLikelihood {
 };
 
 // smc.coarse_grid = k: the surrogate ℓ̃ on every k-th step, and the full solve starting from the
-// periodic state on every k-th step (lpn/periodic.hpp, step 5), the surrogate's when it has one.
+// periodic state on every k-th step (lpn/periodic.hpp, step 4), the surrogate's when it has one.
 void WindkesselCalibration::set_coarse_grids() {
   periodic_.two_grid = config_.coarse_grid;
   const int steps = loaded_.settings.number_of_time_pts_per_cardiac_cycle - 1;

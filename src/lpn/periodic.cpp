@@ -64,7 +64,7 @@ bool finite_values(const ObservableAccumulator& acc, std::size_t n, double* out)
   return true;
 }
 
-// Two-grid transfer (header, step 5): in the coarse run's checked cycles, the states at the two
+// Two-grid transfer (header, step 4): in the coarse run's checked cycles, the states at the two
 // coarse steps around the fine grid's time t_s of the cycle; once converged, the state at t_s by
 // cubic Hermite interpolation (y from both ends' y and ẏ, ẏ as its derivative), and the coarse
 // cycle-map Jacobian G. Packed as [valid, t_s, y (n), ẏ (n), G (m×m, column-major)].
@@ -128,8 +128,6 @@ struct CycleRunner {
   int steps;  // per cycle
   int first;  // phase (step index within the cycle) the run starts at
   PeriodicSummary& result;
-  const std::vector<int>& slow;  // P_c variables, copied into pc_at_first at phase `first`
-  double* pc_at_first = nullptr;
   Transfer* transfer = nullptr;  // two-grid: records the bracket of transfer->t_s in checked cycles
   long done = 0;
 
@@ -160,8 +158,6 @@ struct CycleRunner {
       }
       ++done;
       if (acc != nullptr) acc->record(dt * i, ws.y.data(), ws.ydot.data());
-      if (acc != nullptr && pc_at_first != nullptr && done % steps == 0)
-        for (std::size_t j = 0; j < slow.size(); ++j) pc_at_first[j] = ws.y[slow[j]];
     }
     result.cycles = static_cast<int>((done + steps - 1) / steps);
     return true;
@@ -209,8 +205,7 @@ int quietest_phase(const Model& model, const double* params, const EvalContext& 
 // would shift P_c by (1−γ)Δt·Ṗ_c, an offset the shooting would take for a periodicity error.
 // Writes ws.y, ws.ydot, ws.S_y, ws.S_ydot (n×m).
 bool quasi_static_start(const Model& model, const double* params, const EvalContext& ctx,
-                        const std::vector<int>& rcr, double tolerance, const double* start_pc,
-                        Workspace& ws) {
+                        const std::vector<int>& rcr, double tolerance, Workspace& ws) {
   const int n = model.num_variables(), m = static_cast<int>(rcr.size());
   const CscPattern& A = model.pattern();
   std::vector<int> rows(static_cast<std::size_t>(m)), pc(static_cast<std::size_t>(m)),
@@ -220,7 +215,7 @@ bool quasi_static_start(const Model& model, const double* params, const EvalCont
     const Element& e = model.element(rcr[j]);
     rows[j] = e.first_equation() + 1;
     pc[j] = e.variables()[2];
-    target[j] = start_pc != nullptr ? start_pc[j] : ws.y[pc[j]];
+    target[j] = ws.y[pc[j]];
     which[static_cast<std::size_t>(rows[j])] = j;
   }
   auto E_cc = [&](int j) { return ws.E[static_cast<std::size_t>(A.slot(rows[j], pc[j]))]; };
@@ -287,8 +282,8 @@ std::vector<int> capacitor_pressures(const Model& model) {
 namespace {
 
 // Newton shooting on the k slow states P_c over the window [t₁, t₁ + T] (header, step 2): the
-// cycle map's Jacobian G and the correction directions M = S·A⁻¹ (rows of y, then of ẏ), either
-// from the window's own tangents or, warm, from a parent's payload.
+// cycle map's Jacobian G and the correction directions M = S·A⁻¹ (rows of y, then of ẏ), from the
+// window's own tangents; after a two-grid transfer, the coarse G alone.
 struct Shooting {
   const std::vector<int>& slow;
   std::size_t n;
@@ -324,15 +319,6 @@ struct Shooting {
   void from_cycle_map(const Eigen::MatrixXd& cycle_map) {  // error estimate only: no M
     G = cycle_map;
     lu_G.compute(Eigen::MatrixXd::Identity(m, m) - G);
-  }
-  void from_payload(const double* payload) {
-    G = Eigen::Map<const Eigen::MatrixXd>(payload + m, m, m);
-    std::copy(payload + m + m * m, payload + m + m * m + 2 * nm(), M.begin());
-    lu_G.compute(Eigen::MatrixXd::Identity(m, m) - G);
-  }
-  void to_payload(double* payload) const {
-    Eigen::Map<Eigen::MatrixXd>(payload + m, m, m) = G;
-    std::copy(M.begin(), M.end(), payload + m + m * m);
   }
   // δ = (I − G)⁻¹·(P_c(end) − P_c(start)); x ← x + M·δ if apply; returns max |δ_j|/|P_c,j|.
   double shoot(bool apply, Workspace& ws) {
@@ -400,23 +386,13 @@ struct Anderson {
   }
 };
 
-}  // namespace
-
-std::size_t payload_size(const Model& model) {
-  const std::size_t m = capacitor_pressures(model).size();
-  return m + m * m + 2 * static_cast<std::size_t>(model.num_variables()) * m;
-}
-
-namespace {
-
-// The periodic solve (header, steps 1–4). Two-grid (step 5): `capture` (coarse run) records the
+// The periodic solve (header, steps 1–3). Two-grid (step 4): `capture` (coarse run) records the
 // state at capture->t_s in the converged checked cycle; `from` (fine run) starts there instead
 // of steps 1–2, with the coarse G for the error estimate and no chord step.
 PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
                                const double* params, const PeriodicOptions& options,
                                const std::vector<Observable>& observables, Workspace& ws,
-                               double* out, const PeriodicStart& start, Transfer* capture,
-                               const Transfer* from) {
+                               double* out, Transfer* capture, const Transfer* from) {
   PeriodicSummary result;
   result.simulation = initialize_state(model, s, params, ws);
   if (result.simulation.status != SolveStatus::kOk) return result;
@@ -439,7 +415,6 @@ PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
     return result;
   };
 
-  const bool warm = m > 0 && start.start != nullptr && from == nullptr;
   int first = 0;
   if (from != nullptr) {
     first = static_cast<int>(std::lround(from->t_s / dt)) % steps;
@@ -449,38 +424,32 @@ PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
     first = quietest_phase(model, params, unsteady, steps, dt, ws);
     EvalContext at = unsteady;
     at.t = dt * first;
-    if (!quasi_static_start(model, params, at, rcr, s.absolute_tolerance,
-                            warm ? start.start : nullptr, ws))
+    if (!quasi_static_start(model, params, at, rcr, s.absolute_tolerance, ws))
       return fail(SolveStatus::kNewtonDidNotConverge);
   }
-  CycleRunner runner{integrator, params, unsteady, dt, steps, first, result, slow,
-                     start.periodic, capture};
+  CycleRunner runner{integrator, params, unsteady, dt, steps, first, result, capture};
   Shooting shooting(slow, n, m);
   if (from != nullptr && m > 0) {  // one unchecked cycle shakes off the transfer's fast error
     shooting.from_cycle_map(from->G);
     const GeneralizedAlpha transient(model, {s.rho_infty, dt, std::max(s.absolute_tolerance, options.transient_tolerance),
                                              s.maximum_nonlinear_iterations});
     if (!runner.run(ws, steps, nullptr, 0, &transient)) return result;
-  } else if (m > 0) {  // the tangents (none if warm) over offset·T to settle, then the shooting window
-    const int tangents = warm ? 0 : m;
-    if (!runner.run(ws, static_cast<int>(std::lround(options.offset * steps)), nullptr, tangents))
+  } else if (m > 0) {  // the tangents over offset·T to settle, then the shooting window
+    if (!runner.run(ws, static_cast<int>(std::lround(options.offset * steps)), nullptr, m))
       return result;
-    Eigen::MatrixXd A(m, m);  // slow rows of the tangents at the window start (cold only)
-    for (int i = 0; i < m && !warm; ++i)
+    Eigen::MatrixXd A(m, m);  // slow rows of the tangents at the window start
+    for (int i = 0; i < m; ++i)
       for (int j = 0; j < m; ++j) A(i, j) = ws.S_y[static_cast<std::size_t>(slow[i] * m + j)];
     shooting.mark_start(ws);
-    if (!runner.run(ws, steps, nullptr, tangents)) return result;
-    if (warm) shooting.from_payload(start.start);
-    else shooting.from_tangents(A, ws);
-    if (start.periodic != nullptr) shooting.to_payload(start.periodic);
+    if (!runner.run(ws, steps, nullptr, m)) return result;
+    shooting.from_tangents(A, ws);
     if (!std::isfinite(shooting.shoot(true, ws))) return fail(SolveStatus::kNonFinite);
   }
-  result.warm = warm;
   result.transferred = from != nullptr;
 
   std::vector<double> previous(n_obs), y0(n), scale(n_obs), largest;
   Anderson anderson(slow, observables);
-  const int restart_after = from != nullptr ? options.transfer_cycles : warm ? options.warm_cycles : -1;
+  const int restart_after = from != nullptr ? options.transfer_cycles : -1;
   while (result.cycles < options.max_cycles) {
     shooting.mark_start(ws);
     y0 = ws.y;
@@ -507,9 +476,7 @@ PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
       return result;
     }
     if (restart_after >= 0 && result.cycles >= restart_after) {  // too far off: start cold
-      const PeriodicStart cold{nullptr, start.periodic};
-      result = periodic_solve(model, s, params, options, observables, ws, out, cold, capture, nullptr);
-      result.warm_failed = warm;
+      result = periodic_solve(model, s, params, options, observables, ws, out, capture, nullptr);
       result.transfer_failed = from != nullptr;
       return result;
     }
@@ -550,7 +517,7 @@ PeriodicSummary simulate_periodic_coarse(const Model& model, const SimulationSet
   capture.t_s = transfer_time(model, s, params, ws);
   const bool shooting = options.shooting && m > 0 && coarse.number_of_time_pts_per_cardiac_cycle > 10;
   const PeriodicSummary c = periodic_solve(model, coarse, params, coarse_options, observables, ws,
-                                           out, {}, shooting ? &capture : nullptr, nullptr);
+                                           out, shooting ? &capture : nullptr, nullptr);
   const bool valid = shooting && c.converged && !capture.y_s.empty();
   if (transfer != nullptr) capture.pack(valid, ws.y.size(), m, transfer);
   return c;
@@ -565,8 +532,8 @@ PeriodicSummary simulate_periodic_from(const Model& model, const SimulationSetti
                                   static_cast<int>(capacitor_pressures(model).size()));
   PeriodicOptions fine = options;
   fine.two_grid = 0;
-  PeriodicSummary result = periodic_solve(model, s, params, fine, observables, ws, out, {}, nullptr,
-                                          usable ? &from : nullptr);
+  PeriodicSummary result =
+      periodic_solve(model, s, params, fine, observables, ws, out, nullptr, usable ? &from : nullptr);
   result.transfer_failed = result.transfer_failed || !usable;
   return result;
 }
@@ -574,12 +541,11 @@ PeriodicSummary simulate_periodic_from(const Model& model, const SimulationSetti
 PeriodicSummary simulate_periodic(const Model& model, const SimulationSettings& s,
                                   const double* params, const PeriodicOptions& options,
                                   const std::vector<Observable>& observables, Workspace& ws,
-                                  double* out, const PeriodicStart& start) {
+                                  double* out) {
   const int coarse_steps = (s.number_of_time_pts_per_cardiac_cycle - 1) / std::max(options.two_grid, 1);
   const bool two_grid = options.two_grid >= 2 && options.shooting && coarse_steps >= 10 &&
-                        start.start == nullptr && start.periodic == nullptr &&
                         !capacitor_pressures(model).empty();
-  if (!two_grid) return periodic_solve(model, s, params, options, observables, ws, out, start, nullptr, nullptr);
+  if (!two_grid) return periodic_solve(model, s, params, options, observables, ws, out, nullptr, nullptr);
   std::vector<double> transfer(transfer_size(model));
   const PeriodicSummary c = simulate_periodic_coarse(model, s, options.two_grid, params, options,
                                                      observables, ws, out, transfer.data());

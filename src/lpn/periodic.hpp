@@ -23,13 +23,7 @@
 //     Anderson-accelerated (depth 1) over the successive iterates: behind large outlet
 //     resistances (the edges of the SMC's prior box) vessel capacitors become slow modes that
 //     the P_c shooting does not hold, and the plain chord then converges only linearly.
-//  4. Warm start (samplers): an MCMC proposal lies near its parent particle. From the parent's
-//     payload — its periodic P_c at t₀, its G and M = S(t₁+T)·A⁻¹ — step 1 starts at the
-//     parent's P_c and step 2 runs without tangents (a tangent step costs as much as a plain
-//     one), shooting with the parent's G and M: ≈ 2.2 cycles instead of ≈ 3.4 cycle costs.
-//     The checked cycle and its tolerance are the same; a warm start that has not converged
-//     after warm_cycles gives way to a cold one.
-//  5. Two-grid start (options.two_grid = k): the same solve (steps 1–3, same tolerance) on a grid
+//  4. Two-grid start (options.two_grid = k): the same solve (steps 1–3, same tolerance) on a grid
 //     of every k-th step, about 1/k of the cost, then its periodic state at the fine grid's
 //     quietest phase t_s (cubic Hermite between the two coarse steps around t_s) starts the fine
 //     run directly: one unchecked cycle (Newton tolerance transient_tolerance: it only damps the
@@ -39,10 +33,10 @@
 //     within a fine cycle or two (the slow P_c are accurate to ~1e-5: what remains is fast and
 //     damped; its observed-variable defect is ~5e-3 after one cycle, ~1e-6 after two), so ≈ 2
 //     fine cycles plus the coarse run replace ≈ 3.4 cycle costs. Not converged after
-//     transfer_cycles: cold. Cold solves only (no parent payload in or out).
+//     transfer_cycles: cold.
 // Models without RCR outlets cycle until the observables change less than the tolerance.
 // Verified against 60-cycle runs in tests/lpn/test_periodic.cpp (1e-4 relative on the VMR models
-// over θ ∈ [−1, 1], at the edges of the prior box, and from warm starts).
+// over θ ∈ [−1, 1] and at the edges of the prior box).
 #include <vector>
 
 #include "lpn/model.hpp"
@@ -57,8 +51,7 @@ struct PeriodicOptions {
   int max_cycles = 20;      // then the run fails (status kNoPeriodicState)
   bool shooting = true;     // false: plain cycling until the tolerance is met (reference)
   double offset = 0.2;      // tangents settle over offset·T before the shooting window
-  int warm_cycles = 12;     // a warm start not converged after this many cycles restarts cold
-  int two_grid = 0;         // ≥ 2: start from the periodic state on every k-th step (step 5)
+  int two_grid = 0;         // ≥ 2: start from the periodic state on every k-th step (step 4)
   int transfer_cycles = 5;  // a two-grid start not converged after this many cycles restarts cold
   // Newton tolerance (max |r|) of the unchecked fine cycle after a two-grid transfer: it only
   // damps the transfer's error, so one chord correction per step mostly does (the file's 1e-8
@@ -66,36 +59,26 @@ struct PeriodicOptions {
   double transient_tolerance = 1e-3;
 };
 
-// Warm start (step 4 above). A payload is payload_size(model) doubles: P_c at t₀ (k), G (k×k,
-// column-major), M for y then ẏ (n×k each, row-major). The result depends only on (params,
-// start), never on what the workspace held before.
-struct PeriodicStart {
-  const double* start = nullptr;  // in: a parent's payload, or null: cold start
-  double* periodic = nullptr;     // out (if not null): this solve's payload
-};
-std::size_t payload_size(const Model& model);
-
 struct PeriodicSummary {
   SimulationSummary simulation;
   int cycles = 0;                // cardiac cycles integrated after the steady pre-run, rounded up
   double predicted_error = 0.0;  // error estimate of the last cycle (see above)
   bool converged = false;
-  bool warm = false;         // the observables come from a warm start (PeriodicStart)
-  bool warm_failed = false;  // a warm start did not converge in warm_cycles; cold result
-  bool transferred = false;      // the observables come from a two-grid start (step 5)
+  bool transferred = false;      // the observables come from a two-grid start (step 4)
   bool transfer_failed = false;  // a two-grid start was asked for but gave way to a cold one
   int coarse_cycles = 0;         // two-grid: cycles of the coarse run
 };
 
 // Runs cycles from the steady pre-run (or the file's initial state) until periodic and writes
-// the observables of the last cycle into out (one per observable). Thread-safe for distinct
-// Workspaces; a failure is a status in the summary, never an exception.
+// the observables of the last cycle into out (one per observable). The result depends on params
+// alone, never on what the workspace held before. Thread-safe for distinct Workspaces; a failure
+// is a status in the summary, never an exception.
 PeriodicSummary simulate_periodic(const Model& model, const SimulationSettings& settings,
                                   const double* params, const PeriodicOptions& options,
                                   const std::vector<Observable>& observables, Workspace& ws,
-                                  double* out, const PeriodicStart& start = {});
+                                  double* out);
 
-// Step 5 in two halves, for a caller that keeps the coarse result (delayed acceptance: the
+// Step 4 in two halves, for a caller that keeps the coarse result (delayed acceptance: the
 // surrogate's coarse solve starts the full solve of the same θ). The coarse half solves on every
 // k-th step of `settings` (options.tolerance, cold), writes its observables to out and the
 // transfer (transfer_size(model) doubles; marked invalid if the coarse solve did not converge).

@@ -103,7 +103,7 @@ TEST_CASE("periodic state of 0140_2001 matches a 60-cycle run to 1e-4 over theta
                          {{0.0}, {0.7, -1.0, 0.2}, {-0.8, 0.5, 1.0, -0.3}});
 }
 
-// Two-grid start (periodic.hpp, step 5): the periodic state on every 8-th step, taken over at
+// Two-grid start (periodic.hpp, step 4): the periodic state on every 8-th step, taken over at
 // the fine grid's quietest phase, then checked fine cycles. Same 1e-4 against 60 cycles, in the
 // interior and at the edges of the prior box; in the interior it takes over (no cold fallback)
 // and costs fewer step solves (steps + tangent steps, both grids) than the cold solve.
@@ -164,54 +164,6 @@ TEST_CASE("periodic: a two-grid start that does not converge falls back to the c
   CHECK(cold == fallback);
 }
 
-// Warm start (periodic.hpp, step 4): from a parent particle's payload, no tangent steps, the same
-// tolerance; a parent far away gives way to a cold start. Either way 1e-4 against 60 cycles, and
-// the result does not depend on what the workspace held before.
-TEST_CASE("periodic: a warm start from a nearby parent needs no tangents and matches a 60-cycle run") {
-  const io::LoadedModel m =
-      io::load_model_file(case_file("vmr/reference/0104_0001_optimal_from_0d.json").string());
-  lpn::SimulationSettings long_run = m.settings;
-  long_run.number_of_cardiac_cycles = 60;
-  const lpn::ForwardModel fm(*m.model, long_run);
-  const auto obs = observables_of(*m.model, fm);
-  lpn::Workspace ws(*m.model), other(*m.model);
-  const std::vector<double> child_theta{0.3, -0.2, 0.5, 0.1, -0.4};
-  const auto child = scaled_params(fm, child_theta);
-  std::vector<double> reference(obs.size()), out(obs.size()), again(obs.size());
-  REQUIRE(fm.evaluate(child.data(), obs, ws, reference.data()).status == lpn::SolveStatus::kOk);
-  std::vector<double> payload(lpn::payload_size(*m.model)), next(payload.size());
-  CHECK(payload.size() == 5 + 25 + 2 * 77 * 5);
-  for (const double step : {0.03, 0.1, 0.3, 2.0}) {
-    CAPTURE(step);
-    std::vector<double> parent_theta = child_theta;
-    for (std::size_t k = 0; k < parent_theta.size(); ++k) parent_theta[k] += (k % 2 ? step : -step);
-    const auto parent = scaled_params(fm, parent_theta);
-    REQUIRE(lpn::simulate_periodic(*m.model, m.settings, parent.data(), {}, obs, ws, out.data(),
-                                   {nullptr, payload.data()}).converged);
-    const long tangents = ws.counters.tangent_steps;
-    const auto warm = lpn::simulate_periodic(*m.model, m.settings, child.data(), {}, obs, ws,
-                                             out.data(), {payload.data(), next.data()});
-    REQUIRE(warm.simulation.status == lpn::SolveStatus::kOk);
-    CHECK(warm.converged);
-    MESSAGE("parent offset " << step << ": " << warm.cycles << " cycles, warm " << warm.warm
-                             << ", fell back " << warm.warm_failed);
-    if (step <= 0.3) {
-      CHECK(warm.warm);
-      CHECK(ws.counters.tangent_steps == tangents);
-      CHECK(warm.cycles <= 4);
-    }
-    for (std::size_t k = 0; k < obs.size(); ++k) {
-      CAPTURE(k);
-      CHECK(std::fabs(out[k] - reference[k]) <= 1e-4 * std::fabs(reference[k]));
-    }
-    // Same inputs from a workspace that last solved something else: the same bits.
-    lpn::simulate_periodic(*m.model, m.settings, parent.data(), {}, obs, other, again.data());
-    lpn::simulate_periodic(*m.model, m.settings, child.data(), {}, obs, other, again.data(),
-                           {payload.data(), nullptr});
-    CHECK(again == out);
-  }
-}
-
 // Plain cycling (no shooting) is the reference method the shooting replaces.
 TEST_CASE("periodic: plain cycling reaches the same observables, in many more cycles") {
   const io::LoadedModel m =
@@ -249,7 +201,7 @@ TEST_CASE("periodic: a non-finite Windkessel parameter is a failed status") {
   CHECK(summary.simulation.status != lpn::SolveStatus::kOk);
 }
 
-// The two halves of step 5 (delayed acceptance keeps the coarse one): coarse, then from its
+// The two halves of step 4 (delayed acceptance keeps the coarse one): coarse, then from its
 // transfer, is the one-call two-grid solve bit for bit; an invalid transfer is the cold solve.
 TEST_CASE("periodic: the two-grid halves compose to the one-call solve; no transfer means cold") {
   const io::LoadedModel m =
