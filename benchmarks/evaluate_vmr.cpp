@@ -51,8 +51,6 @@ struct Row {
   double ms_coarse = 0.0, ms_fine = 0.0;  // --two-grid: the halves (medians over draws)
 };
 
-// The draws' stream gives each outlet a uniform variate (its θ_k), then a standard normal one,
-// unused, so that the draws are those of the tables in benchmarks/README.md.
 Row measure(const std::string& name, int draws, int repeats, double target_ms, int two_grid) {
   const io::LoadedModel m = io::load_model_file(model_path(name).string());
   const lpn::Model& model = *m.model;
@@ -65,7 +63,6 @@ Row measure(const std::string& name, int draws, int repeats, double target_ms, i
     obs.push_back({model.node_flow(model.element(o.element).inlet_nodes()[0]), lpn::Statistic::kMean});
   std::mt19937_64 gen(2026);
   std::uniform_real_distribution<double> uniform(-1.0, 1.0);
-  std::normal_distribution<double> normal(0.0, 1.0);
   lpn::Workspace ws(model);
   std::vector<double> per_draw, coarse_per_draw, fine_per_draw;
   double worst_error = 0.0, cycles = 0.0;
@@ -75,7 +72,6 @@ Row measure(const std::string& name, int draws, int repeats, double target_ms, i
     for (int k = 0; k < static_cast<int>(fm.windkessels().size()); ++k) {
       const auto& o = fm.windkessels()[static_cast<std::size_t>(k)];
       const double theta = d == 0 ? 0.0 : uniform(gen);
-      normal(gen);
       const double s = std::exp(theta);
       fm.set_windkessel(params, k, params[o.Rp] * s, params[o.C] / s, params[o.Rd] * s);
     }
