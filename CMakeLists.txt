@@ -22,6 +22,7 @@ find_package(Boost 1.74 REQUIRED)            # Boost.Random is header-only
 find_package(nlohmann_json 3.10 REQUIRED)
 find_package(HDF5 REQUIRED COMPONENTS C HL)
 find_package(OpenMP REQUIRED COMPONENTS CXX)
+find_package(Threads REQUIRED)               # the independent SMC runs (src/smc/runs.cpp)
 find_package(KLU REQUIRED)                   # cmake/FindKLU.cmake (SuiteSparse)
 
 # Warnings and sanitizers live in interface targets linked by every module.

@@ -654,10 +654,10 @@ void read_sampler_options(const Reader& r, const json& sm, smc::SmcOptions& o) {
     o.waste_free = r.integer(sm.at("waste_free"), "smc.waste_free", 0);
     if (o.waste_free == 1) r.fail("smc.waste_free", "must be 0 (standard stages) or a chain length of at least 2");
     if (o.waste_free > o.particles / 2)
-      r.fail("smc.waste_free", "a chain of " + std::to_string(o.waste_free) + " states leaves fewer than 2 chains in a run of " +
-                                   std::to_string(o.particles) + " particles");
-    if (o.waste_free > 0 && sm.contains("mcmc_steps"))
-      r.fail("smc.mcmc_steps", "does not apply to waste-free stages (smc.waste_free = " +
+      r.fail("smc.waste_free", "must be at most half of a run's particles, " + std::to_string(o.particles / 2) +
+                                   " (" + std::to_string(o.particles) + " particles per run)");
+    if (o.waste_free > 0 && o.mcmc_steps > 0)
+      r.fail("smc.mcmc_steps", "must be \"adaptive\" with waste-free stages (smc.waste_free = " +
                                    std::to_string(o.waste_free) + " makes P - 1 moves per stage)");
   }
   if (sm.contains("seed")) o.seed = read_seed(r, sm.at("seed"));

@@ -20,7 +20,7 @@ constexpr char kMagic[8] = {'K', 'S', 'L', 'C', 'K', 'P', 'T', '1'};
 // 4: with the fidelity exponent β (multifidelity tempering) in the state and every record;
 // 5: with the run's options (smc::SmcState::options, checked by smc::resume);
 // 6: several runs' states, each with the particles' eves, and the Student-t share of the
-// independent proposals (smc::KernelAdaptation::t_share)
+// independent proposals (smc::KernelAdaptation::t_share); 7: with SmcOptions::waste_free
 constexpr std::uint32_t kFormatVersion = 7;
 // Runs per checkpoint at most (smc.runs is bounded far below).
 constexpr std::uint32_t kMaxRuns = 4096;

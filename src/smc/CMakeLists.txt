@@ -1,1 +1,1 @@
-kessel_module(smc DEPS Eigen3::Eigen Boost::headers OpenMP::OpenMP_CXX)
+kessel_module(smc DEPS Eigen3::Eigen Boost::headers OpenMP::OpenMP_CXX Threads::Threads)

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <exception>
 #include <condition_variable>
 #include <limits>
 #include <memory>
@@ -21,34 +22,37 @@ namespace {
 
 // One run's batch call, waiting in the merger.
 struct Request {
+  int run;
   const LogLikelihood* target;
   const Eigen::Ref<const Eigen::MatrixXd>* theta;
   Eigen::Ref<Eigen::VectorXd>* loglik;
   const BatchContext* ctx;
   bool done = false;
+  std::exception_ptr error;  // what its evaluation threw, rethrown to the run
 };
 
-// Requests that can share one evaluate_batch call: same target, dimension, threads and payload
-// shapes.
+// Requests that can share one evaluate_batch call: same target, dimension and payload shapes.
 bool same_kind(const Request& a, const Request& b) {
   auto rows = [](const Eigen::MatrixXd* m) { return m != nullptr ? m->rows() : Eigen::Index{-1}; };
   const BatchPayloads &p = a.ctx->payloads, &q = b.ctx->payloads;
-  return a.target == b.target && a.theta->rows() == b.theta->rows() && a.ctx->threads == b.ctx->threads &&
-         rows(p.out) == rows(q.out) && rows(p.handoff) == rows(q.handoff);
+  return a.target == b.target && a.theta->rows() == b.theta->rows() && rows(p.out) == rows(q.out) &&
+         rows(p.handoff) == rows(q.handoff);
 }
 
-// One evaluate_batch call for requests of one kind: columns, handoffs and payloads concatenated
-// in request order, results copied back. The call carries the first request's stage and move.
-void evaluate_joint(const std::vector<Request*>& group) {
+// One evaluate_batch call with `threads` threads for requests of one kind: columns, handoffs and
+// payloads concatenated in request order, results copied back. It carries the first request's
+// stage and move.
+void evaluate_joint(const std::vector<Request*>& group, int threads) {
   if (group.empty() || group.front() == nullptr) return;
   const Request& first = *group.front();
+  const BatchPayloads& p = first.ctx->payloads;
+  BatchContext ctx{first.ctx->stage, first.ctx->move, threads, p};
   if (group.size() == 1) {
-    first.target->evaluate_batch(*first.theta, *first.loglik, *first.ctx);
+    first.target->evaluate_batch(*first.theta, *first.loglik, ctx);
     return;
   }
   Eigen::Index n = 0;
   for (const Request* r : group) n += r->theta->cols();
-  const BatchPayloads& p = first.ctx->payloads;
   Eigen::MatrixXd theta(first.theta->rows(), n);
   Eigen::MatrixXd out = Eigen::MatrixXd::Zero(p.out != nullptr ? p.out->rows() : 0, p.out != nullptr ? n : 0);
   Eigen::MatrixXd handoff(p.handoff != nullptr ? p.handoff->rows() : 0, p.handoff != nullptr ? n : 0);
@@ -59,7 +63,6 @@ void evaluate_joint(const std::vector<Request*>& group) {
     if (handoff.size() > 0) handoff.middleCols(at, m) = r->ctx->payloads.handoff->leftCols(m);
     at += m;
   }
-  BatchContext ctx{first.ctx->stage, first.ctx->move, first.ctx->threads};
   if (p.out != nullptr) ctx.payloads.out = &out;
   if (p.handoff != nullptr) ctx.payloads.handoff = &handoff;
   Eigen::VectorXd values(n);
@@ -73,70 +76,106 @@ void evaluate_joint(const std::vector<Request*>& group) {
   }
 }
 
+// The requests of one round (one per live run, in run order), one joint call per kind; a joint
+// call that throws is redone request by request, and what a request's own call throws goes to
+// its run, as it would from the run's own batch call.
+void evaluate_round(const std::vector<Request*>& round, int threads) {
+  std::vector<bool> taken(round.size(), false);
+  for (std::size_t i = 0; i < round.size(); ++i) {
+    if (taken[i]) continue;
+    std::vector<Request*> group;
+    for (std::size_t j = i; j < round.size(); ++j)
+      if (!taken[j] && same_kind(*round[i], *round[j])) group.push_back(round[j]), taken[j] = true;
+    try {
+      evaluate_joint(group, threads);
+    } catch (...) {
+      for (Request* r : group) {
+        try {
+          evaluate_joint({r}, threads);
+        } catch (...) {
+          r->error = std::current_exception();
+        }
+      }
+    }
+  }
+}
+
 // Joins the runs' batches (runs.hpp): a run's batch call waits until every live run has one
-// waiting; the last to arrive evaluates them, one joint call per kind, and wakes the others.
-// Which requests meet depends only on the runs' own sequences of calls, not on timing.
+// waiting; then one evaluator thread (which alone runs the likelihood's OpenMP teams) evaluates
+// them, sorted by run, and wakes the runs. Which requests meet, and in which order, depends only
+// on the runs' own sequences of calls, not on timing.
 class BatchMerger {
  public:
-  explicit BatchMerger(int live) : live_(live) {}
+  BatchMerger(int live, int threads) : live_(live), threads_(threads), evaluator_([this] { serve(); }) {}
+  ~BatchMerger() {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      shutdown_ = true;
+    }
+    wake_.notify_all();
+    evaluator_.join();
+  }
+  BatchMerger(const BatchMerger&) = delete;
+  BatchMerger& operator=(const BatchMerger&) = delete;
 
-  void evaluate(const LogLikelihood& target, const Eigen::Ref<const Eigen::MatrixXd>& theta,
+  void evaluate(int run, const LogLikelihood& target, const Eigen::Ref<const Eigen::MatrixXd>& theta,
                 Eigen::Ref<Eigen::VectorXd>& loglik, const BatchContext& ctx) {
-    Request request{&target, &theta, &loglik, &ctx};
+    Request request{run, &target, &theta, &loglik, &ctx, false, nullptr};
     std::unique_lock<std::mutex> lock(mutex_);
     pending_.push_back(&request);
-    while (!request.done) {
-      if (!busy_ && static_cast<int>(pending_.size()) == live_)
-        evaluate_pending(lock);
-      else
-        wake_.wait(lock);
-    }
+    start_round_if_complete();
+    wake_.wait(lock, [&] { return request.done; });
+    if (request.error) std::rethrow_exception(request.error);
   }
 
   // A run that has ended: no more requests from it.
   void leave() {
     std::lock_guard<std::mutex> lock(mutex_);
     --live_;
-    wake_.notify_all();
+    start_round_if_complete();
   }
 
  private:
-  void evaluate_pending(std::unique_lock<std::mutex>& lock) {
-    std::vector<Request*> round;
-    round.swap(pending_);
+  // With the mutex held: every live run waiting and no round under way → hand them over.
+  void start_round_if_complete() {
+    if (busy_ || pending_.empty() || static_cast<int>(pending_.size()) < live_) return;
+    round_.swap(pending_);
+    std::sort(round_.begin(), round_.end(), [](const Request* a, const Request* b) { return a->run < b->run; });
     busy_ = true;
-    lock.unlock();
-    std::vector<bool> taken(round.size(), false);
-    for (std::size_t i = 0; i < round.size(); ++i) {
-      if (taken[i]) continue;
-      std::vector<Request*> group;
-      for (std::size_t j = i; j < round.size(); ++j)
-        if (!taken[j] && same_kind(*round[i], *round[j])) group.push_back(round[j]), taken[j] = true;
-      try {
-        evaluate_joint(group);
-      } catch (...) {  // a failed batch: every column failed (likelihood.hpp)
-        for (Request* r : group) r->loglik->setConstant(std::numeric_limits<double>::quiet_NaN());
-      }
-    }
-    lock.lock();
-    for (Request* r : round) r->done = true;
-    busy_ = false;
     wake_.notify_all();
+  }
+
+  void serve() {
+    std::unique_lock<std::mutex> lock(mutex_);
+    for (;;) {
+      wake_.wait(lock, [&] { return shutdown_ || (busy_ && !round_.empty()); });
+      if (round_.empty()) return;  // shut down with no round waiting
+      lock.unlock();
+      evaluate_round(round_, threads_);
+      lock.lock();
+      for (Request* r : round_) r->done = true;
+      round_.clear();
+      busy_ = false;
+      start_round_if_complete();
+      wake_.notify_all();
+    }
   }
 
   std::mutex mutex_;
   std::condition_variable wake_;
-  std::vector<Request*> pending_;
+  std::vector<Request*> pending_, round_;
   int live_;
-  bool busy_ = false;
+  int threads_;
+  bool busy_ = false, shutdown_ = false;
+  std::thread evaluator_;  // last member: started after the others exist
 };
 
 // What one run's engine sees: the likelihood (and its surrogate), with every batch call going
 // through the merger.
 class MergedLikelihood final : public LogLikelihood {
  public:
-  MergedLikelihood(const LogLikelihood& base, BatchMerger& merger) : base_(base), merger_(merger) {
-    if (base.surrogate() != nullptr) surrogate_ = std::make_unique<MergedLikelihood>(*base.surrogate(), merger);
+  MergedLikelihood(const LogLikelihood& base, BatchMerger& merger, int run) : base_(base), merger_(merger), run_(run) {
+    if (base.surrogate() != nullptr) surrogate_ = std::make_unique<MergedLikelihood>(*base.surrogate(), merger, run);
   }
   double evaluate(const double* theta, int d, int thread_id) const override {
     return base_.evaluate(theta, d, thread_id);
@@ -151,12 +190,13 @@ class MergedLikelihood final : public LogLikelihood {
   int handoff_size() const override { return base_.handoff_size(); }
   void evaluate_batch(const Eigen::Ref<const Eigen::MatrixXd>& theta, Eigen::Ref<Eigen::VectorXd> loglik,
                       const BatchContext& ctx) const override {
-    merger_.evaluate(base_, theta, loglik, ctx);
+    merger_.evaluate(run_, base_, theta, loglik, ctx);
   }
 
  private:
   const LogLikelihood& base_;
   BatchMerger& merger_;
+  int run_;
   std::unique_ptr<MergedLikelihood> surrogate_;
 };
 
@@ -165,7 +205,7 @@ class MergedLikelihood final : public LogLikelihood {
 class RunsCoordinator {
  public:
   RunsCoordinator(const RunsCallbacks& callbacks, const std::vector<SmcState>& start)
-      : callbacks_(callbacks), latest_(start) {}
+      : callbacks_(callbacks), latest_(callbacks.stage ? start : std::vector<SmcState>{}) {}
 
   SmcCallbacks for_run(int k) {
     SmcCallbacks c;
@@ -177,23 +217,22 @@ class RunsCoordinator {
     c.stage = [this, k](const SmcState& s) { return stage(k, s); };
     return c;
   }
+  void stop_all() { stop_ = true; }
+
  private:
   bool stage(int k, const SmcState& s) {
+    if (!callbacks_.stage) return !stop_;
     std::lock_guard<std::mutex> lock(mutex_);
     latest_[static_cast<std::size_t>(k)] = s;
-    bool go_on = true;
-    if (callbacks_.stage) {
-      std::vector<const SmcState*> view;
-      for (const SmcState& x : latest_) view.push_back(&x);
-      go_on = callbacks_.stage(view);
-    }
-    if (!go_on) stop_ = true;
+    std::vector<const SmcState*> view;
+    for (const SmcState& x : latest_) view.push_back(&x);
+    if (!callbacks_.stage(view)) stop_ = true;
     return !stop_;
   }
 
   const RunsCallbacks& callbacks_;
   std::mutex mutex_;
-  std::vector<SmcState> latest_;
+  std::vector<SmcState> latest_;  // each run's last completed state (with a stage callback)
   std::atomic<bool> stop_{false};
 };
 
@@ -204,9 +243,7 @@ void combine(const std::vector<SmcResult>& results, RunsResult& out) {
   out.status = SmcStatus::kConverged;
   for (int k = 0; k < runs; ++k) {
     const SmcResult& r = results[static_cast<std::size_t>(k)];
-    out.threads = r.threads;
-    if (r.converged() || out.status != SmcStatus::kConverged) continue;
-    if (r.status == SmcStatus::kStopped) continue;
+    if (r.converged() || r.status == SmcStatus::kStopped || out.status != SmcStatus::kConverged) continue;
     out.status = r.status;
     out.message = runs > 1 ? "run " + std::to_string(k) + ": " + r.message : r.message;
   }
@@ -230,22 +267,45 @@ RunsResult run_independent(const Prior& prior, const LogLikelihood& loglik, cons
     return out;
   }
   start.resize(static_cast<std::size_t>(runs));
-  BatchMerger merger(runs);
-  const MergedLikelihood merged(loglik, merger);
+  // The batches use all threads (on the merger's evaluator); a run's own loops (proposals,
+  // whitening, acceptance) a share, so that K runs keep about that many threads busy.
+  const int threads = resolve_threads(options.threads);
+  out.threads = threads;
+  BatchMerger merger(runs, threads);
+  std::vector<std::unique_ptr<MergedLikelihood>> merged;
+  for (int k = 0; k < runs; ++k) merged.push_back(std::make_unique<MergedLikelihood>(loglik, merger, k));
   RunsCoordinator coordinator(callbacks, start);
   std::vector<SmcResult> results(static_cast<std::size_t>(runs));
+  std::vector<std::exception_ptr> errors(static_cast<std::size_t>(runs));
   auto one_run = [&](int k) {
-    SmcOptions o = options;
-    o.seed = run_seed(options.seed, k);
-    const SmcState& s = start[static_cast<std::size_t>(k)];
-    SmcResult& r = results[static_cast<std::size_t>(k)];
-    r = s.stage >= 0 ? resume(s, prior, merged, o, coordinator.for_run(k)) : run(prior, merged, o, coordinator.for_run(k));
+    try {
+      SmcOptions o = options;
+      o.seed = run_seed(options.seed, k);
+      o.threads = std::max(1, threads / runs);
+      const SmcState& s = start[static_cast<std::size_t>(k)];
+      const LogLikelihood& l = *merged[static_cast<std::size_t>(k)];
+      results[static_cast<std::size_t>(k)] = s.stage >= 0 ? resume(s, prior, l, o, coordinator.for_run(k))
+                                                           : run(prior, l, o, coordinator.for_run(k));
+    } catch (...) {  // e.g. a checkpoint that cannot be written: the others stop, then it is rethrown
+      errors[static_cast<std::size_t>(k)] = std::current_exception();
+      coordinator.stop_all();
+    }
     merger.leave();
   };
-  std::vector<std::thread> threads;
-  for (int k = 1; k < runs; ++k) threads.emplace_back(one_run, k);
-  one_run(0);
-  for (std::thread& t : threads) t.join();
+  std::vector<std::thread> started;
+  int k = 1;
+  try {
+    for (; k < runs; ++k) started.emplace_back(one_run, k);
+  } catch (...) {  // a thread that cannot be created: the started runs stop, the others never start
+    errors[static_cast<std::size_t>(k)] = std::current_exception();
+    coordinator.stop_all();
+    for (int j = k; j < runs; ++j) merger.leave();
+  }
+  if (k == runs) one_run(0);
+  else merger.leave();  // run 0 never starts either
+  for (std::thread& t : started) t.join();
+  for (const std::exception_ptr& e : errors)
+    if (e) std::rethrow_exception(e);
   combine(results, out);
   for (SmcResult& r : results) out.states.push_back(std::move(r.state));
   return out;

@@ -78,18 +78,11 @@ class SurrogateTarget final : public LogLikelihood {
  public:
   SurrogateTarget(const LogLikelihood& full, const LogLikelihood& surrogate)
       : full_(full), surrogate_(surrogate) {}
-  double evaluate(const double* theta, int d, int thread_id) const override {
-    std::vector<double> h(static_cast<std::size_t>(surrogate_.handoff_size()), 0.0);
-    double* handoff = h.empty() ? nullptr : h.data();
-    double v = -std::numeric_limits<double>::infinity();
-    try {
-      v = surrogate_.evaluate_with_payload(theta, d, thread_id, handoff, nullptr);
-    } catch (...) {  // a throwing ℓ̃ is a failed one; it leaves no handoff (zeros, as evaluate_batch)
-      std::fill(h.begin(), h.end(), 0.0);
-    }
-    if (std::isfinite(v)) return v;
-    ++full_calls_;
-    return full_.evaluate_with_payload(theta, d, thread_id, nullptr, handoff);
+  // One θ: a batch of one column on one thread.
+  double evaluate(const double* theta, int d, int /*thread_id*/) const override {
+    Eigen::VectorXd value(1);
+    evaluate_batch(Eigen::Map<const Eigen::MatrixXd>(theta, d, 1), value, BatchContext{0, -1, 1});
+    return value[0];
   }
   void evaluate_batch(const Eigen::Ref<const Eigen::MatrixXd>& theta, Eigen::Ref<Eigen::VectorXd> loglik,
                       const BatchContext& ctx) const override {

@@ -35,7 +35,7 @@ struct StageRecord {
   double log_evidence_increment = 0.0; // log of the mean incremental weight
   double log_evidence = 0.0;           // running log Z after this stage
   double seconds = 0.0;                // wall time of the stage
-  double likelihood_seconds = 0.0;     // of which inside evaluate_batch()
+  double likelihood_seconds = 0.0;     // of which inside evaluate_batch() (joined runs: waits included)
 };
 
 struct SmcState {

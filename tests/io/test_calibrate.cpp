@@ -192,13 +192,13 @@ TEST_CASE("calibrate refuses bad configs with exit code 2 and writes nothing") {
       {"waste_free text", [](json& c) { c["smc"]["waste_free"] = "yes"; }, "smc.waste_free"},
       {"waste_free 2.5", [](json& c) { c["smc"]["waste_free"] = 2.5; }, "smc.waste_free"},
       {"waste_free longer than half a run", [](json& c) { c["smc"]["waste_free"] = 51; },
-       "smc.waste_free: a chain of 51 states leaves fewer than 2 chains in a run of 100 particles"},
+       "smc.waste_free: must be at most half of a run's particles, 50 (100 particles per run)"},
       {"waste_free with mcmc_steps",
        [](json& c) {
          c["smc"]["waste_free"] = 10;
          c["smc"]["mcmc_steps"] = 2;
        },
-       "smc.mcmc_steps: does not apply to waste-free stages"},
+       "smc.mcmc_steps: must be \"adaptive\" with waste-free stages"},
       {"delayed_acceptance 1", [](json& c) { c["smc"]["delayed_acceptance"] = 1; }, "smc.delayed_acceptance"},
       {"delayed_acceptance text", [](json& c) { c["smc"]["delayed_acceptance"] = "yes"; },
        "smc.delayed_acceptance"},

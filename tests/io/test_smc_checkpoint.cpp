@@ -61,6 +61,7 @@ void check_same_state(const smc::SmcState& a, const smc::SmcState& b) {
   CHECK(a.options.ess_target == b.options.ess_target);
   CHECK(a.options.imh_inflation == b.options.imh_inflation);
   CHECK(a.options.surrogate_tempering == b.options.surrogate_tempering);
+  CHECK(a.options.waste_free == b.options.waste_free);
   CHECK(a.options.seed == b.options.seed);
   REQUIRE(a.records.size() == b.records.size());
   for (std::size_t k = 0; k < a.records.size(); ++k) {
@@ -139,6 +140,29 @@ TEST_CASE("a run resumed from a checkpoint file ends as the uninterrupted run") 
   const smc::SmcResult resumed = smc::resume(back->states.at(0), target.prior, target, two);
   REQUIRE(resumed.converged());
   check_same_state(full.state, resumed.state);
+}
+
+TEST_CASE("a waste-free run resumed from a checkpoint file ends as the uninterrupted run") {
+  const smc::test::Gaussian5 target;
+  smc::SmcOptions o = small_options();
+  o.waste_free = 6;
+  const smc::SmcResult full = smc::run(target.prior, target, o);
+  REQUIRE(full.converged());
+  const fs::path file = scratch("waste_free.ckpt");
+  smc::SmcCallbacks cb;
+  cb.stage = [&](const smc::SmcState& s) {
+    io::write_smc_checkpoint(file.string(), s, 7);
+    return s.stage < 2;
+  };
+  REQUIRE(smc::run(target.prior, target, o, cb).status == smc::SmcStatus::kStopped);
+  const auto back = io::read_smc_checkpoint(file.string());
+  REQUIRE(back.has_value());
+  CHECK(back->states.at(0).options.waste_free == 6);
+  const smc::SmcResult resumed = smc::resume(back->states.at(0), target.prior, target, o);
+  REQUIRE(resumed.converged());
+  check_same_state(full.state, resumed.state);
+  smc::SmcOptions standard = small_options();  // the stages' kind is part of the path
+  CHECK(smc::resume(back->states.at(0), target.prior, target, standard).status == smc::SmcStatus::kInvalidState);
 }
 
 TEST_CASE("a damaged checkpoint is refused naming the file") {

@@ -3,6 +3,7 @@
 #include <doctest/doctest.h>
 
 #include <atomic>
+#include <stdexcept>
 #include <vector>
 
 #include "smc/runs.hpp"
@@ -155,4 +156,37 @@ TEST_CASE("joined batches keep handoffs and surrogates with their columns") {
       CHECK(s.evaluations() == alone.state.evaluations());
     }
   }
+}
+
+// An exception in a run (from its stage callback, or a batch call that throws) ends every run
+// and reaches the caller of run_independent: no hang, no std::terminate.
+TEST_CASE("an exception in one run stops the others and reaches the caller") {
+  const test::Gaussian5 target;
+  RunsCallbacks throwing;
+  throwing.stage = [](const std::vector<const SmcState*>& states) {
+    if (states[1]->stage == 2) throw std::runtime_error("disk full");
+    return true;
+  };
+  CHECK_THROWS_WITH_AS(run_independent(target.prior, target, small_options(), 3, {}, throwing), "disk full",
+                       std::runtime_error);
+  // A batch call that throws for one run's columns only (θ₀ > 2.9 is rare, so the runs meet it
+  // at different rounds): the exception reaches the caller, as from one run alone.
+  const FunctionLogLikelihood base([&](const double* x, int d, int t) { return target.evaluate(x, d, t); });
+  struct Throwing final : LogLikelihood {
+    const LogLikelihood& base;
+    explicit Throwing(const LogLikelihood& b) : base(b) {}
+    double evaluate(const double* x, int d, int t) const override { return base.evaluate(x, d, t); }
+    void evaluate_batch(const Eigen::Ref<const Eigen::MatrixXd>& theta, Eigen::Ref<Eigen::VectorXd> loglik,
+                        const BatchContext& ctx) const override {
+      for (Eigen::Index j = 0; j < theta.cols(); ++j)
+        if (theta(0, j) > 2.9 && ctx.stage > 0) throw std::runtime_error("solver crashed");
+      LogLikelihood::evaluate_batch(theta, loglik, ctx);
+    }
+  } thrower(base);
+  SmcOptions o = small_options();
+  o.kernel = KernelType::kRandomWalk;  // proposals near the box edge keep coming
+  SmcOptions alone = o;
+  alone.seed = run_seed(o.seed, 1);
+  CHECK_THROWS_WITH_AS(run(target.prior, thrower, alone), "solver crashed", std::runtime_error);
+  CHECK_THROWS_WITH_AS(run_independent(target.prior, thrower, o, 3), "solver crashed", std::runtime_error);
 }
