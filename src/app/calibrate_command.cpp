@@ -40,7 +40,7 @@ int calibrate_command(int argc, char** argv) {
   std::string config_file, checkpoint;
   for (int i = 2; i < argc; ++i) {
     const std::string a = argv[i];
-    if (a == "--threads" && i + 1 < argc) threads = std::atoi(argv[++i]);
+    if (a == "--threads" && i + 1 < argc) threads = parse_threads(argv[++i]);
     else if (a == "--checkpoint" && i + 1 < argc) checkpoint = argv[++i];
     else if (config_file.empty()) config_file = a;
     else throw io::InputError(a, "", std::string("unexpected argument (") + kCalibrateUsage + ")");
@@ -58,10 +58,12 @@ int calibrate_command(int argc, char** argv) {
   install_stop_handlers();
   Log log;
   const CalibrationRunResult run = run_calibration(problem, options, log);
-  if (run.status == RunStatus::kStopped) {
+  if (run.status == RunStatus::kStopped) {  // resumable only from a checkpoint
     std::cerr << "kessel: " << config_file << ": " << run.message
-              << (checkpoint.empty() ? "" : "; rerun the same command to resume") << "\n";
-    return kExitResumable;
+              << (checkpoint.empty() ? "; not resumable: run with --checkpoint FILE to resume a stopped run"
+                                     : "; rerun the same command to resume")
+              << "\n";
+    return checkpoint.empty() ? kExitNumerical : kExitResumable;
   }
   if (run.status != RunStatus::kDone) {
     std::cerr << "kessel: " << config_file << ": " << run.message << "\n";

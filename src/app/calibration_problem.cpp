@@ -1,5 +1,7 @@
 #include "app/calibration_problem.hpp"
 
+#include "app/cli.hpp"
+
 #include <algorithm>
 #include <filesystem>
 #include <map>
@@ -676,8 +678,10 @@ void read_smc(const Reader& r, const json& sm, CalibrationProblem& problem, int 
     r.fail("smc.surrogate_tempering", "needs the surrogate of smc.coarse_grid, which is off");
   o.surrogate_tempering = cfg.surrogate_tempering;
   o.threads = threads > 0 ? threads : 0;
-  if (sm.contains("threads") && threads <= 0)
+  if (sm.contains("threads") && threads <= 0) {
     o.threads = r.integer(sm.at("threads"), "smc.threads", 0);
+    if (o.threads > kMaxThreads) r.fail("smc.threads", "must be at most " + std::to_string(kMaxThreads));
+  }
   std::string why;
   if (!o.validate(&why)) r.fail("smc", why);
 }

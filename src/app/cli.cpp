@@ -1,5 +1,7 @@
 #include "app/cli.hpp"
 
+#include <cerrno>
+#include <cstdlib>
 #include <cstring>
 #include <iostream>
 #include <string>
@@ -15,6 +17,17 @@
 #include "lpn/workspace.hpp"
 
 namespace kessel::app {
+
+int parse_threads(const std::string& text) {
+  char* end = nullptr;
+  errno = 0;
+  const long n = std::strtol(text.c_str(), &end, 10);
+  if (text.empty() || *end != '\0' || errno != 0 || n < 0 || n > kMaxThreads)
+    throw io::InputError("--threads", "", "must be an integer from 0 (all cores) to " + std::to_string(kMaxThreads) +
+                                              ", got '" + text + "'");
+  return static_cast<int>(n);
+}
+
 namespace {
 
 constexpr const char* kUsage = R"(kessel — Bayesian Windkessel calibration engine

@@ -2,6 +2,8 @@
 // The command-line front end: parses the subcommand and turns every error channel into an
 // exit code (0 done, 1 numerical failure, 2 bad input or config, 75 stopped and resumable).
 
+#include <string>
+
 namespace kessel::app {
 
 inline constexpr int kExitOk = 0;
@@ -10,5 +12,12 @@ inline constexpr int kExitBadInput = 2;
 inline constexpr int kExitResumable = 75;
 
 int run_cli(int argc, char** argv);
+
+// At most this many OpenMP threads (`--threads`, smc.threads): far above any node's cores, far
+// below what would exhaust the process limit.
+inline constexpr int kMaxThreads = 4096;
+// The value of `--threads`: an integer in [0, kMaxThreads] (0 = all cores); else io::InputError
+// naming the option.
+int parse_threads(const std::string& text);
 
 }  // namespace kessel::app

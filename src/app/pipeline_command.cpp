@@ -309,7 +309,7 @@ int high_fidelity_stage(const Context& c, Log& console) {
     return kExitOk;
   }
   begin_stage(dir);
-  const json map_doc = json::parse(map_bytes);
+  const json map_doc = io::parse_json_text(map_bytes, (c.stage(0) / "posterior_map.json").string());
   const double period = io::load_model(map_doc, (c.stage(0) / "posterior_map.json").string()).settings.cardiac_period;
   write_if_changed(dir / "map_model.json", map_bytes);
   write_if_changed(dir / "rcrt.dat", rcrt_dat(map_doc, period));
@@ -372,7 +372,7 @@ int optimization_stage(const Context& c, Log& console) {
     console.print("[3-optimization] unchanged, skipped\n");
     return kExitOk;
   }
-  const json results = io::read_json_file(results_file), map_doc = json::parse(map_bytes);
+  const json results = io::read_json_file(results_file), map_doc = io::parse_json_text(map_bytes, (hf / "map_model.json").string());
   validate_results(results, results_file);  // it may have been replaced since stage 2 accepted it
   require_cap_variables(io::load_model(map_doc, (hf / "map_model.json").string()), results, results_file);
   begin_stage(dir);
@@ -401,18 +401,10 @@ int optimization_stage(const Context& c, Log& console) {
                        {"optimized", metrics_json(after)}};
   io::write_file_atomically((dir / "optimized_model_at_map.json").string(), outcome.output.dump(4) + "\n");
   io::write_file_atomically((dir / "optimized_model.json").string(),
-                            with_file_boundary_conditions(outcome.output, json::parse(geometric_bytes)).dump(4) + "\n");
+                            with_file_boundary_conditions(outcome.output, io::parse_json_text(geometric_bytes, c.cfg.model_path)).dump(4) + "\n");
   io::write_file_atomically((dir / "errors.json").string(), errors.dump(2) + "\n");
   mark_done(dir, identity, {{"iterations", outcome.summary.iterations}, {"errors", errors}});
   return kExitOk;
-}
-
-int parse_threads(const std::string& text) {
-  char* end = nullptr;
-  const long n = std::strtol(text.c_str(), &end, 10);
-  if (text.empty() || *end != '\0' || n < 0 || n > 4096)
-    throw io::InputError("--threads", "", "must be a non-negative integer (0 = all cores), got '" + text + "'");
-  return static_cast<int>(n);
 }
 
 Context parse_arguments(int argc, char** argv) {

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <array>
 #include <map>
@@ -160,6 +161,7 @@ class PathTrackingSax {
   bool string(std::string& v) { return value(dom_.string(v)); }
   bool binary(json::binary_t& v) { return value(dom_.binary(v)); }
   bool start_object(std::size_t n) {
+    if (too_deep()) return false;
     frames_.push_back({false, "", 0});
     return dom_.start_object(n);
   }
@@ -172,6 +174,7 @@ class PathTrackingSax {
     return value(dom_.end_object());
   }
   bool start_array(std::size_t n) {
+    if (too_deep()) return false;
     frames_.push_back({true, "", 0});
     return dom_.start_array(n);
   }
@@ -198,6 +201,13 @@ class PathTrackingSax {
     std::string key;
     std::size_t index;
   };
+  // A new array or object would nest deeper than kMaxJsonDepth: stop with the path reached.
+  bool too_deep() {
+    if (frames_.size() < kMaxJsonDepth) return false;
+    path_ = current_path();
+    problem_ = "arrays and objects nested deeper than " + std::to_string(kMaxJsonDepth) + " levels";
+    return true;
+  }
   // A value was completed: the next one in an array has the next index, an object member
   // is over until the next key.
   bool value(bool ok) {
@@ -237,13 +247,24 @@ std::string format_number(double v) {
   return buf;
 }
 
-json read_json_file(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw InputError(path, "", "cannot open file");
+json parse_json_text(const std::string& text, const std::string& name) {
   json doc;
   PathTrackingSax sax(doc);
-  if (!json::sax_parse(in, &sax)) throw InputError(path, sax.path(), sax.problem());
+  if (!json::sax_parse(text, &sax)) throw InputError(name, sax.path(), sax.problem());
   return doc;
+}
+
+json read_json_file(const std::string& path) {
+  std::error_code ec;
+  const std::uintmax_t bytes = std::filesystem::file_size(path, ec);
+  if (!ec && bytes > kMaxJsonBytes)
+    throw InputError(path, "", "a file of " + std::to_string(bytes) + " bytes: JSON files are read up to " +
+                                   std::to_string(kMaxJsonBytes >> 20) + " MiB");
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError(path, "", "cannot open file");
+  std::ostringstream text;
+  text << in.rdbuf();
+  return parse_json_text(text.str(), path);
 }
 
 LoadedModel load_model_file(const std::string& path) { return load_model(read_json_file(path), path); }

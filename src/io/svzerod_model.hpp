@@ -3,6 +3,7 @@
 // field, resolves the cardiac period, orders blocks and nodes exactly as the peer does (so
 // variable names and CSV rows match), and builds an immutable lpn::Model.
 #include <memory>
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -34,8 +35,15 @@ struct LoadedModel {
 LoadedModel load_model_file(const std::string& path);
 // Same from an already parsed document; `file` is used in messages.
 LoadedModel load_model(const nlohmann::json& doc, const std::string& file);
-// Parses JSON text from a file with a clear error (shared by every config reader).
+// Parses JSON text from a file with a clear error (shared by every config reader). Refuses, as
+// InputError naming the file and JSON path, a file over kMaxJsonBytes (before reading it) and
+// arrays or objects nested deeper than kMaxJsonDepth anywhere in the document (while parsing:
+// the parser keeps no recursion, and nothing deeper ever reaches the recursive DOM code).
 nlohmann::json read_json_file(const std::string& path);
+// The same for JSON text already in memory (e.g. a file kessel wrote); `name` names it in errors.
+nlohmann::json parse_json_text(const std::string& text, const std::string& name);
+inline constexpr std::size_t kMaxJsonDepth = 200;            // svZeroDSolver files nest ≤ 5 deep
+inline constexpr std::uintmax_t kMaxJsonBytes = 256u << 20;  // 256 MiB: a DOM of a few GiB
 
 // Sets one element parameter of the block named `block` in a model document, where
 // svZeroDSolver keeps it: bc_values (boundary conditions), zero_d_element_values (vessels),

@@ -618,3 +618,34 @@ TEST_CASE("CLI: usage errors, an unwritable output and a numerical failure leave
     CHECK(contains(r.err, "singular.json"));
   }
 }
+
+// Deep nesting and huge files, anywhere in a document kessel reads (here in a '_' comment key,
+// which the model reader otherwise ignores): refused while parsing, without recursion, with
+// exit 2 and one line; a document within the bounds is read.
+TEST_CASE("bad input: nesting deeper than the bound and files over the size bound") {
+  const std::string text = good_model().dump();
+  auto with_comment = [&](std::size_t depth) {
+    return "{\"_deep\": " + std::string(depth, '[') + std::string(depth, ']') + ", " + text.substr(1);
+  };
+  check_cli_refuses(with_comment(1000000), "deep", "", {"nested deeper than 200 levels"});
+  check_cli_refuses(with_comment(io::kMaxJsonDepth), "deep_limit", "", {"nested deeper than 200 levels"});
+  CHECK(run_cli(with_comment(io::kMaxJsonDepth - 1), "deep_ok").exit_code == 0);
+  try {
+    io::parse_json_text("{\"a\": {\"b\": " + std::string(500, '[') + "}}", "text.json");
+    FAIL("accepted");
+  } catch (const io::InputError& e) {
+    CHECK(e.file() == "text.json");
+    CHECK(e.json_path().rfind("a.b[0][0]", 0) == 0);
+  }
+  // A sparse file past 256 MiB is refused from its size, before anything is read.
+  const fs::path big = fs::temp_directory_path() / ("kessel_huge_" + std::to_string(::getpid()) + ".json");
+  std::ofstream(big) << text;
+  fs::resize_file(big, io::kMaxJsonBytes + 1);
+  try {
+    io::read_json_file(big.string());
+    FAIL("accepted");
+  } catch (const io::InputError& e) {
+    CHECK(contains(e.problem(), "JSON files are read up to 256 MiB"));
+  }
+  fs::remove(big);
+}

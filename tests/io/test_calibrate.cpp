@@ -4,6 +4,7 @@
 #include <doctest/doctest.h>
 
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <cstdlib>
 #include <functional>
@@ -177,6 +178,10 @@ TEST_CASE("calibrate refuses bad configs with exit code 2 and writes nothing") {
       {"snr", [](json& c) { c["observations"]["snr"] = 0; }, "observations.snr"},
       {"warm_start (not a key)", [](json& c) { c["smc"]["warm_start"] = true; }, "smc.warm_start"},
       {"runs 0", [](json& c) { c["smc"]["runs"] = 0; }, "smc.runs"},
+      {"threads 1e8", [](json& c) { c["smc"]["threads"] = 1e8; }, "smc.threads: must be at most 4096"},
+      {"threads 2.5", [](json& c) { c["smc"]["threads"] = 2.5; }, "smc.threads"},
+      {"particles 50.9", [](json& c) { c["smc"]["particles"] = 50.9; }, "smc.particles: must be an integer"},
+      {"seed -1", [](json& c) { c["smc"]["seed"] = -1; }, "smc.seed"},
       {"runs 65", [](json& c) { c["smc"]["runs"] = 65; }, "smc.runs: must be at most 64"},
       {"runs 2.5", [](json& c) { c["smc"]["runs"] = 2.5; }, "smc.runs"},
       {"particles and particles_per_run",
@@ -249,6 +254,14 @@ TEST_CASE("calibrate refuses bad configs with exit code 2 and writes nothing") {
     CHECK(err.find("c.json") != std::string::npos);
     CHECK(!fs::exists(dir / "out.h5"));
   }
+  write(dir / "c.json", small_config(dir / "out.h5"));
+  for (const char* threads : {"abc", "-1", "2.5", "99999", "3x"}) {
+    CAPTURE(threads);
+    std::string err;
+    CHECK(run(dir / "c.json", std::string("--threads ") + threads, &err) == 2);
+    CHECK(err.find("--threads: must be an integer from 0 (all cores) to 4096") != std::string::npos);
+    CHECK(!fs::exists(dir / "out.h5"));
+  }
 }
 
 TEST_CASE("calibrate --checkpoint: SIGTERM stops with 75 and the rerun resumes to the same bytes") {
@@ -272,6 +285,13 @@ TEST_CASE("calibrate --checkpoint: SIGTERM stops with 75 and the rerun resumes t
   REQUIRE(run(config, "--checkpoint " + ckpt.string(), &err) == 0);
   CHECK(slurp(config.string() + ".stdout").find("resuming from checkpoint") != std::string::npos);
   CHECK(slurp(dir / "posterior.h5") == reference);
+  // Without --checkpoint a stopped run cannot be resumed: exit 1 (not 75), saying so.
+  kessel::test::ChildGuard plain{kessel::test::start_kessel({"calibrate", config.string()}, dir / "plain.log")};
+  for (int i = 0; i < 600 && slurp(dir / "plain.log").find("stage   1") == std::string::npos; ++i) usleep(100000);
+  REQUIRE(slurp(dir / "plain.log").find("stage   1") != std::string::npos);
+  kill(plain.pid, SIGTERM);
+  CHECK(kessel::test::wait_exit(std::exchange(plain.pid, 0)) == 1);
+  CHECK(slurp(dir / "plain.log").find("not resumable: run with --checkpoint FILE") != std::string::npos);
 }
 
 TEST_CASE("calibrate --checkpoint: a damaged checkpoint is set aside with a warning, not an error") {
