@@ -299,6 +299,11 @@ std::vector<smc::SmcState> initial_states(const CalibrationRunOptions& options, 
                                           Log& log) {
   if (options.checkpoint.empty()) return {};
   std::optional<io::SmcCheckpoint> checkpoint;
+  std::error_code exists_ec;
+  if (std::filesystem::exists(options.checkpoint, exists_ec) && !io::is_smc_checkpoint(options.checkpoint))
+    throw io::InputError(options.checkpoint, "",
+                         "exists and is not a kessel SMC checkpoint: refusing to overwrite it (remove it or give "
+                         "--checkpoint another file)");
   try {
     checkpoint = io::read_smc_checkpoint(options.checkpoint);
   } catch (const io::InputError& e) {  // a checkpoint is a cache: set a damaged one aside

@@ -2,6 +2,7 @@
 
 #include <bit>
 #include <cstring>
+#include <fstream>
 #include <limits>
 #include <filesystem>
 #include <type_traits>
@@ -177,6 +178,11 @@ smc::SmcState get_state(Reader& body, std::size_t file_size) {
   body.get(s.particles.log_likelihood);
   body.get(s.particles.log_prior);
   body.get(s.particles.surrogate_log_likelihood);
+  // What the engine never stores: a non-finite θ, and NaN or +∞ log-weights or log-likelihoods
+  // (−∞ is a zero weight or a failed evaluation).
+  auto below_inf = [](const Eigen::VectorXd& v) { return (v.array() < std::numeric_limits<double>::infinity()).all(); };
+  if (!s.particles.theta.allFinite() || !below_inf(s.particles.log_weight) || !below_inf(s.particles.log_likelihood))
+    body.fail("SMC checkpoint has a non-finite parameter, or a NaN or +inf weight or log-likelihood");
   const int p = body.get<std::int32_t>();
   if (p < 0 || static_cast<double>(p) * n * 8.0 > static_cast<double>(file_size))
     body.fail("SMC checkpoint has an impossible payload size");
@@ -218,6 +224,12 @@ void write_smc_checkpoint(const std::string& path, const std::vector<const smc::
 
 void write_smc_checkpoint(const std::string& path, const smc::SmcState& state, std::uint64_t identity) {
   write_smc_checkpoint(path, std::vector<const smc::SmcState*>{&state}, identity);
+}
+
+bool is_smc_checkpoint(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  char magic[sizeof kMagic] = {};
+  return in.read(magic, sizeof magic) && std::memcmp(magic, kMagic, sizeof kMagic) == 0;
 }
 
 std::optional<SmcCheckpoint> read_smc_checkpoint(const std::string& path) {

@@ -30,8 +30,11 @@ struct SmcCheckpoint {
   std::uint64_t identity = 0;
 };
 
+// Whether the file at path starts as a kessel SMC checkpoint does (false if absent or shorter).
+bool is_smc_checkpoint(const std::string& path);
 // Reads a checkpoint; std::nullopt if the file does not exist. A file that exists but is
-// truncated, corrupt or of another format version throws io::InputError naming the file.
+// truncated, corrupt, of another format version or holds impossible sizes or non-finite values
+// throws io::InputError naming the file.
 std::optional<SmcCheckpoint> read_smc_checkpoint(const std::string& path);
 
 }  // namespace kessel::io

@@ -305,6 +305,14 @@ TEST_CASE("calibrate --checkpoint: a damaged checkpoint is set aside with a warn
   CHECK(err.find("moved to " + ckpt.string() + ".corrupt") != std::string::npos);
   CHECK(fs::exists(ckpt.string() + ".corrupt"));
   CHECK(fs::exists(dir / "posterior.h5"));
+  // A file that is not a checkpoint at all (here the config itself) is refused, never renamed.
+  fs::remove(dir / "posterior.h5");
+  const std::string before = slurp(config);
+  CHECK(run(config, "--checkpoint " + config.string(), &err) == 2);
+  CHECK(err.find("is not a kessel SMC checkpoint: refusing to overwrite it") != std::string::npos);
+  CHECK(slurp(config) == before);
+  CHECK_FALSE(fs::exists(config.string() + ".corrupt"));
+  CHECK_FALSE(fs::exists(dir / "posterior.h5"));
 }
 
 // The coarse grid (smc.coarse_grid, on by default: k = 4 on this model's 200 steps per cycle):

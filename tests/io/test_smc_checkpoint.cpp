@@ -7,6 +7,8 @@
 #include <set>
 #include <filesystem>
 #include <fstream>
+#include <functional>
+#include <limits>
 
 #include "../smc/targets.hpp"
 #include "io/hash.hpp"
@@ -193,4 +195,36 @@ TEST_CASE("a damaged checkpoint is refused naming the file") {
   CHECK(message().find("checksum") != std::string::npos);
   rewrite("not a checkpoint at all");
   CHECK(message().find("not a kessel SMC checkpoint") != std::string::npos);
+  CHECK_FALSE(io::is_smc_checkpoint(file.string()));
+  CHECK_FALSE(io::is_smc_checkpoint(scratch("absent.ckpt").string()));
+  rewrite(bytes);
+  CHECK(io::is_smc_checkpoint(file.string()));
+}
+
+// A checkpoint whose checksum is right but whose values the engine never stores (a NaN or +∞
+// weight or log-likelihood, a non-finite θ; −∞ is allowed) is refused like a damaged one.
+TEST_CASE("a checkpoint with non-finite weights, likelihoods or parameters is refused") {
+  const smc::test::Gaussian5 target;
+  smc::SmcCallbacks cb;
+  cb.stage = [](const smc::SmcState& s) { return s.stage < 1; };
+  const smc::SmcState good = smc::run(target.prior, target, small_options(), cb).state;
+  const fs::path file = scratch("nonfinite.ckpt");
+  const double nan = std::numeric_limits<double>::quiet_NaN(), inf = std::numeric_limits<double>::infinity();
+  const std::function<void(smc::SmcState&)> edits[] = {
+      [&](smc::SmcState& s) { s.particles.log_weight[3] = nan; },
+      [&](smc::SmcState& s) { s.particles.log_weight[0] = inf; },
+      [&](smc::SmcState& s) { s.particles.log_likelihood[7] = nan; },
+      [&](smc::SmcState& s) { s.particles.theta(2, 5) = inf; },
+  };
+  for (const auto& edit : edits) {
+    smc::SmcState bad = good;
+    edit(bad);
+    io::write_smc_checkpoint(file.string(), bad, 1);
+    CHECK_THROWS_AS(io::read_smc_checkpoint(file.string()), io::InputError);
+  }
+  smc::SmcState zero_weight = good;  // −∞: a zero weight and a failed evaluation are states
+  zero_weight.particles.log_weight[1] = -inf;
+  zero_weight.particles.log_likelihood[1] = -inf;
+  io::write_smc_checkpoint(file.string(), zero_weight, 1);
+  CHECK(io::read_smc_checkpoint(file.string()).has_value());
 }
