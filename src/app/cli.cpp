@@ -1,6 +1,9 @@
 #include "app/cli.hpp"
 
+#include <unistd.h>
+
 #include <cerrno>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <iostream>
@@ -74,6 +77,23 @@ std::string simulate_help() {
          kExitCodesHelp + "reference: docs/simulate.md\n";
 }
 
+// The memory the stored states and their CSV text take (about 16 bytes per value kept, 60 per
+// value printed), against the machine's: a run whose output cannot fit is refused before it starts.
+void check_output_fits(const io::LoadedModel& loaded, const std::string& file) {
+  const lpn::SimulationSettings& s = loaded.settings;
+  const double steps = static_cast<double>(s.number_of_cardiac_cycles) * (s.number_of_time_pts_per_cardiac_cycle - 1) + 1;
+  const double rows = (s.output_all_cycles ? steps : s.number_of_time_pts_per_cardiac_cycle) / s.output_interval + 1;
+  const double bytes = rows * loaded.model->num_variables() * (16.0 + 60.0);
+  const double memory = static_cast<double>(sysconf(_SC_PHYS_PAGES)) * static_cast<double>(sysconf(_SC_PAGE_SIZE));
+  if (memory > 0 && bytes > 0.75 * memory) {
+    char msg[200];
+    std::snprintf(msg, sizeof msg, "the output of %.0f stored times would take about %.1f GiB, more than 3/4 of this "
+                  "machine's %.1f GiB", rows, bytes / (1 << 30), memory / (1 << 30));
+    throw io::InputError(file, s.output_all_cycles ? "simulation_parameters.output_all_cycles"
+                                                   : "simulation_parameters.number_of_time_pts_per_cardiac_cycle", msg);
+  }
+}
+
 int simulate_command(int argc, char** argv) {
   if (argc != 4) {
     std::cerr << kSimulateUsage << "\n";
@@ -81,6 +101,7 @@ int simulate_command(int argc, char** argv) {
   }
   const io::LoadedModel loaded = io::load_model_file(argv[2]);
   print_warnings(loaded.warnings);
+  check_output_fits(loaded, argv[2]);
   lpn::Workspace ws(*loaded.model);
   io::StateRecorder states(loaded.model->num_variables());
   const auto summary = lpn::simulate(*loaded.model, loaded.settings,

@@ -42,6 +42,11 @@ struct Config {
   bool resampling_keys = false;  // number_of_samples or sample_layout given
 };
 
+// Bounds of the optimizer's counts: Levenberg–Marquardt iterations (each one Jacobian of the
+// whole trajectory), and resampled points per trajectory (the Jacobian's rows grow with them).
+constexpr int kMaxIterations = 1000000;
+constexpr int kMaxSamples = 1000000;
+
 class Input {
  public:
   explicit Input(std::string file) : file_(std::move(file)) {}
@@ -55,9 +60,10 @@ class Input {
     if (x < min) fail(path, "must be >= " + fmt(min) + " (got " + fmt(x) + ")");
     return x;
   }
-  int integer(const json& v, const std::string& path, int min) const {
+  int integer(const json& v, const std::string& path, int min, int max) const {
     const double x = number(v, path, min);
-    if (std::floor(x) != x || x > 1e9) fail(path, "must be an integer");
+    if (std::floor(x) != x) fail(path, "must be an integer");
+    if (x > max) fail(path, "must be at most " + std::to_string(max) + " (got " + fmt(x) + ")");
     return static_cast<int>(x);
   }
   bool boolean(const json& v, const std::string& path) const {
@@ -97,7 +103,7 @@ Config read_config(const Input& in, const json& cp, const std::string& base) {
     else if (key == "tolerance_increment")
       c.lm.increment_tolerance = in.number(v, path, 0.0);
     else if (key == "maximum_iterations")
-      c.lm.max_iterations = in.integer(v, path, 1);
+      c.lm.max_iterations = in.integer(v, path, 1, kMaxIterations);
     else if (key == "initial_damping_factor")
       c.lm.initial_damping = in.number(v, path, 0.0);
     else if (key == "calibrate_stenosis_coefficient")
@@ -117,7 +123,7 @@ Config read_config(const Input& in, const json& cp, const std::string& base) {
     else if (key == "nonnegative")
       c.nonnegative = in.names(v, path);
     else if (key == "number_of_samples") {
-      c.number_of_samples = in.integer(v, path, 3);
+      c.number_of_samples = in.integer(v, path, 3, kMaxSamples);
       c.resampling_keys = true;
     } else if (key == "sample_layout") {
       c.closed_layout = in.choice(v, path, {"closed", "open"}) == "closed";

@@ -55,7 +55,8 @@ class JsonReader {
         !(v.is_number() && std::floor(v.get<double>()) == v.get<double>()))
       fail(path, "must be an integer");
     const double x = v.get<double>();
-    if (x < min || x > 1e9) fail(path, "must be an integer >= " + std::to_string(min));
+    if (x < min) fail(path, "must be an integer >= " + std::to_string(min));
+    if (x > 1e9) fail(path, "must be an integer <= 1e9");
     return static_cast<int>(x);
   }
   bool boolean(const json& obj, const std::string& path, const char* key, bool fallback) const {

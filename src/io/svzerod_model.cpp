@@ -358,6 +358,11 @@ void read_simulation_parameters(const Reader& r, const json& doc, LoadedModel& o
   s.number_of_time_pts_per_cardiac_cycle =
       r.integer(r.member(sp, path, "number_of_time_pts_per_cardiac_cycle"),
                 path + ".number_of_time_pts_per_cardiac_cycle", 2);
+  const double steps = static_cast<double>(s.number_of_cardiac_cycles) * (s.number_of_time_pts_per_cardiac_cycle - 1) + 1.0;
+  if (steps > static_cast<double>(lpn::kMaxTimeSteps))
+    r.fail(path + ".number_of_cardiac_cycles",
+           std::to_string(s.number_of_cardiac_cycles) + " cycles of " + std::to_string(s.number_of_time_pts_per_cardiac_cycle) +
+               " points make " + format_number(steps) + " time steps; at most 1e9");
   auto num = [&](const char* key, double fallback) {
     return sp.contains(key) ? r.number(sp.at(key), path + "." + key) : fallback;
   };
@@ -367,6 +372,9 @@ void read_simulation_parameters(const Reader& r, const json& doc, LoadedModel& o
       sp.contains("maximum_nonlinear_iterations")
           ? r.integer(sp.at("maximum_nonlinear_iterations"), path + ".maximum_nonlinear_iterations", 1)
           : 30;
+  constexpr int kMaxNewtonIterations = 1000;  // per time step; svZeroDSolver's default is 30
+  if (s.maximum_nonlinear_iterations > kMaxNewtonIterations)
+    r.fail(path + ".maximum_nonlinear_iterations", "must be at most " + std::to_string(kMaxNewtonIterations));
   s.steady_initial = r.boolean(sp, path, "steady_initial", true);
   s.rho_infty = num("rho_infty", 0.5);
   if (s.rho_infty < 0.0 || s.rho_infty > 1.0) r.fail(path + ".rho_infty", "must be in [0, 1]");

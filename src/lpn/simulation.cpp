@@ -125,8 +125,14 @@ SimulationSummary simulate(const Model& model, const SimulationSettings& s, cons
   const double eps = s.sim_cycle_to_cycle_percent_error / 100.0;
   int n_cyc = s.number_of_cardiac_cycles;
   const bool rcr_rule = s.use_cycle_to_cycle_error && has_rcr(model);
-  if (rcr_rule)  // Pfaller et al. 2021, eq. 21: cycles for the slowest Windkessel to settle
-    n_cyc = static_cast<int>(std::ceil(-largest_rcr_tau(model, params) / T * std::log(eps)));
+  if (rcr_rule) {  // Pfaller et al. 2021, eq. 21: cycles for the slowest Windkessel to settle
+    const double cycles = std::ceil(-largest_rcr_tau(model, params) / T * std::log(eps));
+    if (!(cycles * (n_pc - 1) + 1.0 <= static_cast<double>(kMaxTimeSteps))) {
+      summary.status = SolveStatus::kTooManySteps;
+      return summary;
+    }
+    n_cyc = static_cast<int>(cycles);
+  }
   const int n_steps = (n_pc - 1) * n_cyc + 1;
   const double dt = T / (n_pc - 1);
 

@@ -11,6 +11,10 @@
 
 namespace kessel::lpn {
 
+// Time steps of one run at most, N_cyc·(N_pc − 1) + 1: checked when a file is read, and for the
+// cycles the cycle-to-cycle rule computes (SolveStatus::kTooManySteps).
+inline constexpr long kMaxTimeSteps = 1000000000;
+
 struct SimulationSettings {
   int number_of_cardiac_cycles = 1;
   int number_of_time_pts_per_cardiac_cycle = 2;

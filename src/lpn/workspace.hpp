@@ -9,7 +9,7 @@
 
 namespace kessel::lpn {
 
-enum class SolveStatus { kOk, kNewtonDidNotConverge, kSingularMatrix, kNonFinite, kNoPeriodicState };
+enum class SolveStatus { kOk, kNewtonDidNotConverge, kSingularMatrix, kNonFinite, kNoPeriodicState, kTooManySteps };
 const char* to_string(SolveStatus status);
 
 struct SolveCounters {

@@ -158,6 +158,16 @@ TEST_CASE("optimize command: bad calibration_parameters name the field") {
   doc["calibration_parameters"]["step_control"] = "trust_region";
   CHECK(contains(bad("control", doc.dump()), "accept_reject"));
   CHECK(contains(bad("malformed", "{\"y\": [1, 2"), "malformed JSON"));
+  // Counts are bounded before anything is allocated or iterated.
+  doc = steady();
+  doc["calibration_parameters"]["maximum_iterations"] = 1e8;
+  CHECK(contains(bad("iterations", doc.dump()), "calibration_parameters.maximum_iterations: must be at most 1000000"));
+  doc = steady();
+  doc["calibration_parameters"]["number_of_samples"] = 2e9;
+  CHECK(contains(bad("samples", doc.dump()), "calibration_parameters.number_of_samples: must be at most 1000000"));
+  doc = steady();
+  doc["calibration_parameters"]["number_of_samples"] = 50.5;
+  CHECK(contains(bad("samples_fraction", doc.dump()), "calibration_parameters.number_of_samples: must be an integer"));
 }
 
 TEST_CASE("optimize command: the written model runs in the forward solver and kessel simulate") {
