@@ -405,6 +405,8 @@ CalibrationRunResult run_calibration(const WindkesselCalibration& problem,
   log.print("kessel calibrate: %s, %d parameter(s), %zu observable(s), SNR %g, %d run(s) × %d particles, %d thread(s)\n",
             cfg.model_path.c_str(), problem.dimension(), cfg.values.size(), cfg.snr, cfg.runs, cfg.smc.particles,
             threads);
+  io::check_writable(cfg.output);  // before hours of sampling, not after
+  if (!options.checkpoint.empty()) io::check_writable(options.checkpoint);
   std::vector<smc::SmcState> start = initial_states(options, cfg, log);
   CalibrationRunResult run;
   for (const auto& s : start)  // the last started run's stage

@@ -102,6 +102,7 @@ int simulate_command(int argc, char** argv) {
   const io::LoadedModel loaded = io::load_model_file(argv[2]);
   print_warnings(loaded.warnings);
   check_output_fits(loaded, argv[2]);
+  io::check_writable(argv[3]);
   lpn::Workspace ws(*loaded.model);
   io::StateRecorder states(loaded.model->num_variables());
   const auto summary = lpn::simulate(*loaded.model, loaded.settings,

@@ -521,6 +521,7 @@ int optimize_command(int argc, char** argv) {
     return kExitBadInput;
   }
   const json input = io::read_json_file(argv[2]);
+  io::check_writable(argv[3]);
   const auto progress = [](const optim::LmIteration& it) {
     std::printf("Iteration %d | lambda: %.1e | norm inc: %.1e | norm grad: %.1e | cost: %.3e\n",
                 it.iteration, it.lambda, it.step_norm, it.gradient_norm, it.cost);

@@ -6,6 +6,7 @@
 #include <cerrno>
 
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 
@@ -92,30 +93,47 @@ std::string format_csv(const LoadedModel& m, const StateRecorder& st) {
   return out;
 }
 
+namespace {
+
+[[noreturn]] void cannot_write(const std::string& path, int error) {
+  throw InputError(path, "", std::string("cannot write output file: ") + std::strerror(error));
+}
+
+}  // namespace
+
 void write_file_atomically(const std::string& path, const std::string& text) {
   const std::string tmp = path + ".tmp";
   // Written and fsync'ed before the rename, so that after a crash the file is the old or the new
   // version, never a truncated one.
   const int fd = open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) throw InputError(path, "", "cannot write output file");
+  if (fd < 0) cannot_write(path, errno);
   std::size_t done = 0;
-  while (done < text.size()) {
+  int error = 0;
+  while (done < text.size() && error == 0) {
     const ssize_t n = write(fd, text.data() + done, text.size() - done);
     if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) break;
-    done += static_cast<std::size_t>(n);
+    if (n <= 0) error = n < 0 ? errno : ENOSPC;
+    else done += static_cast<std::size_t>(n);
   }
-  const bool ok = done == text.size() && fsync(fd) == 0;
-  if (close(fd) != 0 || !ok) {
+  if (error == 0 && fsync(fd) != 0) error = errno;
+  if (close(fd) != 0 && error == 0) error = errno;
+  if (error != 0) {
     ::unlink(tmp.c_str());
-    throw InputError(path, "", "cannot write output file");
+    cannot_write(path, error);
   }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) {
-    std::filesystem::remove(tmp, ec);
-    throw InputError(path, "", "cannot write output file");
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    error = errno;
+    ::unlink(tmp.c_str());
+    cannot_write(path, error);
   }
+}
+
+void check_writable(const std::string& path) {
+  const std::string probe = path + ".probe-" + std::to_string(::getpid());
+  const int fd = open(probe.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
+  if (fd < 0) throw InputError(path, "", std::string("cannot create files here: ") + std::strerror(errno));
+  close(fd);
+  ::unlink(probe.c_str());
 }
 
 }  // namespace kessel::io

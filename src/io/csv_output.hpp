@@ -27,7 +27,12 @@ class StateRecorder final : public lpn::StateObserver {
 
 // The CSV text for the recorded states.
 std::string format_csv(const LoadedModel& model, const StateRecorder& states);
-// Writes text atomically (temporary file + rename); throws InputError if it cannot.
+// Writes text atomically (temporary file + rename); throws InputError with the system's error if
+// it cannot (the previous file, if any, is then left as it was).
 void write_file_atomically(const std::string& path, const std::string& text);
+// Checks, before a long run, that a file can be created next to path (where the atomic writers
+// put their temporary files): creates and removes a probe file; throws InputError naming path
+// and the system's error (a missing or read-only folder, a path through a file, ...) if not.
+void check_writable(const std::string& path);
 
 }  // namespace kessel::io
