@@ -13,6 +13,7 @@ option(KESSEL_WERROR "Treat warnings as errors (CI)" OFF)
 option(KESSEL_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 option(KESSEL_BUILD_TESTS "Build the doctest suite" ON)
 option(KESSEL_BUILD_BENCHMARKS "Build the benchmark programs" ON)
+option(KESSEL_FUZZ "Build tests/fuzz as libFuzzer fuzzers (clang; scripts/fuzz.sh)" OFF)
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(KesselModule)
@@ -36,6 +37,12 @@ add_library(kessel_sanitizers INTERFACE)
 if(KESSEL_SANITIZE)
   target_compile_options(kessel_sanitizers INTERFACE
     -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  target_link_options(kessel_sanitizers INTERFACE -fsanitize=address,undefined)
+endif()
+
+if(KESSEL_FUZZ)  # coverage for libFuzzer in every module, and the sanitizers (tests/fuzz)
+  target_compile_options(kessel_sanitizers INTERFACE
+    -fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer)
   target_link_options(kessel_sanitizers INTERFACE -fsanitize=address,undefined)
 endif()
 

@@ -1,0 +1,35 @@
+#pragma once
+// A fuzz input handed to one of kessel's file readers: the bytes go to a file of this process
+// (the readers take paths, so the whole path from the file on is exercised). A refusal
+// (io::InputError) is the expected outcome of a bad input; anything else that escapes — another
+// exception, a crash, a sanitizer report, a hang — is a bug.
+#include <unistd.h>
+
+#include <cstddef>
+#include <cstdint>
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include "io/input_error.hpp"
+
+namespace kessel::fuzz {
+
+inline std::string input_file(const std::uint8_t* data, std::size_t size, const char* extension) {
+  static const std::string path =
+      (std::filesystem::temp_directory_path() / ("kessel_fuzz_" + std::to_string(::getpid()) + extension)).string();
+  std::ofstream(path, std::ios::binary | std::ios::trunc).write(reinterpret_cast<const char*>(data),
+                                                                static_cast<std::streamsize>(size));
+  return path;
+}
+
+template <class Read>
+int read_refusing(const std::uint8_t* data, std::size_t size, const char* extension, Read read) {
+  try {
+    read(input_file(data, size, extension));
+  } catch (const io::InputError&) {
+  }
+  return 0;
+}
+
+}  // namespace kessel::fuzz
