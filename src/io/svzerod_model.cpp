@@ -271,17 +271,57 @@ LoadedModel load_model_file(const std::string& path) { return load_model(read_js
 
 namespace {
 
+// A node of the network, declared at `path`: a vessel's boundary_conditions entry or one entry
+// of a junction's inlet or outlet list.
+struct Connection {
+  int up, down;  // the upstream and the downstream block
+  std::string path;
+};
+
+// "vessel 'V1'", "junction 'J0'", "boundary condition 'OUT1'".
+std::string describe(const RawBlock& b) {
+  const char* kind = b.category == lpn::Category::kVessel     ? "vessel"
+                     : b.category == lpn::Category::kJunction ? "junction"
+                                                              : "boundary condition";
+  return std::string(kind) + " '" + b.name + "'";
+}
+
+// Block names become node and variable names (flow:V0:J0, pressure_c:OUT1) and CSV cells: an
+// empty name, ':' (which would let two joined names coincide), ',', '"' and control characters
+// are refused.
+void check_name(const Reader& r, const std::string& name, const std::string& path) {
+  if (name.empty()) r.fail(path, "a block name must not be empty");
+  for (const char ch : name) {
+    const auto c = static_cast<unsigned char>(ch);
+    if (c == ':')
+      r.fail(path, "name '" + name + "' contains ':', the separator of block names in node and "
+                   "variable names (flow:V0:J0)");
+    if (c == ',' || c == '"')
+      r.fail(path, "name '" + name + "' contains " + (c == ',' ? "a comma" : "a double quote") +
+                       ", which would break the CSV output");
+    if (c < 0x20 || c == 0x7f) {
+      char code[8];
+      std::snprintf(code, sizeof code, "0x%02x", c);
+      r.fail(path, std::string("name contains the control character ") + code +
+                       ", which would break the CSV output");
+    }
+  }
+}
+
 struct Builder {
   const Reader& r;
   LoadedModel& out;
   std::vector<RawBlock> blocks;
   std::map<std::string, int> by_name;
-  std::vector<std::pair<int, int>> connections;  // (upstream block, downstream block)
+  std::vector<Connection> connections;              // in the peer's node order
+  std::vector<std::vector<std::size_t>> ins, outs;  // per block, indices into connections
 
   int add_block(RawBlock b) {
     if (by_name.count(b.name)) r.fail(b.path, "duplicate block name '" + b.name + "'");
     by_name[b.name] = static_cast<int>(blocks.size());
     blocks.push_back(std::move(b));
+    ins.emplace_back();
+    outs.emplace_back();
     return static_cast<int>(blocks.size()) - 1;
   }
   const lpn::ElementSpec& spec_of(const std::string& type, const std::string& path,
@@ -296,6 +336,52 @@ struct Builder {
       r.fail(path, "unknown block type '" + type + "' (known: " + known + ")");
     }
     return *spec;
+  }
+  // The node up → down, which `owner` (the vessel or junction whose entry `path` is) declares.
+  void connect(int up, int down, const std::string& path, int owner) {
+    if (up == down) r.fail(path, describe(blocks[up]) + " lists itself");
+    const std::string other = describe(blocks[up == owner ? down : up]);
+    for (const std::size_t k : outs[up])
+      if (connections[k].down == down)
+        r.fail(path, other + " is listed twice by " + describe(blocks[owner]) + " (also at " +
+                         connections[k].path + ")");
+    for (const std::size_t k : ins[up])
+      if (connections[k].up == down)
+        r.fail(path, other + " is both an inlet and an outlet of " + describe(blocks[owner]) +
+                         " (also at " + connections[k].path + ")");
+    check_inlet_role(up, path);
+    check_free_end(up, false, path);
+    check_free_end(down, true, path);
+    outs[up].push_back(connections.size());
+    ins[down].push_back(connections.size());
+    connections.push_back({up, down, path});
+  }
+  // RCR, RESISTANCE and the coronary conditions are written for flow into them: upstream of a
+  // vessel or junction their resistances would act with the wrong sign.
+  void check_inlet_role(int bc, const std::string& path) const {
+    const RawBlock& b = blocks[bc];
+    if (b.category != lpn::Category::kBoundaryCondition || lpn::find_element_spec(b.type)->inlet)
+      return;
+    std::string inlets;
+    for (const auto& t : lpn::registered_types(lpn::Category::kBoundaryCondition))
+      if (lpn::find_element_spec(t)->inlet) inlets += (inlets.empty() ? "" : " or ") + t;
+    r.fail(path, describe(b) + " of type " + b.type + " cannot close an inlet (" + b.type +
+                     " closes outlets; an inlet takes " + inlets + ")");
+  }
+  // A boundary condition closes one end; a vessel has one connection at each end.
+  void check_free_end(int block, bool inlet_side, const std::string& path) const {
+    const RawBlock& b = blocks[block];
+    if (b.category == lpn::Category::kBoundaryCondition &&
+        !(ins[block].empty() && outs[block].empty())) {
+      const std::size_t k = ins[block].empty() ? outs[block][0] : ins[block][0];
+      r.fail(path, describe(b) + " is already used at " + connections[k].path +
+                       " (a boundary condition closes exactly one vessel or junction end)");
+    }
+    const auto& side = inlet_side ? ins[block] : outs[block];
+    if (b.category == lpn::Category::kVessel && !side.empty())
+      r.fail(path, describe(b) + " already has its " + (inlet_side ? "inlet" : "outlet") +
+                       " connected at " + connections[side[0]].path +
+                       " (a vessel has one inlet and one outlet connection)");
   }
 };
 
@@ -413,11 +499,58 @@ void check_ports(const Reader& r, const RawBlock& blk, std::size_t n_in, std::si
 void check_connected(const Reader& r, const Builder& b) {
   std::vector<int> parent(b.blocks.size());
   for (std::size_t i = 0; i < parent.size(); ++i) parent[i] = static_cast<int>(i);
-  for (auto [u, d] : b.connections) parent[find_root(parent, u)] = find_root(parent, d);
+  for (const Connection& c : b.connections)
+    parent[find_root(parent, c.up)] = find_root(parent, c.down);
   for (std::size_t i = 1; i < b.blocks.size(); ++i)
     if (find_root(parent, static_cast<int>(i)) != find_root(parent, 0))
       r.fail(b.blocks[i].path, "block '" + b.blocks[i].name + "' is not connected to '" +
                                    b.blocks[0].name + "': the network is disconnected");
+}
+
+// The blocks of `path` from `from` on, then `from` again: "J0 -> V1 -> J1 -> V3 -> J0", at
+// most kShown blocks.
+std::string describe_loop(const Builder& b, const std::vector<std::pair<int, std::size_t>>& path,
+                          int from) {
+  constexpr std::size_t kShown = 8;
+  std::size_t k = 0;
+  while (path[k].first != from) ++k;
+  std::string loop;
+  for (std::size_t n = 0; k < path.size(); ++k, ++n) {
+    if (n == kShown) return loop + " -> ...";
+    loop += b.blocks[path[k].first].name + " -> ";
+  }
+  return loop + b.blocks[from].name;
+}
+
+// Flow runs from the inlet boundary conditions through a directed acyclic network to the
+// outlets; a directed cycle of blocks is refused at the connection that closes it. With every
+// vessel end connected and only FLOW or PRESSURE upstream of a network, a block that no inlet
+// feeds lies on or downstream of such a cycle. Depth-first without recursion: `path` holds each
+// block of the current path and the index of its next outgoing connection.
+void check_no_loops(const Reader& r, const Builder& b) {
+  enum State : char { kUnseen, kOnPath, kDone };
+  std::vector<State> state(b.blocks.size(), kUnseen);
+  std::vector<std::pair<int, std::size_t>> path;
+  for (std::size_t start = 0; start < b.blocks.size(); ++start) {
+    if (state[start] != kUnseen) continue;
+    state[start] = kOnPath;
+    path.emplace_back(static_cast<int>(start), 0);
+    while (!path.empty()) {
+      const int u = path.back().first;
+      if (path.back().second == b.outs[u].size()) {
+        state[u] = kDone;
+        path.pop_back();
+        continue;
+      }
+      const Connection& c = b.connections[b.outs[u][path.back().second++]];
+      if (state[c.down] == kOnPath)
+        r.fail(c.path, "closed loops are not supported: " + describe_loop(b, path, c.down));
+      if (state[c.down] == kUnseen) {
+        state[c.down] = kOnPath;
+        path.emplace_back(c.down, 0);
+      }
+    }
+  }
 }
 
 double resolve_period(const Reader& r, const ParameterReader& params, double t_param) {
@@ -465,14 +598,15 @@ void build_network(Builder& b, const json& doc) {
   LoadedModel& out = b.out;
   auto& net = out.network;
   std::vector<std::vector<int>> in(b.blocks.size()), outn(b.blocks.size());
-  for (auto [u, d] : b.connections) {
+  for (const Connection& c : b.connections) {
     const int node = static_cast<int>(net.node_names.size());
-    net.node_names.push_back(b.blocks[u].name + ":" + b.blocks[d].name);
-    outn[u].push_back(node);
-    in[d].push_back(node);
+    net.node_names.push_back(b.blocks[c.up].name + ":" + b.blocks[c.down].name);
+    outn[c.up].push_back(node);
+    in[c.down].push_back(node);
   }
   if (b.blocks.empty()) r.fail("", "the model has no blocks");
   for (std::size_t i = 0; i < b.blocks.size(); ++i) check_ports(r, b.blocks[i], in[i].size(), outn[i].size());
+  check_no_loops(r, b);
   check_connected(r, b);
   ParameterReader params(r, out.warnings);
   for (std::size_t i = 0; i < b.blocks.size(); ++i) {
@@ -489,6 +623,113 @@ void build_network(Builder& b, const json& doc) {
   s.initial_ydot = read_initial(r, doc, "initial_condition_d", *out.model, false);
 }
 
+// Vessels become blocks 0 … n−1 in file order; `by_id` maps each vessel_id to its block.
+void read_vessels(Builder& b, const json& vessels, std::map<long long, int>& by_id) {
+  const Reader& r = b.r;
+  for (std::size_t i = 0; i < vessels.size(); ++i) {
+    const std::string path = "vessels[" + std::to_string(i) + "]";
+    const json& v = vessels[i];
+    if (!v.is_object()) r.fail(path, "must be an object");
+    RawBlock blk{v.contains("zero_d_element_type") ? r.string(v, path, "zero_d_element_type")
+                                                   : std::string("BloodVessel"),
+                 r.string(v, path, "vessel_name"), path, lpn::Category::kVessel, nullptr, ""};
+    b.spec_of(blk.type, path + ".zero_d_element_type", lpn::Category::kVessel);
+    check_name(r, blk.name, path + ".vessel_name");
+    blk.values = &r.object(v, path, "zero_d_element_values");
+    blk.values_path = path + ".zero_d_element_values";
+    if (v.contains("vessel_id")) {
+      const long long id = r.integer(v.at("vessel_id"), path + ".vessel_id", 0);
+      if (by_id.count(id)) r.fail(path + ".vessel_id", "duplicate vessel_id " + std::to_string(id));
+      by_id[id] = static_cast<int>(i);
+    }
+    b.add_block(std::move(blk));
+  }
+}
+
+void read_boundary_conditions(Builder& b, const json& bcs) {
+  const Reader& r = b.r;
+  for (std::size_t i = 0; i < bcs.size(); ++i) {
+    const std::string path = "boundary_conditions[" + std::to_string(i) + "]";
+    const json& v = bcs[i];
+    if (!v.is_object()) r.fail(path, "must be an object");
+    RawBlock blk{r.string(v, path, "bc_type"), r.string(v, path, "bc_name"), path,
+                 lpn::Category::kBoundaryCondition, nullptr, ""};
+    b.spec_of(blk.type, path + ".bc_type", lpn::Category::kBoundaryCondition);
+    check_name(r, blk.name, path + ".bc_name");
+    blk.values = &r.object(v, path, "bc_values");
+    blk.values_path = path + ".bc_values";
+    b.add_block(std::move(blk));
+  }
+}
+
+// Each vessel's boundary_conditions: the inlet condition upstream of it, the outlet one downstream.
+void connect_vessel_ends(Builder& b, const json& vessels) {
+  const Reader& r = b.r;
+  for (std::size_t i = 0; i < vessels.size(); ++i) {
+    const std::string path = "vessels[" + std::to_string(i) + "].boundary_conditions";
+    const int self = static_cast<int>(i);
+    if (!vessels[i].contains("boundary_conditions")) continue;
+    const json& bc =
+        r.object(vessels[i], "vessels[" + std::to_string(i) + "]", "boundary_conditions");
+    r.only_keys(bc, path, {"inlet", "outlet"});
+    for (const char* end : {"inlet", "outlet"}) {
+      if (!bc.contains(end)) continue;
+      const std::string name = r.string(bc, path, end);
+      auto it = b.by_name.find(name);
+      if (it == b.by_name.end() || b.blocks[it->second].category != lpn::Category::kBoundaryCondition)
+        r.fail(path + "." + end, "no boundary condition named '" + name + "'");
+      if (std::string(end) == "inlet")
+        b.connect(it->second, self, path + "." + end, self);
+      else
+        b.connect(self, it->second, path + "." + end, self);
+    }
+  }
+}
+
+// The block that one entry (at kpath) of a junction's port list names by vessel_id or by name.
+int listed_block(const Builder& b, const json& entry, const std::string& kpath, bool by_id,
+                 const std::map<long long, int>& vessel_by_id) {
+  if (by_id) {
+    const long long id = b.r.integer(entry, kpath, 0);
+    if (!vessel_by_id.count(id)) b.r.fail(kpath, "no vessel with vessel_id " + std::to_string(id));
+    return vessel_by_id.at(id);
+  }
+  if (!entry.is_string()) b.r.fail(kpath, "must be a block name");
+  const auto it = b.by_name.find(entry.get<std::string>());
+  if (it == b.by_name.end()) b.r.fail(kpath, "no block named '" + entry.get<std::string>() + "'");
+  return it->second;
+}
+
+void read_junction(Builder& b, const json& v, const std::string& path,
+                   const std::map<long long, int>& vessel_by_id) {
+  const Reader& r = b.r;
+  if (!v.is_object()) r.fail(path, "must be an object");
+  RawBlock blk{r.string(v, path, "junction_type"), r.string(v, path, "junction_name"), path,
+               lpn::Category::kJunction, nullptr, path + ".junction_values"};
+  b.spec_of(blk.type, path + ".junction_type", lpn::Category::kJunction);
+  check_name(r, blk.name, path + ".junction_name");
+  if (v.contains("junction_values")) blk.values = &r.object(v, path, "junction_values");
+  const int self = b.add_block(std::move(blk));
+  const bool by_id = v.contains("inlet_vessels") || v.contains("outlet_vessels");
+  for (const char* key : {"inlet_blocks", "outlet_blocks"})
+    if (by_id && v.contains(key))
+      r.fail(path + "." + key,
+             "a junction lists its ports either by vessel_id (inlet_vessels, outlet_vessels) or "
+             "by name (inlet_blocks, outlet_blocks), not both");
+  for (const char* side : by_id ? std::array{"inlet_vessels", "outlet_vessels"}
+                                : std::array{"inlet_blocks", "outlet_blocks"}) {
+    const json& list = r.member(v, path, side);
+    const std::string lpath = path + "." + side;
+    if (!list.is_array() || list.empty()) r.fail(lpath, "must be a non-empty array");
+    for (std::size_t k = 0; k < list.size(); ++k) {
+      const std::string kpath = lpath + "[" + std::to_string(k) + "]";
+      const int other = listed_block(b, list[k], kpath, by_id, vessel_by_id);
+      if (side[0] == 'i') b.connect(other, self, kpath, self);
+      else b.connect(self, other, kpath, self);
+    }
+  }
+}
+
 }  // namespace
 
 LoadedModel load_model(const json& doc, const std::string& file) {
@@ -498,93 +739,19 @@ LoadedModel load_model(const json& doc, const std::string& file) {
   if (!doc.is_object()) r.fail("", "the top level must be a JSON object");
   reject_heart_sections(r, doc);
   read_simulation_parameters(r, doc, out);
-  Builder b{r, out, {}, {}, {}};
+  Builder b{r, out, {}, {}, {}, {}, {}};
 
-  // Blocks in svZeroDSolver's creation order: vessels, boundary conditions, junctions.
+  // Blocks in svZeroDSolver's creation order: vessels, boundary conditions, junctions;
+  // connections in the peer's node order: vessel BCs, then junction ports.
   const json& vessels = array_field(r, doc, "vessels", false);
   const json& bcs = array_field(r, doc, "boundary_conditions", true);
   const json& junctions = array_field(r, doc, "junctions", false);
-  std::map<long long, std::string> vessel_by_id;
-  for (std::size_t i = 0; i < vessels.size(); ++i) {
-    const std::string path = "vessels[" + std::to_string(i) + "]";
-    const json& v = vessels[i];
-    if (!v.is_object()) r.fail(path, "must be an object");
-    RawBlock blk{v.contains("zero_d_element_type") ? r.string(v, path, "zero_d_element_type")
-                                                   : std::string("BloodVessel"),
-                 r.string(v, path, "vessel_name"), path, lpn::Category::kVessel, nullptr, ""};
-    b.spec_of(blk.type, path + ".zero_d_element_type", lpn::Category::kVessel);
-    blk.values = &r.object(v, path, "zero_d_element_values");
-    blk.values_path = path + ".zero_d_element_values";
-    if (v.contains("vessel_id")) {
-      const long long id = r.integer(v.at("vessel_id"), path + ".vessel_id", 0);
-      if (vessel_by_id.count(id)) r.fail(path + ".vessel_id", "duplicate vessel_id " + std::to_string(id));
-      vessel_by_id[id] = blk.name;
-    }
-    b.add_block(std::move(blk));
-  }
-  for (std::size_t i = 0; i < bcs.size(); ++i) {
-    const std::string path = "boundary_conditions[" + std::to_string(i) + "]";
-    const json& v = bcs[i];
-    if (!v.is_object()) r.fail(path, "must be an object");
-    RawBlock blk{r.string(v, path, "bc_type"), r.string(v, path, "bc_name"), path,
-                 lpn::Category::kBoundaryCondition, nullptr, ""};
-    b.spec_of(blk.type, path + ".bc_type", lpn::Category::kBoundaryCondition);
-    blk.values = &r.object(v, path, "bc_values");
-    blk.values_path = path + ".bc_values";
-    b.add_block(std::move(blk));
-  }
-  // Connections in the peer's node order: vessel BCs, then junction ports.
-  for (std::size_t i = 0; i < vessels.size(); ++i) {
-    const std::string path = "vessels[" + std::to_string(i) + "]";
-    const json& v = vessels[i];
-    const int self = b.by_name.at(v.at("vessel_name").get<std::string>());
-    if (!v.contains("boundary_conditions")) continue;
-    const json& bc = r.object(v, path, "boundary_conditions");
-    for (const char* end : {"inlet", "outlet"}) {
-      if (!bc.contains(end)) continue;
-      const std::string name = r.string(bc, path + ".boundary_conditions", end);
-      auto it = b.by_name.find(name);
-      if (it == b.by_name.end() || b.blocks[it->second].category != lpn::Category::kBoundaryCondition)
-        r.fail(path + ".boundary_conditions." + end, "no boundary condition named '" + name + "'");
-      if (std::string(end) == "inlet")
-        b.connections.emplace_back(it->second, self);
-      else
-        b.connections.emplace_back(self, it->second);
-    }
-  }
-  for (std::size_t i = 0; i < junctions.size(); ++i) {
-    const std::string path = "junctions[" + std::to_string(i) + "]";
-    const json& v = junctions[i];
-    if (!v.is_object()) r.fail(path, "must be an object");
-    RawBlock blk{r.string(v, path, "junction_type"), r.string(v, path, "junction_name"), path,
-                 lpn::Category::kJunction, nullptr, path + ".junction_values"};
-    b.spec_of(blk.type, path + ".junction_type", lpn::Category::kJunction);
-    if (v.contains("junction_values")) blk.values = &r.object(v, path, "junction_values");
-    const int self = b.add_block(std::move(blk));
-    const bool by_id = v.contains("inlet_vessels") || v.contains("outlet_vessels");
-    for (const char* side : by_id ? std::array{"inlet_vessels", "outlet_vessels"}
-                                  : std::array{"inlet_blocks", "outlet_blocks"}) {
-      const json& list = r.member(v, path, side);
-      const std::string lpath = path + "." + side;
-      if (!list.is_array() || list.empty()) r.fail(lpath, "must be a non-empty array");
-      for (std::size_t k = 0; k < list.size(); ++k) {
-        const std::string kpath = lpath + "[" + std::to_string(k) + "]";
-        std::string name;
-        if (by_id) {
-          const long long id = r.integer(list[k], kpath, 0);
-          if (!vessel_by_id.count(id)) r.fail(kpath, "no vessel with vessel_id " + std::to_string(id));
-          name = vessel_by_id.at(id);
-        } else {
-          if (!list[k].is_string()) r.fail(kpath, "must be a block name");
-          name = list[k].get<std::string>();
-          if (!b.by_name.count(name)) r.fail(kpath, "no block named '" + name + "'");
-        }
-        const int other = b.by_name.at(name);
-        if (side[0] == 'i') b.connections.emplace_back(other, self);
-        else b.connections.emplace_back(self, other);
-      }
-    }
-  }
+  std::map<long long, int> vessel_by_id;
+  read_vessels(b, vessels, vessel_by_id);
+  read_boundary_conditions(b, bcs);
+  connect_vessel_ends(b, vessels);
+  for (std::size_t i = 0; i < junctions.size(); ++i)
+    read_junction(b, junctions[i], "junctions[" + std::to_string(i) + "]", vessel_by_id);
   build_network(b, doc);
   out.json = doc;
   return out;

@@ -23,7 +23,14 @@ ElementSpec spec(std::string type, Category category, std::vector<ParameterSpec>
   return {std::move(type), category, std::move(params),
           [](Element::Connections c, std::vector<TimeFunction> p) -> std::unique_ptr<Element> {
             return std::make_unique<T>(std::move(c), std::move(p));
-          }};
+          },
+          false};
+}
+
+// A boundary condition that may also close an inlet.
+ElementSpec inlet(ElementSpec s) {
+  s.inlet = true;
+  return s;
 }
 
 // Parameter shorthands: a resistance/capacitance/inductance (≥ 0), a signed value.
@@ -63,8 +70,8 @@ const std::map<std::string, ElementSpec>& registry() {
                                   {per(M::kPerOutlet, "R_poiseuille", true),
                                    per(M::kPerOutlet, "L", false), stenosis(M::kPerOutlet)}));
     add(spec<ResistiveJunction>("resistive_junction", kJunction, {per(M::kPerPort, "R", true)}));
-    add(spec<FlowBC>("FLOW", kBoundaryCondition, {signal("Q")}));
-    add(spec<PressureBC>("PRESSURE", kBoundaryCondition, {signal("P")}));
+    add(inlet(spec<FlowBC>("FLOW", kBoundaryCondition, {signal("Q")})));
+    add(inlet(spec<PressureBC>("PRESSURE", kBoundaryCondition, {signal("P")})));
     add(spec<ResistanceBC>("RESISTANCE", kBoundaryCondition, {positive("R"), signal("Pd")}));
     add(spec<RcrBC>("RCR", kBoundaryCondition,
                     {positive("Rp"), positive("C"), positive("Rd"), signal("Pd", false)}));

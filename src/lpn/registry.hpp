@@ -30,6 +30,9 @@ struct ElementSpec {
   Category category;
   std::vector<ParameterSpec> parameters;
   std::function<std::unique_ptr<Element>(Element::Connections, std::vector<TimeFunction>)> make;
+  // A boundary condition that may close a vessel's or junction's inlet (FLOW, PRESSURE); the
+  // others (RCR, RESISTANCE, CORONARY, ...) are written for flow into them and close outlets only.
+  bool inlet = false;
 };
 
 struct BlockDescription;

@@ -22,6 +22,7 @@
 #include <set>
 #include <sstream>
 #include <string>
+#include <tuple>
 
 #include "app/cli.hpp"
 #include "io/input_error.hpp"
@@ -160,6 +161,37 @@ void check_refused(const json& doc, const std::string& stem, const std::string& 
 json edited(const std::function<void(json&)>& edit, json doc = good_model()) {
   edit(doc);
   return doc;
+}
+
+// A boundary_conditions entry.
+json bc_entry(const std::string& name, const std::string& type, json values) {
+  return {{"bc_name", name}, {"bc_type", type}, {"bc_values", std::move(values)}};
+}
+
+// A resistive vessel with the given boundary_conditions object.
+json vessel_entry(int id, const std::string& name, json bcs = json::object()) {
+  return {{"vessel_id", id}, {"vessel_name", name}, {"boundary_conditions", std::move(bcs)},
+          {"zero_d_element_values", {{"R_poiseuille", 10.0}}}};
+}
+
+// good_model()'s junction J0, listing its ports by block name.
+void list_ports_by_name(json& d) {
+  json& j = d["junctions"][0];
+  j.erase("inlet_vessels");
+  j.erase("outlet_vessels");
+  j["inlet_blocks"] = {"V0"};
+  j["outlet_blocks"] = {"V1", "V2"};
+}
+
+// good_model() with V2 ending in a second junction J1 instead of OUT2.
+json with_second_junction(json j1_inlets, json j1_outlets) {
+  json d = good_model();
+  d["boundary_conditions"].erase(2);
+  d["vessels"][2].erase("boundary_conditions");
+  d["junctions"].push_back({{"junction_name", "J1"}, {"junction_type", "NORMAL_JUNCTION"},
+                            {"inlet_vessels", std::move(j1_inlets)},
+                            {"outlet_vessels", std::move(j1_outlets)}});
+  return d;
 }
 
 }  // namespace
@@ -393,9 +425,177 @@ TEST_CASE("bad input: disconnected or incompletely connected networks") {
                   d["vessels"][2]["boundary_conditions"]["outlet"] = "OUT1";
                   d["boundary_conditions"].erase(2);
                 }),
-                "shared_bc", "boundary_conditions[1]", {"'OUT1'", "used by 2"});
+                "shared_bc", "vessels[2].boundary_conditions.outlet",
+                {"boundary condition 'OUT1' is already used at",
+                 "vessels[1].boundary_conditions.outlet"});
   check_refused(edited([](json& d) { d["vessels"][2]["vessel_name"] = "V1"; }), "duplicate_name",
                 "vessels[2]", {"duplicate block name 'V1'"});
+}
+
+TEST_CASE("bad input: a boundary condition in a role it cannot take, or closing two ends") {
+  const json resistance = {{"R", 100.0}, {"Pd", 1000.0}};
+  check_refused(edited([&](json& d) {
+                  d["boundary_conditions"][0] = bc_entry("INFLOW", "RESISTANCE", resistance);
+                }),
+                "resistance_inlet", "vessels[0].boundary_conditions.inlet",
+                {"boundary condition 'INFLOW' of type RESISTANCE cannot close an inlet",
+                 "an inlet takes FLOW or PRESSURE"});
+  check_refused(edited([](json& d) { d["vessels"][0]["boundary_conditions"]["inlet"] = "OUT1"; }),
+                "rcr_inlet", "vessels[0].boundary_conditions.inlet",
+                {"'OUT1' of type RCR cannot close an inlet"});
+  check_refused(edited([](json& d) {
+                  d["boundary_conditions"][0] = bc_entry(
+                      "INFLOW", "CORONARY",
+                      {{"Ra1", 1.0}, {"Ra2", 1.0}, {"Rv1", 1.0}, {"Ca", 1e-4}, {"Cc", 1e-4},
+                       {"Pim", 0.0}, {"P_v", 0.0}});
+                }),
+                "coronary_inlet", "vessels[0].boundary_conditions.inlet",
+                {"'INFLOW' of type CORONARY cannot close an inlet"});
+  // A junction's inlet list names an outlet condition.
+  check_refused(edited([&](json& d) {
+                  list_ports_by_name(d);
+                  d["boundary_conditions"].push_back(bc_entry("OUT3", "RESISTANCE", resistance));
+                  d["junctions"][0]["inlet_blocks"] = {"V0", "OUT3"};
+                }),
+                "junction_resistance_inlet", "junctions[0].inlet_blocks[1]",
+                {"'OUT3' of type RESISTANCE cannot close an inlet"});
+  // One condition at two vessel ends: V0's inlet and V1's outlet, both ends of V3, a vessel's
+  // outlet and a junction's outlet list.
+  check_refused(edited([](json& d) {
+                  d["vessels"][1]["boundary_conditions"]["outlet"] = "INFLOW";
+                }),
+                "bc_two_vessels", "vessels[1].boundary_conditions.outlet",
+                {"'INFLOW' is already used at vessels[0].boundary_conditions.inlet"});
+  check_refused(edited([](json& d) {
+                  d["boundary_conditions"].push_back(bc_entry("IN2", "FLOW", {{"Q", 1.0}}));
+                  d["vessels"].push_back(
+                      vessel_entry(3, "V3", {{"inlet", "IN2"}, {"outlet", "IN2"}}));
+                }),
+                "bc_both_ends", "vessels[3].boundary_conditions.outlet",
+                {"boundary condition 'IN2' is both an inlet and an outlet of vessel 'V3'",
+                 "vessels[3].boundary_conditions.inlet"});
+  check_refused(edited([](json& d) {
+                  list_ports_by_name(d);
+                  d["junctions"][0]["outlet_blocks"].push_back("OUT2");
+                }),
+                "bc_vessel_and_junction", "junctions[0].outlet_blocks[2]",
+                {"'OUT2' is already used at vessels[2].boundary_conditions.outlet"});
+  check_refused(edited([](json& d) { d["vessels"][1]["boundary_conditions"]["Outlet"] = "OUT1"; }),
+                "bc_end_typo", "vessels[1].boundary_conditions.Outlet", {"unknown key 'Outlet'"});
+}
+
+TEST_CASE("bad input: a junction listing itself, one vessel twice or on both sides") {
+  check_refused(edited([](json& d) {
+                  list_ports_by_name(d);
+                  d["junctions"][0]["outlet_blocks"].push_back("J0");
+                }),
+                "junction_self", "junctions[0].outlet_blocks[2]", {"junction 'J0' lists itself"});
+  check_refused(edited([](json& d) { d["junctions"][0]["outlet_vessels"] = {1, 2, 1}; }),
+                "junction_twice", "junctions[0].outlet_vessels[2]",
+                {"vessel 'V1' is listed twice by junction 'J0'",
+                 "(also at junctions[0].outlet_vessels[0])"});
+  check_refused(edited([](json& d) { d["junctions"][0]["outlet_vessels"] = {1, 2, 0}; }),
+                "junction_both_sides", "junctions[0].outlet_vessels[2]",
+                {"vessel 'V0' is both an inlet and an outlet of junction 'J0'",
+                 "junctions[0].inlet_vessels[0]"});
+  // V1 fed both by its own inlet condition and by J0.
+  check_refused(edited([](json& d) {
+                  d["boundary_conditions"].push_back(bc_entry("IN2", "FLOW", {{"Q", 1.0}}));
+                  d["vessels"][1]["boundary_conditions"]["inlet"] = "IN2";
+                }),
+                "vessel_two_inlets", "junctions[0].outlet_vessels[0]",
+                {"vessel 'V1' already has its inlet connected at",
+                 "vessels[1].boundary_conditions.inlet"});
+  check_refused(edited([](json& d) { d["junctions"][0]["outlet_blocks"] = {"V1", "V2"}; }),
+                "junction_ids_and_names", "junctions[0].outlet_blocks",
+                {"either by vessel_id", "not both"});
+}
+
+TEST_CASE("bad input: closed loops, blocks no inlet feeds, a vessel connected nowhere") {
+  // J0 → V2 → J1 → V3 → J0.
+  json loop = with_second_junction(json::array({2}), json::array({3}));
+  loop["vessels"].push_back(vessel_entry(3, "V3"));
+  loop["junctions"][0]["inlet_vessels"] = {0, 3};
+  check_refused(loop, "closed_loop", "junctions[0].inlet_vessels[1]",
+                {"closed loops are not supported: J0 -> V2 -> J1 -> V3 -> J0"});
+  // A ring J1 → V4 → J2 → V3 → J1 that no inlet feeds, draining through V5 into J0.
+  check_refused(edited([](json& d) {
+                  for (const auto& [id, name] :
+                       {std::pair{3, "V3"}, std::pair{4, "V4"}, std::pair{5, "V5"}})
+                    d["vessels"].push_back(vessel_entry(id, name));
+                  d["junctions"][0]["inlet_vessels"] = {0, 5};
+                  for (const auto& [name, in, out] :
+                       {std::tuple{"J1", json::array({3}), json::array({4, 5})},
+                        std::tuple{"J2", json::array({4}), json::array({3})}})
+                    d["junctions"].push_back({{"junction_name", name},
+                                              {"junction_type", "NORMAL_JUNCTION"},
+                                              {"inlet_vessels", in},
+                                              {"outlet_vessels", out}});
+                }),
+                "unfed_ring", "junctions[2].outlet_vessels[0]",
+                {"closed loops are not supported: V3 -> J1 -> V4 -> J2 -> V3"});
+  check_refused(edited([](json& d) { d["vessels"].push_back(vessel_entry(3, "V3")); }),
+                "vessel_nowhere", "vessels[3]", {"'V3' has 0 inlet connections"});
+}
+
+TEST_CASE("bad input: block names that would merge variable names or break the CSV output") {
+  check_refused(edited([](json& d) { d["vessels"][1]["vessel_name"] = "J0:V1"; }), "name_colon",
+                "vessels[1].vessel_name", {"name 'J0:V1' contains ':'", "flow:V0:J0"});
+  check_refused(edited([](json& d) {
+                  d["boundary_conditions"][1]["bc_name"] = "OUT:1";
+                  d["vessels"][1]["boundary_conditions"]["outlet"] = "OUT:1";
+                }),
+                "bc_name_colon", "boundary_conditions[1].bc_name", {"'OUT:1' contains ':'"});
+  check_refused(edited([](json& d) { d["junctions"][0]["junction_name"] = "J,0"; }), "name_comma",
+                "junctions[0].junction_name", {"'J,0' contains a comma", "CSV"});
+  check_refused(edited([](json& d) { d["boundary_conditions"][2]["bc_name"] = "OUT\"2"; }),
+                "name_quote", "boundary_conditions[2].bc_name", {"contains a double quote"});
+  check_refused(edited([](json& d) { d["junctions"][0]["junction_name"] = ""; }), "name_empty",
+                "junctions[0].junction_name", {"must not be empty"});
+  for (const auto& [c, code] : {std::pair{'\n', "0x0a"}, std::pair{'\r', "0x0d"},
+                                std::pair{'\0', "0x00"}, std::pair{'\t', "0x09"},
+                                std::pair{'\x7f', "0x7f"}}) {
+    check_refused(edited([&, c = c](json& d) {
+                    d["vessels"][2]["vessel_name"] = std::string{'V', c, '2'};
+                  }),
+                  std::string("name_control_") + code, "vessels[2].vessel_name",
+                  {std::string("control character ") + code});
+  }
+  // A reference that names nothing is refused on one line even when it holds a line break.
+  check_refused(edited([](json& d) {
+                  d["vessels"][2]["boundary_conditions"]["outlet"] = "OUT\n2";
+                }),
+                "reference_newline", "vessels[2].boundary_conditions.outlet",
+                {"no boundary condition named 'OUT"});
+}
+
+// Loads and simulates (CLI exit 0) each topology that the checks above must not refuse.
+TEST_CASE("model topology: FLOW or PRESSURE at either end, conditions in junction lists, a split "
+          "that merges again, a junction feeding a junction") {
+  const json pressure_in_flow_out = edited([](json& d) {
+    d["boundary_conditions"][0] = bc_entry("INFLOW", "PRESSURE", {{"P", 1000.0}});
+    d["boundary_conditions"][2] = bc_entry("OUT2", "FLOW", {{"Q", 1.0}});
+  });
+  json diamond = with_second_junction(json::array({1, 2}), json::array({3}));
+  diamond["vessels"][1].erase("boundary_conditions");
+  diamond["vessels"].push_back(vessel_entry(3, "V3", {{"outlet", "OUT1"}}));
+  const json junction_chain = edited([](json& d) {
+    list_ports_by_name(d);
+    d["junctions"][0]["outlet_blocks"] = {"V1"};
+    d["boundary_conditions"].push_back(bc_entry("OUT3", "RESISTANCE", {{"R", 100.0}, {"Pd", 0.0}}));
+    d["junctions"].push_back({{"junction_name", "J1"}, {"junction_type", "NORMAL_JUNCTION"},
+                              {"inlet_blocks", {"J0"}}, {"outlet_blocks", {"V2", "OUT3"}}});
+  });
+  int k = 0;
+  for (const json& doc : {pressure_in_flow_out, diamond, junction_chain}) {
+    CAPTURE(doc.dump());
+    const auto e = load_error(doc);
+    CHECK_MESSAGE(!e.has_value(), (e ? e->what() : ""));
+    const CliResult r = run_cli(doc.dump(), "accepted_" + std::to_string(k++));
+    INFO("stderr: " << r.err);
+    CHECK(r.exit_code == app::kExitOk);
+    CHECK(r.output_exists);
+  }
 }
 
 TEST_CASE("bad input: negative R, C, L are refused, a negative stenosis coefficient is a warning") {
