@@ -1,27 +1,21 @@
 #include "app/pipeline_command.hpp"
 
-#include <fcntl.h>
-#include <sys/file.h>
-#include <sys/wait.h>
-#include <unistd.h>
-
-#include <cerrno>
 #include <cmath>
-#include <csignal>
-
-#include <cstdlib>
 #include <filesystem>
 #include <iostream>
 
 #include "app/calibration_problem.hpp"
 #include "app/calibration_run.hpp"
 #include "app/cli.hpp"
+#include "app/command_process.hpp"
+#include "app/command_template.hpp"
 #include "app/help.hpp"
 #include "app/high_fidelity.hpp"
 #include "app/optimize_command.hpp"
 #include "app/pipeline_config.hpp"
 #include "app/report_command.hpp"
 #include "app/signals.hpp"
+#include "app/workdir_lock.hpp"
 #include "io/csv_output.hpp"
 #include "io/hash.hpp"
 #include "io/input_error.hpp"
@@ -90,17 +84,33 @@ void mark_done(const fs::path& dir, const std::string& identity, json info) {
   io::write_file_atomically((dir / "stage.json").string(), info.dump(2) + "\n");
 }
 
-// The workdir belongs to the config that created it; refuse another config, or a non-empty
-// folder that kessel did not create. Nothing is written here.
+bool is_lock_file(const fs::path& entry) {
+  const std::string name = entry.filename().string();
+  return name == kLockFile || name == kLockHolderFile;
+}
+
+// Before the lock: a folder that exists must be a directory, and empty or kessel's (its manifest
+// or lock file). Nothing is written here.
+void check_foreign(const fs::path& workdir) {
+  std::error_code ec;
+  if (!fs::exists(workdir, ec)) return;
+  if (!fs::is_directory(workdir, ec))
+    throw io::InputError(workdir.string(), "", "--workdir exists and is not a directory");
+  const bool kessels = fs::exists(workdir / kManifest, ec) || fs::exists(workdir / kLockFile, ec) ||
+                       fs::exists(workdir / kLockHolderFile, ec);
+  if (!kessels && !fs::is_empty(workdir, ec))
+    throw io::InputError(workdir.string(), "", "--workdir is not empty and was not created by kessel pipeline; choose a new folder");
+}
+
+// Under the lock: the workdir belongs to the config that created it; refuse another config, or
+// a folder with more than the lock files that kessel did not create. Nothing is written here.
 void check_workdir(const Context& c) {
   std::error_code ec;
-  if (!fs::exists(c.workdir, ec)) return;
-  if (!fs::is_directory(c.workdir, ec))
-    throw io::InputError(c.workdir.string(), "", "--workdir exists and is not a directory");
   const fs::path manifest = c.workdir / kManifest;
   if (!fs::exists(manifest, ec)) {
-    if (!fs::is_empty(c.workdir, ec))
-      throw io::InputError(c.workdir.string(), "", "--workdir is not empty and was not created by kessel pipeline; choose a new folder");
+    for (const auto& entry : fs::directory_iterator(c.workdir, ec))
+      if (!is_lock_file(entry.path()))
+        throw io::InputError(c.workdir.string(), "", "--workdir is not empty and was not created by kessel pipeline; choose a new folder");
     return;
   }
   const json m = io::read_json_file(manifest.string());
@@ -118,14 +128,6 @@ void claim_workdir(const Context& c) {
   if (ec) throw io::InputError(c.workdir.string(), "", "cannot create the workdir: " + ec.message());
   write_if_changed(c.workdir / kManifest,
                    json{{"config", c.cfg.canonical}, {"created_by", std::string("kessel ") + KESSEL_VERSION}}.dump(2) + "\n");
-}
-
-// One run per workdir at a time: an exclusive lock on the manifest, held until the process ends.
-void lock_workdir(const Context& c) {
-  const std::string manifest = (c.workdir / kManifest).string();
-  const int fd = open(manifest.c_str(), O_RDONLY | O_CLOEXEC);
-  if (fd < 0 || flock(fd, LOCK_EX | LOCK_NB) != 0)
-    throw io::InputError(c.workdir.string(), "", "another kessel pipeline is running in this workdir");
 }
 
 // Stages 1 and 4: one SMC calibration in its folder. model_bytes: the model to calibrate.
@@ -194,82 +196,74 @@ json surrogate_results(const Context& c, const json& map_doc) {
   return results;
 }
 
-std::string shell_quote(const std::string& s) {
-  std::string q = "'";
-  for (char ch : s) q += ch == '\'' ? std::string("'\\''") : std::string(1, ch);
-  return q + "'";
+// Command mode trusts results.json only as a finished command left it: exit status 0, then
+// checked (validate_results). command.json records the request it answered and a hash of its
+// bytes; a results.json that does not match it (a killed or failed command's leftover, or a
+// file put there by hand) is moved to results.discarded.json before the command runs.
+constexpr const char* kAcceptedRecord = "command.json";
+
+std::string results_digest(const fs::path& dir) {
+  return io::hex(io::fnv1a(io::read_file_bytes((dir / "results.json").string())));
 }
 
-// The user's template with {map_model}, {rcrt}, {windkessel}, {results}, {dir} replaced by quoted
-// absolute paths (left to right; a replaced path is not searched again).
-std::string expand_command(const std::string& pattern, const fs::path& dir) {
-  const std::pair<std::string, fs::path> keys[] = {
-      {"{map_model}", dir / "map_model.json"}, {"{rcrt}", dir / "rcrt.dat"},
-      {"{windkessel}", dir / "windkessel.json"}, {"{results}", dir / "results.json"}, {"{dir}", dir}};
-  std::string cmd;
-  for (std::size_t at = 0; at < pattern.size();) {
-    bool replaced = false;
-    for (const auto& [key, path] : keys)
-      if (pattern.compare(at, key.size(), key) == 0) {
-        cmd += shell_quote(fs::absolute(path).string());
-        at += key.size();
-        replaced = true;
-        break;
-      }
-    if (!replaced) cmd += pattern[at++];
-  }
-  return cmd;
-}
-
-// Runs cmd through /bin/sh in its own process group, output appended to log_file. A stop
-// request (SIGTERM/SIGUSR1/SIGINT to kessel) is passed on to the whole group as SIGTERM.
-// Returns the exit status, or −1 if the command was stopped.
-int run_shell(const std::string& cmd, const fs::path& log_file) {
-  const pid_t pid = fork();
-  if (pid == 0) {
-    setpgid(0, 0);
-    if (!std::freopen(log_file.c_str(), "a", stdout) || !std::freopen(log_file.c_str(), "a", stderr)) _exit(127);
-    execl("/bin/sh", "sh", "-c", cmd.c_str(), static_cast<char*>(nullptr));
-    _exit(127);
-  }
-  if (pid < 0) return 127;
-  setpgid(pid, pid);  // also here: no race with a stop before the child ran setpgid
-  bool forwarded = false;
-  for (;;) {
-    int status = 0;
-    const pid_t r = waitpid(pid, &status, WNOHANG);
-    if (r == pid) return forwarded ? -1 : (WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status));
-    if (r < 0 && errno != EINTR) return 127;
-    if (stop_requested() != 0 && !forwarded) {
-      kill(-pid, SIGTERM);
-      forwarded = true;
-    }
-    usleep(50000);
+bool results_accepted(const fs::path& dir, const std::string& request) {
+  try {
+    const json r = io::read_json_file((dir / kAcceptedRecord).string());
+    return r.at("request") == request && r.at("results_fnv1a") == results_digest(dir);
+  } catch (const std::exception&) {  // no record, no results, or not kessel's record
+    return false;
   }
 }
 
-// Command mode: runs the user's command unless results for this request already exist.
-int run_hf_command(const Context& c, const fs::path& dir, Log& log) {
+void accept_results(const fs::path& dir, const std::string& request) {
+  write_if_changed(dir / kAcceptedRecord,
+                   json{{"request", request}, {"results_fnv1a", results_digest(dir)}}.dump(2) + "\n");
+}
+
+// Moves results.json to results.discarded.json (replacing an earlier one); true if there was one.
+bool discard_results(const fs::path& dir) {
+  std::error_code ec;
+  if (!fs::exists(dir / "results.json", ec)) return false;
+  fs::rename(dir / "results.json", dir / "results.discarded.json", ec);
+  if (ec) throw io::InputError((dir / "results.json").string(), "", "cannot move aside results not to be used: " + ec.message());
+  return true;
+}
+
+// The exit code and message for a command that did not finish with status 0.
+int command_failed(const Context& c, const CommandOutcome& o, const std::string& cmd, const fs::path& dir, Log& log) {
+  const std::string aside = discard_results(dir) ? "; the results.json it left was moved to results.discarded.json, unused" : "";
+  const std::string command_log = (dir / "command.log").string();
+  if (o.end == CommandOutcome::End::kStopped) {
+    log.warn("kessel: stopped by signal %d while high_fidelity.command ran (its process group got SIGTERM, "
+             "SIGKILL after %g s)%s; rerun the same command to run it again\n", o.value, c.cfg.hf_kill_grace, aside.c_str());
+    return kExitResumable;
+  }
+  if (o.end == CommandOutcome::End::kExited)
+    log.warn("kessel: %s: high_fidelity.command failed (status %d): %s; see %s%s\n", c.cfg.file.c_str(), o.value,
+             cmd.c_str(), command_log.c_str(), aside.c_str());
+  else
+    log.warn("kessel: %s: high_fidelity.command: %s; see %s%s\n", c.cfg.file.c_str(), o.problem.c_str(),
+             command_log.c_str(), aside.c_str());
+  return kExitNumerical;
+}
+
+// Command mode: runs the user's command unless its accepted results answer this request.
+int run_hf_command(const Context& c, const fs::path& dir, const std::string& request, Log& log) {
   std::error_code ec;
   const fs::path results = dir / "results.json";
-  if (fs::exists(results, ec)) {
+  if (results_accepted(dir, request)) {
     log.print("[2-high-fidelity] %s answers this request: the command is not run again\n", results.string().c_str());
     return kExitOk;
   }
+  if (discard_results(dir))
+    log.warn("kessel: note: %s was not left by a finished high_fidelity.command for this request: moved to "
+             "results.discarded.json, unused\n", results.string().c_str());
   const std::string cmd = expand_command(c.cfg.hf_command, dir);
   const fs::path command_log = dir / "command.log";
   log.print("[2-high-fidelity] running (output in %s): %s\n", command_log.string().c_str(), cmd.c_str());
-  const int status = run_shell(cmd, command_log);
-  if (status < 0) {
-    log.warn("kessel: stopped by signal %d while high_fidelity.command ran (sent SIGTERM to it); "
-             "rerun the same command to run it again\n", stop_requested());
-    return kExitResumable;
-  }
-  if (status != 0) {
-    log.warn("kessel: %s: high_fidelity.command failed (status %d): %s; see %s\n", c.cfg.file.c_str(), status,
-             cmd.c_str(), command_log.string().c_str());
-    return kExitNumerical;
-  }
+  const CommandOutcome outcome = run_command(cmd, command_log.string(), c.cfg.hf_kill_grace);
+  if (outcome.end != CommandOutcome::End::kExited || outcome.value != 0)
+    return command_failed(c, outcome, cmd, dir, log);
   if (!fs::exists(results, ec)) {
     log.warn("kessel: %s: high_fidelity.command finished but left no %s\n", c.cfg.file.c_str(),
              results.string().c_str());
@@ -297,13 +291,22 @@ void retire_stale_results(const fs::path& dir, const std::string& request) {
   write_if_changed(req, json{{"request", request}}.dump(2) + "\n");
 }
 
+// The results as stage 3 needs them: the format's checks, and every cap's pressure and flow.
+void check_results(const Context& c, const fs::path& results, const json& map_doc) {
+  const json doc = io::read_json_file(results.string());
+  validate_results(doc, results.string());
+  require_cap_variables(io::load_model(map_doc, (c.stage(0) / "posterior_map.json").string()), doc, results.string());
+}
+
 int high_fidelity_stage(const Context& c, Log& console) {
   const fs::path dir = c.stage(1);
   const std::string map_bytes = io::read_file_bytes((c.stage(0) / "posterior_map.json").string());
   const std::string surrogate = c.cfg.hf_mode == "surrogate" ? io::read_file_bytes(c.cfg.hf_model_path) : "";
   // What the results answer: this MAP, from a 3D job or from this surrogate.
   const std::string request = identity_of({c.cfg.hf_mode == "surrogate" ? "surrogate" : "3d", map_bytes, surrogate});
-  const std::string identity = identity_of({c.cfg.high_fidelity.dump(), map_bytes, surrogate});
+  json settings = c.cfg.high_fidelity;
+  settings.erase("kill_grace_seconds");  // how a stop ends the command, not what it computes
+  const std::string identity = identity_of({settings.dump(), map_bytes, surrogate});
   if (stage_done(dir, identity, {"results.json"})) {
     console.print("[2-high-fidelity] unchanged, skipped\n");
     return kExitOk;
@@ -323,7 +326,7 @@ int high_fidelity_stage(const Context& c, Log& console) {
               c.cfg.hf_model_path.c_str());
     io::write_file_atomically(results.string(), surrogate_results(c, map_doc).dump() + "\n");
   } else if (c.cfg.hf_mode == "command") {
-    if (const int rc = run_hf_command(c, dir, log); rc != kExitOk) return rc;
+    if (const int rc = run_hf_command(c, dir, request, log); rc != kExitOk) return rc;
   } else if (!fs::exists(results, ec)) {
     const std::string msg =
         "waiting for high-fidelity results: run the 3D simulation with the MAP Windkessel values in " +
@@ -334,7 +337,8 @@ int high_fidelity_stage(const Context& c, Log& console) {
     log.warn("kessel: %s\n", msg.c_str());
     return kExitResumable;
   }
-  validate_results(io::read_json_file(results.string()), results.string());
+  check_results(c, results, map_doc);
+  if (c.cfg.hf_mode == "command") accept_results(dir, request);
   fs::remove(dir / "WAITING", ec);
   mark_done(dir, identity, {{"mode", c.cfg.hf_mode}, {"request", request}});
   return kExitOk;
@@ -513,13 +517,16 @@ std::string pipeline_help() {
 
 int pipeline_command(int argc, char** argv) {
   const Context c = parse_arguments(argc, argv);
+  check_foreign(c.workdir);
+  std::string lock_note;
+  const WorkdirLock lock(c.workdir, lock_note);
+  Log console;
+  if (!lock_note.empty()) console.warn("%s\n", lock_note.c_str());
   check_workdir(c);
   claim_workdir(c);
-  lock_workdir(c);
   std::error_code ec;
   fs::remove(c.stage(1) / "WAITING", ec);  // written again if the pipeline still waits
   install_stop_handlers();
-  Log console;
   // A stop request that arrives outside an SMC run ends the pipeline at the next stage boundary.
   auto stopped = [&](int next) {
     if (stop_requested() == 0) return false;

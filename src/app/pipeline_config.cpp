@@ -1,9 +1,11 @@
 #include "app/pipeline_config.hpp"
 
+#include <cmath>
 #include <cstdint>
 #include <filesystem>
 #include <set>
 
+#include "app/command_template.hpp"
 #include "app/optimize_command.hpp"
 #include "app/windkessel_calibration.hpp"
 #include "io/input_error.hpp"
@@ -53,6 +55,20 @@ void require_same_outlets(const PipelineConfig& c) {
   }
 }
 
+// Command mode: the template (no placeholder in quotes) and the grace period before SIGKILL.
+void read_command(PipelineConfig& c) {
+  c.hf_command = required_string(c.high_fidelity, "command", c.file, "high_fidelity");
+  check_command_template(c.hf_command, c.file, "high_fidelity.command");
+  if (!c.high_fidelity.contains("kill_grace_seconds")) return;
+  const json& g = c.high_fidelity.at("kill_grace_seconds");
+  const double seconds = g.is_number() ? g.get<double>() : NAN;
+  if (!std::isfinite(seconds) || seconds < 0 || seconds > kMaxKillGrace)
+    throw io::InputError(c.file, "high_fidelity.kill_grace_seconds",
+                         "must be a number of seconds from 0 to " + std::to_string(static_cast<int>(kMaxKillGrace)) +
+                             ", got " + g.dump());
+  c.hf_kill_grace = seconds;
+}
+
 void read_high_fidelity(const json& doc, PipelineConfig& c) {
   if (!doc.contains("high_fidelity"))
     throw io::InputError(c.file, "high_fidelity", "missing required stage setting (mode external, command or surrogate)");
@@ -64,14 +80,15 @@ void read_high_fidelity(const json& doc, PipelineConfig& c) {
     (void)io::load_model_file(c.hf_model_path);  // refused now, not after the first SMC run
     require_same_outlets(c);
   } else if (c.hf_mode == "command") {
-    c.hf_command = required_string(c.high_fidelity, "command", c.file, "high_fidelity");
+    read_command(c);
   } else if (c.hf_mode != "external") {
     throw io::InputError(c.file, "high_fidelity.mode", "must be \"external\", \"command\" or \"surrogate\"");
   }
-  for (const char* key : {"model", "command"})
-    if (c.high_fidelity.contains(key) && !(c.hf_mode == "surrogate" ? std::string(key) == "model"
-                                                                      : c.hf_mode == "command" && std::string(key) == "command"))
-      throw io::InputError(c.file, std::string("high_fidelity.") + key, "not used with mode \"" + c.hf_mode + "\"");
+  for (const std::string key : {"model", "command", "kill_grace_seconds"}) {
+    const bool used = c.hf_mode == "surrogate" ? key == "model" : c.hf_mode == "command" && key != "model";
+    if (c.high_fidelity.contains(key) && !used)
+      throw io::InputError(c.file, "high_fidelity." + key, "not used with mode \"" + c.hf_mode + "\"");
+  }
 }
 
 void read_optimization(const json& doc, PipelineConfig& c) {

@@ -3,7 +3,8 @@
 // parameters, observations, smc) plus
 //   "smc_geometric", "smc_optimized"  per-run overrides of "smc" (the optimized run's seed
 //                                     defaults to the geometric run's seed + 1: independent)
-//   "high_fidelity"   {"mode": "external"} | {"mode": "command", "command": "..."} |
+//   "high_fidelity"   {"mode": "external"} |
+//                     {"mode": "command", "command": "...", "kill_grace_seconds": 30} |
 //                     {"mode": "surrogate", "model": "higher_fidelity_model.json"}
 //   "optimization"    the calibrator's calibration_parameters (kessel optimize)
 // Observations "from_model": true means the geometric model's own values; a path names the
@@ -24,7 +25,9 @@ namespace kessel::app {
 inline const std::set<std::string> kPipelineKeys = {"model", "parameters", "observations", "smc",
                                                     "smc_geometric", "smc_optimized", "high_fidelity",
                                                     "optimization"};
-inline const std::set<std::string> kHighFidelityKeys = {"mode", "model", "command"};
+inline const std::set<std::string> kHighFidelityKeys = {"mode", "model", "command", "kill_grace_seconds"};
+// high_fidelity.kill_grace_seconds: its default and its largest value.
+inline constexpr double kDefaultKillGrace = 30.0, kMaxKillGrace = 3600.0;
 
 struct PipelineConfig {
   std::string file;              // as given on the command line
@@ -38,6 +41,7 @@ struct PipelineConfig {
   std::string hf_mode;           // "external" | "command" | "surrogate"
   std::string hf_model_path;     // surrogate mode: resolved
   std::string hf_command;        // command mode: the template
+  double hf_kill_grace = kDefaultKillGrace;  // command mode: seconds from SIGTERM to SIGKILL
   nlohmann::json optimization;   // calibration_parameters
   bool closed_layout = true;     // optimization.sample_layout (for the error metrics)
 };

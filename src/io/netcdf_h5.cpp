@@ -385,6 +385,12 @@ File::File(const std::string& path) : root_(H5I_INVALID_HID, "/", &next_dimid_) 
     check(H5Pset_libver_bounds(fapl, H5F_LIBVER_V18, H5F_LIBVER_V18), what);
     // Closing fails while an object is open, so a leaked handle is an error, not a silent leak.
     check(H5Pset_fclose_degree(fapl, H5F_CLOSE_SEMI), what);
+#if H5_VERSION_GE(1, 10, 7)
+    // No HDF5 file lock: the file is a temporary one, renamed into place when complete
+    // (write_netcdf_atomically), so nothing else opens it meanwhile; and where the file system
+    // has no flock (NFS without a lock manager) the lock would fail the write.
+    check(H5Pset_file_locking(fapl, false, true), what);
+#endif
     errno = 0;
     id_ = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, fcpl, fapl);
     if (id_ < 0) {

@@ -19,6 +19,7 @@
 
 #include "../support/checkpoint.hpp"
 #include "../support/cli.hpp"
+#include "../support/pipeline.hpp"
 #include "app/high_fidelity.hpp"
 #include "app/pipeline_config.hpp"
 #include "io/smc_checkpoint.hpp"
@@ -29,23 +30,6 @@ namespace {
 using namespace kessel::test;
 using nlohmann::json;
 namespace fs = std::filesystem;
-
-// The test case's pipeline config, written into dir with absolute model paths.
-fs::path write_config(const fs::path& dir, const json& changes = json::object()) {
-  json cfg = json::parse(slurp(test_data("pipeline/pipeline.json")));
-  cfg["model"] = test_data("pipeline/geometric.json").string();
-  cfg["observations"]["from_model"] = test_data("pipeline/surrogate.json").string();
-  cfg["high_fidelity"]["model"] = test_data("pipeline/surrogate.json").string();
-  cfg.merge_patch(changes);
-  const fs::path file = dir / "pipeline.json";
-  std::ofstream(file) << cfg.dump(2);
-  return file;
-}
-
-CommandResult pipeline(const fs::path& config, const fs::path& workdir, const std::string& tag) {
-  return run_kessel("pipeline " + config.string() + " --workdir " + workdir.string() + " --threads 2",
-                    config.parent_path() / tag);
-}
 
 // ln(Rp + Rd) of the surrogate's outlets: the truth behind the synthetic data.
 std::vector<double> true_theta() {
@@ -71,11 +55,6 @@ json read_posterior(const fs::path& file, const fs::path& dir) {
   return json::parse(slurp(out));
 }
 
-pid_t start_pipeline(const fs::path& config, const fs::path& workdir) {
-  return start_kessel({"pipeline", config.string(), "--workdir", workdir.string(), "--threads", "2"},
-                      config.parent_path() / "background.log");
-}
-
 // Waits until the run-1 checkpoint holds at least `stage` completed stages.
 bool wait_for_checkpoint(const fs::path& workdir, int stage) {
   return wait_for_checkpoint_file(workdir / "1-smc-geometric" / "checkpoint.bin", stage);
@@ -84,17 +63,6 @@ bool wait_for_checkpoint(const fs::path& workdir, int stage) {
 std::string outputs(const fs::path& workdir) {
   return slurp(workdir / "1-smc-geometric/posterior.h5") + slurp(workdir / "3-optimization/optimized_model.json") +
          slurp(workdir / "4-smc-optimized/posterior.h5");
-}
-
-// High-fidelity results as a 3D job would return them: the surrogate at the requested values.
-json results_for_request(const fs::path& workdir) {
-  json map = json::parse(slurp(workdir / "2-high-fidelity/map_model.json"));
-  json s = json::parse(slurp(test_data("pipeline/surrogate.json")));
-  for (auto& bc : s.at("boundary_conditions"))
-    for (const auto& m : map.at("boundary_conditions"))
-      if (bc.at("bc_name") == m.at("bc_name")) bc["bc_values"] = m.at("bc_values");
-  const auto loaded = kessel::io::load_model(s, "surrogate");
-  return kessel::app::periodic_trajectories(loaded, "surrogate");
 }
 
 }  // namespace

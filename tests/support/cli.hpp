@@ -5,11 +5,15 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <chrono>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <functional>
+#include <optional>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 namespace kessel::test {
@@ -60,10 +64,13 @@ inline CommandResult run_kessel(const std::string& args, const fs::path& log_ste
 }
 
 // Starts `kessel ARGS...` without waiting (stdout and stderr appended to log); returns its pid.
-inline pid_t start_kessel(const std::vector<std::string>& args, const fs::path& log) {
+// in_child, if given, runs in the child just before the exec (signal settings, a start gate).
+inline pid_t start_kessel(const std::vector<std::string>& args, const fs::path& log,
+                          const std::function<void()>& in_child = {}) {
   const pid_t pid = fork();
   if (pid == 0) {
     if (!std::freopen(log.c_str(), "a", stdout) || !std::freopen(log.c_str(), "a", stderr)) _exit(99);
+    if (in_child) in_child();
     std::vector<char*> argv{const_cast<char*>(KESSEL_BINARY)};
     for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
     argv.push_back(nullptr);
@@ -89,6 +96,54 @@ inline int wait_exit(pid_t pid) {
   int status = 0;
   waitpid(pid, &status, 0);
   return WIFEXITED(status) ? WEXITSTATUS(status) : -WTERMSIG(status);
+}
+
+// As wait_exit, or std::nullopt if the child is still running.
+inline std::optional<int> poll_exit(pid_t pid) {
+  int status = 0;
+  if (waitpid(pid, &status, WNOHANG) != pid) return std::nullopt;
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -WTERMSIG(status);
+}
+
+// Polls pred every 10 ms until it holds or `seconds` have passed; returns its last value.
+inline bool wait_until(const std::function<bool()>& pred, double seconds) {
+  const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
+  while (!pred()) {
+    if (std::chrono::steady_clock::now() > end) return pred();
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  return true;
+}
+
+// Fields 3 to 5 of /proc/PID/stat (state, ppid, pgrp), or false if the process is gone.
+inline bool proc_stat(pid_t pid, char& state, long& ppid, long& pgrp) {
+  const std::string stat = slurp(fs::path("/proc") / std::to_string(pid) / "stat");  // pid (comm) state ...
+  const std::size_t close = stat.rfind(')');
+  if (close == std::string::npos) return false;
+  std::istringstream rest(stat.substr(close + 1));
+  return static_cast<bool>(rest >> state >> ppid >> pgrp);
+}
+
+// True while pid runs (a zombie has ended).
+inline bool process_running(pid_t pid) {
+  char state = 0;
+  long ppid = 0, pgrp = 0;
+  return proc_stat(pid, state, ppid, pgrp) && state != 'Z' && state != 'X';
+}
+
+// The processes of process group pgid that are still running (zombies not counted), from /proc.
+inline std::vector<pid_t> live_group_members(pid_t pgid) {
+  std::vector<pid_t> members;
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator("/proc", ec)) {
+    const std::string name = entry.path().filename().string();
+    if (name.find_first_not_of("0123456789") != std::string::npos) continue;
+    const auto pid = static_cast<pid_t>(std::stol(name));
+    char state = 0;
+    long ppid = 0, pgrp = 0;
+    if (proc_stat(pid, state, ppid, pgrp) && pgrp == pgid && state != 'Z' && state != 'X') members.push_back(pid);
+  }
+  return members;
 }
 
 }  // namespace kessel::test

@@ -1,0 +1,89 @@
+#include "app/command_template.hpp"
+
+#include <cstring>
+
+#include "io/input_error.hpp"
+
+namespace kessel::app {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+// The placeholder that starts at pattern[at], or nullptr.
+const char* placeholder_at(const std::string& pattern, std::size_t at) {
+  for (const char* key : kCommandPlaceholders)
+    if (pattern.compare(at, std::strlen(key), key) == 0) return key;
+  return nullptr;
+}
+
+// True if a # at pattern[at] starts a comment: at the start of a word, outside quotes.
+bool starts_comment(const std::string& pattern, std::size_t at) {
+  return at == 0 || std::strchr(" \t\n;&|()<>", pattern[at - 1]) != nullptr;
+}
+
+fs::path path_of(const std::string& key, const fs::path& dir) {
+  if (key == "{map_model}") return dir / "map_model.json";
+  if (key == "{rcrt}") return dir / "rcrt.dat";
+  if (key == "{windkessel}") return dir / "windkessel.json";
+  if (key == "{results}") return dir / "results.json";
+  return dir;  // {dir}
+}
+
+enum class Quote { kNone, kSingle, kDouble };
+
+// The first placeholder inside quotes or after a backslash, described for the message; or "".
+std::string quoted_placeholder(const std::string& p) {
+  Quote quote = Quote::kNone;
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    const char ch = p[i];
+    if (const char* key = placeholder_at(p, i); key != nullptr && quote != Quote::kNone)
+      return std::string(key) + " stands inside " + (quote == Quote::kSingle ? "'...'" : "\"...\"");
+    if (quote == Quote::kSingle) {
+      if (ch == '\'') quote = Quote::kNone;
+    } else if (ch == '\\') {
+      if (const char* key = placeholder_at(p, i + 1)) return std::string(key) + " stands after a backslash";
+      ++i;  // the escaped character has no meaning of its own
+    } else if (quote == Quote::kDouble) {
+      if (ch == '"') quote = Quote::kNone;
+    } else if (ch == '\'') {
+      quote = Quote::kSingle;
+    } else if (ch == '"') {
+      quote = Quote::kDouble;
+    } else if (ch == '#' && starts_comment(p, i)) {
+      while (i + 1 < p.size() && p[i + 1] != '\n') ++i;
+    }
+  }
+  return "";
+}
+
+}  // namespace
+
+void check_command_template(const std::string& pattern, const std::string& file, const std::string& json_path) {
+  const std::string problem = quoted_placeholder(pattern);
+  if (!problem.empty())
+    throw io::InputError(file, json_path,
+                         problem + ": kessel puts each path in single quotes itself; write the placeholder "
+                                   "unquoted, e.g. cp out.json {results}");
+}
+
+std::string shell_quote(const std::string& s) {
+  std::string q = "'";
+  for (char ch : s) q += ch == '\'' ? std::string("'\\''") : std::string(1, ch);
+  return q + "'";
+}
+
+std::string expand_command(const std::string& pattern, const fs::path& dir) {
+  std::string cmd;
+  for (std::size_t at = 0; at < pattern.size();) {
+    if (const char* key = placeholder_at(pattern, at)) {
+      cmd += shell_quote(fs::absolute(path_of(key, dir)).string());
+      at += std::strlen(key);
+    } else {
+      cmd += pattern[at++];
+    }
+  }
+  return cmd;
+}
+
+}  // namespace kessel::app
