@@ -17,6 +17,13 @@ if git rev-parse --is-inside-work-tree >/dev/null 2>&1; then
   fi
 fi
 
+# CTest's test discovery splits a doctest name at ';' and then runs nothing for it.
+if git rev-parse --is-inside-work-tree >/dev/null 2>&1 &&
+   git grep -nE 'TEST_CASE\("[^"]*;' -- tests/ >&2; then
+  echo "scripts/test.sh: a TEST_CASE name above holds ';', which CTest cannot run" >&2
+  exit 1
+fi
+
 scripts/install_deps.sh
 jobs=${JOBS:-2}
 cmake --preset ci >/dev/null

@@ -203,7 +203,7 @@ TEST_CASE("periodic: a non-finite Windkessel parameter is a failed status") {
 
 // The two halves of step 4 (delayed acceptance keeps the coarse one): coarse, then from its
 // transfer, is the one-call two-grid solve bit for bit; an invalid transfer is the cold solve.
-TEST_CASE("periodic: the two-grid halves compose to the one-call solve; no transfer means cold") {
+TEST_CASE("periodic: the two-grid halves compose to the one-call solve, no transfer means cold") {
   const io::LoadedModel m =
       io::load_model_file(case_file("vmr/reference/0104_0001_optimal_from_0d.json").string());
   const lpn::ForwardModel fm(*m.model, m.settings);

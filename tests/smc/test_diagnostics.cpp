@@ -109,7 +109,7 @@ TEST_CASE("genealogy: log Z and posterior-mean variances match the spread of 400
   CHECK(sum_vmean / replicates == doctest::Approx(mean_var).epsilon(0.15));
 }
 
-TEST_CASE("genealogy: eves counted over positive weights; one eve left is degenerate") {
+TEST_CASE("genealogy: eves counted over positive weights, one eve left is degenerate") {
   const std::vector<int> eve = {0, 0, 3, 3, 3, 5};
   Eigen::VectorXd W = Eigen::VectorXd::Constant(6, 1.0 / 6.0);
   CHECK(genealogy_eves(eve, W) == 3);

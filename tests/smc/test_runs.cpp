@@ -28,7 +28,7 @@ bool same_cloud(const SmcState& a, const SmcState& b) {
 
 }  // namespace
 
-TEST_CASE("run 0 of independent runs is the plain run; the others use other streams") {
+TEST_CASE("run 0 of independent runs is the plain run, the others use other streams") {
   const test::Gaussian5 target;
   const SmcOptions o = small_options();
   const RunsResult runs = run_independent(target.prior, target, o, 3);

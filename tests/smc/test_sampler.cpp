@@ -874,7 +874,7 @@ TEST_CASE("waste-free SMC: the Gaussian posterior and log Z, P − 1 moves of th
   }
 }
 
-TEST_CASE("waste-free SMC: bit-identical on 1 and 3 threads and on resume; the option is part of the path") {
+TEST_CASE("waste-free SMC: bit-identical on 1 and 3 threads and on resume, the option part of the path") {
   const Gaussian5 target;
   SmcOptions options = waste_free_options(2000, 13, 8);
   std::vector<SmcState> states;
