@@ -2,7 +2,8 @@
 # Fuzzes kessel's file readers (tests/fuzz) with libFuzzer: builds build-fuzz/ with clang,
 # ASan and UBSan, then runs every target for SECONDS seconds (default 60) from the checked-in
 # corpus. Inputs that crash land in build-fuzz/crashes/; copy a fixed one into
-# tests/fuzz/corpus/<target>/ so that every CTest run replays it.
+# tests/fuzz/corpus/<target>/ so that every CTest run replays it, named bad_* if the reader must
+# refuse it (the replay checks each file's outcome).
 #   scripts/fuzz.sh [SECONDS] [TARGET...]     (targets: model checkpoint measurements)
 set -euo pipefail
 cd "$(dirname "$0")/.."

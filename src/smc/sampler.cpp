@@ -12,7 +12,6 @@
 #include <utility>
 #include <vector>
 
-#include "smc/dimension.hpp"
 #include "smc/resampling.hpp"
 #include "smc/tempering.hpp"
 #include "smc/weights.hpp"
@@ -385,20 +384,8 @@ class Engine {
         n_ - static_cast<int>(std::count_if(counts_.begin(), counts_.end(), [](int k) { return k > 0; }));
     ParticleCloud& next = spare_;
     next.resize(d_, n_, p_);
-    detail::with_dimension(d_, [&](auto dim) {
-      for (int i = 0; i < n_; ++i) {
-        const int a = ancestors_[static_cast<std::size_t>(i)];
-        detail::copy_coordinates<decltype(dim)::value>(c.theta.col(a).data(),
-                                                       next.theta.col(i).data(), d_);
-        next.log_likelihood[i] = c.log_likelihood[a];
-        next.log_prior[i] = c.log_prior[a];
-        next.surrogate_log_likelihood[i] = c.surrogate_log_likelihood[a];
-      }
-    });
-    for (int i = 0; i < n_ && p_ > 0; ++i) next.payload.col(i) = c.payload.col(ancestors_[static_cast<std::size_t>(i)]);
-    next.eve.clear();  // the eves of a state that has them (cloud.hpp)
-    for (int i = 0; i < n_ && c.eve.size() == static_cast<std::size_t>(n_); ++i)
-      next.eve.push_back(c.eve[static_cast<std::size_t>(ancestors_[static_cast<std::size_t>(i)])]);
+    if (c.eve.size() != static_cast<std::size_t>(n_)) next.eve.clear();  // a state without eves (cloud.hpp)
+    for (int i = 0; i < n_; ++i) copy_particle(c, ancestors_[static_cast<std::size_t>(i)], next, i);
     next.log_weight.setZero();
     std::swap(c, next);
     return duplicates;

@@ -23,11 +23,16 @@ inline std::string input_file(const std::uint8_t* data, std::size_t size, const 
   return path;
 }
 
+// Whether the last input was refused (read by the corpus replay, replay_main.cpp).
+inline bool last_refused = false;
+
 template <class Read>
 int read_refusing(const std::uint8_t* data, std::size_t size, const char* extension, Read read) {
+  last_refused = false;
   try {
     read(input_file(data, size, extension));
   } catch (const io::InputError&) {
+    last_refused = true;
   }
   return 0;
 }
