@@ -25,6 +25,19 @@ find_package(HDF5 REQUIRED COMPONENTS C HL)
 find_package(OpenMP REQUIRED COMPONENTS CXX)
 find_package(Threads REQUIRED)               # the independent SMC runs (src/smc/runs.cpp)
 find_package(KLU REQUIRED)                   # cmake/FindKLU.cmake (SuiteSparse)
+# Ranks across nodes (src/dist): AUTO builds with MPI when found (Debian: libopenmpi-dev).
+set(KESSEL_MPI AUTO CACHE STRING "Build with MPI: AUTO (when found), ON or OFF")
+set_property(CACHE KESSEL_MPI PROPERTY STRINGS AUTO ON OFF)
+set(KESSEL_WITH_MPI OFF)
+if(NOT KESSEL_MPI STREQUAL "OFF")
+  if(KESSEL_MPI STREQUAL "ON")
+    find_package(MPI REQUIRED COMPONENTS CXX)
+  else()
+    find_package(MPI COMPONENTS CXX)
+  endif()
+  set(KESSEL_WITH_MPI ${MPI_CXX_FOUND})
+endif()
+message(STATUS "kessel: MPI ranks ${KESSEL_WITH_MPI}")
 
 # Warnings and sanitizers live in interface targets linked by every module.
 add_library(kessel_warnings INTERFACE)
@@ -56,6 +69,7 @@ add_subdirectory(src/lpn)
 add_subdirectory(src/smc)
 add_subdirectory(src/optim)
 add_subdirectory(src/io)
+add_subdirectory(src/dist)
 add_subdirectory(src/app)
 
 # The single executable sits at the top of the build tree.

@@ -717,15 +717,18 @@ std::string resolve_path(const std::string& config_file, const std::string& p) {
   return (fs::path(config_file).parent_path() / path).lexically_normal().string();
 }
 
-CalibrationProblem read_calibration_problem(const json& cfg, const std::string& file, int threads) {
+CalibrationProblem read_calibration_problem(const json& cfg, const std::string& file, int threads,
+                                            const json* model) {
   const Reader r(file);
   CalibrationProblem problem;
   auto& c = problem.config;
   c.file = file;
+  c.source = cfg;
+  c.threads_requested = threads;
   r.only_keys(cfg, "", kCalibrateKeys);
   c.model_written = r.string(cfg, "", "model");
   c.model_path = resolve_path(file, c.model_written);
-  problem.loaded = io::load_model_file(c.model_path);
+  problem.loaded = model != nullptr ? io::load_model(*model, c.model_path) : io::load_model_file(c.model_path);
   const json params = cfg.contains("parameters") ? cfg.at("parameters") : json::object();
   if (params.is_array())
     read_list_parameters(r, params, problem);

@@ -64,6 +64,8 @@ struct ObservationSpec {
 
 struct CalibrationConfig {
   std::string file;                // the config file (for messages and relative paths)
+  nlohmann::json source;           // the config as read
+  int threads_requested = 0;       // --threads as given (0: smc.threads, else all cores)
   std::string model_path;          // resolved
   std::string model_written;       // as written in the config (recorded in the output)
   std::string data_model_path;     // from_model given as a model file: resolved; else empty
@@ -101,9 +103,10 @@ struct CalibrationProblem {
   std::vector<ParameterTarget> targets;  // one per parameter, for ParameterMap
 };
 
-// Parses and checks a config and loads its model (threads: --threads, 0 = from the config).
+// Parses and checks a config and loads its model (threads: --threads, 0 = from the config), or
+// takes the model's document as given (model: not null; then config.model names it only).
 CalibrationProblem read_calibration_problem(const nlohmann::json& config, const std::string& file,
-                                            int threads);
+                                            int threads, const nlohmann::json* model = nullptr);
 
 // The product prior of the parameters' marginals.
 smc::IndependentPrior make_prior(const CalibrationConfig& config);

@@ -379,6 +379,33 @@ void print_costs(const WindkesselCalibration& problem, const std::vector<smc::Sm
   }
 }
 
+// "R rank(s) × T thread(s)", or "T thread(s)" on one rank.
+std::string placement(int threads) {
+  const std::string t = std::to_string(threads) + " thread(s)";
+  return dist::ranks() > 1 ? std::to_string(dist::ranks()) + " ranks × " + t : t;
+}
+
+// On several ranks: the other ranks build their copies of the problem; else null.
+std::unique_ptr<dist::DistributedLikelihood> spread_over_ranks(const WindkesselCalibration& problem, int threads,
+                                                               Log& log) {
+  if (dist::ranks() <= 1) return nullptr;
+  auto spread = std::make_unique<dist::DistributedLikelihood>(
+      problem, problem.description(), dist::DistributedLikelihood::Options{threads, 3, request_stop});
+  for (const std::string& w : spread->warnings()) log.warn("kessel: warning: %s\n", w.c_str());
+  return spread;
+}
+
+// Each rank's share of the evaluations and of the time it spent idle.
+void print_ranks(const dist::SpreadStats& s, Log& log) {
+  log.print("ranks: %ld batches in %.1f s, %ld chunks sent, rank 0 served the queue %.2f s\n", s.batches,
+            s.batch_seconds, s.chunks, s.service_seconds);
+  for (std::size_t r = 0; r < s.loads.size(); ++r) {
+    const dist::RankLoad& l = s.loads[r];
+    log.print("  rank %zu (%s): %d thread(s), %ld evaluations, idle %.0f %% of %.1f s\n", r, l.node.c_str(),
+              l.threads, l.evaluations, 100.0 * l.idle_fraction(s.seconds), s.seconds);
+  }
+}
+
 // The posterior file, the MAP and posterior-mean models.
 void write_outputs(const WindkesselCalibration& problem, const io::PosteriorData& out, CalibrationRunResult& run,
                    Log& log) {
@@ -402,17 +429,20 @@ CalibrationRunResult run_calibration(const WindkesselCalibration& problem,
   const auto& cfg = problem.config();
   const smc::IndependentPrior prior = make_prior(cfg);
   const int threads = smc::resolve_threads(cfg.smc.threads);
-  log.print("kessel calibrate: %s, %d parameter(s), %zu observable(s), SNR %g, %d run(s) × %d particles, %d thread(s)\n",
+  log.print("kessel calibrate: %s, %d parameter(s), %zu observable(s), SNR %g, %d run(s) × %d particles, %s\n",
             cfg.model_path.c_str(), problem.dimension(), cfg.values.size(), cfg.snr, cfg.runs, cfg.smc.particles,
-            threads);
+            placement(threads).c_str());
   io::check_writable(cfg.output);  // before hours of sampling, not after
   if (!options.checkpoint.empty()) io::check_writable(options.checkpoint);
   std::vector<smc::SmcState> start = initial_states(options, cfg, log);
   CalibrationRunResult run;
   for (const auto& s : start)  // the last started run's stage
     if (s.stage >= 0) run.resumed = true, run.resumed_stage = s.stage;
+  const std::unique_ptr<dist::DistributedLikelihood> spread = spread_over_ranks(problem, threads, log);
   const smc::RunsResult result =
-      smc::run_independent(prior, problem, cfg.smc, cfg.runs, std::move(start), runs_callbacks(cfg, options, log, t0));
+      smc::run_independent(prior, spread != nullptr ? spread->likelihood() : problem, cfg.smc, cfg.runs,
+                           std::move(start), runs_callbacks(cfg, options, log, t0));
+  if (spread != nullptr) print_ranks(spread->stats(), log);
   for (const auto& s : result.states) run.evaluations += s.evaluations();
   if (result.status == smc::SmcStatus::kStopped) {
     run.status = RunStatus::kStopped;

@@ -17,6 +17,8 @@
 #include "app/help.hpp"
 #include "app/pipeline_command.hpp"
 #include "app/report_command.hpp"
+#include "app/signals.hpp"
+#include "app/windkessel_calibration.hpp"
 #include "lpn/workspace.hpp"
 
 namespace kessel::app {
@@ -155,6 +157,11 @@ int run_cli(int argc, char** argv) {
   }
   std::cerr << "kessel: unknown command '" << command << "' (see kessel --help)\n";
   return kExitBadInput;
+}
+
+int serve_rank() {
+  install_stop_handlers();
+  return dist::serve(calibration_copy, stop_requested);
 }
 
 }  // namespace kessel::app

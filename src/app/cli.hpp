@@ -12,6 +12,9 @@ inline constexpr int kExitBadInput = 2;
 inline constexpr int kExitResumable = 75;
 
 int run_cli(int argc, char** argv);
+// What a rank other than 0 runs (dist/distributed.hpp): serves rank 0's likelihood batches, with
+// the stop signals installed, and returns the exit code rank 0 ended the job with.
+int serve_rank();
 
 // At most this many OpenMP threads (`--threads`, smc.threads): far above any node's cores, far
 // below what would exhaust the process limit.

@@ -28,4 +28,9 @@ void install_stop_handlers() {
 
 int stop_requested() { return g_stop_signal.load(std::memory_order_relaxed); }
 
+void request_stop(int signal) {
+  int none = 0;
+  g_stop_signal.compare_exchange_strong(none, signal, std::memory_order_relaxed);
+}
+
 }  // namespace kessel::app

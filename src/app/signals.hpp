@@ -9,5 +9,7 @@ namespace kessel::app {
 void install_stop_handlers();
 // The signal that asked for a stop, or 0.
 int stop_requested();
+// A stop asked for by `signal` elsewhere (another rank's), as if this process had received it.
+void request_stop(int signal);
 
 }  // namespace kessel::app

@@ -261,4 +261,24 @@ json WindkesselCalibration::model_json(const double* theta) const {
   return doc;
 }
 
+// The observations as used replace the config's (a data file or a data model is not read again).
+std::string WindkesselCalibration::description() const {
+  json config = config_.source;
+  json observations = resolved_.at("observations");
+  observations.erase("data");
+  observations["from_model"] = false;
+  config["observations"] = observations;
+  return json{{"config", config}, {"file", config_.file}, {"model", loaded_.json},
+              {"threads", config_.threads_requested}}.dump();
+}
+
+dist::LocalCopy calibration_copy(const std::string& description) {
+  const json d = json::parse(description);
+  const json& model = d.at("model");
+  auto copy = std::make_unique<WindkesselCalibration>(
+      read_calibration_problem(d.at("config"), d.at("file").get<std::string>(), d.at("threads").get<int>(), &model));
+  const int threads = smc::resolve_threads(copy->config().smc.threads);
+  return {std::move(copy), threads};
+}
+
 }  // namespace kessel::app

@@ -14,6 +14,7 @@
 
 #include "app/calibration_problem.hpp"
 #include "app/parameter_map.hpp"
+#include "dist/distributed.hpp"
 #include "io/svzerod_model.hpp"
 #include "lpn/observables.hpp"
 #include "lpn/periodic.hpp"
@@ -75,6 +76,10 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   long transfer_fallbacks() const { return transfer_fallbacks_; }
   // The model file's JSON with every calibrated value for θ (a ready-to-run svZeroDSolver input).
   nlohmann::json model_json(const double* theta) const;
+  // The whole problem as text that needs no file (the config as read with the data as used, the
+  // model's document, --threads), from which calibration_copy() builds the same likelihood on
+  // another rank (dist/distributed.hpp).
+  std::string description() const;
 
  private:
   class Coarse;
@@ -105,5 +110,8 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   void set_coarse_grids();
   std::vector<int> written_entries() const;
 };
+
+// The likelihood of a description() with the threads it resolves to on this rank.
+dist::LocalCopy calibration_copy(const std::string& description);
 
 }  // namespace kessel::app

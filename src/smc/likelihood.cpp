@@ -13,23 +13,23 @@ void LogLikelihood::evaluate_batch(const Eigen::Ref<const Eigen::MatrixXd>& thet
                                    Eigen::Ref<Eigen::VectorXd> loglik,
                                    const BatchContext& ctx) const {
   const int n = static_cast<int>(theta.cols());
-  const int d = static_cast<int>(theta.rows());
-  const BatchPayloads& p = ctx.payloads;
   // Dynamic chunks: a forward solve's cost varies with θ (cycles to the periodic state, failed
   // solves), and resampled clouds keep similar θ next to each other, so equal static blocks
   // would leave one thread idle. The result does not depend on the schedule (one slot per j).
 #pragma omp parallel for schedule(dynamic, 1) num_threads(ctx.threads)
-  for (int j = 0; j < n; ++j) {
-    double* payload = p.out != nullptr ? p.out->col(j).data() : nullptr;
-    const double* handoff = p.handoff != nullptr ? p.handoff->col(j).data() : nullptr;
-    double value;
-    try {
-      value = evaluate_with_payload(theta.col(j).data(), d, omp_get_thread_num(), payload, handoff);
-    } catch (...) {
-      value = std::numeric_limits<double>::quiet_NaN();
-      if (payload != nullptr) p.out->col(j).setZero();
-    }
-    loglik[j] = value;
+  for (int j = 0; j < n; ++j) loglik[j] = evaluate_column(*this, theta, j, omp_get_thread_num(), ctx.payloads);
+}
+
+double evaluate_column(const LogLikelihood& loglik, const Eigen::Ref<const Eigen::MatrixXd>& theta,
+                       Eigen::Index j, int thread_id, const BatchPayloads& p) {
+  double* payload = p.out != nullptr ? p.out->col(j).data() : nullptr;
+  const double* handoff = p.handoff != nullptr ? p.handoff->col(j).data() : nullptr;
+  try {
+    return loglik.evaluate_with_payload(theta.col(j).data(), static_cast<int>(theta.rows()), thread_id, payload,
+                                        handoff);
+  } catch (...) {
+    if (payload != nullptr) p.out->col(j).setZero();
+    return std::numeric_limits<double>::quiet_NaN();
   }
 }
 

@@ -80,6 +80,11 @@ class LogLikelihood {
                               Eigen::Ref<Eigen::VectorXd> loglik, const BatchContext& ctx) const;
 };
 
+// ℓ of column j of theta as the default evaluate_batch() computes it, on thread `thread_id`:
+// evaluate_with_payload() with column j of the payloads; an exception gives NaN and a zero payload.
+double evaluate_column(const LogLikelihood& loglik, const Eigen::Ref<const Eigen::MatrixXd>& theta,
+                       Eigen::Index j, int thread_id, const BatchPayloads& payloads);
+
 // Adapter for a callable double(const double* theta, int d, int thread_id).
 class FunctionLogLikelihood final : public LogLikelihood {
  public:

@@ -1,0 +1,40 @@
+// The transport of a build without MPI: one rank, and no other rank to send to.
+#include <cstdio>
+#include <cstdlib>
+#include <stdexcept>
+
+#include "dist/transport.hpp"
+
+namespace kessel::dist::transport {
+
+namespace {
+[[noreturn]] void no_peer() { throw std::logic_error("dist: a message to another rank in a build without MPI"); }
+}  // namespace
+
+bool built_with_mpi() { return false; }
+void start(int& /*argc*/, char**& /*argv*/) {}
+void finish() {}
+int rank() { return 0; }
+int size() { return 1; }
+std::string node_name() { return "localhost"; }
+
+void abort_job(const std::string& message, int code) {
+  std::fprintf(stderr, "kessel: %s\n", message.c_str());
+  std::exit(code);
+}
+
+void send(int, int, const void*, std::size_t) { no_peer(); }
+std::vector<char> recv(int, int) { no_peer(); }
+bool probe(int, int*) { return false; }
+
+struct Slots::Impl {};
+Slots::Slots(int /*count*/) : impl_(std::make_unique<Impl>()) {}
+Slots::~Slots() = default;
+void Slots::isend(int, int, int, const void*, std::size_t) { no_peer(); }
+void Slots::irecv(int, int, int, void*, std::size_t) { no_peer(); }
+bool Slots::pending(int /*slot*/) const { return false; }
+void Slots::wait(int /*slot*/) {}
+int Slots::test_any() { return -1; }
+int Slots::wait_any() { return -1; }
+
+}  // namespace kessel::dist::transport
