@@ -397,8 +397,9 @@ std::unique_ptr<dist::DistributedLikelihood> spread_over_ranks(const WindkesselC
 
 // Each rank's share of the evaluations and of the time it spent idle.
 void print_ranks(const dist::SpreadStats& s, Log& log) {
-  log.print("ranks: %ld batches in %.1f s, %ld chunks sent, rank 0 served the queue %.2f s\n", s.batches,
-            s.batch_seconds, s.chunks, s.service_seconds);
+  log.print("ranks: %ld batches in %.1f s, %ld chunks sent; rank 0 served the queue %.2f s between its columns and "
+            "waited %.2f s for the last chunks\n", s.batches, s.batch_seconds, s.chunks, s.service_seconds,
+            s.tail_seconds);
   for (std::size_t r = 0; r < s.loads.size(); ++r) {
     const dist::RankLoad& l = s.loads[r];
     log.print("  rank %zu (%s): %d thread(s), %ld evaluations, idle %.0f %% of %.1f s\n", r, l.node.c_str(),

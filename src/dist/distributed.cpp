@@ -88,7 +88,7 @@ class Round {
   transport::Slots sends_, recvs_;
   std::vector<std::vector<double>> out_, in_;
   std::vector<Eigen::Index> first_, cols_;
-  double service_seconds_ = 0.0;
+  double service_seconds_ = 0.0, tail_seconds_ = 0.0;
   Eigen::Index remote_cols_ = 0;  // columns the other ranks evaluated
 
   int rank_of(int slot) const { return slot / depth_ + 1; }
@@ -155,7 +155,7 @@ void Round::serve(bool block) {
     receive(slot);
     send_chunk(slot);
   }
-  service_seconds_ += seconds_since(t0);
+  (block ? tail_seconds_ : service_seconds_) += seconds_since(t0);
 }
 
 // Rank 0's threads take columns one at a time; thread 0 serves the queue between its own.
@@ -189,6 +189,7 @@ void Round::run() {
   ++s_.stats.batches;
   s_.stats.batch_seconds += seconds_since(t0);
   s_.stats.service_seconds += service_seconds_;
+  s_.stats.tail_seconds += tail_seconds_;
 }
 
 void Spread::evaluate_batch(const Eigen::Ref<const Eigen::MatrixXd>& theta, Eigen::Ref<Eigen::VectorXd> loglik,

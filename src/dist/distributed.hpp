@@ -49,7 +49,8 @@ struct SpreadStats {
   long batches = 0;              // evaluate_batch() calls
   long chunks = 0;               // chunks sent to other ranks
   double batch_seconds = 0.0;    // wall time inside evaluate_batch() on rank 0
-  double service_seconds = 0.0;  // of which rank 0's thread 0 spent in the message layer
+  double service_seconds = 0.0;  // of which rank 0's thread 0 spent serving the queue between columns
+  double tail_seconds = 0.0;     // ... and waiting for the last chunks after its own columns
   std::vector<RankLoad> loads;   // one per rank, rank 0 first
 };
 

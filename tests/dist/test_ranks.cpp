@@ -10,9 +10,9 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <utility>
 #include <fstream>
 #include <nlohmann/json.hpp>
-#include <regex>
 #include <string>
 #include <vector>
 
@@ -88,11 +88,12 @@ std::string calibration_bytes(const fs::path& config) {
   return slurp(run / "posterior.h5") + slurp(run / "posterior_map.json") + slurp(run / "posterior_mean.json");
 }
 
-// The evaluations the log gives rank r, or −1.
+// The evaluations the log gives rank r ("  rank r (node): T thread(s), N evaluations"), or −1.
 long rank_evaluations(const std::string& log, int r) {
-  std::smatch m;
-  const std::regex line("rank " + std::to_string(r) + " \\([^)]*\\): [0-9]+ thread\\(s\\), ([0-9]+) evaluations");
-  return std::regex_search(log, m, line) ? std::stol(m[1]) : -1;
+  const std::size_t at = log.find("  rank " + std::to_string(r) + " (");
+  if (at == std::string::npos) return -1;
+  const std::size_t comma = log.find("thread(s), ", at);
+  return comma == std::string::npos ? -1 : std::stol(log.substr(comma + 11));
 }
 
 }  // namespace
@@ -190,4 +191,41 @@ TEST_CASE("a bad config ends every rank with exit code 2 and one message") {
   for (std::size_t at = out.find("kessel: "); at != std::string::npos; at = out.find("kessel: ", at + 1)) ++messages;
   CHECK(messages == 1);
   CHECK(out.find("missing.json") != std::string::npos);
+}
+
+// The multi-node SLURM script with a stub srun that starts the ranks with mpirun (which passes
+// SIGUSR1 on to every rank, as srun does): the time-limit signal stops both ranks with 75, the job
+// requeues, and the requeued job resumes and finishes.
+TEST_CASE("the multi-node SLURM script stops every rank at the time limit and requeues") {
+  const fs::path dir = scratch_dir("dist_slurm"), work = dir / "work", bin = dir / "bin";
+  const fs::path config = write_config(dir, {{"smc", {{"particles", 300}}}});
+  fs::create_directories(bin);
+  std::ofstream(bin / "scontrol") << "#!/bin/sh\necho \"$@\" >> " << (dir / "scontrol.log").string() << "\n";
+  std::ofstream(bin / "srun") << "#!/bin/sh\nn=1\nwhile [ $# -gt 0 ]; do case \"$1\" in --ntasks=*) n=${1#--ntasks=}; "
+                                 "shift;; --*) shift;; *) break;; esac; done\nexec "
+                              << KESSEL_MPIEXEC << " --oversubscribe --allow-run-as-root -n \"$n\" \"$@\"\n";
+  for (const char* f : {"scontrol", "srun"}) fs::permissions(bin / f, fs::perms::owner_all);
+  const fs::path script = fs::weakly_canonical(test_data("../../examples/slurm/kessel_pipeline_ranks.sbatch"));
+  const std::string env = "SLURM_JOB_ID=43 SLURM_NTASKS=2 SLURM_CPUS_PER_TASK=1 KESSEL_REPORT_PYTHON=/nonexistent "
+                          "KESSEL=" + std::string(KESSEL_BINARY) + " PATH=" + bin.string() + ":$PATH";
+  const std::string job = env + " bash " + script.string() + " " + config.string() + " " + work.string();
+  const pid_t pid = fork();
+  if (pid == 0) {
+    const std::string log = (dir / "job.log").string();
+    if (!std::freopen(log.c_str(), "a", stdout) || !std::freopen(log.c_str(), "a", stderr)) _exit(99);
+    execl("/bin/sh", "sh", "-c", ("exec env " + job).c_str(), static_cast<char*>(nullptr));
+    _exit(98);
+  }
+  ChildGuard child{pid};
+  REQUIRE(wait_for_checkpoint_file(work / "1-smc-geometric" / "checkpoint.bin", 2));
+  kill(child.pid, SIGUSR1);  // what SLURM sends to the batch script before the limit
+  CHECK(wait_exit(std::exchange(child.pid, 0)) == 0);
+  INFO(slurp(dir / "job.log"));
+  CHECK(slurp(dir / "job.log").find("2 rank(s) × 1 thread(s) with srun") != std::string::npos);
+  CHECK(slurp(dir / "job.log").find("2 ranks × 1 thread(s)") != std::string::npos);
+  CHECK(slurp(dir / "scontrol.log") == "requeue 43\n");
+  CHECK_FALSE(fs::exists(work / "1-smc-geometric/posterior.h5"));
+  CHECK(std::system((job + " >> " + (dir / "job.log").string() + " 2>&1").c_str()) == 0);
+  CHECK(fs::exists(work / "4-smc-optimized/posterior.h5"));
+  CHECK(slurp(dir / "job.log").find("resuming from checkpoint") != std::string::npos);
 }

@@ -1,0 +1,240 @@
+// scaleout_model — a model of `kessel calibrate` on many nodes, from measurements on this one.
+//
+//   scaleout_model [--particles N] [--draws D] [--chunk-us S] [--latency-us A]
+//
+// 1. Traces the default calibration of 0104_0001 (N = 10⁴ particles in 4 runs, SNR 100, seed 1,
+//    2 threads, in-process): every batch the engine asks for (ℓ or ℓ̃, its columns) and the
+//    thread CPU time of every column; the sampler's own time is the wall time outside batches.
+// 2. Times D prior draws of the surrogate and the full evaluation (with its handoff) of a
+//    0080_0001 calibration: its 94 RESISTANCE outlets in 4 log-scale groups (outlet k in group
+//    k mod 4, R = R_file·e^θ, θ ~ U(−0.5, 0.5)), observed through min and max inlet pressure and
+//    the mean flow into the first outlet of each group.
+// 3. Predicts the calibration's time at 1, 4, 16, 64 nodes of 24 cores (one rank of 24 threads
+//    per node) by replaying the traced batch sequence: each batch's columns, with costs drawn
+//    from the model's measured costs of their kind, go to the earliest free thread of all ranks
+//    (dynamic queue), plus a chunk's time at the end (a rank's last chunk of 2 × 24 columns),
+//    and no less than rank 0's time to serve the batch's chunks (S µs each, measured by
+//    ranks_vmr) plus 2 message latencies (A µs, an assumed interconnect figure); the sampler's
+//    own time is kept as measured on 2 threads (not parallelized further: an upper bound).
+//    The 0080_0001 prediction replays 0104_0001's batch sequence with 0080_0001's costs.
+#include <omp.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <functional>
+#include <nlohmann/json.hpp>
+#include <queue>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "app/windkessel_calibration.hpp"
+#include "io/svzerod_model.hpp"
+#include "lpn/observables.hpp"
+#include "smc/prior.hpp"
+#include "smc/runs.hpp"
+#include "timing.hpp"
+
+namespace {
+
+using namespace kessel;
+using nlohmann::json;
+using Clock = std::chrono::steady_clock;
+
+struct Batch {
+  int kind;  // 0 ℓ, 1 ℓ̃
+  long n;
+};
+
+struct Trace {
+  std::vector<Batch> batches;
+  std::vector<double> costs[2];  // CPU seconds per column, by kind
+  double batch_wall = 0.0;
+};
+
+// The likelihood (kind 0) or its surrogate (kind 1), recording batches and column costs.
+class Traced final : public smc::LogLikelihood {
+ public:
+  Traced(const smc::LogLikelihood& base, int kind, Trace& trace, const Traced* surrogate)
+      : base_(base), kind_(kind), trace_(trace), surrogate_(surrogate) {}
+  double evaluate(const double* theta, int d, int tid) const override { return base_.evaluate(theta, d, tid); }
+  int payload_size() const override { return base_.payload_size(); }
+  int handoff_size() const override { return base_.handoff_size(); }
+  double surrogate_cost() const override { return base_.surrogate_cost(); }
+  const smc::LogLikelihood* surrogate() const override { return surrogate_; }
+  double evaluate_with_payload(const double* theta, int d, int tid, double* payload,
+                               const double* handoff) const override {
+    return base_.evaluate_with_payload(theta, d, tid, payload, handoff);
+  }
+  void evaluate_batch(const Eigen::Ref<const Eigen::MatrixXd>& theta, Eigen::Ref<Eigen::VectorXd> loglik,
+                      const smc::BatchContext& ctx) const override {
+    const auto t0 = Clock::now();
+    const long n = theta.cols();
+    std::vector<double> costs(static_cast<std::size_t>(n));
+#pragma omp parallel for schedule(dynamic, 1) num_threads(ctx.threads)
+    for (long j = 0; j < n; ++j) {
+      const double c0 = bench::thread_cpu_seconds();
+      loglik[j] = smc::evaluate_column(base_, theta, j, omp_get_thread_num(), ctx.payloads);
+      costs[static_cast<std::size_t>(j)] = bench::thread_cpu_seconds() - c0;
+    }
+    trace_.batches.push_back({kind_, n});
+    auto& pool = trace_.costs[kind_];
+    pool.insert(pool.end(), costs.begin(), costs.end());
+    trace_.batch_wall += std::chrono::duration<double>(Clock::now() - t0).count();
+  }
+
+ private:
+  const smc::LogLikelihood& base_;
+  int kind_;
+  Trace& trace_;
+  const Traced* surrogate_;
+};
+
+double trace_calibration(int particles, Trace& trace) {
+  const json config = {{"model", std::string(KESSEL_EXAMPLES) + "/0104_0001/model.json"},
+                       {"observations", {{"from_model", true}, {"snr", 100}}},
+                       {"smc", {{"particles", particles}, {"seed", 1}}}};
+  const app::WindkesselCalibration problem(config, "scaleout_model", 2);
+  const Traced surrogate(*problem.surrogate(), 1, trace, nullptr), full(problem, 0, trace, &surrogate);
+  const auto& cfg = problem.config();
+  const auto t0 = Clock::now();
+  const smc::RunsResult r = smc::run_independent(app::make_prior(cfg), full, cfg.smc, cfg.runs);
+  if (!r.converged()) std::fprintf(stderr, "scaleout_model: the calibration did not converge: %s\n", r.message.c_str());
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+// 0080_0001's grouped calibration problem.
+json grouped_0080() {
+  const std::string file = std::string(KESSEL_SHARED_CASES) + "/svzerod/vmr/reference/0080_0001_optimal_from_0d.json";
+  const io::LoadedModel m = io::load_model_file(file);
+  std::vector<std::vector<std::string>> groups(4);
+  json quantities = json::array();
+  const std::string p_in = m.model->variable_names()[static_cast<std::size_t>(m.model->node_pressure(0))];
+  quantities.push_back({{"variable", p_in}, {"stat", "min"}});
+  quantities.push_back({{"variable", p_in}, {"stat", "max"}});
+  int k = 0;
+  for (const auto& bc : m.json.at("boundary_conditions"))
+    if (bc.at("bc_type") == "RESISTANCE") groups[static_cast<std::size_t>(k++ % 4)].push_back(bc.at("bc_name"));
+  json parameters = json::array();
+  for (const auto& g : groups) {
+    parameters.push_back({{"blocks", g}, {"name", "R"}, {"transform", "log_scale"},
+                          {"prior", {{"type", "uniform"}, {"lower", -0.5}, {"upper", 0.5}}}});
+    for (int e = 0; e < m.model->num_elements(); ++e)
+      if (m.model->element(e).name() == g.front()) {
+        const int node = m.model->element(e).inlet_nodes()[0];
+        quantities.push_back(
+            {{"variable", m.model->variable_names()[static_cast<std::size_t>(m.model->node_flow(node))]}, {"stat", "mean"}});
+      }
+  }
+  return {{"model", file}, {"parameters", parameters},
+          {"observations", {{"from_model", true}, {"snr", 100}, {"quantities", quantities}}},
+          {"smc", {{"seed", 1}}}};
+}
+
+// Thread CPU seconds of D prior draws' surrogate and full (from its handoff) evaluations.
+void time_0080(int draws, std::vector<double> costs[2]) {
+  const app::WindkesselCalibration problem(grouped_0080(), "scaleout_model 0080_0001", 1);
+  const smc::IndependentPrior prior = app::make_prior(problem.config());
+  std::mt19937_64 rng(2026);
+  const int d = problem.dimension();
+  std::vector<double> handoff(static_cast<std::size_t>(std::max(1, problem.surrogate()->handoff_size())));
+  std::vector<double> payload(static_cast<std::size_t>(std::max(1, problem.payload_size())));
+  std::uniform_real_distribution<double> u(-0.5, 0.5);
+  for (int k = 0; k < draws; ++k) {
+    std::vector<double> theta(static_cast<std::size_t>(d));
+    for (double& t : theta) t = u(rng);
+    std::fill(handoff.begin(), handoff.end(), 0.0);
+    double c0 = bench::thread_cpu_seconds();
+    problem.surrogate()->evaluate_with_payload(theta.data(), d, 0, handoff.data(), nullptr);
+    costs[1].push_back(bench::thread_cpu_seconds() - c0);
+    c0 = bench::thread_cpu_seconds();
+    problem.evaluate_with_payload(theta.data(), d, 0, payload.data(), handoff.data());
+    costs[0].push_back(bench::thread_cpu_seconds() - c0);
+  }
+}
+
+struct Layout {
+  int ranks, threads;
+};
+
+// The replayed batch sequence's time on a layout.
+double predict(const Trace& trace, const std::vector<double> costs[2], Layout l, double serial, double chunk_s,
+               double latency_s) {
+  std::mt19937_64 rng(7);
+  const int P = l.ranks * l.threads;
+  const long chunk = 2L * l.threads;
+  double total = serial;
+  for (const Batch& b : trace.batches) {
+    const auto& pool = costs[b.kind];
+    std::uniform_int_distribution<std::size_t> pick(0, pool.size() - 1);
+    std::priority_queue<double, std::vector<double>, std::greater<>> free_at;
+    for (int t = 0; t < P; ++t) free_at.push(0.0);
+    double makespan = 0.0, sum = 0.0;
+    for (long j = 0; j < b.n; ++j) {
+      const double c = pool[pick(rng)], start = free_at.top();
+      free_at.pop();
+      free_at.push(start + c);
+      makespan = std::max(makespan, start + c);
+      sum += c;
+    }
+    double t = makespan;
+    if (l.ranks > 1) {
+      const double mean = sum / static_cast<double>(b.n);
+      const double chunks = std::ceil(static_cast<double>(b.n) * (l.ranks - 1) / l.ranks / static_cast<double>(chunk));
+      t = std::max(makespan + static_cast<double>(chunk) / l.threads * mean, chunks * chunk_s) + 2.0 * latency_s;
+    }
+    total += t;
+  }
+  return total;
+}
+
+double mean_of(const std::vector<double>& v) {
+  double s = 0.0;
+  for (double x : v) s += x;
+  return v.empty() ? 0.0 : s / static_cast<double>(v.size());
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  int particles = 10000, draws = 24;
+  double chunk_us = 8.0, latency_us = 5.0;
+  for (int i = 1; i + 1 < argc; i += 2) {
+    const std::string a = argv[i];
+    if (a == "--particles") particles = std::stoi(argv[i + 1]);
+    else if (a == "--draws") draws = std::stoi(argv[i + 1]);
+    else if (a == "--chunk-us") chunk_us = std::stod(argv[i + 1]);
+    else if (a == "--latency-us") latency_us = std::stod(argv[i + 1]);
+  }
+  Trace trace;
+  const double wall = trace_calibration(particles, trace);
+  const double serial = wall - trace.batch_wall;
+  std::vector<double> costs_0080[2];
+  time_0080(draws, costs_0080);
+  const double measured_model = predict(trace, trace.costs, {1, 2}, serial, 0, 0);
+  std::printf("0104_0001, %d particles on 2 threads: %.1f s (%.1f s in %zu batches, %.1f s the sampler's own); "
+              "%zu full evaluations (mean %.2f ms CPU), %zu surrogate (mean %.2f ms); the model replays it in %.1f s\n",
+              particles, wall, trace.batch_wall, trace.batches.size(), serial, trace.costs[0].size(),
+              1e3 * mean_of(trace.costs[0]), trace.costs[1].size(), 1e3 * mean_of(trace.costs[1]), measured_model);
+  std::printf("0080_0001, 4 log-scale groups of its 94 RESISTANCE outlets, %d prior draws: full %.1f ms, surrogate "
+              "%.1f ms CPU (mean)\n", draws, 1e3 * mean_of(costs_0080[0]), 1e3 * mean_of(costs_0080[1]));
+  std::printf("rank 0 serves a chunk in %.1f µs (ranks_vmr); message latency %.1f µs (assumed)\n\n", chunk_us,
+              latency_us);
+  std::printf("| model | nodes × 24 cores | predicted time | speed-up over 1 node | parallel efficiency |\n");
+  std::printf("|---|---|---|---|---|\n");
+  json out = {{"benchmark", "scaleout_model"}, {"particles", particles}, {"measured_s", wall},
+              {"replayed_s", measured_model}, {"serial_s", serial}, {"chunk_us", chunk_us}, {"latency_us", latency_us}};
+  for (const auto& [name, costs] : {std::pair{"0104_0001", trace.costs}, std::pair{"0080_0001", costs_0080}}) {
+    double one = 0.0;
+    for (int nodes : {1, 4, 16, 64}) {
+      const double t = predict(trace, costs, {nodes, 24}, serial, 1e-6 * chunk_us, 1e-6 * latency_us);
+      if (nodes == 1) one = t;
+      std::printf("| %s | %d | %.1f s | %.1f | %.0f %% |\n", name, nodes, t, one / t, 100.0 * one / t / nodes);
+      out[name][std::to_string(nodes)] = t;
+    }
+  }
+  std::printf("%s\n", out.dump().c_str());
+  return 0;
+}
