@@ -59,29 +59,33 @@ class Traced final : public smc::LogLikelihood {
  public:
   Traced(const smc::LogLikelihood& base, int kind, Trace& trace, const Traced* surrogate)
       : base_(base), kind_(kind), trace_(trace), surrogate_(surrogate) {}
-  double evaluate(const double* theta, int d, int tid) const override { return base_.evaluate(theta, d, tid); }
+  double evaluate(const double* theta, int d, smc::Workspace* ws) const override { return base_.evaluate(theta, d, ws); }
+  std::unique_ptr<smc::Workspace> make_workspace() const override { return base_.make_workspace(); }
   int payload_size() const override { return base_.payload_size(); }
   int handoff_size() const override { return base_.handoff_size(); }
   double surrogate_cost() const override { return base_.surrogate_cost(); }
   const smc::LogLikelihood* surrogate() const override { return surrogate_; }
-  double evaluate_with_payload(const double* theta, int d, int tid, double* payload,
+  double evaluate_with_payload(const double* theta, int d, smc::Workspace* ws, double* payload,
                                const double* handoff) const override {
-    return base_.evaluate_with_payload(theta, d, tid, payload, handoff);
+    return base_.evaluate_with_payload(theta, d, ws, payload, handoff);
   }
   void evaluate_batch(const Eigen::Ref<const Eigen::MatrixXd>& theta, Eigen::Ref<Eigen::VectorXd> loglik,
                       const smc::BatchContext& ctx) const override {
     const auto t0 = Clock::now();
     const long n = theta.cols();
     std::vector<double> costs(static_cast<std::size_t>(n));
+    smc::WorkspacePool own(ctx.workspaces != nullptr ? 0 : ctx.threads);
+    smc::WorkspacePool& pool = ctx.workspaces != nullptr ? *ctx.workspaces : own;
 #pragma omp parallel for schedule(dynamic, 1) num_threads(ctx.threads)
     for (long j = 0; j < n; ++j) {
       const double c0 = bench::thread_cpu_seconds();
-      loglik[j] = smc::evaluate_column(base_, theta, j, omp_get_thread_num(), ctx.payloads);
+      smc::Workspace* ws = pool.get(base_, static_cast<int>(omp_get_thread_num()));
+      loglik[j] = smc::evaluate_column(base_, theta, j, ws, ctx.payloads);
       costs[static_cast<std::size_t>(j)] = bench::thread_cpu_seconds() - c0;
     }
     trace_.batches.push_back({kind_, n});
-    auto& pool = trace_.costs[kind_];
-    pool.insert(pool.end(), costs.begin(), costs.end());
+    auto& kept = trace_.costs[kind_];
+    kept.insert(kept.end(), costs.begin(), costs.end());
     trace_.batch_wall += std::chrono::duration<double>(Clock::now() - t0).count();
   }
 
@@ -142,15 +146,16 @@ void time_0080(int draws, std::vector<double> costs[2]) {
   std::vector<double> handoff(static_cast<std::size_t>(std::max(1, problem.surrogate()->handoff_size())));
   std::vector<double> payload(static_cast<std::size_t>(std::max(1, problem.payload_size())));
   std::uniform_real_distribution<double> u(-0.5, 0.5);
+  const auto workspace = problem.make_workspace();  // the surrogate's are the same kind
   for (int k = 0; k < draws; ++k) {
     std::vector<double> theta(static_cast<std::size_t>(d));
     for (double& t : theta) t = u(rng);
     std::fill(handoff.begin(), handoff.end(), 0.0);
     double c0 = bench::thread_cpu_seconds();
-    problem.surrogate()->evaluate_with_payload(theta.data(), d, 0, handoff.data(), nullptr);
+    problem.surrogate()->evaluate_with_payload(theta.data(), d, workspace.get(), handoff.data(), nullptr);
     costs[1].push_back(bench::thread_cpu_seconds() - c0);
     c0 = bench::thread_cpu_seconds();
-    problem.evaluate_with_payload(theta.data(), d, 0, payload.data(), handoff.data());
+    problem.evaluate_with_payload(theta.data(), d, workspace.get(), payload.data(), handoff.data());
     costs[0].push_back(bench::thread_cpu_seconds() - c0);
   }
 }

@@ -69,7 +69,7 @@ struct Target {
 class GaussianLogLikelihood final : public kessel::smc::LogLikelihood {
  public:
   explicit GaussianLogLikelihood(const Target& t) : t_(t) {}
-  double evaluate(const double* theta, int d, int /*thread_id*/) const override {
+  double evaluate(const double* theta, int d, kessel::smc::Workspace* /*workspace*/) const override {
     double q = 0.0;
     double r[kDim];
     for (int a = 0; a < d; ++a) r[a] = theta[a] - t_.mu[a];

@@ -88,13 +88,15 @@ Eigen::MatrixXd particle_observables(const WindkesselCalibration& problem, const
   for (int a : ancestors) needed[static_cast<std::size_t>(a)] = 1;
   const bool kept = cloud.payload.rows() == problem.payload_size() && problem.payload_size() > 0;
   const int n_threads = smc::resolve_threads(problem.config().smc.threads);
+  smc::WorkspacePool workspaces(n_threads);
 #pragma omp parallel for schedule(dynamic, 16) num_threads(n_threads)
   for (int i = 0; i < cloud.size(); ++i) {
     if (!needed[static_cast<std::size_t>(i)]) continue;
     const double* stored = kept ? problem.stored_observables(cloud.payload.col(i).data()) : nullptr;
     if (stored != nullptr) {
       std::copy(stored, stored + m, out.col(i).data());
-    } else if (!problem.observe(cloud.theta.col(i).data(), omp_get_thread_num(), out.col(i).data())) {
+    } else if (!problem.observe(cloud.theta.col(i).data(), *workspaces.get(problem, omp_get_thread_num()),
+                                out.col(i).data())) {
       out.col(i).setConstant(NAN);
     }
   }

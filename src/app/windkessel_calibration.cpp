@@ -18,12 +18,6 @@ WindkesselCalibration::WindkesselCalibration(CalibrationProblem problem)
     : config_(std::move(problem.config)), loaded_(std::move(problem.loaded)) {
   map_ = std::make_unique<ParameterMap>(*loaded_.model, std::move(problem.targets));
   set_coarse_grids();
-  scratch_.resize(static_cast<std::size_t>(smc::resolve_threads(config_.smc.threads)));
-  for (auto& s : scratch_) {
-    s.ws = std::make_unique<lpn::Workspace>(*loaded_.model);
-    s.params = loaded_.model->default_parameters();
-    s.out.assign(observables_.size(), 0.0);
-  }
   if (config_.from_model) synthesize();
   set_noise();
   resolved_ = resolved_config(config_);
@@ -37,7 +31,8 @@ void WindkesselCalibration::synthesize() {
     if (!std::isfinite(truth_[k]))
       throw io::InputError(config_.file, "parameters", config_.parameters[k].name + ": the file's value has no θ under the " +
                                                            config_.parameters[k].transform + " transform (a value <= 0?)");
-  if (!observe(truth_.data(), 0, config_.values.data()))
+  const auto workspace = make_workspace();
+  if (!observe(truth_.data(), *workspace, config_.values.data()))
     throw io::InputError(config_.file, "model", "the model fails to simulate at its own parameter values");
 }
 
@@ -66,24 +61,24 @@ void WindkesselCalibration::set_noise() {
 class WindkesselCalibration::Coarse final : public smc::LogLikelihood {
  public:
   explicit Coarse(const WindkesselCalibration& full) : full_(full) {}
-  double evaluate(const double* theta, int d, int thread_id) const override {
-    return evaluate_with_payload(theta, d, thread_id, nullptr, nullptr);
+  double evaluate(const double* theta, int d, smc::Workspace* workspace) const override {
+    return evaluate_with_payload(theta, d, workspace, nullptr, nullptr);
   }
+  std::unique_ptr<smc::Workspace> make_workspace() const override { return full_.make_workspace(); }
   // With a handoff, the coarse solve at the full solve's tolerance leaves its transfer in payload.
-  double evaluate_with_payload(const double* theta, int /*d*/, int thread_id, double* payload,
+  double evaluate_with_payload(const double* theta, int /*d*/, smc::Workspace* workspace, double* payload,
                                const double* /*handoff*/) const override {
-    std::vector<double>& out = full_.scratch_[static_cast<std::size_t>(thread_id)].out;
+    std::unique_ptr<smc::Workspace> local;
+    Scratch& s = full_.scratch(workspace, local);
     // With a handoff ℓ̃ is always the full-tolerance coarse solve (one function of θ, also where
     // nothing is handed on, e.g. the refill on resume); the transfer then goes to scratch.
     double* transfer = payload;
     if (handoff_size() > 0 && transfer == nullptr) {
-      std::vector<double>& scratch = full_.scratch_[static_cast<std::size_t>(thread_id)].transfer;
-      scratch.resize(static_cast<std::size_t>(handoff_size()));
-      transfer = scratch.data();
+      s.transfer.resize(static_cast<std::size_t>(handoff_size()));
+      transfer = s.transfer.data();
     }
-    if (!full_.observe_coarse(theta, thread_id, out.data(), handoff_size() > 0 ? transfer : nullptr))
-      return -INFINITY;
-    return full_.log_likelihood_of(out.data());
+    if (!full_.observe_coarse(theta, s, s.out.data(), handoff_size() > 0 ? transfer : nullptr)) return -INFINITY;
+    return full_.log_likelihood_of(s.out.data());
   }
   int handoff_size() const override { return full_.handoff_size_; }
 
@@ -154,9 +149,23 @@ void WindkesselCalibration::apply(const double* theta, std::vector<double>& para
   map_->apply(theta, params);
 }
 
-bool WindkesselCalibration::observe(const double* theta, int thread_id, double* out,
+std::unique_ptr<smc::Workspace> WindkesselCalibration::make_workspace() const {
+  auto s = std::make_unique<Scratch>();
+  s->ws = std::make_unique<lpn::Workspace>(*loaded_.model);
+  s->params = loaded_.model->default_parameters();
+  s->out.assign(observables_.size(), 0.0);
+  return s;
+}
+
+WindkesselCalibration::Scratch& WindkesselCalibration::scratch(smc::Workspace* workspace,
+                                                               std::unique_ptr<smc::Workspace>& local) const {
+  if (workspace == nullptr) workspace = (local = make_workspace()).get();
+  return static_cast<Scratch&>(*workspace);
+}
+
+bool WindkesselCalibration::observe(const double* theta, smc::Workspace& workspace, double* out,
                                     lpn::PeriodicSummary* summary) const {
-  Scratch& s = scratch_[static_cast<std::size_t>(thread_id)];
+  Scratch& s = static_cast<Scratch&>(workspace);
   apply(theta, s.params);
   const auto result = lpn::simulate_periodic(*loaded_.model, loaded_.settings, s.params.data(),
                                              periodic_, observables_, *s.ws, out);
@@ -164,9 +173,9 @@ bool WindkesselCalibration::observe(const double* theta, int thread_id, double* 
   return result.simulation.status == lpn::SolveStatus::kOk;
 }
 
-bool WindkesselCalibration::observe_coarse(const double* theta, int thread_id, double* out,
+bool WindkesselCalibration::observe_coarse(const double* theta, smc::Workspace& workspace, double* out,
                                            double* transfer) const {
-  Scratch& s = scratch_[static_cast<std::size_t>(thread_id)];
+  Scratch& s = static_cast<Scratch&>(workspace);
   apply(theta, s.params);
   if (transfer != nullptr)
     return lpn::simulate_periodic_coarse(*loaded_.model, loaded_.settings, config_.coarse_grid,
@@ -198,16 +207,17 @@ void WindkesselCalibration::store_observables(bool ok, const double* out, double
   for (std::size_t k = 0; k < observables_.size(); ++k) payload[1 + k] = ok ? out[k] : 0.0;
 }
 
-double WindkesselCalibration::evaluate(const double* theta, int d, int thread_id) const {
-  return evaluate_with_payload(theta, d, thread_id, nullptr, nullptr);
+double WindkesselCalibration::evaluate(const double* theta, int d, smc::Workspace* workspace) const {
+  return evaluate_with_payload(theta, d, workspace, nullptr, nullptr);
 }
 
-double WindkesselCalibration::evaluate_with_payload(const double* theta, int /*d*/, int thread_id,
+double WindkesselCalibration::evaluate_with_payload(const double* theta, int /*d*/, smc::Workspace* workspace,
                                                     double* payload, const double* handoff) const {
-  Scratch& s = scratch_[static_cast<std::size_t>(thread_id)];
+  std::unique_ptr<smc::Workspace> local;
+  Scratch& s = scratch(workspace, local);
   lpn::PeriodicSummary result;
   if (handoff == nullptr || handoff_size_ == 0) {
-    observe(theta, thread_id, s.out.data(), &result);
+    observe(theta, s, s.out.data(), &result);
   } else {
     apply(theta, s.params);
     result = lpn::simulate_periodic_from(*loaded_.model, loaded_.settings, s.params.data(), periodic_,

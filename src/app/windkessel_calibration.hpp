@@ -24,7 +24,8 @@
 namespace kessel::app {
 
 // The calibration problem: model, parameterization, observations, likelihood. Immutable after
-// construction and shared by all threads; per-thread scratch lives in `scratch_`.
+// construction and shared by all threads; what a solve writes lives in the workspace of the
+// calling thread (make_workspace(): the forward model's lpn::Workspace and vectors).
 class WindkesselCalibration final : public smc::LogLikelihood {
  public:
   // Computes synthetic data when from_model (throws io::InputError if the model cannot make them).
@@ -48,15 +49,19 @@ class WindkesselCalibration final : public smc::LogLikelihood {
 
   // The model's parameter vector for θ.
   void apply(const double* theta, std::vector<double>& params) const;
-  // Observables at θ with the periodic-steady-state solver; false if the solve failed.
-  bool observe(const double* theta, int thread_id, double* out,
+  // One thread's workspace for observe() and the evaluations (of ℓ and of the surrogate).
+  std::unique_ptr<smc::Workspace> make_workspace() const override;
+  // Observables at θ with the periodic-steady-state solver, in a workspace of this problem's;
+  // false if the solve failed.
+  bool observe(const double* theta, smc::Workspace& workspace, double* out,
                lpn::PeriodicSummary* summary = nullptr) const;
   // The same on the delayed-acceptance surrogate's grid and periodic tolerance, cold; with
   // transfer (lpn::transfer_size doubles) at the full tolerance, leaving its periodic state there.
-  bool observe_coarse(const double* theta, int thread_id, double* out, double* transfer = nullptr) const;
+  bool observe_coarse(const double* theta, smc::Workspace& workspace, double* out,
+                      double* transfer = nullptr) const;
   // ℓ of the observables out (Gaussian, normalizing constant included).
   double log_likelihood_of(const double* out) const;
-  double evaluate(const double* theta, int d, int thread_id) const override;
+  double evaluate(const double* theta, int d, smc::Workspace* workspace) const override;
   // Payloads (smc::BatchPayloads), kept per particle by the SMC engine:
   //   [1 if the observables are valid, the observables (m)] — those that gave the particle's ℓ,
   //   so the posterior predictive needs no second solve.
@@ -66,7 +71,7 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   // ℓ(θ), its observables into payload; with the surrogate's handoff (smc::LogLikelihood::
   // handoff_size, with smc.coarse_grid) the full solve of θ starts from the surrogate's coarse
   // state.
-  double evaluate_with_payload(const double* theta, int d, int thread_id, double* payload,
+  double evaluate_with_payload(const double* theta, int d, smc::Workspace* workspace, double* payload,
                                const double* handoff) const override;
   // Delayed acceptance (smc/mcmc.hpp): the same likelihood on a grid of every k-th time step
   // (config().coarse_grid = k), or null when off.
@@ -83,10 +88,12 @@ class WindkesselCalibration final : public smc::LogLikelihood {
 
  private:
   class Coarse;
-  struct Scratch {
+  struct Scratch final : smc::Workspace {
     std::unique_ptr<lpn::Workspace> ws;
     std::vector<double> params, out, transfer;  // transfer: the surrogate's, when nothing takes it
   };
+  // The workspace given, or (null) a new one kept in `local`.
+  Scratch& scratch(smc::Workspace* workspace, std::unique_ptr<smc::Workspace>& local) const;
   CalibrationConfig config_;
   io::LoadedModel loaded_;
   std::unique_ptr<ParameterMap> map_;
@@ -95,7 +102,6 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   double log_normalizer_ = 0.0;  // −Σ ln(σ_i √(2π))
   lpn::PeriodicOptions periodic_;
   std::vector<double> truth_;
-  mutable std::vector<Scratch> scratch_;
   int handoff_size_ = 0;  // lpn::transfer_size when the surrogate hands its coarse state on, else 0
   mutable std::atomic<long> transfer_fallbacks_{0};
   std::unique_ptr<smc::LogLikelihood> coarse_;  // the delayed-acceptance surrogate, or null

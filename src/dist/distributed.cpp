@@ -40,13 +40,14 @@ class Spread final : public smc::LogLikelihood {
  public:
   Spread(const smc::LogLikelihood& local, int kind, DistributedLikelihood::Shared& shared, const Spread* surrogate)
       : local_(local), kind_(kind), shared_(shared), surrogate_(surrogate) {}
-  double evaluate(const double* theta, int d, int thread_id) const override {
-    return local_.evaluate(theta, d, thread_id);
+  double evaluate(const double* theta, int d, smc::Workspace* workspace) const override {
+    return local_.evaluate(theta, d, workspace);
   }
+  std::unique_ptr<smc::Workspace> make_workspace() const override { return local_.make_workspace(); }
   int payload_size() const override { return local_.payload_size(); }
-  double evaluate_with_payload(const double* theta, int d, int thread_id, double* payload,
+  double evaluate_with_payload(const double* theta, int d, smc::Workspace* workspace, double* payload,
                                const double* handoff) const override {
-    return local_.evaluate_with_payload(theta, d, thread_id, payload, handoff);
+    return local_.evaluate_with_payload(theta, d, workspace, payload, handoff);
   }
   const smc::LogLikelihood* surrogate() const override { return surrogate_; }
   double surrogate_cost() const override { return local_.surrogate_cost(); }
@@ -160,6 +161,8 @@ void Round::serve(bool block) {
 
 // Rank 0's threads take columns one at a time; thread 0 serves the queue between its own.
 void Round::evaluate_locally(std::vector<double>& busy) {
+  smc::WorkspacePool own(ctx_.workspaces != nullptr ? 0 : ctx_.threads);
+  smc::WorkspacePool& pool = ctx_.workspaces != nullptr ? *ctx_.workspaces : own;
 #pragma omp parallel num_threads(ctx_.threads)
   {
     const int tid = omp_get_thread_num();
@@ -168,7 +171,7 @@ void Round::evaluate_locally(std::vector<double>& busy) {
       const Eigen::Index j = next_.fetch_add(1);
       if (j >= n_) break;
       const auto t0 = Clock::now();
-      loglik_[j] = smc::evaluate_column(local_, theta_, j, tid, ctx_.payloads);
+      loglik_[j] = smc::evaluate_column(local_, theta_, j, pool.get(local_, tid), ctx_.payloads);
       busy[static_cast<std::size_t>(tid)] += seconds_since(t0);
     }
     if (tid == 0) serve(true);

@@ -45,6 +45,7 @@ class Server {
   const LikelihoodFactory& make_;
   const std::function<int()>& stop_signal_;
   LocalCopy copy_;
+  std::unique_ptr<smc::WorkspacePool> workspaces_;  // the copy's, for its threads
   transport::Slots results_;  // two result buffers, alternating, so a send overlaps the next chunk
   std::vector<double> result_[2];
   int next_result_ = 0;
@@ -54,9 +55,12 @@ class Server {
 };
 
 void Server::setup(const std::vector<char>& description) {
+  workspaces_.reset();
+  copy_ = {};
   nlohmann::json reply = {{"ok", true}, {"node", transport::node_name()}, {"cores", omp_get_num_procs()}};
   try {
     copy_ = make_(std::string(description.begin(), description.end()));
+    workspaces_ = std::make_unique<smc::WorkspacePool>(copy_.threads);
     reply["threads"] = copy_.threads;
   } catch (const std::exception& e) {
     copy_ = {};
@@ -83,7 +87,7 @@ void Server::evaluate(const std::vector<char>& bytes) {
   Eigen::MatrixXd payload = Eigen::MatrixXd::Zero(pr, cols);
   Eigen::VectorXd loglik(cols);
   smc::BatchContext ctx{static_cast<int>(h.stage), static_cast<int>(h.move), copy_.threads,
-                        {pr > 0 ? &payload : nullptr, hr > 0 ? &handoff : nullptr}};
+                        {pr > 0 ? &payload : nullptr, hr > 0 ? &handoff : nullptr}, workspaces_.get()};
   const auto t0 = Clock::now();
   target->evaluate_batch(theta, loglik, ctx);
   const double busy = std::chrono::duration<double>(Clock::now() - t0).count();
@@ -113,6 +117,7 @@ int Server::run() {
         break;
       case message::kTeardown:
         results_.wait(0), results_.wait(1);
+        workspaces_.reset();  // before the likelihood that made them
         copy_ = {};
         break;
       case message::kEnd: {

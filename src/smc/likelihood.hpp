@@ -14,14 +14,17 @@
 //
 // ℓ must include the likelihood's normalizing constant if the log-evidence is to be meaningful.
 //
-// Thread safety: evaluate() is called concurrently with distinct thread_id in [0, threads) where
-// threads = BatchContext::threads = resolve_threads(SmcOptions::threads); an implementation keeps
-// per-thread scratch space indexed by thread_id and must not write shared state otherwise. The
-// ids are those of the run's own OpenMP team: do not run two samplers that share a likelihood's
-// workspaces concurrently (e.g. from an enclosing parallel region, where every id would be 0).
+// Thread safety and workspaces: evaluate() is called concurrently from several threads (and, on
+// several MPI ranks, dist/distributed.hpp, on copies of the likelihood). It must not write shared
+// state: what an evaluation writes (a forward solver's state vectors, Jacobian, LU) lives in a
+// Workspace that the likelihood makes (make_workspace()) and the caller owns, one per thread
+// (WorkspacePool): each call gets its thread's, or null when the likelihood makes none.
 
 #include <Eigen/Core>
 #include <functional>
+#include <memory>
+#include <utility>
+#include <vector>
 
 namespace kessel::smc {
 
@@ -38,33 +41,62 @@ struct BatchPayloads {
   const Eigen::MatrixXd* handoff = nullptr;
 };
 
+class LogLikelihood;
+
+// One thread's scratch for a likelihood's evaluations, made by LogLikelihood::make_workspace().
+class Workspace {
+ public:
+  virtual ~Workspace() = default;
+};
+
+// The workspaces of the threads of one team, per likelihood: thread t's for f is made by
+// f.make_workspace() at its first use and kept for the pool's life, so a run allocates them once.
+// Thread t touches slot t alone (no locks); a likelihood must outlive the pools that hold its
+// workspaces.
+class WorkspacePool {
+ public:
+  explicit WorkspacePool(int threads) : slots_(static_cast<std::size_t>(threads)) {}
+  int threads() const { return static_cast<int>(slots_.size()); }
+  // Thread `thread`'s workspace for f (null if f makes none); thread < threads().
+  Workspace* get(const LogLikelihood& f, int thread);
+
+ private:
+  std::vector<std::vector<std::pair<const LogLikelihood*, std::unique_ptr<Workspace>>>> slots_;
+};
+
 struct BatchContext {
   int stage = 0;    // SMC stage (0 = the prior draws)
   int move = -1;    // MCMC move inside the stage, −1 for the prior draws
-  int threads = 1;  // OpenMP threads the batch may use; thread_id < threads
+  int threads = 1;  // OpenMP threads the batch may use
   BatchPayloads payloads = {};
+  // The caller's workspaces for the batch's threads (≥ threads of them), or null: the batch then
+  // makes its own for the call.
+  WorkspacePool* workspaces = nullptr;
 };
 
 class LogLikelihood {
  public:
   virtual ~LogLikelihood() = default;
 
-  // ℓ(θ) for one parameter vector theta[0..d). Thread-safe (see above).
-  virtual double evaluate(const double* theta, int d, int thread_id) const = 0;
+  // ℓ(θ) for one parameter vector theta[0..d), with this thread's workspace (see above; null if
+  // the likelihood makes none, or where a caller has none to give: then it makes its own).
+  virtual double evaluate(const double* theta, int d, Workspace* workspace) const = 0;
+  // A new workspace for one thread's evaluations; null (the default): evaluations need none.
+  virtual std::unique_ptr<Workspace> make_workspace() const { return nullptr; }
 
   // Payloads (see BatchPayloads): values per payload, 0 = none.
   virtual int payload_size() const { return 0; }
   // ℓ(θ) that writes this evaluation's payload to `payload` (if not null; zeros when it has none
   // to give) and may start from `handoff`, the surrogate's handoff for the same θ (if not null;
   // below). Default: evaluate(), zero payload.
-  virtual double evaluate_with_payload(const double* theta, int d, int thread_id, double* payload,
+  virtual double evaluate_with_payload(const double* theta, int d, Workspace* workspace, double* payload,
                                        const double* handoff) const;
 
   // Delayed acceptance (optional; mcmc.hpp): a cheap approximation ℓ̃ of ℓ — any deterministic
   // function of θ, e.g. the same forward model on a coarser time grid — that screens MCMC
   // proposals before ℓ is computed. The kernel stays π_ζ-invariant whatever ℓ̃'s error; a good ℓ̃ only
-  // makes the screening efficient. Null: none. The surrogate must outlive this object and is
-  // called with the same thread ids (never concurrently with this likelihood's own batches).
+  // makes the screening efficient. Null: none. The surrogate must outlive this object; its
+  // workspaces are its own (its make_workspace()).
   virtual const LogLikelihood* surrogate() const { return nullptr; }
   // Cost of one ℓ̃ evaluation relative to one of ℓ (the mixture kernel's cost per jump).
   virtual double surrogate_cost() const { return 1.0; }
@@ -80,19 +112,17 @@ class LogLikelihood {
                               Eigen::Ref<Eigen::VectorXd> loglik, const BatchContext& ctx) const;
 };
 
-// ℓ of column j of theta as the default evaluate_batch() computes it, on thread `thread_id`:
+// ℓ of column j of theta as the default evaluate_batch() computes it, with a thread's workspace:
 // evaluate_with_payload() with column j of the payloads; an exception gives NaN and a zero payload.
 double evaluate_column(const LogLikelihood& loglik, const Eigen::Ref<const Eigen::MatrixXd>& theta,
-                       Eigen::Index j, int thread_id, const BatchPayloads& payloads);
+                       Eigen::Index j, Workspace* workspace, const BatchPayloads& payloads);
 
-// Adapter for a callable double(const double* theta, int d, int thread_id).
+// Adapter for a thread-safe callable double(const double* theta, int d) that needs no workspace.
 class FunctionLogLikelihood final : public LogLikelihood {
  public:
-  using Function = std::function<double(const double* theta, int d, int thread_id)>;
+  using Function = std::function<double(const double* theta, int d)>;
   explicit FunctionLogLikelihood(Function f) : f_(std::move(f)) {}
-  double evaluate(const double* theta, int d, int thread_id) const override {
-    return f_(theta, d, thread_id);
-  }
+  double evaluate(const double* theta, int d, Workspace* /*workspace*/) const override { return f_(theta, d); }
 
  private:
   Function f_;

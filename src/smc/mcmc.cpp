@@ -40,13 +40,14 @@ double student_t_log_density(double r2, int d, double nu) {
 }
 
 Rejuvenator::Rejuvenator(const Prior& prior, const LogLikelihood& loglik, int particles,
-                         int threads)
+                         int threads, WorkspacePool& workspaces)
     : prior_(prior),
       loglik_(loglik),
       surrogate_(loglik.surrogate()),
       d_(prior.dimension()),
       n_(particles),
       threads_(threads),
+      workspaces_(workspaces),
       white_(d_, n_),
       white_norm2_(n_),
       white_proposal_norm2_(n_),
@@ -312,7 +313,7 @@ MoveStats Rejuvenator::move_impl(ParticleCloud& cloud, double zeta, double imh_s
     }
     eval_index_[n_eval++] = i;
   }
-  BatchContext ctx{stage, move, threads_};
+  BatchContext ctx{stage, move, threads_, {}, &workspaces_};
   if (surrogate_ != nullptr) n_eval = screen<D>(cloud, zeta, n_eval, ctx, surrogate_tally);
   if (proposal_payload_.rows() > 0) ctx.payloads.out = &proposal_payload_;
   if (surrogate_ != nullptr && handoff_.rows() > 0) ctx.payloads.handoff = &handoff_;

@@ -34,7 +34,8 @@
 // particle order, so the outcome does not depend on the thread count.
 //
 // Ownership: a Rejuvenator holds the scratch buffers of one run (sized once, no allocation per
-// move) and references to the prior and likelihood, which must outlive it.
+// move) and references to the prior, the likelihood and the run's workspaces, which must outlive
+// it.
 
 #include <Eigen/Core>
 #include <cstdint>
@@ -82,7 +83,9 @@ struct MoveStats {
 
 class Rejuvenator {
  public:
-  Rejuvenator(const Prior& prior, const LogLikelihood& loglik, int particles, int threads);
+  // workspaces: the run's, for the batches' threads (≥ threads of them); must outlive it.
+  Rejuvenator(const Prior& prior, const LogLikelihood& loglik, int particles, int threads,
+              WorkspacePool& workspaces);
 
   // Fixes the stage's proposal geometry from the weighted moments of the cloud before
   // resampling, and caches log q(θ_i) of the (resampled) cloud.
@@ -122,6 +125,7 @@ class Rejuvenator {
   int d_;
   int n_;
   int threads_;
+  WorkspacePool& workspaces_;
   double inflation_ = 1.0;          // h
   Eigen::VectorXd mean_;            // m
   Eigen::MatrixXd chol_;            // L, L Lᵀ = S

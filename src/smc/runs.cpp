@@ -42,11 +42,11 @@ bool same_kind(const Request& a, const Request& b) {
 // One evaluate_batch call with `threads` threads for requests of one kind: columns, handoffs and
 // payloads concatenated in request order, results copied back. It carries the first request's
 // stage and move.
-void evaluate_joint(const std::vector<Request*>& group, int threads) {
+void evaluate_joint(const std::vector<Request*>& group, WorkspacePool& workspaces) {
   if (group.empty() || group.front() == nullptr) return;
   const Request& first = *group.front();
   const BatchPayloads& p = first.ctx->payloads;
-  BatchContext ctx{first.ctx->stage, first.ctx->move, threads, p};
+  BatchContext ctx{first.ctx->stage, first.ctx->move, workspaces.threads(), p, &workspaces};
   if (group.size() == 1) {
     first.target->evaluate_batch(*first.theta, *first.loglik, ctx);
     return;
@@ -79,7 +79,7 @@ void evaluate_joint(const std::vector<Request*>& group, int threads) {
 // The requests of one round (one per live run, in run order), one joint call per kind; a joint
 // call that throws is redone request by request, and what a request's own call throws goes to
 // its run, as it would from the run's own batch call.
-void evaluate_round(const std::vector<Request*>& round, int threads) {
+void evaluate_round(const std::vector<Request*>& round, WorkspacePool& workspaces) {
   std::vector<bool> taken(round.size(), false);
   for (std::size_t i = 0; i < round.size(); ++i) {
     if (taken[i]) continue;
@@ -87,11 +87,11 @@ void evaluate_round(const std::vector<Request*>& round, int threads) {
     for (std::size_t j = i; j < round.size(); ++j)
       if (!taken[j] && same_kind(*round[i], *round[j])) group.push_back(round[j]), taken[j] = true;
     try {
-      evaluate_joint(group, threads);
+      evaluate_joint(group, workspaces);
     } catch (...) {
       for (Request* r : group) {
         try {
-          evaluate_joint({r}, threads);
+          evaluate_joint({r}, workspaces);
         } catch (...) {
           r->error = std::current_exception();
         }
@@ -106,7 +106,7 @@ void evaluate_round(const std::vector<Request*>& round, int threads) {
 // on the runs' own sequences of calls, not on timing.
 class BatchMerger {
  public:
-  BatchMerger(int live, int threads) : live_(live), threads_(threads), evaluator_([this] { serve(); }) {}
+  BatchMerger(int live, int threads) : live_(live), workspaces_(threads), evaluator_([this] { serve(); }) {}
   ~BatchMerger() {
     {
       std::lock_guard<std::mutex> lock(mutex_);
@@ -151,7 +151,7 @@ class BatchMerger {
       wake_.wait(lock, [&] { return shutdown_ || (busy_ && !round_.empty()); });
       if (round_.empty()) return;  // shut down with no round waiting
       lock.unlock();
-      evaluate_round(round_, threads_);
+      evaluate_round(round_, workspaces_);
       lock.lock();
       for (Request* r : round_) r->done = true;
       round_.clear();
@@ -165,7 +165,7 @@ class BatchMerger {
   std::condition_variable wake_;
   std::vector<Request*> pending_, round_;
   int live_;
-  int threads_;
+  WorkspacePool workspaces_;  // the evaluator thread's team's
   bool busy_ = false, shutdown_ = false;
   std::thread evaluator_;  // last member: started after the others exist
 };
@@ -177,13 +177,14 @@ class MergedLikelihood final : public LogLikelihood {
   MergedLikelihood(const LogLikelihood& base, BatchMerger& merger, int run) : base_(base), merger_(merger), run_(run) {
     if (base.surrogate() != nullptr) surrogate_ = std::make_unique<MergedLikelihood>(*base.surrogate(), merger, run);
   }
-  double evaluate(const double* theta, int d, int thread_id) const override {
-    return base_.evaluate(theta, d, thread_id);
+  double evaluate(const double* theta, int d, Workspace* workspace) const override {
+    return base_.evaluate(theta, d, workspace);
   }
+  std::unique_ptr<Workspace> make_workspace() const override { return base_.make_workspace(); }
   int payload_size() const override { return base_.payload_size(); }
-  double evaluate_with_payload(const double* theta, int d, int thread_id, double* payload,
+  double evaluate_with_payload(const double* theta, int d, Workspace* workspace, double* payload,
                                const double* handoff) const override {
-    return base_.evaluate_with_payload(theta, d, thread_id, payload, handoff);
+    return base_.evaluate_with_payload(theta, d, workspace, payload, handoff);
   }
   const LogLikelihood* surrogate() const override { return surrogate_.get(); }
   double surrogate_cost() const override { return base_.surrogate_cost(); }

@@ -78,7 +78,7 @@ class SurrogateTarget final : public LogLikelihood {
   SurrogateTarget(const LogLikelihood& full, const LogLikelihood& surrogate)
       : full_(full), surrogate_(surrogate) {}
   // One θ: a batch of one column on one thread.
-  double evaluate(const double* theta, int d, int /*thread_id*/) const override {
+  double evaluate(const double* theta, int d, Workspace* /*workspace*/) const override {
     Eigen::VectorXd value(1);
     evaluate_batch(Eigen::Map<const Eigen::MatrixXd>(theta, d, 1), value, BatchContext{0, -1, 1});
     return value[0];
@@ -87,7 +87,7 @@ class SurrogateTarget final : public LogLikelihood {
                       const BatchContext& ctx) const override {
     const Eigen::Index n = theta.cols();
     Eigen::MatrixXd handoff = Eigen::MatrixXd::Zero(surrogate_.handoff_size(), n);  // zeros = none
-    BatchContext first{ctx.stage, ctx.move, ctx.threads};
+    BatchContext first{ctx.stage, ctx.move, ctx.threads, {}, ctx.workspaces};
     if (handoff.rows() > 0) first.payloads.out = &handoff;
     surrogate_.evaluate_batch(theta, loglik, first);
     std::vector<Eigen::Index> failed;
@@ -100,7 +100,7 @@ class SurrogateTarget final : public LogLikelihood {
       theta_f.col(k) = theta.col(failed[static_cast<std::size_t>(k)]);
       handoff_f.col(k) = handoff.col(failed[static_cast<std::size_t>(k)]);
     }
-    BatchContext second{ctx.stage, ctx.move, ctx.threads};
+    BatchContext second{ctx.stage, ctx.move, ctx.threads, {}, ctx.workspaces};
     if (handoff.rows() > 0) second.payloads.handoff = &handoff_f;
     Eigen::VectorXd values(m);
     full_.evaluate_batch(theta_f, values, second);
@@ -130,13 +130,14 @@ class Engine {
         threads_(resolve_threads(options.threads)),
         multifidelity_(options.surrogate_tempering && surrogate_ != nullptr),
         chains_(options.waste_free > 0 ? (n_ + options.waste_free - 1) / options.waste_free : 0),
-        rejuvenator_(prior, loglik, chains_ > 0 ? chains_ : n_, threads_),
+        workspaces_(threads_),
+        rejuvenator_(prior, loglik, chains_ > 0 ? chains_ : n_, threads_, workspaces_),
         W_(n_),
         W_next_(n_) {
     if (multifidelity_) {
       surrogate_target_ = std::make_unique<SurrogateTarget>(loglik, *surrogate_);
       surrogate_rejuvenator_ =
-          std::make_unique<Rejuvenator>(prior, *surrogate_target_, chains_ > 0 ? chains_ : n_, threads_);
+          std::make_unique<Rejuvenator>(prior, *surrogate_target_, chains_ > 0 ? chains_ : n_, threads_, workspaces_);
     }
   }
 
@@ -152,7 +153,7 @@ class Engine {
       cloud.surrogate_log_likelihood.setConstant(n_, std::numeric_limits<double>::quiet_NaN());
     if (state.stage >= 0 && surrogate_ != nullptr && !surrogate_phase(state)) {  // a state without ℓ̃: evaluate it
       BatchTally unused;
-      fill_surrogate(cloud, {state.stage, -1, threads_}, unused);
+      fill_surrogate(cloud, {state.stage, -1, threads_, {}, &workspaces_}, unused);
     }
     while (!state.finished()) {
       if (state.stage >= options_.max_stages) {
@@ -204,7 +205,7 @@ class Engine {
     c.resize(d_, n_, p_);
     draw_prior(state.seed, c);
     BatchTally tally, surrogate_tally;
-    BatchContext ctx{0, -1, threads_};
+    BatchContext ctx{0, -1, threads_, {}, &workspaces_};
     if (p_ > 0) ctx.payloads.out = &c.payload;
     // With a handoff, ℓ̃ first (its handoffs, zero where ℓ̃ writes none, then start ℓ); else ℓ,
     // then ℓ̃.
@@ -212,7 +213,7 @@ class Engine {
     Eigen::MatrixXd handoff = Eigen::MatrixXd::Zero(h, h > 0 ? n_ : 0);
     Eigen::VectorXd surrogate_values(h > 0 ? n_ : 0);
     if (h > 0) {
-      BatchContext first{0, -1, threads_};
+      BatchContext first{0, -1, threads_, {}, &workspaces_};
       first.payloads.out = &handoff;
       evaluate_counted(*surrogate_, c.theta, surrogate_values, first, surrogate_tally);
       ctx.payloads.handoff = &handoff;
@@ -223,7 +224,7 @@ class Engine {
       for (int i = 0; i < n_; ++i)
         c.surrogate_log_likelihood[i] = surrogate_or_full(surrogate_values[i], c.log_likelihood[i]);
     } else if (surrogate_ != nullptr) {
-      fill_surrogate(c, {0, -1, threads_}, surrogate_tally);
+      fill_surrogate(c, {0, -1, threads_, {}, &workspaces_}, surrogate_tally);
     }
     state.stage = 0;
     state.zeta = 0.0;
@@ -249,7 +250,7 @@ class Engine {
     draw_prior(state.seed, c);
     BatchTally tally;
     const long full_before = surrogate_target_->full_calls();
-    evaluate_counted(*surrogate_target_, c.theta, c.log_likelihood, {0, -1, threads_}, tally);
+    evaluate_counted(*surrogate_target_, c.theta, c.log_likelihood, {0, -1, threads_, {}, &workspaces_}, tally);
     state.stage = 0;
     state.zeta = 0.0;
     state.beta = 0.0;
@@ -320,13 +321,13 @@ class Engine {
   // kAllFailed and its state is not resumable.)
   void bridge(ParticleCloud& c, int s, BatchTally& tally, BatchTally& surrogate_tally) {
     c.surrogate_log_likelihood = c.log_likelihood;
-    BatchContext ctx{s, -1, threads_};
+    BatchContext ctx{s, -1, threads_, {}, &workspaces_};
     if (p_ > 0) ctx.payloads.out = &c.payload;
     const int h = surrogate_->handoff_size();
     Eigen::MatrixXd handoff = Eigen::MatrixXd::Zero(h, h > 0 ? n_ : 0);  // zero where ℓ̃ writes none
     if (h > 0) {  // ℓ̃ again, for its handoffs (the same values: one function of θ)
       Eigen::VectorXd again(n_);
-      BatchContext first{s, -1, threads_};
+      BatchContext first{s, -1, threads_, {}, &workspaces_};
       first.payloads.out = &handoff;
       evaluate_counted(*surrogate_, c.theta, again, first, surrogate_tally);
       ctx.payloads.handoff = &handoff;
@@ -559,6 +560,7 @@ class Engine {
   bool multifidelity_;  // SmcOptions::surrogate_tempering with a surrogate
   int chains_;          // waste-free: M = ⌈N/P⌉ chains per stage; 0 = standard stages
   ParticleCloud chain_cloud_;  // waste-free: the M chains' current states
+  WorkspacePool workspaces_;   // the run's, for every batch of its threads
   Rejuvenator rejuvenator_;    // moves N particles, or the M chains
   std::unique_ptr<SurrogateTarget> surrogate_target_;       // multifidelity: ℓ̃ as the likelihood
   std::unique_ptr<Rejuvenator> surrogate_rejuvenator_;      // ... and its moves (β = 0)

@@ -28,12 +28,12 @@ class Target final : public kessel::smc::LogLikelihood {
   explicit Target(bool surrogate) : is_surrogate_(surrogate) {
     if (!surrogate) surrogate_ = std::make_unique<Target>(true);
   }
-  double evaluate(const double* theta, int d, int thread_id) const override {
-    return evaluate_with_payload(theta, d, thread_id, nullptr, nullptr);
+  double evaluate(const double* theta, int d, kessel::smc::Workspace* workspace) const override {
+    return evaluate_with_payload(theta, d, workspace, nullptr, nullptr);
   }
   int payload_size() const override { return 2; }
   int handoff_size() const override { return is_surrogate_ ? 1 : 0; }
-  double evaluate_with_payload(const double* theta, int d, int /*thread_id*/, double* payload,
+  double evaluate_with_payload(const double* theta, int d, kessel::smc::Workspace* /*workspace*/, double* payload,
                                const double* handoff) const override {
     if (theta[0] > 2.5) throw std::runtime_error("a failing column");
     if (is_surrogate_) {

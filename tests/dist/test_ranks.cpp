@@ -48,14 +48,18 @@ int run_ranks(int ranks, const std::vector<std::string>& args, const fs::path& l
   return wait_exit(start_ranks(ranks, args, log));
 }
 
-// The pid of kessel's rank `rank` under the launcher, from /proc (0 while it has not started).
-pid_t rank_pid(int rank) {
+// The pid of kessel's rank `rank` of the job that launcher `job` started (its child), from /proc;
+// 0 while it has not started.
+pid_t rank_pid(pid_t job, int rank) {
   const std::string wanted = "OMPI_COMM_WORLD_RANK=" + std::to_string(rank);
   for (const auto& e : fs::directory_iterator("/proc")) {
     const std::string name = e.path().filename().string();
     if (name.find_first_not_of("0123456789") != std::string::npos) continue;
     std::error_code ec;
     if (fs::read_symlink(e.path() / "exe", ec).string() != fs::path(KESSEL_BINARY).string()) continue;
+    char state = 0;
+    long ppid = 0, pgrp = 0;
+    if (!proc_stat(static_cast<pid_t>(std::stol(name)), state, ppid, pgrp) || ppid != job) continue;
     const std::string env = slurp(e.path() / "environ");
     for (std::size_t at = 0; at < env.size(); at = env.find('\0', at) + 1) {
       if (env.compare(at, wanted.size() + 1, wanted + '\0') == 0) return static_cast<pid_t>(std::stol(name));
@@ -137,7 +141,7 @@ TEST_CASE("a pipeline on 2 ranks stopped by SIGTERM to rank 1 resumes on 1 rank 
   const pid_t job = start_ranks(2, {"pipeline", config.string(), "--workdir", work.string(), "--threads", "1"},
                                 dir / "ranks.log");
   REQUIRE(wait_for_checkpoint_file(work / "1-smc-geometric" / "checkpoint.bin", 2));
-  const pid_t rank1 = rank_pid(1);
+  const pid_t rank1 = rank_pid(job, 1);
   REQUIRE(rank1 > 0);
   kill(rank1, SIGTERM);
   const int code = wait_exit(job);
@@ -159,7 +163,7 @@ TEST_CASE("a rank killed by SIGKILL ends the job with a message, and the checkpo
   const fs::path checkpoint = config.parent_path() / "checkpoint.bin", log = dir / "ranks.log";
   const pid_t job = start_ranks(2, {"calibrate", config.string(), "--threads", "1", "--checkpoint", checkpoint.string()}, log);
   REQUIRE(wait_for_checkpoint_file(checkpoint, 2));
-  const pid_t rank1 = rank_pid(1);
+  const pid_t rank1 = rank_pid(job, 1);
   REQUIRE(rank1 > 0);
   kill(rank1, SIGKILL);
   const auto t0 = Clock::now();

@@ -74,11 +74,12 @@ with open(sys.argv[2], "w") as f:
   const std::size_t m = problem.config().values.size();
   std::ifstream in(draws);
   std::vector<double> row(d + m), solved(m);
+  const auto workspace = problem.make_workspace();
   double worst = 0.0;
   *checked = 0;
   while (in >> row[0]) {
     for (std::size_t k = 1; k < row.size(); ++k) in >> row[k];
-    REQUIRE(problem.observe(row.data(), 0, solved.data()));
+    REQUIRE(problem.observe(row.data(), *workspace, solved.data()));
     for (std::size_t k = 0; k < m; ++k)
       worst = std::max(worst, std::fabs(solved[k] - row[d + k]) / std::fabs(solved[k]));
     ++*checked;

@@ -37,7 +37,7 @@ struct Gaussian5 final : LogLikelihood {
     inv_chol = L.triangularView<Eigen::Lower>().solve(Eigen::MatrixXd::Identity(5, 5));
     log_norm = -2.5 * std::log(2.0 * M_PI) - L.diagonal().array().log().sum();
   }
-  double evaluate(const double* theta, int d, int) const override {
+  double evaluate(const double* theta, int d, Workspace*) const override {
     const Eigen::Map<const Eigen::VectorXd> x(theta, d);
     return log_norm - 0.5 * (inv_chol * (x - mu)).squaredNorm();
   }
@@ -47,7 +47,7 @@ struct Gaussian5 final : LogLikelihood {
 struct Bimodal2 final : LogLikelihood {
   UniformBoxPrior prior{Eigen::VectorXd::Constant(2, -10.0), Eigen::VectorXd::Constant(2, 10.0)};
   double log_z = -std::log(400.0);
-  double evaluate(const double* theta, int, int) const override {
+  double evaluate(const double* theta, int, Workspace*) const override {
     auto log_n = [&](double c) {
       const double a = theta[0] - c, b = theta[1] - c;
       return -std::log(2.0 * M_PI) - 0.5 * (a * a + b * b);
@@ -65,7 +65,7 @@ struct Bimodal2 final : LogLikelihood {
 struct FailingHalf final : LogLikelihood {
   UniformBoxPrior prior{Eigen::VectorXd::Constant(2, -5.0), Eigen::VectorXd::Constant(2, 5.0)};
   double log_z = std::log(0.5 / 100.0);
-  double evaluate(const double* theta, int, int) const override {
+  double evaluate(const double* theta, int, Workspace*) const override {
     if (theta[0] > 2.0) throw std::runtime_error("solver diverged");
     if (theta[0] > 1.0) return -std::numeric_limits<double>::infinity();
     if (theta[0] > 0.0) return std::numeric_limits<double>::quiet_NaN();
@@ -82,7 +82,7 @@ struct Surrogate5 final : LogLikelihood {
   int kind;
   mutable std::atomic<long> calls{0};
   Surrogate5(const Gaussian5& g, int k) : exact(g), kind(k) {}
-  double evaluate(const double* theta, int d, int t) const override {
+  double evaluate(const double* theta, int d, Workspace* t) const override {
     ++calls;
     if (kind == 0) return exact.evaluate(theta, d, t);
     if (kind == 2 && theta[0] > 0.5) return std::numeric_limits<double>::quiet_NaN();
@@ -99,7 +99,7 @@ struct DelayedGaussian5 final : LogLikelihood {
   // Batches of ℓ outside the moves (move −1): (stage, columns), in call order.
   mutable std::vector<std::pair<int, long>> unmoved_batches;
   explicit DelayedGaussian5(int kind) : approx(base, kind) {}
-  double evaluate(const double* theta, int d, int t) const override {
+  double evaluate(const double* theta, int d, Workspace* t) const override {
     ++calls;
     return base.evaluate(theta, d, t);
   }
@@ -120,8 +120,8 @@ struct HandoffSurrogate5 final : LogLikelihood {
   Surrogate5 inner;
   bool silent;
   HandoffSurrogate5(const Gaussian5& g, int kind, bool s) : inner(g, kind), silent(s) {}
-  double evaluate(const double* theta, int d, int t) const override { return inner.evaluate(theta, d, t); }
-  double evaluate_with_payload(const double* theta, int d, int t, double* payload,
+  double evaluate(const double* theta, int d, Workspace* t) const override { return inner.evaluate(theta, d, t); }
+  double evaluate_with_payload(const double* theta, int d, Workspace* t, double* payload,
                                const double* /*handoff*/) const override {
     const double v = inner.evaluate(theta, d, t);
     if (payload != nullptr && !(silent && !std::isfinite(v))) {
@@ -138,11 +138,11 @@ struct HandoffGaussian5 final : LogLikelihood {
   HandoffSurrogate5 approx;
   mutable std::atomic<long> calls{0}, handed{0}, wrong{0}, invalid{0}, zeros{0};
   explicit HandoffGaussian5(int kind, bool silent = false) : approx(base, kind, silent) {}
-  double evaluate(const double* theta, int d, int t) const override {
+  double evaluate(const double* theta, int d, Workspace* t) const override {
     ++calls;
     return base.evaluate(theta, d, t);
   }
-  double evaluate_with_payload(const double* theta, int d, int t, double* payload,
+  double evaluate_with_payload(const double* theta, int d, Workspace* t, double* payload,
                                const double* handoff) const override {
     if (handoff != nullptr) {
       ++handed;

@@ -49,7 +49,7 @@ struct GaussianLoglik final : LogLikelihood {
   Eigen::Vector2d y, s;
   const LogLikelihood* approx = nullptr;
   GaussianLoglik(Eigen::Vector2d y_, Eigen::Vector2d s_) : y(y_), s(s_) {}
-  double evaluate(const double* theta, int, int) const override {
+  double evaluate(const double* theta, int, Workspace*) const override {
     const double a = (theta[0] - y[0]) / s[0], b = (theta[1] - y[1]) / s[1];
     return -std::log(2.0 * M_PI * s[0] * s[1]) - 0.5 * (a * a + b * b);
   }
@@ -106,7 +106,8 @@ Eigen::MatrixXd moved_draws(const DelayedAcceptanceCase& c, double zeta, double 
   q.mean = mean + 0.7 * var.cwiseSqrt();
   q.covariance = (2.5 * var).asDiagonal();
   q.chol = q.covariance.llt().matrixL();
-  Rejuvenator kernel(c.prior, c.full, n, 1);
+  WorkspacePool workspaces(1);
+  Rejuvenator kernel(c.prior, c.full, n, 1, workspaces);
   kernel.begin_stage(cloud, q, 1.0);
   BatchTally tally, surrogate_tally;
   long screened = 0, accepted = 0;

@@ -92,7 +92,7 @@ struct BatchLog final : LogLikelihood {
   mutable std::vector<long> sizes;
   mutable std::atomic<bool> inside{false};
   mutable std::atomic<int> overlaps{0};
-  double evaluate(const double* theta, int d, int t) const override { return base.evaluate(theta, d, t); }
+  double evaluate(const double* theta, int d, Workspace* t) const override { return base.evaluate(theta, d, t); }
   void evaluate_batch(const Eigen::Ref<const Eigen::MatrixXd>& theta, Eigen::Ref<Eigen::VectorXd> loglik,
                       const BatchContext& ctx) const override {
     if (inside.exchange(true)) ++overlaps;
@@ -171,11 +171,11 @@ TEST_CASE("an exception in one run stops the others and reaches the caller") {
                        std::runtime_error);
   // A batch call that throws for one run's columns only (θ₀ > 2.9 is rare, so the runs meet it
   // at different rounds): the exception reaches the caller, as from one run alone.
-  const FunctionLogLikelihood base([&](const double* x, int d, int t) { return target.evaluate(x, d, t); });
+  const FunctionLogLikelihood base([&](const double* x, int d) { return target.evaluate(x, d, nullptr); });
   struct Throwing final : LogLikelihood {
     const LogLikelihood& base;
     explicit Throwing(const LogLikelihood& b) : base(b) {}
-    double evaluate(const double* x, int d, int t) const override { return base.evaluate(x, d, t); }
+    double evaluate(const double* x, int d, Workspace* t) const override { return base.evaluate(x, d, t); }
     void evaluate_batch(const Eigen::Ref<const Eigen::MatrixXd>& theta, Eigen::Ref<Eigen::VectorXd> loglik,
                         const BatchContext& ctx) const override {
       for (Eigen::Index j = 0; j < theta.cols(); ++j)

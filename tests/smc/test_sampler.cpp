@@ -177,7 +177,7 @@ TEST_CASE("a likelihood that fails on part of the prior: failures are counted, n
 
 TEST_CASE("a likelihood that fails everywhere gives a clear error") {
   const FunctionLogLikelihood broken(
-      [](const double*, int, int) { return std::numeric_limits<double>::quiet_NaN(); });
+      [](const double*, int) { return std::numeric_limits<double>::quiet_NaN(); });
   const UniformBoxPrior prior(Eigen::VectorXd::Zero(2), Eigen::VectorXd::Ones(2));
   const SmcResult r = run(prior, broken, small_options(500, 1));
   CHECK(r.status == SmcStatus::kAllFailed);
@@ -225,9 +225,9 @@ TEST_CASE("resuming from the state after stage k reproduces the uninterrupted ru
   }
   // Resuming a finished state is a no-op that reports convergence: not one likelihood call.
   std::atomic<long> calls{0};
-  const FunctionLogLikelihood counted([&](const double* theta, int d, int t) {
+  const FunctionLogLikelihood counted([&](const double* theta, int d) {
     ++calls;
-    return target.evaluate(theta, d, t);
+    return target.evaluate(theta, d, nullptr);
   });
   const SmcResult done = resume(full.state, target.prior, counted, options);
   CHECK(done.converged());
@@ -370,7 +370,7 @@ struct RecordingLikelihood final : LogLikelihood {
   mutable long columns = 0;
   mutable long outside = 0;
   RecordingLikelihood(const LogLikelihood& l, const Prior& p) : inner(l), prior(p) {}
-  double evaluate(const double* theta, int d, int thread) const override {
+  double evaluate(const double* theta, int d, Workspace* thread) const override {
     return inner.evaluate(theta, d, thread);
   }
   void evaluate_batch(const Eigen::Ref<const Eigen::MatrixXd>& theta,
@@ -471,7 +471,7 @@ TEST_CASE("dimension 1 and 10 (the run-time-dimension code path) recover an isot
     CAPTURE(d);
     // ℓ = log N(θ; c, s² I), prior U[−4, 4]^d: posterior N(c, s² I), log Z = −d log 8.
     const double s = 0.3;
-    const FunctionLogLikelihood loglik([s](const double* theta, int dim, int) {
+    const FunctionLogLikelihood loglik([s](const double* theta, int dim) {
       double q = 0.0;
       for (int a = 0; a < dim; ++a) {
         const double z = (theta[a] - 0.1 * a) / s;
@@ -502,8 +502,8 @@ struct PayloadGaussian5 final : LogLikelihood {
   Gaussian5 base;
   mutable std::atomic<long> written{0};
   int payload_size() const override { return 6; }
-  double evaluate(const double* theta, int d, int t) const override { return base.evaluate(theta, d, t); }
-  double evaluate_with_payload(const double* theta, int d, int t, double* payload,
+  double evaluate(const double* theta, int d, Workspace* t) const override { return base.evaluate(theta, d, t); }
+  double evaluate_with_payload(const double* theta, int d, Workspace* t, double* payload,
                                const double* /*handoff*/) const override {
     const double v = base.evaluate(theta, d, t);
     if (payload == nullptr) return v;

@@ -35,7 +35,7 @@ struct StudentT2 final : LogLikelihood {
     L = sigma.llt().matrixL();
     L_inv = L.inverse();
   }
-  double evaluate(const double* theta, int, int) const override {
+  double evaluate(const double* theta, int, Workspace*) const override {
     const Eigen::Vector2d w = L_inv * (Eigen::Vector2d(theta[0], theta[1]) - mu);
     return student_t_log_density(w.squaredNorm(), 2, nu) - std::log(L(0, 0) * L(1, 1));
   }
@@ -152,7 +152,8 @@ TEST_CASE("Student-t proposal on its own target: every move is accepted and the 
   const UniformBoxPrior prior(Eigen::Vector2d(-500.0, -500.0), Eigen::Vector2d(500.0, 500.0));
   constexpr int kN = 5000;
   ParticleCloud c = cloud_at(target.draws(kN, 3), prior, target);
-  Rejuvenator kernel(prior, target, kN, 1);
+  WorkspacePool workspaces(1);
+  Rejuvenator kernel(prior, target, kN, 1, workspaces);
   kernel.begin_stage(c, geometry(m, S), 1.0);
   BatchTally tally, surrogate_tally;
   const MoveStats s = kernel.move(c, 1.0, 1.0, 1.0, 5, 1, 0, tally, surrogate_tally, 1.0, 1.0);
@@ -174,7 +175,8 @@ TEST_CASE("the Gaussian/t/random-walk mixture leaves a heavy-tailed target invar
   const UniformBoxPrior prior(Eigen::Vector2d(-1e4, -1e4), Eigen::Vector2d(1e4, 1e4));
   constexpr int kN = 4000;
   ParticleCloud c = cloud_at(target.draws(kN, 21), prior, target);
-  Rejuvenator kernel(prior, target, kN, 1);
+  WorkspacePool workspaces(1);
+  Rejuvenator kernel(prior, target, kN, 1, workspaces);
   kernel.begin_stage(c, geometry(Eigen::Vector2d(1.5, 1.5), 0.5 * sigma), 1.0);
   BatchTally tally, surrogate_tally;
   MoveStats total;

@@ -144,7 +144,7 @@ struct ConjugateGaussian5 final : LogLikelihood {
     sigma_inv_chol = L.triangularView<Eigen::Lower>().solve(Eigen::MatrixXd::Identity(5, 5));
     log_norm = -2.5 * std::log(2.0 * M_PI) - L.diagonal().array().log().sum();
   }
-  double evaluate(const double* theta, int d, int) const override {
+  double evaluate(const double* theta, int d, Workspace*) const override {
     const Eigen::Map<const Eigen::VectorXd> x(theta, d);
     return log_norm - 0.5 * (sigma_inv_chol * (y - x)).squaredNorm();
   }
@@ -175,7 +175,7 @@ namespace {
 struct Banana final : LogLikelihood {
   static constexpr double a = 1.2, b = 0.8, s = 0.5;
   UniformBoxPrior prior{Eigen::Vector2d(-6.0, -4.0), Eigen::Vector2d(6.0, 14.0)};
-  double evaluate(const double* theta, int, int) const override {
+  double evaluate(const double* theta, int, Workspace*) const override {
     const double r = theta[1] - b * (theta[0] * theta[0] - a * a);
     return -std::log(2.0 * M_PI * a * s) - 0.5 * (theta[0] * theta[0] / (a * a) + r * r / (s * s));
   }
@@ -220,7 +220,7 @@ struct TwoModes final : LogLikelihood {
     return -1.5 * std::log(2.0 * M_PI) - 0.5 * v.array().log().sum() -
            0.5 * ((x - m).array().square() / v.array()).sum();
   }
-  double evaluate(const double* theta, int, int) const override {
+  double evaluate(const double* theta, int, Workspace*) const override {
     const Eigen::Vector3d x(theta[0], theta[1], theta[2]);
     const double l0 = std::log(pi[0]) + log_n(x, mu[0], sd[0].array().square());
     const double l1 = std::log(pi[1]) + log_n(x, mu[1], sd[1].array().square());
