@@ -10,17 +10,18 @@
 //    k mod 4, R = R_file·e^θ, θ ~ U(−0.5, 0.5)), observed through min and max inlet pressure and
 //    the mean flow into the first outlet of each group.
 // 3. Predicts the calibration's time at 1, 4, 16, 64 nodes of 24 cores (one rank of 24 threads
-//    per node) by replaying the traced batch sequence: each batch's columns, with costs drawn
-//    from the model's measured costs of their kind, go to the earliest free thread of all ranks
-//    (dynamic queue), plus a chunk's time at the end (a rank's last chunk of 2 × 24 columns),
-//    and no less than rank 0's time to serve the batch's chunks (S µs each, measured by
-//    ranks_vmr) plus 2 message latencies (A µs, an assumed interconnect figure); the sampler's
-//    own time is kept as measured on 2 threads (not parallelized further: an upper bound).
-//    The 0080_0001 prediction replays 0104_0001's batch sequence with 0080_0001's costs.
+//    per node) by replaying the traced batch sequence through a simulation of the queue of
+//    dist/distributed.hpp (BatchSim: the chunks, their depth, rank 0 serving results one at a
+//    time in S µs each, as ranks_vmr measures it, and a message latency of A µs, an assumed
+//    interconnect figure), each column's cost drawn from the model's measured costs of its kind;
+//    the sampler's own time is kept as measured on 2 threads (not parallelized further: an upper
+//    bound). The 0080_0001 prediction replays 0104_0001's batch sequence with 0080_0001's costs.
 #include <omp.h>
 
 #include <algorithm>
 #include <chrono>
+#include <deque>
+#include <map>
 #include <cmath>
 #include <cstdio>
 #include <functional>
@@ -31,6 +32,7 @@
 #include <vector>
 
 #include "app/windkessel_calibration.hpp"
+#include "dist/distributed.hpp"
 #include "io/svzerod_model.hpp"
 #include "lpn/observables.hpp"
 #include "smc/prior.hpp"
@@ -164,33 +166,119 @@ struct Layout {
   int ranks, threads;
 };
 
+// One batch's columns (their costs in queue order) on a layout, as distributed.cpp runs it: rank
+// 0's threads take single columns; rank r > 0 gets chunks of chunk_columns() columns, `depth`
+// of them queued, its threads taking their columns in order; a finished chunk's result reaches
+// rank 0 after one latency, which serves results one at a time (chunk_s each) and sends the
+// rank its next chunk, arriving one latency later. Returns the time the last result is in.
+class BatchSim {
+ public:
+  BatchSim(const std::vector<double>& cost, Layout l, double chunk_s, double latency_s)
+      : cost_(cost), l_(l), chunk_s_(chunk_s), latency_s_(latency_s),
+        chunk_(dist::chunk_columns(static_cast<long>(cost.size()), l.ranks, l.threads, kDepth)),
+        queue_(static_cast<std::size_t>(l.ranks)), idle_(static_cast<std::size_t>(l.ranks), 0) {}
+  double run();
+
+ private:
+  static constexpr int kDepth = 3;
+  enum Kind { kThreadFree, kResultAtRoot, kChunkArrives };
+  struct Event {
+    double t;
+    Kind kind;
+    int rank;
+    long first, cols;  // kThreadFree: the column it finished (−1: none); kChunkArrives: the chunk
+    bool operator>(const Event& o) const { return t > o.t; }
+  };
+  const std::vector<double>& cost_;
+  Layout l_;
+  double chunk_s_, latency_s_;
+  long chunk_, next_ = 0;
+  double root_busy_ = 0.0, end_ = 0.0;
+  bool thread0_evaluating_ = false;    // rank 0's thread 0 inside a column: results wait
+  std::vector<int> waiting_results_;   // ranks whose results wait for it
+  std::priority_queue<Event, std::vector<Event>, std::greater<>> events_;
+  std::vector<std::deque<long>> queue_;      // a rank's columns received, not started
+  std::vector<int> idle_;                    // a rank's threads waiting for columns
+  std::map<long, std::pair<int, long>> left_;  // chunk first column → (rank, columns unfinished)
+  std::map<long, long> chunk_of_;            // column → its chunk's first column
+
+  long n() const { return static_cast<long>(cost_.size()); }
+  void send_chunk(int r, double t);
+  void start_column(int r, long j, double t) { events_.push({t + cost_[static_cast<std::size_t>(j)], kThreadFree, r, j, 0}); }
+  void thread_free(const Event& e);
+};
+
+void BatchSim::send_chunk(int r, double t) {
+  if (next_ >= n()) return;
+  const long first = next_, cols = std::min(chunk_, n() - next_);
+  next_ += cols;
+  const double start = std::max(t, root_busy_);
+  root_busy_ = start + chunk_s_;
+  events_.push({root_busy_ + latency_s_, kChunkArrives, r, first, cols});
+}
+
+void BatchSim::thread_free(const Event& e) {
+  const int r = e.rank;
+  end_ = std::max(end_, e.t);
+  if (r > 0 && e.first >= 0) {
+    auto& [rank, left] = left_.at(chunk_of_.at(e.first));
+    if (--left == 0) events_.push({e.t + latency_s_, kResultAtRoot, rank, 0, 0});
+  }
+  if (r == 0) {
+    const bool thread0 = e.cols == 0;
+    if (thread0) {
+      for (int w : waiting_results_) send_chunk(w, e.t);
+      waiting_results_.clear();
+      thread0_evaluating_ = next_ < n();
+    }
+    if (next_ < n()) events_.push({e.t + cost_[static_cast<std::size_t>(next_)], kThreadFree, 0, next_, e.cols}), ++next_;
+    return;
+  }
+  auto& q = queue_[static_cast<std::size_t>(r)];
+  if (q.empty()) {
+    ++idle_[static_cast<std::size_t>(r)];
+    return;
+  }
+  start_column(r, q.front(), e.t);
+  q.pop_front();
+}
+
+double BatchSim::run() {
+  for (int k = 0; k < kDepth; ++k)
+    for (int r = 1; r < l_.ranks; ++r) send_chunk(r, 0.0);
+  for (int t = 0; t < l_.threads; ++t) events_.push({0.0, kThreadFree, 0, -1, t});  // cols: the thread
+  for (int r = 1; r < l_.ranks; ++r) idle_[static_cast<std::size_t>(r)] = l_.threads;
+  while (!events_.empty()) {
+    const Event e = events_.top();
+    events_.pop();
+    if (e.kind == kThreadFree) {
+      thread_free(e);
+    } else if (e.kind == kResultAtRoot) {
+      end_ = std::max(end_, e.t);
+      if (thread0_evaluating_) waiting_results_.push_back(e.rank);
+      else send_chunk(e.rank, e.t);
+    } else {
+      left_[e.first] = {e.rank, e.cols};
+      auto& q = queue_[static_cast<std::size_t>(e.rank)];
+      for (long j = e.first; j < e.first + e.cols; ++j) q.push_back(j), chunk_of_[j] = e.first;
+      for (int& idle = idle_[static_cast<std::size_t>(e.rank)]; idle > 0 && !q.empty(); --idle)
+        events_.push({e.t, kThreadFree, e.rank, -1, 0});
+    }
+  }
+  return end_;
+}
+
 // The replayed batch sequence's time on a layout.
 double predict(const Trace& trace, const std::vector<double> costs[2], Layout l, double serial, double chunk_s,
                double latency_s) {
   std::mt19937_64 rng(7);
-  const int P = l.ranks * l.threads;
-  const long chunk = 2L * l.threads;
   double total = serial;
   for (const Batch& b : trace.batches) {
     const auto& pool = costs[b.kind];
     std::uniform_int_distribution<std::size_t> pick(0, pool.size() - 1);
-    std::priority_queue<double, std::vector<double>, std::greater<>> free_at;
-    for (int t = 0; t < P; ++t) free_at.push(0.0);
-    double makespan = 0.0, sum = 0.0;
-    for (long j = 0; j < b.n; ++j) {
-      const double c = pool[pick(rng)], start = free_at.top();
-      free_at.pop();
-      free_at.push(start + c);
-      makespan = std::max(makespan, start + c);
-      sum += c;
-    }
-    double t = makespan;
-    if (l.ranks > 1) {
-      const double mean = sum / static_cast<double>(b.n);
-      const double chunks = std::ceil(static_cast<double>(b.n) * (l.ranks - 1) / l.ranks / static_cast<double>(chunk));
-      t = std::max(makespan + static_cast<double>(chunk) / l.threads * mean, chunks * chunk_s) + 2.0 * latency_s;
-    }
-    total += t;
+    std::vector<double> cost(static_cast<std::size_t>(b.n));
+    for (double& c : cost) c = pool[pick(rng)];
+    total += BatchSim(cost, l, chunk_s, latency_s).run();
   }
   return total;
 }

@@ -19,6 +19,7 @@
 #include "app/report_command.hpp"
 #include "app/signals.hpp"
 #include "app/windkessel_calibration.hpp"
+#include "dist/transport.hpp"
 #include "lpn/workspace.hpp"
 
 namespace kessel::app {
@@ -137,7 +138,7 @@ int run_cli(int argc, char** argv) {
     return argc < 2 ? kExitBadInput : kExitOk;
   }
   if (std::strcmp(argv[1], "--version") == 0) {
-    std::cout << "kessel " << KESSEL_VERSION << "\n";
+    std::cout << "kessel " << KESSEL_VERSION << (dist::transport::built_with_mpi() ? " (MPI)" : "") << "\n";
     return kExitOk;
   }
   const std::string command = argv[1];

@@ -3,6 +3,7 @@
 
 #include <omp.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <map>
@@ -104,7 +105,8 @@ class Round {
 // Hands slot's rank its next chunk, if columns remain.
 void Round::send_chunk(int slot) {
   const int r = rank_of(slot);
-  const Eigen::Index want = 2 * static_cast<Eigen::Index>(s_.stats.loads[static_cast<std::size_t>(r)].threads);
+  const Eigen::Index want =
+      chunk_columns(n_, s_.ranks, s_.stats.loads[static_cast<std::size_t>(r)].threads, depth_);
   const Eigen::Index first = next_.fetch_add(want);
   if (first >= n_) return;
   const Eigen::Index cols = std::min(want, n_ - first), d = theta_.rows(), h = handoff_rows();
@@ -216,6 +218,10 @@ RankLoad await_setup(int r, std::vector<std::string>& errors) {
 }
 
 }  // namespace
+
+long chunk_columns(long n, int ranks, int threads, int depth) {
+  return std::max(1L, std::min(2L * threads, n / (2L * ranks * depth)));
+}
 
 int rank() { return transport::rank(); }
 int ranks() { return transport::size(); }

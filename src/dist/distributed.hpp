@@ -9,9 +9,10 @@
 // Reproducibility: ℓ(θ) is a function of θ (and of the handoff the engine passes), so which rank
 // evaluated a column does not change its value; the chunks only decide the speed.
 //
-// Load balance: a chunk is 2 × the rank's threads columns, and every rank keeps `depth` chunks
-// queued, so a rank never waits for rank 0 to hand it the next; rank 0's thread 0 serves the
-// queue between its own columns.
+// Load balance: a chunk is 2 × the rank's threads columns (fewer in a batch too small to keep
+// every rank's queue short: chunk_columns()), and every rank keeps `depth` chunks queued, so a
+// rank never waits for rank 0 to hand it the next; rank 0's thread 0 serves the queue between
+// its own columns.
 //
 // Stops: a rank's stop signal (SIGTERM, SIGUSR1 on any rank, as SLURM signals every task) rides
 // back with its next result and is passed to Options::on_stop on rank 0, whose engine then stops
@@ -33,6 +34,11 @@ namespace kessel::dist {
 // How this process's ranks are placed: rank 0 runs the program, the others serve.
 int rank();
 int ranks();
+
+// The columns of one chunk for a rank of `threads` threads in a batch of n columns over `ranks`
+// ranks that keep `depth` chunks queued: 2 × threads, at most n / (2 · ranks · depth) so that the
+// first chunks handed out leave at least half of the batch to the dynamic queue; at least 1.
+long chunk_columns(long n, int ranks, int threads, int depth);
 
 // One rank's share of a DistributedLikelihood's life.
 struct RankLoad {
