@@ -29,6 +29,12 @@ jobs=${JOBS:-2}
 cmake --preset ci >/dev/null
 cmake --build build -j"$jobs"
 (cd build && ctest --output-on-failure -j"$jobs")
+# The build without MPI (src/dist's serial transport): the kessel binary alone, whose small
+# calibration must write the bytes the MPI build writes.
+cmake -S . -B build-serial -DCMAKE_BUILD_TYPE=Release -DKESSEL_WERROR=ON -DKESSEL_MPI=OFF \
+  -DKESSEL_BUILD_TESTS=OFF -DKESSEL_BUILD_BENCHMARKS=OFF >/dev/null
+cmake --build build-serial -j"$jobs" --target kessel
+scripts/same_bytes_serial.sh build/kessel build-serial/kessel
 cmake --preset asan >/dev/null
 cmake --build build-asan -j"$jobs"
 (cd build-asan && ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 \
