@@ -245,8 +245,11 @@ void BatchSim::thread_free(const Event& e) {
 
 double BatchSim::run() {
   for (int k = 0; k < kDepth; ++k)
-    for (int r = 1; r < l_.ranks; ++r) send_chunk(r, 0.0);
-  for (int t = 0; t < l_.threads; ++t) events_.push({0.0, kThreadFree, 0, -1, t});  // cols: the thread
+    for (int r = 1; r < l_.ranks && 2 * next_ < n(); ++r) send_chunk(r, 0.0);
+  // Rank 0's thread 0 serves alone when rank 0 has more threads (distributed.cpp), else between
+  // its columns.
+  const int first_evaluating = l_.ranks > 1 && l_.threads > 1 ? 1 : 0;
+  for (int t = first_evaluating; t < l_.threads; ++t) events_.push({0.0, kThreadFree, 0, -1, t});  // cols: the thread
   for (int r = 1; r < l_.ranks; ++r) idle_[static_cast<std::size_t>(r)] = l_.threads;
   while (!events_.empty()) {
     const Event e = events_.top();

@@ -59,16 +59,18 @@ while :; do
   kill -0 "$pid" 2>/dev/null || break
 done
 
-if [ "$status" -eq 75 ]; then
+# Every rank exits with 75 after a stop, and srun may report the first one's code or that of a
+# rank it ended: a time-limit stop is told by the signal, a finished pipeline by its last stage.
+if [ "$status" -ne 0 ] && [ ! -e "$workdir/4-smc-optimized/stage.json" ]; then
   if [ -e "$workdir/2-high-fidelity/WAITING" ]; then
     echo "kessel is waiting for high-fidelity results: $(cat "$workdir/2-high-fidelity/WAITING")"
     exit 0
   fi
-  if [ "$time_limit" -eq 1 ]; then
+  if [ "$time_limit" -eq 1 ] && [ "$status" -ne 1 ] && [ "$status" -ne 2 ]; then
     echo "kessel stopped at a stage boundary with a checkpoint; requeueing job ${SLURM_JOB_ID:-?}"
     scontrol requeue "${SLURM_JOB_ID}" || exit 75
     exit 0
   fi
-  echo "kessel stopped with a checkpoint (not at the time limit): resubmit to resume"
+  [ "$status" -eq 75 ] && echo "kessel stopped with a checkpoint (not at the time limit): resubmit to resume"
 fi
 exit "$status"

@@ -12,6 +12,8 @@
 #include <ctime>
 #include <initializer_list>
 #include <string>
+#include <string_view>
+#include <vector>
 
 #include "app/signals.hpp"
 
@@ -34,6 +36,7 @@ constexpr const char* kNoteKill = "kessel: grace period over: SIGKILL sent to th
 struct Spawn {
   int null_fd = -1, log_fd = -1, report_fd = -1;
   char* const* argv = nullptr;
+  char* const* envp = nullptr;  // kessel's environment without its MPI launcher's variables
   pid_t kessel = 0;
   double grace = 0.0;
 };
@@ -86,7 +89,7 @@ bool install(int from, int to) {
   sigset_t none;
   sigemptyset(&none);
   sigprocmask(SIG_SETMASK, &none, nullptr);
-  execve("/bin/sh", s.argv, environ);
+  execve("/bin/sh", s.argv, s.envp);
   _exit(127);
 }
 
@@ -225,13 +228,27 @@ void close_all(std::initializer_list<int> fds) {
     if (fd >= 0) close(fd);
 }
 
+// The environment without the variables an MPI launcher gave kessel's ranks (OMPI_*, PMIX_*,
+// PMI_*): a command that starts its own MPI job (a 3D solver under mpirun) must not join kessel's.
+std::vector<char*> command_environment() {
+  std::vector<char*> env;
+  for (char** e = environ; *e != nullptr; ++e) {
+    const std::string_view v(*e);
+    if (v.rfind("OMPI_", 0) != 0 && v.rfind("PMIX_", 0) != 0 && v.rfind("PMI_", 0) != 0) env.push_back(*e);
+  }
+  env.push_back(nullptr);
+  return env;
+}
+
 }  // namespace
 
 CommandOutcome run_command(const std::string& command, const std::string& log_file, double kill_grace_seconds) {
   std::string shell = "sh", dash_c = "-c", text = command;
   char* const argv[] = {shell.data(), dash_c.data(), text.data(), nullptr};
+  const std::vector<char*> env = command_environment();
   Spawn s;
   s.argv = argv;
+  s.envp = env.data();
   s.kessel = getpid();
   s.grace = kill_grace_seconds;
   int report[2] = {-1, -1};

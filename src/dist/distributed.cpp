@@ -72,7 +72,7 @@ class Round {
         const smc::BatchContext& ctx)
       : s_(shared), local_(local), kind_(kind), theta_(theta), loglik_(loglik), ctx_(ctx),
         n_(theta.cols()), depth_(shared.options.depth), slots_((shared.ranks - 1) * depth_),
-        sends_(slots_), recvs_(slots_), out_(static_cast<std::size_t>(slots_)), in_(static_cast<std::size_t>(slots_)),
+        out_(static_cast<std::size_t>(slots_)), in_(static_cast<std::size_t>(slots_)), sends_(slots_), recvs_(slots_),
         first_(static_cast<std::size_t>(slots_)), cols_(static_cast<std::size_t>(slots_)) {}
 
   void run();
@@ -87,8 +87,8 @@ class Round {
   Eigen::Index n_;
   int depth_, slots_;
   std::atomic<Eigen::Index> next_{0};
+  std::vector<std::vector<double>> out_, in_;  // before the slots: destroyed after their requests
   transport::Slots sends_, recvs_;
-  std::vector<std::vector<double>> out_, in_;
   std::vector<Eigen::Index> first_, cols_;
   double service_seconds_ = 0.0, tail_seconds_ = 0.0;
   Eigen::Index remote_cols_ = 0;  // columns the other ranks evaluated
@@ -161,29 +161,37 @@ void Round::serve(bool block) {
   (block ? tail_seconds_ : service_seconds_) += seconds_since(t0);
 }
 
-// Rank 0's threads take columns one at a time; thread 0 serves the queue between its own.
+// Rank 0's threads take columns one at a time. Thread 0 serves the queue: alone, if rank 0 has
+// other threads (a result waits for nothing, and the message layer progresses), else between its
+// own columns. An exception here (out of memory) ends the job: it cannot leave the team.
 void Round::evaluate_locally(std::vector<double>& busy) {
   smc::WorkspacePool own(ctx_.workspaces != nullptr ? 0 : ctx_.threads);
   smc::WorkspacePool& pool = ctx_.workspaces != nullptr ? *ctx_.workspaces : own;
+  const bool server = ctx_.threads > 1 && slots_ > 0;
 #pragma omp parallel num_threads(ctx_.threads)
   {
     const int tid = omp_get_thread_num();
-    for (;;) {
-      if (tid == 0) serve(false);
-      const Eigen::Index j = next_.fetch_add(1);
-      if (j >= n_) break;
-      const auto t0 = Clock::now();
-      loglik_[j] = smc::evaluate_column(local_, theta_, j, pool.get(local_, tid), ctx_.payloads);
-      busy[static_cast<std::size_t>(tid)] += seconds_since(t0);
+    try {
+      for (bool evaluates = tid > 0 || !server; evaluates;) {
+        if (tid == 0) serve(false);
+        const Eigen::Index j = next_.fetch_add(1);
+        if (j >= n_) break;
+        const auto t0 = Clock::now();
+        loglik_[j] = smc::evaluate_column(local_, theta_, j, pool.get(local_, tid), ctx_.payloads);
+        busy[static_cast<std::size_t>(tid)] += seconds_since(t0);
+      }
+      if (tid == 0) serve(true);
+    } catch (const std::exception& e) {
+      transport::abort_job(std::string("rank 0: ") + e.what(), 1);
     }
-    if (tid == 0) serve(true);
   }
 }
 
 void Round::run() {
   const auto t0 = Clock::now();
-  for (int k = 0; k < depth_; ++k)  // every rank's first chunk before anyone's second
-    for (int r = 1; r < s_.ranks; ++r) send_chunk((r - 1) * depth_ + k);
+  // Every rank's first chunk before anyone's second, leaving at least half of the batch to the queue.
+  for (int k = 0; k < depth_; ++k)
+    for (int r = 1; r < s_.ranks && 2 * next_.load() < n_; ++r) send_chunk((r - 1) * depth_ + k);
   std::vector<double> busy(static_cast<std::size_t>(ctx_.threads), 0.0);
   evaluate_locally(busy);
   RankLoad& own = s_.stats.loads[0];
@@ -213,6 +221,7 @@ RankLoad await_setup(int r, std::vector<std::string>& errors) {
   }
   load.threads = reply.at("threads").get<int>();
   load.cores = reply.at("cores").get<int>();
+  load.node_cores = reply.at("node_cores").get<int>();
   load.node = reply.at("node").get<std::string>();
   return load;
 }
@@ -220,7 +229,7 @@ RankLoad await_setup(int r, std::vector<std::string>& errors) {
 }  // namespace
 
 long chunk_columns(long n, int ranks, int threads, int depth) {
-  return std::max(1L, std::min(2L * threads, n / (2L * ranks * depth)));
+  return std::max(1L, std::min(2L * threads, n / (2L * ranks * std::max(1, depth))));
 }
 
 int rank() { return transport::rank(); }
@@ -234,7 +243,8 @@ DistributedLikelihood::DistributedLikelihood(const smc::LogLikelihood& local, co
   s.ranks = transport::size();
   for (int r = 1; r < s.ranks; ++r) transport::send(r, message::kSetup, description.data(), description.size());
   s.stats.loads.resize(static_cast<std::size_t>(s.ranks));
-  s.stats.loads[0] = RankLoad{transport::node_name(), s.options.threads, omp_get_num_procs(), 0, 0.0};
+  s.stats.loads[0] = RankLoad{transport::node_name(), s.options.threads, omp_get_num_procs(),
+                              static_cast<int>(std::thread::hardware_concurrency()), 0, 0.0};
   std::vector<std::string> errors;
   std::map<std::string, int> threads_on;
   for (int r = 1; r < s.ranks; ++r) s.stats.loads[static_cast<std::size_t>(r)] = await_setup(r, errors);
@@ -244,17 +254,18 @@ DistributedLikelihood::DistributedLikelihood(const smc::LogLikelihood& local, co
     for (const auto& e : errors) all += (all.empty() ? "" : "; ") + e;
     throw std::runtime_error("the other ranks could not build the problem: " + all);
   }
+  std::map<std::string, int> cores_of;
   for (std::size_t r = 0; r < s.stats.loads.size(); ++r) {
     const RankLoad& load = s.stats.loads[r];
     threads_on[load.node] += load.threads;
+    cores_of[load.node] = load.node_cores;
     if (load.threads > load.cores)
       s.warnings.push_back("rank " + std::to_string(r) + " runs " + std::to_string(load.threads) + " threads on the " +
                            std::to_string(load.cores) + " core(s) it is bound to (mpirun binds a rank to one "
                            "core unless given --bind-to none or --map-by slot:PE=T)");
   }
-  const int cores = static_cast<int>(std::thread::hardware_concurrency());
   for (const auto& [node, threads] : threads_on)
-    if (cores > 0 && threads > cores)
+    if (const int cores = cores_of[node]; cores > 0 && threads > cores)
       s.warnings.push_back("node " + node + " runs " + std::to_string(threads) + " threads of kessel's ranks on " +
                            std::to_string(cores) + " cores (give --threads so that ranks × threads fits)");
   s.born = Clock::now();

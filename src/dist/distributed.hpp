@@ -10,9 +10,10 @@
 // evaluated a column does not change its value; the chunks only decide the speed.
 //
 // Load balance: a chunk is 2 × the rank's threads columns (fewer in a batch too small to keep
-// every rank's queue short: chunk_columns()), and every rank keeps `depth` chunks queued, so a
-// rank never waits for rank 0 to hand it the next; rank 0's thread 0 serves the queue between
-// its own columns.
+// every rank's queue short: chunk_columns()), and every rank keeps `depth` chunks queued (the
+// first ones handed out leave at least half of the batch to the queue), so a rank does not wait
+// for rank 0 to hand it the next. Rank 0's thread 0 serves the queue: alone when rank 0 has more
+// threads, else between its own columns.
 //
 // Stops: a rank's stop signal (SIGTERM, SIGUSR1 on any rank, as SLURM signals every task) rides
 // back with its next result and is passed to Options::on_stop on rank 0, whose engine then stops
@@ -45,6 +46,7 @@ struct RankLoad {
   std::string node;
   int threads = 1;
   int cores = 1;              // CPUs its binding lets it use
+  int node_cores = 1;         // CPUs of its node
   long evaluations = 0;       // columns it evaluated
   double busy_seconds = 0.0;  // wall time its threads spent evaluating, per thread
   double idle_fraction(double seconds) const { return seconds > 0 ? 1.0 - busy_seconds / seconds : 0.0; }

@@ -46,8 +46,8 @@ class Server {
   const std::function<int()>& stop_signal_;
   LocalCopy copy_;
   std::unique_ptr<smc::WorkspacePool> workspaces_;  // the copy's, for its threads
-  transport::Slots results_;  // two result buffers, alternating, so a send overlaps the next chunk
-  std::vector<double> result_[2];
+  std::vector<double> result_[2];  // before their slots: destroyed after the requests
+  transport::Slots results_;       // two result buffers, alternating, so a send overlaps the next chunk
   int next_result_ = 0;
 
   void setup(const std::vector<char>& description);
@@ -57,7 +57,8 @@ class Server {
 void Server::setup(const std::vector<char>& description) {
   workspaces_.reset();
   copy_ = {};
-  nlohmann::json reply = {{"ok", true}, {"node", transport::node_name()}, {"cores", omp_get_num_procs()}};
+  nlohmann::json reply = {{"ok", true}, {"node", transport::node_name()}, {"cores", omp_get_num_procs()},
+                          {"node_cores", static_cast<int>(std::thread::hardware_concurrency())}};
   try {
     copy_ = make_(std::string(description.begin(), description.end()));
     workspaces_ = std::make_unique<smc::WorkspacePool>(copy_.threads);

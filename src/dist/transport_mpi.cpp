@@ -7,6 +7,7 @@
 #include <cstdlib>
 #include <stdexcept>
 
+#include "dist/launcher.hpp"
 #include "dist/transport.hpp"
 
 namespace kessel::dist::transport {
@@ -15,12 +16,6 @@ namespace {
 
 bool g_started = false;  // MPI_Init_thread was called (a launcher started this process)
 MPI_Comm g_comm = MPI_COMM_NULL;
-
-bool under_launcher() {
-  for (const char* name : {"OMPI_COMM_WORLD_SIZE", "PMIX_RANK", "PMI_RANK", "PMI_SIZE"})
-    if (std::getenv(name) != nullptr) return true;
-  return false;
-}
 
 int count_of(std::size_t bytes) {
   if (bytes > static_cast<std::size_t>(INT_MAX)) throw std::length_error("dist: a message over 2 GiB");
@@ -35,14 +30,25 @@ void require_started() {
 
 bool built_with_mpi() { return true; }
 
+// Under an MPI launcher, or as one of several tasks of srun (which MPI must then join into one
+// job: tasks that each see one rank would each run the whole command, so they are refused).
 void start(int& argc, char**& argv) {
-  if (!under_launcher()) return;
+  const Launch l = launched_as();
+  if (!l.mpi && l.processes <= 1) return;
   int provided = 0;
   MPI_Init_thread(&argc, &argv, MPI_THREAD_SERIALIZED, &provided);
   g_started = true;
   MPI_Comm_dup(MPI_COMM_WORLD, &g_comm);
   if (provided < MPI_THREAD_SERIALIZED)
     abort_job("this MPI library gives no MPI_THREAD_SERIALIZED support, which kessel's threads need", 1);
+  if (l.processes > 1 && size() == 1) {
+    if (l.index == 0)
+      std::fprintf(stderr, "kessel: the launcher started %ld processes that MPI does not join into one job (each "
+                           "would run the whole command); give srun the cluster's MPI plugin, e.g. --mpi=pmix\n",
+                   l.processes);
+    finish();
+    std::exit(2);
+  }
 }
 
 void finish() {

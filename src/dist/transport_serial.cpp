@@ -1,9 +1,9 @@
 // The transport of a build without MPI: one rank, and no other rank to send to.
-#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
 #include <stdexcept>
 
+#include "dist/launcher.hpp"
 #include "dist/transport.hpp"
 
 namespace kessel::dist::transport {
@@ -17,18 +17,14 @@ bool built_with_mpi() { return false; }
 // Under a launcher of several processes each would run the whole command and write the same
 // files: refused, by the first process alone saying why.
 void start(int& /*argc*/, char**& /*argv*/) {
-  const auto value = [](const char* name) {
-    const char* v = std::getenv(name);
-    return v != nullptr ? std::atol(v) : -1L;
-  };
-  const long size = std::max(value("OMPI_COMM_WORLD_SIZE"), value("PMI_SIZE"));
-  if (size <= 1) return;
-  const long rank = std::max(value("OMPI_COMM_WORLD_RANK"), value("PMI_RANK"));
-  if (rank <= 0)
+  const Launch l = launched_as();
+  if (l.processes <= 1) return;
+  if (l.index == 0)
     std::fprintf(stderr, "kessel: this kessel was built without MPI and cannot run as %ld ranks (install "
-                         "libopenmpi-dev and rebuild, or run it without the launcher)\n", size);
+                         "libopenmpi-dev and rebuild, or run it without the launcher)\n", l.processes);
   std::exit(2);
 }
+
 void finish() {}
 int rank() { return 0; }
 int size() { return 1; }

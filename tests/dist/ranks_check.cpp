@@ -1,10 +1,13 @@
 // The queue of dist/distributed.hpp on several ranks (run under mpirun -n ≥ 2 by CTest): every
 // batch of an analytic likelihood — with and without payloads, with the surrogate's handoffs,
 // with throwing and NaN columns, with 0, 1 and many columns — equals the same batch evaluated on
-// rank 0 alone, bit for bit; every column is evaluated once; a stop signal raised on another
-// rank reaches rank 0's on_stop. Prints what failed and returns 1, or 0.
+// rank 0 alone, bit for bit; every column is evaluated once (rank 0's own calls, counted in the
+// likelihood, are the columns the others did not answer); a stop signal raised on another rank
+// reaches rank 0's on_stop; a rank that cannot build its copy makes the setup throw, naming it.
+// Prints what failed and returns 1, or 0.
 #include <omp.h>
 
+#include <atomic>
 #include <csignal>
 #include <cmath>
 #include <cstdio>
@@ -35,6 +38,7 @@ class Target final : public kessel::smc::LogLikelihood {
   int handoff_size() const override { return is_surrogate_ ? 1 : 0; }
   double evaluate_with_payload(const double* theta, int d, kessel::smc::Workspace* /*workspace*/, double* payload,
                                const double* handoff) const override {
+    ++calls;
     if (theta[0] > 2.5) throw std::runtime_error("a failing column");
     if (is_surrogate_) {
       if (payload != nullptr) payload[0] = theta[0] + 1.0;
@@ -48,6 +52,8 @@ class Target final : public kessel::smc::LogLikelihood {
     return l;
   }
   const LogLikelihood* surrogate() const override { return surrogate_.get(); }
+  long total_calls() const { return calls + (surrogate_ != nullptr ? surrogate_->calls.load() : 0); }
+  mutable std::atomic<long> calls{0};
 
  private:
   bool is_surrogate_;
@@ -104,7 +110,11 @@ int run_root(int ranks) {
     const kessel::dist::SpreadStats st = spread.stats();
     long evaluated = 0;
     for (const auto& load : st.loads) evaluated += load.evaluations;
-    check(evaluated == total, "every column evaluated once: " + std::to_string(evaluated) + " of " + std::to_string(total));
+    check(evaluated == total, "every column answered once: " + std::to_string(evaluated) + " of " + std::to_string(total));
+    // check_batch's own reference evaluations on rank 0 are `total` calls of its own.
+    check(local.total_calls() - total == st.loads[0].evaluations,
+          "rank 0 evaluated exactly the columns no other rank answered: " +
+              std::to_string(local.total_calls() - total) + " against " + std::to_string(st.loads[0].evaluations));
     check(static_cast<int>(st.loads.size()) == ranks, "one load per rank");
     for (int r = 1; r < ranks; ++r)
       check(st.loads[static_cast<std::size_t>(r)].evaluations > 0, "rank " + std::to_string(r) + " evaluated columns");
@@ -114,6 +124,17 @@ int run_root(int ranks) {
     kessel::dist::DistributedLikelihood spread(local, "stop", {1, 3, [&](int sig) { stops += sig == SIGUSR1; }});
     check_batch(spread.likelihood(), local, 200, true, false, rng);
     check(stops > 0, "another rank's SIGUSR1 reaches rank 0");
+  }
+  try {
+    kessel::dist::DistributedLikelihood broken(local, "fail", {1, 3, {}});
+    check(false, "a rank that cannot build its copy makes the setup throw");
+  } catch (const std::runtime_error& e) {
+    check(std::string(e.what()).find("rank 1: no copy here") != std::string::npos,
+          std::string("the setup's error names the rank and why: ") + e.what());
+  }
+  {  // the ranks serve the next problem after a failed setup
+    kessel::dist::DistributedLikelihood again(local, "plain", {1, 3, {}});
+    check_batch(again.likelihood(), local, 50, true, false, rng);
   }
   kessel::dist::end_job(g_failures == 0 ? 0 : 1);
   return g_failures == 0 ? 0 : 1;
@@ -131,6 +152,7 @@ int main(int argc, char** argv) {
   bool stop = false;
   return kessel::dist::serve(
       [&](const std::string& description) {
+        if (description == "fail") throw std::runtime_error("no copy here");
         stop = description == "stop";
         return kessel::dist::LocalCopy{std::make_unique<Target>(false), 1};
       },

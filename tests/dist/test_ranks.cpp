@@ -1,6 +1,6 @@
 // `kessel calibrate` and `kessel pipeline` on several ranks (mpirun, as CI runs it on 2 cores):
-// the same posterior bytes for (ranks, threads) = (1, 1), (1, 2), (2, 1) with delayed acceptance
-// and multifidelity tempering on; a pipeline on 2 ranks stopped by a SIGTERM to rank 1 alone
+// the same posterior bytes for (ranks, threads) = (1, 1), (1, 2), (2, 1), (2, 2) with delayed
+// acceptance and multifidelity tempering on; a pipeline on 2 ranks stopped by a SIGTERM to rank 1 alone
 // resumes on 1 rank to the bytes of an uninterrupted run; a rank killed by SIGKILL ends the job
 // with a message and an intact checkpoint that a rerun resumes; a bad config ends every rank
 // with exit code 2 and one message.
@@ -28,12 +28,14 @@ namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 
 // mpirun -n RANKS kessel ARGS..., started in the background with its output in `log`.
-pid_t start_ranks(int ranks, const std::vector<std::string>& args, const fs::path& log) {
+pid_t start_ranks(int ranks, const std::vector<std::string>& args, const fs::path& log, bool unbound = false) {
   const pid_t pid = fork();
   if (pid == 0) {
     if (!std::freopen(log.c_str(), "a", stdout) || !std::freopen(log.c_str(), "a", stderr)) _exit(99);
     std::vector<std::string> all = {KESSEL_MPIEXEC, "--oversubscribe", "--allow-run-as-root", "-n",
-                                    std::to_string(ranks), KESSEL_BINARY};
+                                    std::to_string(ranks)};
+    if (unbound) all.insert(all.end(), {"--bind-to", "none"});  // threads beyond one core per rank
+    all.push_back(KESSEL_BINARY);
     all.insert(all.end(), args.begin(), args.end());
     std::vector<char*> argv;
     for (auto& a : all) argv.push_back(a.data());
@@ -44,8 +46,8 @@ pid_t start_ranks(int ranks, const std::vector<std::string>& args, const fs::pat
   return pid;
 }
 
-int run_ranks(int ranks, const std::vector<std::string>& args, const fs::path& log) {
-  return wait_exit(start_ranks(ranks, args, log));
+int run_ranks(int ranks, const std::vector<std::string>& args, const fs::path& log, bool unbound = false) {
+  return wait_exit(start_ranks(ranks, args, log, unbound));
 }
 
 // The pid of kessel's rank `rank` of the job that launcher `job` started (its child), from /proc;
@@ -102,10 +104,10 @@ long rank_evaluations(const std::string& log, int r) {
 
 }  // namespace
 
-TEST_CASE("the same posterior bytes on (ranks, threads) = (1, 1), (1, 2), (2, 1)") {
+TEST_CASE("the same posterior bytes on (ranks, threads) = (1, 1), (1, 2), (2, 1), (2, 2)") {
   const fs::path dir = scratch_dir("dist_bytes");
   std::vector<std::string> bytes;
-  for (const auto& [ranks, threads] : std::vector<std::pair<int, int>>{{1, 1}, {1, 2}, {2, 1}}) {
+  for (const auto& [ranks, threads] : std::vector<std::pair<int, int>>{{1, 1}, {1, 2}, {2, 1}, {2, 2}}) {
     std::string tag = "r";
     tag += std::to_string(ranks);
     tag += 't';
@@ -113,13 +115,13 @@ TEST_CASE("the same posterior bytes on (ranks, threads) = (1, 1), (1, 2), (2, 1)
     const fs::path config = write_calibration(dir, 600, tag), log = dir / (tag + ".log");
     const std::vector<std::string> args = {"calibrate", config.string(), "--threads", std::to_string(threads)};
     const int code = ranks == 1 ? run_kessel(args[0] + " " + args[1] + " --threads " + args[3], dir / tag).exit_code
-                                : run_ranks(ranks, args, log);
+                                : run_ranks(ranks, args, log, threads > 1);
     const std::string out = ranks == 1 ? slurp(dir / (tag + ".stdout")) : slurp(log);
     INFO(tag, "\n", out);
     REQUIRE(code == 0);
     CHECK(out.find("screened out") != std::string::npos);  // delayed acceptance was on
     if (ranks == 2) {
-      CHECK(out.find("2 ranks × 1 thread(s)") != std::string::npos);
+      CHECK(out.find("2 ranks × " + std::to_string(threads) + " thread(s)") != std::string::npos);
       CHECK(rank_evaluations(out, 1) > 100);  // rank 1 took its share
     }
     bytes.push_back(calibration_bytes(config));
@@ -127,6 +129,7 @@ TEST_CASE("the same posterior bytes on (ranks, threads) = (1, 1), (1, 2), (2, 1)
   CHECK(bytes[0].size() > 1000);
   CHECK(bytes[0] == bytes[1]);
   CHECK(bytes[0] == bytes[2]);
+  CHECK(bytes[0] == bytes[3]);
 }
 
 TEST_CASE("a pipeline on 2 ranks stopped by SIGTERM to rank 1 resumes on 1 rank to the same bytes") {
