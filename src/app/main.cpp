@@ -5,7 +5,7 @@
 #include "dist/distributed.hpp"
 
 int main(int argc, char** argv) {
-  const kessel::dist::Session session(argc, argv);
+  const kessel::dist::Job job(argc, argv);
   if (kessel::dist::rank() > 0) return kessel::app::serve_rank();
   const int code = kessel::app::run_cli(argc, argv);
   kessel::dist::end_job(code);

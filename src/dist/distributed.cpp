@@ -292,7 +292,7 @@ void end_job(int code) {
   for (int r = 1; r < transport::size(); ++r) transport::send(r, message::kEnd, &c, sizeof c);
 }
 
-Session::Session(int& argc, char**& argv) { transport::start(argc, argv); }
-Session::~Session() { transport::finish(); }
+Job::Job(int& argc, char**& argv) { transport::start(argc, argv); }
+Job::~Job() { transport::finish(); }
 
 }  // namespace kessel::dist

@@ -103,14 +103,14 @@ int serve(const LikelihoodFactory& make, const std::function<int()>& stop_signal
 // Rank 0, at the end of the program: every other rank returns `code` from serve().
 void end_job(int code);
 
-// The process's ranks for main(): starts MPI under a launcher (transport.hpp), ends it when
-// destroyed.
-class Session {
+// This process's part in the job, for main(): starts MPI under a launcher (transport.hpp), ends
+// it when destroyed.
+class Job {
  public:
-  Session(int& argc, char**& argv);
-  ~Session();
-  Session(const Session&) = delete;
-  Session& operator=(const Session&) = delete;
+  Job(int& argc, char**& argv);
+  ~Job();
+  Job(const Job&) = delete;
+  Job& operator=(const Job&) = delete;
 };
 
 }  // namespace kessel::dist

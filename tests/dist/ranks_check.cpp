@@ -143,7 +143,7 @@ int run_root(int ranks) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  const kessel::dist::Session session(argc, argv);
+  const kessel::dist::Job job(argc, argv);
   if (kessel::dist::ranks() < 2) {
     std::fprintf(stderr, "ranks_check: run under mpirun with at least 2 ranks\n");
     return 1;
