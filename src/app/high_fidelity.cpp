@@ -4,6 +4,7 @@
 #include <cmath>
 #include <sstream>
 
+#include "app/signals.hpp"
 #include "io/csv_output.hpp"
 #include "io/input_error.hpp"
 #include "io/svzerod_model.hpp"
@@ -104,6 +105,17 @@ double periodicity_defect(const lpn::Model& model, const io::StateRecorder& stat
   return worst;
 }
 
+// Records the states and ends the run at the next cycle when a stop was asked for.
+class StoppableRecorder final : public lpn::StateObserver {
+ public:
+  explicit StoppableRecorder(io::StateRecorder& states) : states_(states) {}
+  void record(double t, const double* y, const double* ydot) override { states_.record(t, y, ydot); }
+  bool keep_going() override { return stop_requested() == 0; }
+
+ private:
+  io::StateRecorder& states_;
+};
+
 }  // namespace
 
 json periodic_trajectories(const io::LoadedModel& loaded, const std::string& file) {
@@ -121,7 +133,9 @@ json periodic_trajectories(const io::LoadedModel& loaded, const std::string& fil
                                          " cardiac cycles (last-cycle defect " + io::format_number(defect) + ")");
     lpn::Workspace ws(model);
     states = io::StateRecorder(model.num_variables());
-    const auto summary = lpn::simulate(model, s, model.default_parameters().data(), ws, states);
+    StoppableRecorder recorder(states);
+    const auto summary = lpn::simulate(model, s, model.default_parameters().data(), ws, recorder);
+    if (summary.status == lpn::SolveStatus::kStopped) throw_if_stop_requested();
     if (summary.status != lpn::SolveStatus::kOk)
       throw io::InputError(file, "", "the model fails to simulate: " + summary.message());
     defect = periodicity_defect(model, states);

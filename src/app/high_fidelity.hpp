@@ -22,7 +22,8 @@ nlohmann::json windkessel_table(const nlohmann::json& model_doc);
 
 // Every flow and pressure variable of the model over its last cardiac cycle at the periodic
 // state (from the steady pre-run, 40 cycles or more until the last one repeats itself), all time steps, both ends included ("closed"
-// layout): {"y": {...}, "dy": {...}}. Throws io::InputError naming `file` if the solve fails.
+// layout): {"y": {...}, "dy": {...}}. Throws io::InputError naming `file` if the solve fails,
+// StopRequest (app/signals.hpp) at the end of the cycle during which a stop was asked for.
 nlohmann::json periodic_trajectories(const io::LoadedModel& model, const std::string& file);
 
 // Checks a high-fidelity results document: "y" an object of arrays of finite numbers, all of one

@@ -5,6 +5,7 @@
 #include <cstdlib>
 #include <iostream>
 #include <limits>
+#include <optional>
 #include <set>
 
 #include "app/cli.hpp"
@@ -36,7 +37,9 @@ struct Config {
   bool capacitance_zero = false;
   std::set<std::string> calibrate;  // empty: all
   bool row_scaling = false;
-  std::set<std::string> nonnegative;
+  // Bounded below by 0: the names given, else (nullopt) every parameter the registry requires
+  // to be >= 0 (R_poiseuille, C, L), so that the written model is one kessel reads back.
+  std::optional<std::set<std::string>> nonnegative;
   int number_of_samples = 100;
   bool closed_layout = true;
   bool resampling_keys = false;  // number_of_samples or sample_layout given
@@ -202,6 +205,13 @@ struct BlockPlace {
   }
 };
 
+// Whether the registry requires parameter `base` of an element type to be >= 0.
+bool physical(const lpn::ElementSpec& spec, const std::string& base) {
+  for (const auto& p : spec.parameters)
+    if (p.name == base) return p.nonnegative;
+  return false;
+}
+
 std::string base_name(const std::string& flattened) {
   return flattened.substr(0, flattened.find('['));
 }
@@ -233,7 +243,8 @@ void read_series(const Input& in, const json& obj, const char* key, const std::s
   }
 }
 
-json summary_json(const OptimizeOutcome& o, const Config& c, std::size_t n_free) {
+json summary_json(const OptimizeOutcome& o, const Config& c, std::size_t n_free,
+                  const std::set<std::string>& bounded) {
   const auto& s = o.summary;
   json history = json::array();
   for (const auto& it : s.history)
@@ -245,7 +256,7 @@ json summary_json(const OptimizeOutcome& o, const Config& c, std::size_t n_free)
                        {"rejected_before", it.rejected},
                        {"held_on_bounds", it.held}});
   json nonneg = json::array();
-  for (const auto& n : c.nonnegative) nonneg.push_back(n);
+  for (const auto& n : c.nonnegative ? *c.nonnegative : bounded) nonneg.push_back(n);
   return {
       {"solver", std::string("kessel ") + KESSEL_VERSION + " optimize (Levenberg-Marquardt)"},
       {"termination", optim::to_string(s.termination)},
@@ -351,11 +362,12 @@ OptimizeOutcome optimize_document(const json& input, const std::string& file,
   std::vector<double> parameters = model.default_parameters();
   std::vector<FreeParameter> free;
   std::vector<double> lower;
+  std::set<std::string> bounded_names;
   bool any_bound = false;
   for (int i : elements) {
     const lpn::Element& el = model.element(i);
-    const auto names = lpn::flattened_parameter_names(*lpn::find_element_spec(el.type()),
-                                                      loaded.network.blocks[i]);
+    const lpn::ElementSpec& spec = *lpn::find_element_spec(el.type());
+    const auto names = lpn::flattened_parameter_names(spec, loaded.network.blocks[i]);
     for (int k = 0; k < el.num_parameters(); ++k) {
       const std::string base = base_name(names[k]);
       double& value = parameters[el.first_parameter() + k];
@@ -369,7 +381,9 @@ OptimizeOutcome optimize_document(const json& input, const std::string& file,
       }
       if (!config.calibrate.empty() && !config.calibrate.count(base)) continue;
       free.push_back({i, k});
-      const bool bounded = config.nonnegative.count(base) > 0;
+      const bool bounded = config.nonnegative ? config.nonnegative->count(base) > 0
+                                              : physical(spec, base);
+      if (bounded) bounded_names.insert(base);
       any_bound = any_bound || bounded;
       lower.push_back(bounded ? 0.0 : -std::numeric_limits<double>::infinity());
     }
@@ -489,14 +503,14 @@ OptimizeOutcome optimize_document(const json& input, const std::string& file,
   if (clamped > 0)
     outcome.warnings.push_back(std::to_string(clamped) +
                                " negative C or L values written as 0 (svZeroDCalibrator's rule; "
-                               "add them to calibration_parameters.nonnegative to fit with the "
-                               "bound instead)");
+                               "leave calibration_parameters.nonnegative at its default, or name "
+                               "them in it, to fit with the bound instead)");
   if (negative_R > 0)
     outcome.warnings.push_back(std::to_string(negative_R) +
                                " fitted R_poiseuille values are negative; kessel simulate refuses "
-                               "negative resistances (add R_poiseuille to "
-                               "calibration_parameters.nonnegative)");
-  out[kOptimizationSummaryKey] = summary_json(outcome, config, free.size());
+                               "negative resistances (leave calibration_parameters.nonnegative at "
+                               "its default, or name R_poiseuille in it)");
+  out[kOptimizationSummaryKey] = summary_json(outcome, config, free.size(), bounded_names);
   outcome.output = std::move(out);
   return outcome;
 }

@@ -12,7 +12,8 @@
 //                              calibrate (list of R_poiseuille, C, L, stenosis_coefficient; all)
 //   kessel's additions         step_control "gradient_ratio" | "accept_reject",
 //                              column_scaling false, row_scaling false,
-//                              nonnegative [] (parameter names bounded below by 0),
+//                              nonnegative (parameter names bounded below by 0; default
+//                              R_poiseuille, C, L: [] fits freely as svZeroDCalibrator does),
 //                              number_of_samples 100, sample_layout "closed" | "open"
 // Junctions with ≥ 2 outlets become BloodVesselJunction (starting from zero unless already
 // one); every vessel and junction must be of a type that has a parameter Jacobian.

@@ -90,15 +90,20 @@ bool is_lock_file(const fs::path& entry) {
 }
 
 // Before the lock: a folder that exists must be a directory, and empty or kessel's (its manifest
-// or lock file). Nothing is written here.
+// or lock file). One pass over the entries: a run creates the lock file before anything else and
+// never removes it, so a concurrent first run is never seen as a foreign folder. Nothing is
+// written here.
 void check_foreign(const fs::path& workdir) {
   std::error_code ec;
   if (!fs::exists(workdir, ec)) return;
   if (!fs::is_directory(workdir, ec))
     throw io::InputError(workdir.string(), "", "--workdir exists and is not a directory");
-  const bool kessels = fs::exists(workdir / kManifest, ec) || fs::exists(workdir / kLockFile, ec) ||
-                       fs::exists(workdir / kLockHolderFile, ec);
-  if (!kessels && !fs::is_empty(workdir, ec))
+  bool empty = true, kessels = false;
+  for (const auto& entry : fs::directory_iterator(workdir, ec)) {
+    empty = false;
+    kessels = kessels || is_lock_file(entry.path()) || entry.path().filename() == kManifest;
+  }
+  if (!kessels && !empty)
     throw io::InputError(workdir.string(), "", "--workdir is not empty and was not created by kessel pipeline; choose a new folder");
 }
 
@@ -388,6 +393,7 @@ int optimization_stage(const Context& c, Log& console) {
   log.print("[3-optimization] Levenberg-Marquardt of the 0D parameters to %s\n", results_file.c_str());
   const OptimizeOutcome outcome = optimize_document(input, results_file, [&](const optim::LmIteration& it) {
     log.print("  iteration %3d  cost %.6e  lambda %.3e\n", it.iteration, it.cost, it.lambda);
+    throw_if_stop_requested();
   });
   log.print("  %s\n", outcome.summary.brief_report().c_str());
   if (!outcome.summary.usable()) {
@@ -409,6 +415,18 @@ int optimization_stage(const Context& c, Log& console) {
   io::write_file_atomically((dir / "errors.json").string(), errors.dump(2) + "\n");
   mark_done(dir, identity, {{"iterations", outcome.summary.iterations}, {"errors", errors}});
   return kExitOk;
+}
+
+// Stage k (1: high fidelity, 2: optimization) ended at its next iteration by a stop request: it
+// is not marked done, and a rerun does it again.
+int stoppable(const Context& c, int k, Log& console, int (*stage)(const Context&, Log&)) {
+  try {
+    return stage(c, console);
+  } catch (const StopRequest& stop) {
+    console.warn("kessel: stopped by signal %d during %s; rerun the same command to continue\n", stop.signal,
+                 kStageNames[k]);
+    return kExitResumable;
+  }
 }
 
 Context parse_arguments(int argc, char** argv) {
@@ -536,9 +554,9 @@ int pipeline_command(int argc, char** argv) {
   };
   if (const int rc = smc_stage(c, 0, io::read_file_bytes(c.cfg.model_path), console); rc != kExitOk) return rc;
   if (stopped(1)) return kExitResumable;
-  if (const int rc = high_fidelity_stage(c, console); rc != kExitOk) return rc;
+  if (const int rc = stoppable(c, 1, console, high_fidelity_stage); rc != kExitOk) return rc;
   if (stopped(2)) return kExitResumable;
-  if (const int rc = optimization_stage(c, console); rc != kExitOk) return rc;
+  if (const int rc = stoppable(c, 2, console, optimization_stage); rc != kExitOk) return rc;
   if (stopped(3)) return kExitResumable;
   const std::string optimized = io::read_file_bytes((c.stage(2) / "optimized_model.json").string());
   if (const int rc = smc_stage(c, 1, optimized, console); rc != kExitOk) return rc;

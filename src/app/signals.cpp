@@ -2,6 +2,7 @@
 
 #include <atomic>
 #include <csignal>
+#include <string>
 
 namespace kessel::app {
 
@@ -27,6 +28,12 @@ void install_stop_handlers() {
 }
 
 int stop_requested() { return g_stop_signal.load(std::memory_order_relaxed); }
+
+StopRequest::StopRequest(int s) : std::runtime_error("stopped by signal " + std::to_string(s)), signal(s) {}
+
+void throw_if_stop_requested() {
+  if (const int s = stop_requested(); s != 0) throw StopRequest(s);
+}
 
 void request_stop(int signal) {
   int none = 0;

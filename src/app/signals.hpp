@@ -3,6 +3,7 @@
 // limit) and SIGINT set a flag; an SMC run checks it at every tempering-stage boundary, writes
 // its checkpoint and exits with code 75. A second SIGINT kills at once (the default action).
 #include <atomic>
+#include <stdexcept>
 
 namespace kessel::app {
 
@@ -11,5 +12,14 @@ void install_stop_handlers();
 int stop_requested();
 // A stop asked for by `signal` elsewhere (another rank's), as if this process had received it.
 void request_stop(int signal);
+
+// Thrown out of a long loop that has no stop of its own (the pipeline's optimization and
+// high-fidelity surrogate) when a stop was asked for; the pipeline then exits 75.
+class StopRequest : public std::runtime_error {
+ public:
+  explicit StopRequest(int signal);
+  int signal;
+};
+void throw_if_stop_requested();
 
 }  // namespace kessel::app

@@ -171,6 +171,8 @@ SimulationSummary simulate(const Model& model, const SimulationSettings& s, cons
     time = dt * i;
     if (cap_rule && i >= first_kept) keep(i - first_kept);
     storage.after_step(i, time, ws);
+    if (i % (n_pc - 1) == 0 && i + 1 < n_steps && !observer.keep_going())
+      return fail(SolveStatus::kStopped, time, false);
   }
   summary.cycles = n_cyc;
   if (!cap_rule) return summary;
@@ -188,6 +190,7 @@ SimulationSummary simulate(const Model& model, const SimulationSettings& s, cons
     }
     ++summary.extra_cycles;
     ++summary.cycles;
+    if (!observer.keep_going()) return fail(SolveStatus::kStopped, time, false);
   }
   return summary;
 }

@@ -35,6 +35,8 @@ class StateObserver {
  public:
   virtual ~StateObserver() = default;
   virtual void record(double t, const double* y, const double* ydot) = 0;
+  // Asked at the end of every cardiac cycle; false ends the run with SolveStatus::kStopped.
+  virtual bool keep_going() { return true; }
 };
 
 struct SimulationSummary {

@@ -10,6 +10,7 @@ const char* to_string(SolveStatus status) {
     case SolveStatus::kNonFinite: return "non-finite value in the solution";
     case SolveStatus::kNoPeriodicState: return "no periodic state within the cycle limit";
     case SolveStatus::kTooManySteps: return "the cycle-to-cycle rule asks for more than 1e9 time steps";
+    case SolveStatus::kStopped: return "stopped on request";
   }
   return "unknown";
 }

@@ -9,7 +9,8 @@
 
 namespace kessel::lpn {
 
-enum class SolveStatus { kOk, kNewtonDidNotConverge, kSingularMatrix, kNonFinite, kNoPeriodicState, kTooManySteps };
+enum class SolveStatus { kOk, kNewtonDidNotConverge, kSingularMatrix, kNonFinite, kNoPeriodicState, kTooManySteps,
+                         kStopped };
 const char* to_string(SolveStatus status);
 
 struct SolveCounters {

@@ -192,6 +192,39 @@ TEST_CASE("pipeline: SIGKILL and SIGTERM mid-SMC resume to the bytes of an unint
   }
 }
 
+TEST_CASE("pipeline: SIGTERM during the surrogate's solve or the optimization ends the stage at its next cycle or iteration") {
+  const fs::path dir = scratch_dir("pipeline_stop_stage");
+  // A surrogate with 2·10^5 steps per cycle (seconds per cycle), and an optimization that never
+  // meets its tolerances (0) on 10^5 resampled points: each runs far longer than the test.
+  json slow = json::parse(slurp(test_data("pipeline/surrogate.json")));
+  slow["simulation_parameters"]["number_of_time_pts_per_cardiac_cycle"] = 200000;
+  std::ofstream(dir / "slow_surrogate.json") << slow.dump();
+  const json endless = {{"maximum_iterations", 1000000}, {"tolerance_gradient", 0}, {"tolerance_increment", 0},
+                        {"number_of_samples", 100000}};
+  const struct {
+    json changes;
+    const char* stage;
+    const char* started;  // in the stage's log
+    const char* left_out;
+  } cases[] = {{{{"high_fidelity", {{"model", (dir / "slow_surrogate.json").string()}}}}, "2-high-fidelity", "SURROGATE mode",
+                "results.json"},
+               {{{"optimization", endless}}, "3-optimization", "iteration   1", "optimized_model.json"}};
+  for (const auto& k : cases) {
+    INFO(k.stage);
+    const fs::path work = dir / (std::string("work-") + k.stage);
+    ChildGuard child{start_pipeline(write_config(dir, k.changes), work)};
+    REQUIRE(wait_until([&] { return slurp(work / k.stage / "log.txt").find(k.started) != std::string::npos; }, 120));
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    const auto t0 = std::chrono::steady_clock::now();
+    kill(child.pid, SIGTERM);
+    CHECK(wait_exit(std::exchange(child.pid, 0)) == 75);
+    CHECK(std::chrono::steady_clock::now() - t0 < std::chrono::seconds(10));
+    CHECK(slurp(dir / "background.log").find(std::string("during ") + k.stage) != std::string::npos);
+    CHECK_FALSE(fs::exists(work / k.stage / "stage.json"));
+    CHECK_FALSE(fs::exists(work / k.stage / k.left_out));
+  }
+}
+
 TEST_CASE("pipeline: external mode stops with 75 until the results exist, refusing bad ones") {
   const fs::path dir = scratch_dir("pipeline_external"), work = dir / "work";
   const fs::path config = write_config(dir, {{"high_fidelity", {{"mode", "external"}, {"model", nullptr}}}});

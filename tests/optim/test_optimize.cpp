@@ -8,6 +8,8 @@
 #include <string>
 
 #include "app/optimize_command.hpp"
+#include "io/input_error.hpp"
+#include "io/svzerod_model.hpp"
 #include "support.hpp"
 
 namespace {
@@ -251,4 +253,32 @@ TEST_CASE("optimize: without dy, ẏ from a periodic spline of y recovers the pa
   in["calibration_parameters"]["number_of_samples"] = 250;
   const app::OptimizeOutcome more = optimize(in);
   CHECK(more.samples == 250);
+}
+
+TEST_CASE("optimize: R, C and L stay physical by default, and the written model reads back") {
+  // Pressures swapped: the flow runs against the pressure drop, so the unconstrained optimum
+  // is R = −100 and the optimum with R ≥ 0 (a convex problem in R) is R = 0. (S held: with a
+  // constant flow R·Q and S·Q² cannot be told apart.)
+  json in = test::read_case("steadyFlow_calibration.json");
+  for (const char* key : {"y", "dy"})
+    std::swap(in[key]["pressure:INFLOW:branch0_seg0"], in[key]["pressure:branch0_seg0:OUT"]);
+  in["calibration_parameters"]["step_control"] = "accept_reject";
+  in["calibration_parameters"]["calibrate_stenosis_coefficient"] = false;
+  in["simulation_parameters"] = {{"number_of_cardiac_cycles", 2}, {"number_of_time_pts_per_cardiac_cycle", 5}};
+  const app::OptimizeOutcome physical = optimize(in);
+  const json& v = vessel0(physical.output);
+  CHECK(v.at("R_poiseuille").get<double>() == 0.0);
+  CHECK(v.at("C").get<double>() >= 0.0);
+  CHECK(v.at("L").get<double>() >= 0.0);
+  CHECK(physical.output[app::kOptimizationSummaryKey]["options"]["nonnegative"] ==
+        json::array({"C", "L", "R_poiseuille"}));
+  CHECK_NOTHROW((void)io::load_model(physical.output, "optimized.json"));
+
+  in["calibration_parameters"]["nonnegative"] = json::array();  // the peer's free fit
+  const app::OptimizeOutcome free = optimize(in);
+  CHECK(vessel0(free.output).at("R_poiseuille").get<double>() == doctest::Approx(-100.0).epsilon(1e-6));
+  CHECK_THROWS_AS((void)io::load_model(free.output, "optimized.json"), io::InputError);
+  bool warned = false;
+  for (const auto& w : free.warnings) warned = warned || w.find("R_poiseuille values are negative") != std::string::npos;
+  CHECK(warned);
 }
