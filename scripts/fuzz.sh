@@ -4,15 +4,16 @@
 # corpus. Inputs that crash land in build-fuzz/crashes/; copy a fixed one into
 # tests/fuzz/corpus/<target>/ so that every CTest run replays it, named bad_* if the reader must
 # refuse it (the replay checks each file's outcome).
-#   scripts/fuzz.sh [SECONDS] [TARGET...]     (targets: model checkpoint measurements)
+#   scripts/fuzz.sh [SECONDS] [TARGET...]
+# targets: model checkpoint measurements calibrate_config pipeline_config optimizer_input results
 set -euo pipefail
 cd "$(dirname "$0")/.."
 seconds=${1:-60}
 shift || true
 targets=("$@")
-[ ${#targets[@]} -gt 0 ] || targets=(model checkpoint measurements)
+[ ${#targets[@]} -gt 0 ] || targets=(model checkpoint measurements calibrate_config pipeline_config optimizer_input results)
 CC=clang CXX=clang++ cmake -S . -B build-fuzz -DCMAKE_BUILD_TYPE=RelWithDebInfo -DKESSEL_FUZZ=ON \
-  -DKESSEL_BUILD_BENCHMARKS=OFF >/dev/null
+  -DKESSEL_MPI=OFF -DKESSEL_BUILD_BENCHMARKS=OFF >/dev/null
 cmake --build build-fuzz -j"${JOBS:-2}" $(printf -- '--target fuzz_%s ' "${targets[@]}")
 mkdir -p build-fuzz/crashes
 for t in "${targets[@]}"; do

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Checks the tracked text files for journal words, then builds kessel twice (Release with -Werror,
-# and ASan+UBSan) and runs the whole CTest suite on both.
+# and ASan+UBSan) and runs the whole CTest suite on both, checks the build without MPI writes the
+# same bytes, and fuzzes every file reader for 30 s.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -39,3 +40,5 @@ cmake --preset asan >/dev/null
 cmake --build build-asan -j"$jobs"
 (cd build-asan && ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 \
   ctest --output-on-failure -j"$jobs" -LE slow)
+# Every fuzz target for 30 s (clang, libFuzzer, ASan + UBSan): a crash fails the run.
+scripts/fuzz.sh 30

@@ -87,8 +87,8 @@ void check_output_fits(const io::LoadedModel& loaded, const std::string& file) {
   const double steps = static_cast<double>(s.number_of_cardiac_cycles) * (s.number_of_time_pts_per_cardiac_cycle - 1) + 1;
   const double rows = (s.output_all_cycles ? steps : s.number_of_time_pts_per_cardiac_cycle) / s.output_interval + 1;
   const double bytes = rows * loaded.model->num_variables() * (16.0 + 60.0);
-  const double memory = static_cast<double>(sysconf(_SC_PHYS_PAGES)) * static_cast<double>(sysconf(_SC_PAGE_SIZE));
-  if (memory > 0 && bytes > 0.75 * memory) {
+  const double memory = physical_memory_bytes();
+  if (memory > 0 && bytes > kMemoryShare * memory) {
     char msg[200];
     std::snprintf(msg, sizeof msg, "the output of %.0f stored times would take about %.1f GiB, more than 3/4 of this "
                   "machine's %.1f GiB", rows, bytes / (1 << 30), memory / (1 << 30));
@@ -163,6 +163,11 @@ int run_cli(int argc, char** argv) {
 int serve_rank() {
   install_stop_handlers();
   return dist::serve(calibration_copy, stop_requested);
+}
+
+double physical_memory_bytes() {
+  const long pages = sysconf(_SC_PHYS_PAGES), page = sysconf(_SC_PAGE_SIZE);
+  return pages > 0 && page > 0 ? static_cast<double>(pages) * static_cast<double>(page) : 0.0;
 }
 
 }  // namespace kessel::app

@@ -304,32 +304,32 @@ void validate_calibration_parameters(const json& parameters, const std::string& 
   (void)read_config(Input(file), parameters, path);
 }
 
-OptimizeOutcome optimize_document(const json& input, const std::string& file,
-                                  const optim::IterationCallback& progress) {
-  const Input in(file);
-  if (!input.is_object()) in.fail("", "the top level must be a JSON object");
-  const Config config = input.contains("calibration_parameters")
-                            ? read_config(in, input.at("calibration_parameters"), "calibration_parameters")
-                            : Config{};
-  if (!input.contains("y")) in.fail("", "missing required field 'y' (samples of every variable)");
-  const json& ys = input.at("y");
-  if (!ys.is_object()) in.fail("y", "must be an object (variable name -> samples)");
-  const json* dys = nullptr;
-  if (input.contains("dy")) {
-    dys = &input.at("dy");
-    if (!dys->is_object()) in.fail("dy", "must be an object (variable name -> samples)");
-  }
+namespace {
 
-  io::LoadedModel loaded = io::load_model(fit_document(in, input), file);
+// Everything optimize_document builds from the input before the optimizer runs.
+struct Prepared {
+  Config config;
+  io::LoadedModel loaded;
+  std::vector<int> elements;        // the fitted elements, in model order
+  std::vector<BlockPlace> places;   // where each element sits in the input
+  std::vector<double> parameters;   // the model's parameters, held ones at their values
+  std::vector<FreeParameter> free;  // the fitted ones
+  std::vector<double> lower;        // their lower bounds
+  std::set<std::string> bounded_names;
+  bool any_bound = false;
+  Trajectories data;
+  OptimizeOutcome outcome;          // warnings, samples, resampled
+};
+
+// The elements whose equations are fitted: each has a parameter Jacobian and constant values.
+void find_elements(const Input& in, const json& input, Prepared& p) {
+  const io::LoadedModel& loaded = p.loaded;
   const lpn::Model& model = *loaded.model;
-  OptimizeOutcome outcome;
-  outcome.warnings = loaded.warnings;
-
-  // The elements whose equations are fitted, and where each sits in the input.
+  std::vector<int>& elements = p.elements;
+  std::vector<BlockPlace>& places = p.places;
   const std::size_t n_vessels = input.contains("vessels") ? input.at("vessels").size() : 0;
   const std::size_t n_bcs = input.at("boundary_conditions").size();
-  std::vector<int> elements;
-  std::vector<BlockPlace> places(model.num_elements());
+  places.resize(model.num_elements());
   for (int i = 0; i < model.num_elements(); ++i) {
     if (model.category(i) == lpn::Category::kBoundaryCondition) continue;
     BlockPlace& place = places[i];
@@ -357,14 +357,17 @@ OptimizeOutcome optimize_document(const json& input, const std::string& file,
                                 "be optimized");
     elements.push_back(i);
   }
+}
 
-  // Free parameters, held values, bounds.
-  std::vector<double> parameters = model.default_parameters();
-  std::vector<FreeParameter> free;
-  std::vector<double> lower;
-  std::set<std::string> bounded_names;
-  bool any_bound = false;
-  for (int i : elements) {
+// The free parameters, the held values and the bounds.
+void find_free(Prepared& p) {
+  const Config& config = p.config;
+  const io::LoadedModel& loaded = p.loaded;
+  const lpn::Model& model = *loaded.model;
+  std::vector<double>& parameters = p.parameters;
+  std::set<std::string>& bounded_names = p.bounded_names;
+  parameters = model.default_parameters();
+  for (int i : p.elements) {
     const lpn::Element& el = model.element(i);
     const lpn::ElementSpec& spec = *lpn::find_element_spec(el.type());
     const auto names = lpn::flattened_parameter_names(spec, loaded.network.blocks[i]);
@@ -380,19 +383,57 @@ OptimizeOutcome optimize_document(const json& input, const std::string& file,
         continue;
       }
       if (!config.calibrate.empty() && !config.calibrate.count(base)) continue;
-      free.push_back({i, k});
+      p.free.push_back({i, k});
       const bool bounded = config.nonnegative ? config.nonnegative->count(base) > 0
                                               : physical(spec, base);
       if (bounded) bounded_names.insert(base);
-      any_bound = any_bound || bounded;
-      lower.push_back(bounded ? 0.0 : -std::numeric_limits<double>::infinity());
+      p.any_bound = p.any_bound || bounded;
+      p.lower.push_back(bounded ? 0.0 : -std::numeric_limits<double>::infinity());
     }
   }
+}
 
-  // Samples of every variable the fitted equations use.
+// ẏ from a periodic cubic spline through y over the cardiac period, y and ẏ resampled at
+// number_of_samples instants j·T/m (raw_y: n_obs samples of every variable, user[v] < 0: unused).
+void resample_with_spline(const Input& in, const Config& config, double period, int n_obs,
+                          const std::string& first_path, const std::vector<int>& user,
+                          const std::vector<double>& raw_y, Trajectories& data) {
+  const int n_vars = data.n_vars;
+  const int knots = config.closed_layout ? n_obs - 1 : n_obs;
+  if (knots < 3)
+    in.fail(first_path, "needs at least " + std::to_string(config.closed_layout ? 4 : 3) +
+                            " samples to fit a periodic spline (no 'dy' given)");
+  std::vector<double> t(knots), at(config.number_of_samples);
+  for (int k = 0; k < knots; ++k) t[k] = period * k / knots;
+  for (int j = 0; j < config.number_of_samples; ++j)
+    at[j] = period * j / config.number_of_samples;
+  const optim::PeriodicSpline spline(t, period);
+  data.n_obs = config.number_of_samples;
+  data.y.assign(static_cast<std::size_t>(data.n_obs) * n_vars, 0.0);
+  data.ydot.assign(data.y.size(), 0.0);
+  std::vector<double> series(knots), value(data.n_obs), slope(data.n_obs);
+  for (int v = 0; v < n_vars; ++v) {
+    if (user[v] < 0) continue;
+    for (int k = 0; k < knots; ++k) series[k] = raw_y[static_cast<std::size_t>(k) * n_vars + v];
+    spline.resample(series.data(), at, value.data(), slope.data());
+    for (int j = 0; j < data.n_obs; ++j) {
+      data.y[static_cast<std::size_t>(j) * n_vars + v] = value[j];
+      data.ydot[static_cast<std::size_t>(j) * n_vars + v] = slope[j];
+    }
+  }
+}
+
+// The samples of every variable the fitted equations use, and ẏ (given, or from a spline).
+void read_trajectories(const Input& in, const json& ys, const json* dys, Prepared& p) {
+  const Config& config = p.config;
+  const io::LoadedModel& loaded = p.loaded;
+  const lpn::Model& model = *loaded.model;
+  const std::string& file = in.file();
+  Trajectories& data = p.data;
+  OptimizeOutcome& outcome = p.outcome;
   const int n_vars = model.num_variables();
   std::vector<int> user(n_vars, -1);
-  for (int i : elements)
+  for (int i : p.elements)
     for (int v : model.element(i).variables())
       if (user[v] < 0) user[v] = i;
   int n_obs = -1;
@@ -402,7 +443,6 @@ OptimizeOutcome optimize_document(const json& input, const std::string& file,
       read_series(in, ys, "y", model.variable_names()[v], model.element(user[v]).name(), n_obs,
                   first_path, nullptr, 0);
   if (n_obs < 0) in.fail("", "the model has no vessel or junction to optimize");
-  Trajectories data;
   data.n_vars = n_vars;
   const double period = loaded.settings.cardiac_period;
   std::vector<double> raw_y(static_cast<std::size_t>(n_obs) * n_vars, 0.0);
@@ -424,73 +464,69 @@ OptimizeOutcome optimize_document(const json& input, const std::string& file,
     data.y = std::move(raw_y);
     data.ydot = std::move(raw_dy);
   } else {
-    // ẏ from a periodic cubic spline through y over the cardiac period, y and ẏ resampled at
-    // number_of_samples instants j·T/m.
-    const int knots = config.closed_layout ? n_obs - 1 : n_obs;
-    if (knots < 3)
-      in.fail(first_path, "needs at least " + std::to_string(config.closed_layout ? 4 : 3) +
-                              " samples to fit a periodic spline (no 'dy' given)");
-    std::vector<double> t(knots), at(config.number_of_samples);
-    for (int k = 0; k < knots; ++k) t[k] = period * k / knots;
-    for (int j = 0; j < config.number_of_samples; ++j)
-      at[j] = period * j / config.number_of_samples;
-    const optim::PeriodicSpline spline(t, period);
-    data.n_obs = config.number_of_samples;
-    data.y.assign(static_cast<std::size_t>(data.n_obs) * n_vars, 0.0);
-    data.ydot.assign(data.y.size(), 0.0);
-    std::vector<double> series(knots), value(data.n_obs), slope(data.n_obs);
-    for (int v = 0; v < n_vars; ++v) {
-      if (user[v] < 0) continue;
-      for (int k = 0; k < knots; ++k) series[k] = raw_y[static_cast<std::size_t>(k) * n_vars + v];
-      spline.resample(series.data(), at, value.data(), slope.data());
-      for (int j = 0; j < data.n_obs; ++j) {
-        data.y[static_cast<std::size_t>(j) * n_vars + v] = value[j];
-        data.ydot[static_cast<std::size_t>(j) * n_vars + v] = slope[j];
-      }
-    }
+    resample_with_spline(in, config, period, n_obs, first_path, user, raw_y, data);
     outcome.resampled = true;
   }
   outcome.samples = data.n_obs;
+}
 
-  const LpnLeastSquares problem(model, elements, free, parameters, std::move(data),
-                                config.row_scaling, period);
-  optim::LmOptions options = config.lm;
-  if (any_bound) options.lower_bounds = lower;
-  std::vector<double> x = problem.initial_x();
-  outcome.summary = optim::minimize(problem, options, x.data(), progress);
-  if (!outcome.summary.usable()) return outcome;
+Prepared prepare(const json& input, const std::string& file) {
+  const Input in(file);
+  if (!input.is_object()) in.fail("", "the top level must be a JSON object");
+  Prepared p;
+  if (input.contains("calibration_parameters"))
+    p.config = read_config(in, input.at("calibration_parameters"), "calibration_parameters");
+  if (!input.contains("y")) in.fail("", "missing required field 'y' (samples of every variable)");
+  const json& ys = input.at("y");
+  if (!ys.is_object()) in.fail("y", "must be an object (variable name -> samples)");
+  const json* dys = nullptr;
+  if (input.contains("dy")) {
+    dys = &input.at("dy");
+    if (!dys->is_object()) in.fail("dy", "must be an object (variable name -> samples)");
+  }
+  p.loaded = io::load_model(fit_document(in, input), file);
+  p.outcome.warnings = p.loaded.warnings;
+  find_elements(in, input, p);
+  find_free(p);
+  read_trajectories(in, ys, dys, p);
+  return p;
+}
 
-  // The optimized model: the input without y, dy, calibration_parameters, with every fitted
+// The optimized model: the input with every fitted block's values replaced by `fitted`.
+json optimized_model(const json& input, const Prepared& p, const std::vector<double>& fitted,
+                     std::vector<std::string>& warnings) {
+  const io::LoadedModel& loaded = p.loaded;
+  const lpn::Model& model = *loaded.model;
+  // The input without y, dy, calibration_parameters, with every fitted
   // block's values replaced (C and L written as max(·, 0), as svZeroDCalibrator does).
-  const std::vector<double> fitted = problem.model_parameters(x.data());
   json out = json::object();
   for (const auto& [key, v] : input.items())
     if (key != "y" && key != "dy" && key != "calibration_parameters" &&
         key != kOptimizationSummaryKey)
       out[key] = v;
   int clamped = 0, negative_R = 0;
-  for (int i : elements) {
+  for (int i : p.elements) {
     const lpn::Element& el = model.element(i);
     if (el.num_parameters() == 0) continue;
     const lpn::ElementSpec& spec = *lpn::find_element_spec(el.type());
     json values = json::object();
     int k = el.first_parameter();
-    for (const auto& p : spec.parameters) {
-      const bool list = p.multiplicity != lpn::Multiplicity::kScalar;
+    for (const auto& sp : spec.parameters) {
+      const bool list = sp.multiplicity != lpn::Multiplicity::kScalar;
       const int count = list ? static_cast<int>(loaded.network.blocks[i].outlet_nodes.size()) : 1;
       json vs = json::array();
       for (int q = 0; q < count; ++q, ++k) {
         double value = fitted[k];
-        if ((p.name == "C" || p.name == "L") && value < 0.0) {
+        if ((sp.name == "C" || sp.name == "L") && value < 0.0) {
           value = 0.0;
           ++clamped;
         }
-        if (p.name == "R_poiseuille" && value < 0.0) ++negative_R;
+        if (sp.name == "R_poiseuille" && value < 0.0) ++negative_R;
         vs.push_back(value);
       }
-      values[p.name] = list ? vs : vs[0];
+      values[sp.name] = list ? vs : vs[0];
     }
-    const BlockPlace& place = places[i];
+    const BlockPlace& place = p.places[i];
     json& block =
         out[place.vessel ? "vessels" : "junctions"][static_cast<std::size_t>(place.index)];
     if (place.vessel) {
@@ -501,18 +537,41 @@ OptimizeOutcome optimize_document(const json& input, const std::string& file,
     }
   }
   if (clamped > 0)
-    outcome.warnings.push_back(std::to_string(clamped) +
-                               " negative C or L values written as 0 (svZeroDCalibrator's rule; "
-                               "leave calibration_parameters.nonnegative at its default, or name "
-                               "them in it, to fit with the bound instead)");
+    warnings.push_back(std::to_string(clamped) +
+                       " negative C or L values written as 0 (svZeroDCalibrator's rule; "
+                       "leave calibration_parameters.nonnegative at its default, or name "
+                       "them in it, to fit with the bound instead)");
   if (negative_R > 0)
-    outcome.warnings.push_back(std::to_string(negative_R) +
-                               " fitted R_poiseuille values are negative; kessel simulate refuses "
-                               "negative resistances (leave calibration_parameters.nonnegative at "
-                               "its default, or name R_poiseuille in it)");
-  out[kOptimizationSummaryKey] = summary_json(outcome, config, free.size(), bounded_names);
+    warnings.push_back(std::to_string(negative_R) +
+                       " fitted R_poiseuille values are negative; kessel simulate refuses "
+                       "negative resistances (leave calibration_parameters.nonnegative at "
+                       "its default, or name R_poiseuille in it)");
+  return out;
+}
+
+}  // namespace
+
+OptimizeOutcome optimize_document(const json& input, const std::string& file,
+                                  const optim::IterationCallback& progress) {
+  Prepared p = prepare(input, file);
+  OptimizeOutcome outcome = std::move(p.outcome);
+  const LpnLeastSquares problem(*p.loaded.model, p.elements, p.free, p.parameters, std::move(p.data),
+                                p.config.row_scaling, p.loaded.settings.cardiac_period);
+  optim::LmOptions options = p.config.lm;
+  if (p.any_bound) options.lower_bounds = p.lower;
+  std::vector<double> x = problem.initial_x();
+  outcome.summary = optim::minimize(problem, options, x.data(), progress);
+  if (!outcome.summary.usable()) return outcome;
+  json out = optimized_model(input, p, problem.model_parameters(x.data()), outcome.warnings);
+  out[kOptimizationSummaryKey] = summary_json(outcome, p.config, p.free.size(), p.bounded_names);
   outcome.output = std::move(out);
   return outcome;
+}
+
+void check_optimization_input(const json& input, const std::string& file) {
+  Prepared p = prepare(input, file);
+  (void)LpnLeastSquares(*p.loaded.model, p.elements, p.free, p.parameters, std::move(p.data),
+                        p.config.row_scaling, p.loaded.settings.cardiac_period);
 }
 
 std::string optimize_help() {

@@ -48,6 +48,10 @@ struct OptimizeOutcome {
 OptimizeOutcome optimize_document(const nlohmann::json& input, const std::string& file,
                                   const optim::IterationCallback& progress = {});
 
+// Parses and checks an input as optimize_document does, building the least-squares problem,
+// without running the optimizer (throws io::InputError).
+void check_optimization_input(const nlohmann::json& input, const std::string& file);
+
 // Checks a calibration_parameters object (found at `path` of `file`) as optimize_document
 // would; throws io::InputError naming the offending key.
 void validate_calibration_parameters(const nlohmann::json& parameters, const std::string& file,

@@ -2,9 +2,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <map>
 #include <numbers>
 
+#include "app/cli.hpp"
 #include "io/input_error.hpp"
 
 namespace kessel::app {
@@ -18,9 +20,27 @@ WindkesselCalibration::WindkesselCalibration(CalibrationProblem problem)
     : config_(std::move(problem.config)), loaded_(std::move(problem.loaded)) {
   map_ = std::make_unique<ParameterMap>(*loaded_.model, std::move(problem.targets));
   set_coarse_grids();
+  check_memory();
   if (config_.from_model) synthesize();
   set_noise();
   resolved_ = resolved_config(config_);
+}
+
+// The SMC runs' memory, before anything is allocated: per particle of each run its cloud entries
+// (θ, weights, likelihoods, payload, eve), about 6 copies of θ and 4 of the payload in flight
+// (proposals, resampling, the stage records), and one surrogate handoff in a batch.
+void WindkesselCalibration::check_memory() const {
+  const double d = static_cast<double>(config_.parameters.size()), p = payload_size();
+  const double particles = static_cast<double>(config_.runs) * config_.smc.particles;
+  const double bytes = 8.0 * particles * (6.0 * d + 4.0 * p + handoff_size_ + 20.0);
+  const double memory = physical_memory_bytes();
+  if (memory > 0 && bytes > kMemoryShare * memory) {
+    char msg[240];
+    std::snprintf(msg, sizeof msg, "%.0f particles of %.0f parameter(s) would take about %.1f GiB, more than %.0f %% of "
+                  "this machine's %.1f GiB", particles, d, bytes / (1 << 30), 100 * kMemoryShare, memory / (1 << 30));
+    throw io::InputError(config_.file, config_.source.contains("smc") && config_.source.at("smc").contains("particles_per_run")
+                                           ? "smc.particles_per_run" : "smc.particles", msg);
+  }
 }
 
 // Synthetic data: the observables at the model file's own values, or those of a data model.

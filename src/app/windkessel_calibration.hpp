@@ -111,6 +111,7 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   void synthesize();
   void synthesize_from();
   void set_noise();
+  void check_memory() const;
   // Writes [1, out (m)] (or zeros if !ok) to payload's observables part, if payload is not null.
   void store_observables(bool ok, const double* out, double* payload) const;
   void set_coarse_grids();

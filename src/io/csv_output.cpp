@@ -99,30 +99,66 @@ namespace {
   throw InputError(path, "", std::string("cannot write output file: ") + std::strerror(error));
 }
 
+// Writes all of text to fd and syncs it; 0 or the errno of the first failure.
+int write_all(int fd, const std::string& text) {
+  std::size_t done = 0;
+  while (done < text.size()) {
+    const ssize_t n = write(fd, text.data() + done, text.size() - done);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) return n < 0 ? errno : ENOSPC;
+    done += static_cast<std::size_t>(n);
+  }
+  return fsync(fd) != 0 ? errno : 0;
+}
+
+// A temporary name next to path, unique to this process.
+std::string temporary_name(const std::string& path) { return path + ".tmp-" + std::to_string(::getpid()); }
+
+// The text written to an unnamed file in path's folder (O_TMPFILE) and then given its name: a
+// process killed while writing leaves nothing behind. false (nothing done) where the file system
+// or kernel has no O_TMPFILE or /proc; throws on a write error.
+bool write_unnamed(const std::string& path, const std::string& text) {
+  const std::filesystem::path parent = std::filesystem::path(path).parent_path();
+  const int fd = open(parent.empty() ? "." : parent.c_str(), O_TMPFILE | O_WRONLY | O_CLOEXEC, 0644);
+  if (fd < 0) return false;
+  if (const int error = write_all(fd, text); error != 0) {
+    close(fd);
+    cannot_write(path, error);
+  }
+  const std::string self = "/proc/self/fd/" + std::to_string(fd);
+  // A new file takes its name at once; an existing one is replaced by rename(2).
+  int error = 0;
+  if (linkat(AT_FDCWD, self.c_str(), AT_FDCWD, path.c_str(), AT_SYMLINK_FOLLOW) != 0) {
+    error = errno;
+    if (error == EEXIST) {
+      const std::string tmp = temporary_name(path);
+      ::unlink(tmp.c_str());
+      error = linkat(AT_FDCWD, self.c_str(), AT_FDCWD, tmp.c_str(), AT_SYMLINK_FOLLOW) != 0 ? errno : 0;
+      if (error == 0 && std::rename(tmp.c_str(), path.c_str()) != 0) {
+        error = errno;
+        ::unlink(tmp.c_str());
+      }
+    }
+  }
+  close(fd);
+  if (error == ENOENT) return false;  // no /proc: write it the named way
+  if (error != 0) cannot_write(path, error);
+  return true;
+}
+
 }  // namespace
 
 void write_file_atomically(const std::string& path, const std::string& text) {
-  const std::string tmp = path + ".tmp";
+  if (write_unnamed(path, text)) return;
   // Written and fsync'ed before the rename, so that after a crash the file is the old or the new
   // version, never a truncated one.
+  const std::string tmp = temporary_name(path);
   const int fd = open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (fd < 0) cannot_write(path, errno);
-  std::size_t done = 0;
-  int error = 0;
-  while (done < text.size() && error == 0) {
-    const ssize_t n = write(fd, text.data() + done, text.size() - done);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) error = n < 0 ? errno : ENOSPC;
-    else done += static_cast<std::size_t>(n);
-  }
-  if (error == 0 && fsync(fd) != 0) error = errno;
+  int error = write_all(fd, text);
   if (close(fd) != 0 && error == 0) error = errno;
+  if (error == 0 && std::rename(tmp.c_str(), path.c_str()) != 0) error = errno;
   if (error != 0) {
-    ::unlink(tmp.c_str());
-    cannot_write(path, error);
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    error = errno;
     ::unlink(tmp.c_str());
     cannot_write(path, error);
   }

@@ -15,6 +15,7 @@
 
 #include "../support/cli.hpp"
 #include "app/calibration_problem.hpp"
+#include "app/cli.hpp"
 #include "app/windkessel_calibration.hpp"
 #include "io/hash.hpp"
 #include "io/input_error.hpp"
@@ -564,4 +565,22 @@ TEST_CASE("calibration problem: the object form writes pinned bytes") {
                               kessel::test::slurp(dir / "posterior_mean.json");
     CHECK(io::hex(io::fnv1a(bytes)) == expected);
   }
+}
+
+TEST_CASE("calibration problem: particles whose clouds outgrow the machine's memory are refused before anything is allocated") {
+  // 4 runs of 2.5·10^8 particles of 2 parameters: at least 8 bytes × 10^9 × (2 + 3) of clouds
+  // alone, 40 GB, beyond 3/4 of this machine's memory (checked below); 10^5 fit.
+  const double memory = app::physical_memory_bytes();
+  REQUIRE(memory > 0);
+  json cfg = config_for(case_file("pulsatileFlow_R_RCR.json"), {{"kind", "log_total_resistance"}}, {{"from_model", true}});
+  cfg["smc"] = {{"particles_per_run", 250000000}, {"runs", 4}, {"threads", 1}};
+  std::string message;
+  if (8.0 * 1e9 * 5 > app::kMemoryShare * memory) {
+    CHECK(refusal(cfg, &message) == "smc.particles_per_run");
+    CHECK(message.find("GiB") != std::string::npos);
+  }
+  cfg["smc"] = {{"particles", 1e12}, {"threads", 1}};
+  CHECK(refusal(cfg) == "smc.particles");  // beyond the 1e9 bound of any integer count
+  cfg["smc"] = {{"particles", 100000}, {"threads", 1}};
+  CHECK(refusal(cfg) == "accepted");
 }

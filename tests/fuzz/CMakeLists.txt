@@ -1,8 +1,15 @@
 # Fuzz targets of kessel's file readers (harness.hpp). With KESSEL_FUZZ=ON (clang: libFuzzer,
 # ASan, UBSan; scripts/fuzz.sh) each is a fuzzer; otherwise each replays its corpus under CTest.
-foreach(target model checkpoint measurements)
+set(kessel_fuzz_io_targets model checkpoint measurements)
+set(kessel_fuzz_app_targets calibrate_config pipeline_config optimizer_input results)
+foreach(target ${kessel_fuzz_io_targets} ${kessel_fuzz_app_targets})
   add_executable(fuzz_${target} fuzz_${target}.cpp $<$<NOT:$<BOOL:${KESSEL_FUZZ}>>:replay_main.cpp>)
-  target_link_libraries(fuzz_${target} PRIVATE kessel_io kessel_options)
+  if(target IN_LIST kessel_fuzz_app_targets)
+    target_link_libraries(fuzz_${target} PRIVATE kessel_app)
+  else()
+    target_link_libraries(fuzz_${target} PRIVATE kessel_io kessel_options)
+  endif()
+  target_compile_definitions(fuzz_${target} PRIVATE KESSEL_FUZZ_DATA="${PROJECT_SOURCE_DIR}/tests/data")
   if(KESSEL_FUZZ)
     target_compile_options(fuzz_${target} PRIVATE -fsanitize=fuzzer,address,undefined -fno-omit-frame-pointer)
     target_link_options(fuzz_${target} PRIVATE -fsanitize=fuzzer,address,undefined)

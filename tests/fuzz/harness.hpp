@@ -23,16 +23,18 @@ inline std::string input_file(const std::uint8_t* data, std::size_t size, const 
   return path;
 }
 
-// Whether the last input was refused (read by the corpus replay, replay_main.cpp).
+// Whether the last input was refused, and why (read by the corpus replay, replay_main.cpp).
 inline bool last_refused = false;
+inline std::string last_refusal;
 
 template <class Read>
 int read_refusing(const std::uint8_t* data, std::size_t size, const char* extension, Read read) {
   last_refused = false;
   try {
     read(input_file(data, size, extension));
-  } catch (const io::InputError&) {
+  } catch (const io::InputError& e) {
     last_refused = true;
+    last_refusal = e.what();
   }
   return 0;
 }

@@ -30,7 +30,8 @@ int main(int argc, char** argv) {
       ++inputs;
       const bool bad = f.filename().string().rfind("bad_", 0) == 0;
       if (bad != kessel::fuzz::last_refused) {
-        std::printf("%s: %s\n", f.string().c_str(), bad ? "accepted, expected refused" : "refused, expected read");
+        std::printf("%s: %s%s\n", f.string().c_str(), bad ? "accepted, expected refused" : "refused, expected read: ",
+                    bad ? "" : kessel::fuzz::last_refusal.c_str());
         ++wrong;
       }
     }

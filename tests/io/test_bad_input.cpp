@@ -122,7 +122,7 @@ CliResult run_cli(const std::string& text, const std::string& stem) {
   CliResult r;
   if (status != -1 && WIFEXITED(status)) r.exit_code = WEXITSTATUS(status);
   r.err = slurp(err);
-  r.output_exists = fs::exists(out) || fs::exists(out.string() + ".tmp");
+  r.output_exists = fs::exists(out) || kessel::test::temporary_left(out);
   return r;
 }
 

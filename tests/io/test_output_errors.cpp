@@ -7,10 +7,13 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <csignal>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -37,7 +40,90 @@ std::string problem_of(const std::string& path) {
   return "writable";
 }
 
+// The names in a folder, sorted.
+std::vector<std::string> entries(const fs::path& dir) {
+  std::vector<std::string> names;
+  for (const auto& e : fs::directory_iterator(dir)) names.push_back(e.path().filename().string());
+  std::sort(names.begin(), names.end());
+  return names;
+}
+
+// Runs kessel with kill_on_write preloaded: killed half-way through its first write of more
+// than `bytes` bytes to a file in folder; returns its exit code (minus the signal).
+int killed_while_writing(const std::vector<std::string>& args, const fs::path& log, long bytes,
+                         const fs::path& folder) {
+  const pid_t pid = kessel::test::start_kessel(args, log, [bytes, folder] {
+    setenv("LD_PRELOAD", KESSEL_KILL_ON_WRITE, 1);
+    setenv("KESSEL_KILL_ON_WRITE_IN", fs::canonical(folder).c_str(), 1);
+    setenv("KESSEL_KILL_ON_WRITE", std::to_string(bytes).c_str(), 1);
+    setenv("ASAN_OPTIONS", "verify_asan_link_order=0:detect_leaks=0", 1);  // the sanitizer tree
+  });
+  return kessel::test::wait_exit(pid);
+}
+
 }  // namespace
+
+TEST_CASE("outputs: simulate and optimize killed while writing leave the previous output or none, never a partial file") {
+  const fs::path dir = scratch_dir() / "killed";
+  fs::create_directories(dir);
+  const std::string model = kessel::test::case_file("pulsatileFlow_R_RCR.json").string();
+  const std::string input = kessel::test::case_file("steadyFlow_calibration.json").string();
+  const struct {
+    std::vector<std::string> args;
+    std::string output;
+  } runs[] = {{{"simulate", model, (dir / "out.csv").string()}, "out.csv"},
+              {{"optimize", input, (dir / "optimized.json").string()}, "optimized.json"}};
+  for (const auto& r : runs) {
+    INFO(r.output);
+    // No previous file: none afterwards. A previous one: it stays as it was.
+    CHECK(killed_while_writing(r.args, dir.parent_path() / "killed.log", 1024, dir) == -SIGKILL);
+    CHECK(entries(dir).empty());
+    std::ofstream(dir / r.output) << "previous";
+    CHECK(killed_while_writing(r.args, dir.parent_path() / "killed.log", 1024, dir) == -SIGKILL);
+    CHECK(entries(dir) == std::vector<std::string>{r.output});
+    CHECK(slurp(dir / r.output) == "previous");
+    // The run without the kill writes the file and nothing else.
+    CHECK(kessel::test::run_kessel(r.args[0] + " " + r.args[1] + " " + r.args[2], dir.parent_path() / "whole").exit_code == 0);
+    CHECK(entries(dir) == std::vector<std::string>{r.output});
+    CHECK(slurp(dir / r.output).size() > 1024);
+    fs::remove(dir / r.output);
+  }
+  fs::remove_all(dir.parent_path());
+}
+
+// A read-only file system (a tmpfs remounted read-only; as root in CI): the run is refused
+// before it starts, the writer names the error, and the previous checkpoint stays.
+TEST_CASE("outputs: a read-only folder is refused before the run and keeps the previous checkpoint") {
+  const fs::path dir = scratch_dir() / "readonly";
+  fs::create_directories(dir);
+  if (mount("tmpfs", dir.c_str(), "tmpfs", 0, "size=1m") != 0) {
+    MESSAGE("cannot mount a tmpfs here (not root?): the read-only case is not exercised");
+    return;
+  }
+  const std::string ckpt = (dir / "state.ckpt").string();
+  kessel::io::write_file_atomically(ckpt, "previous");
+  REQUIRE(mount("tmpfs", dir.c_str(), "tmpfs", MS_REMOUNT | MS_RDONLY, "size=1m") == 0);
+  try {
+    kessel::io::write_file_atomically(ckpt, "new");
+    FAIL("wrote into a read-only file system");
+  } catch (const kessel::io::InputError& e) {
+    CHECK(std::string(e.what()).find("Read-only file system") != std::string::npos);
+  }
+  const json cfg = {{"model", kessel::test::case_file("pulsatileFlow_R_RCR.json").string()},
+                    {"observations", {{"from_model", true}, {"snr", 100}}},
+                    {"smc", {{"particles", 400}, {"seed", 7}}},
+                    {"output", (dir.parent_path() / "posterior.h5").string()}};
+  std::ofstream(dir.parent_path() / "c.json") << cfg.dump();
+  const auto r = kessel::test::run_kessel("calibrate " + (dir.parent_path() / "c.json").string() + " --checkpoint " +
+                                              (dir / "new.ckpt").string(),
+                                          dir.parent_path() / "readonly");
+  CHECK(r.exit_code == 2);
+  CHECK(r.err.find("Read-only file system") != std::string::npos);
+  CHECK(r.out.find("stage") == std::string::npos);
+  CHECK(slurp(ckpt) == "previous");
+  umount(dir.c_str());
+  fs::remove_all(dir.parent_path());
+}
 
 TEST_CASE("outputs: an unwritable place is refused before the run, naming the system's error") {
   const fs::path dir = scratch_dir();
@@ -85,7 +171,7 @@ TEST_CASE("outputs: a full disk keeps the previous file and names the error") {
     CHECK(std::string(e.what()).find("No space left on device") != std::string::npos);
   }
   CHECK(slurp(path) == std::string(16 * 1024, 'a'));
-  CHECK_FALSE(fs::exists(path + ".tmp"));
+  CHECK(entries(dir) == std::vector<std::string>{"state.ckpt"});  // no temporary file left
   umount(dir.c_str());
   fs::remove_all(dir.parent_path());
 }

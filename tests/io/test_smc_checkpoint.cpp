@@ -11,6 +11,7 @@
 #include <limits>
 
 #include "../smc/targets.hpp"
+#include "../support/cli.hpp"
 #include "io/hash.hpp"
 #include "io/input_error.hpp"
 #include "io/smc_checkpoint.hpp"
@@ -98,7 +99,7 @@ TEST_CASE("an SMC checkpoint stores the state bit for bit") {
   REQUIRE(back.has_value());
   CHECK(back->identity == 0x1234abcdULL);
   check_same_state(state, back->states.at(0));
-  CHECK_FALSE(fs::exists(file.string() + ".tmp"));
+  CHECK_FALSE(test::temporary_left(file));
   CHECK_FALSE(io::read_smc_checkpoint(scratch("missing.ckpt").string()).has_value());
 }
 

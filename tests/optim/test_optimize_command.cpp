@@ -17,6 +17,7 @@
 #include "app/cli.hpp"
 #include "app/optimize_command.hpp"
 #include "io/input_error.hpp"
+#include "../support/cli.hpp"
 #include "support.hpp"
 
 namespace {
@@ -57,7 +58,7 @@ std::string bad(const std::string& label, const std::string& text) {
   CHECK(!message.empty());
   CHECK(message.find('\n') == std::string::npos);
   CHECK(!fs::exists(out));
-  CHECK(!fs::exists(out.string() + ".tmp"));
+  CHECK(!test::temporary_left(out));
   MESSAGE(label << ": " << message);
   return message;
 }

@@ -56,6 +56,15 @@ struct CommandResult {
 };
 
 // Runs `kessel ARGS` with stdout and stderr captured in files next to `log_stem`.
+// Whether a temporary file of an atomic writer (FILE.tmp…) is left next to file.
+inline bool temporary_left(const fs::path& file) {
+  std::error_code ec;
+  const std::string prefix = file.filename().string() + ".tmp";
+  for (const auto& e : fs::directory_iterator(file.parent_path(), ec))
+    if (e.path().filename().string().rfind(prefix, 0) == 0) return true;
+  return false;
+}
+
 inline CommandResult run_kessel(const std::string& args, const fs::path& log_stem) {
   const std::string out = log_stem.string() + ".stdout", err = log_stem.string() + ".stderr";
   const std::string cmd = std::string(KESSEL_BINARY) + " " + args + " > " + out + " 2> " + err;
