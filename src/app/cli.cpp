@@ -7,6 +7,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <iostream>
+#include <new>
 #include <string>
 
 #include "io/csv_output.hpp"
@@ -15,6 +16,7 @@
 #include "app/optimize_command.hpp"
 #include "app/calibrate_command.hpp"
 #include "app/help.hpp"
+#include "io/memory_limit.hpp"
 #include "app/pipeline_command.hpp"
 #include "app/report_command.hpp"
 #include "app/signals.hpp"
@@ -81,17 +83,17 @@ std::string simulate_help() {
 }
 
 // The memory the stored states and their CSV text take (about 16 bytes per value kept, 60 per
-// value printed), against the machine's: a run whose output cannot fit is refused before it starts.
+// value printed), against what this process may use: a run whose output cannot fit is refused before it starts.
 void check_output_fits(const io::LoadedModel& loaded, const std::string& file) {
   const lpn::SimulationSettings& s = loaded.settings;
   const double steps = static_cast<double>(s.number_of_cardiac_cycles) * (s.number_of_time_pts_per_cardiac_cycle - 1) + 1;
   const double rows = (s.output_all_cycles ? steps : s.number_of_time_pts_per_cardiac_cycle) / s.output_interval + 1;
   const double bytes = rows * loaded.model->num_variables() * (16.0 + 60.0);
-  const double memory = physical_memory_bytes();
-  if (memory > 0 && bytes > kMemoryShare * memory) {
+  const double memory = io::usable_memory_bytes();
+  if (memory > 0 && bytes > io::kMemoryShare * memory) {
     char msg[200];
-    std::snprintf(msg, sizeof msg, "the output of %.0f stored times would take about %.1f GiB, more than 3/4 of this "
-                  "machine's %.1f GiB", rows, bytes / (1 << 30), memory / (1 << 30));
+    std::snprintf(msg, sizeof msg, "the output of %.0f stored times would take about %.1f GiB, more than 3/4 of the "
+                  "%.1f GiB this process may use", rows, bytes / (1 << 30), memory / (1 << 30));
     throw io::InputError(file, s.output_all_cycles ? "simulation_parameters.output_all_cycles"
                                                    : "simulation_parameters.number_of_time_pts_per_cardiac_cycle", msg);
   }
@@ -152,6 +154,10 @@ int run_cli(int argc, char** argv) {
   } catch (const io::InputError& e) {
     std::cerr << "kessel: " << e.what() << "\n";
     return kExitBadInput;
+  } catch (const std::bad_alloc&) {
+    std::cerr << "kessel: out of memory: the run needs more than the " << io::usable_memory_bytes() / (1 << 30)
+              << " GiB this process may use (physical memory, ulimit -v, the job's limit)\n";
+    return kExitNumerical;
   } catch (const std::exception& e) {
     std::cerr << "kessel: internal error: " << e.what() << "\n";
     return kExitNumerical;
@@ -163,11 +169,6 @@ int run_cli(int argc, char** argv) {
 int serve_rank() {
   install_stop_handlers();
   return dist::serve(calibration_copy, stop_requested);
-}
-
-double physical_memory_bytes() {
-  const long pages = sysconf(_SC_PHYS_PAGES), page = sysconf(_SC_PAGE_SIZE);
-  return pages > 0 && page > 0 ? static_cast<double>(pages) * static_cast<double>(page) : 0.0;
 }
 
 }  // namespace kessel::app

@@ -23,9 +23,4 @@ inline constexpr int kMaxThreads = 4096;
 // naming the option.
 int parse_threads(const std::string& text);
 
-// The machine's physical memory in bytes (0 if unknown); a run whose estimated memory exceeds
-// kMemoryShare of it is refused before it allocates.
-double physical_memory_bytes();
-inline constexpr double kMemoryShare = 0.75;
-
 }  // namespace kessel::app

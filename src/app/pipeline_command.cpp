@@ -90,9 +90,8 @@ bool is_lock_file(const fs::path& entry) {
 }
 
 // Before the lock: a folder that exists must be a directory, and empty or kessel's (its manifest
-// or lock file). One pass over the entries: a run creates the lock file before anything else and
-// never removes it, so a concurrent first run is never seen as a foreign folder. Nothing is
-// written here.
+// or lock file). A run creates the lock file before anything else and never removes it, so a
+// concurrent first run is never taken for a foreign folder. Nothing is written here.
 void check_foreign(const fs::path& workdir) {
   std::error_code ec;
   if (!fs::exists(workdir, ec)) return;
@@ -103,6 +102,10 @@ void check_foreign(const fs::path& workdir) {
     empty = false;
     kessels = kessels || is_lock_file(entry.path()) || entry.path().filename() == kManifest;
   }
+  if (ec) throw io::InputError(workdir.string(), "", "cannot list --workdir: " + ec.message());
+  // The listing's order is the file system's: a lock file created after it began may be missed
+  // while a later entry is seen. The lock file is never removed, so ask for it once more.
+  kessels = kessels || fs::exists(workdir / kLockFile, ec);
   if (!kessels && !empty)
     throw io::InputError(workdir.string(), "", "--workdir is not empty and was not created by kessel pipeline; choose a new folder");
 }

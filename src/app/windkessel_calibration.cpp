@@ -6,7 +6,7 @@
 #include <map>
 #include <numbers>
 
-#include "app/cli.hpp"
+#include "io/memory_limit.hpp"
 #include "io/input_error.hpp"
 
 namespace kessel::app {
@@ -33,11 +33,11 @@ void WindkesselCalibration::check_memory() const {
   const double d = static_cast<double>(config_.parameters.size()), p = payload_size();
   const double particles = static_cast<double>(config_.runs) * config_.smc.particles;
   const double bytes = 8.0 * particles * (6.0 * d + 4.0 * p + handoff_size_ + 20.0);
-  const double memory = physical_memory_bytes();
-  if (memory > 0 && bytes > kMemoryShare * memory) {
+  const double memory = io::usable_memory_bytes();
+  if (memory > 0 && bytes > io::kMemoryShare * memory) {
     char msg[240];
     std::snprintf(msg, sizeof msg, "%.0f particles of %.0f parameter(s) would take about %.1f GiB, more than %.0f %% of "
-                  "this machine's %.1f GiB", particles, d, bytes / (1 << 30), 100 * kMemoryShare, memory / (1 << 30));
+                  "the %.1f GiB this process may use", particles, d, bytes / (1 << 30), 100 * io::kMemoryShare, memory / (1 << 30));
     throw io::InputError(config_.file, config_.source.contains("smc") && config_.source.at("smc").contains("particles_per_run")
                                            ? "smc.particles_per_run" : "smc.particles", msg);
   }

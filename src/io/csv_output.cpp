@@ -111,12 +111,13 @@ int write_all(int fd, const std::string& text) {
   return fsync(fd) != 0 ? errno : 0;
 }
 
-// A temporary name next to path, unique to this process.
-std::string temporary_name(const std::string& path) { return path + ".tmp-" + std::to_string(::getpid()); }
+// The temporary name next to path (one per output, so that a killed run's is reused).
+std::string temporary_name(const std::string& path) { return path + ".tmp"; }
 
 // The text written to an unnamed file in path's folder (O_TMPFILE) and then given its name: a
-// process killed while writing leaves nothing behind. false (nothing done) where the file system
-// or kernel has no O_TMPFILE or /proc; throws on a write error.
+// process killed while writing leaves nothing behind. false (nothing visible done) where the
+// file system or kernel cannot make or link such a file (no O_TMPFILE, no /proc, a FUSE file
+// system without links); throws on a write error.
 bool write_unnamed(const std::string& path, const std::string& text) {
   const std::filesystem::path parent = std::filesystem::path(path).parent_path();
   const int fd = open(parent.empty() ? "." : parent.c_str(), O_TMPFILE | O_WRONLY | O_CLOEXEC, 0644);
@@ -130,6 +131,10 @@ bool write_unnamed(const std::string& path, const std::string& text) {
   int error = 0;
   if (linkat(AT_FDCWD, self.c_str(), AT_FDCWD, path.c_str(), AT_SYMLINK_FOLLOW) != 0) {
     error = errno;
+    if (error != EEXIST && error != ENOSPC && error != EDQUOT && error != EACCES && error != EROFS) {
+      close(fd);
+      return false;  // links unsupported here: the named way
+    }
     if (error == EEXIST) {
       const std::string tmp = temporary_name(path);
       ::unlink(tmp.c_str());
@@ -140,8 +145,7 @@ bool write_unnamed(const std::string& path, const std::string& text) {
       }
     }
   }
-  close(fd);
-  if (error == ENOENT) return false;  // no /proc: write it the named way
+  if (close(fd) != 0 && error == 0) error = errno;
   if (error != 0) cannot_write(path, error);
   return true;
 }

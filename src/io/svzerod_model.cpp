@@ -12,6 +12,7 @@
 
 #include "io/input_error.hpp"
 #include "io/json_reader.hpp"
+#include "io/memory_limit.hpp"
 #include "lpn/registry.hpp"
 
 namespace kessel::io {
@@ -150,7 +151,7 @@ namespace {
 // is then reported where it occurs, not only by line and column.
 class PathTrackingSax {
  public:
-  explicit PathTrackingSax(json& root) : dom_(root, false) {}
+  explicit PathTrackingSax(json& root) : dom_(root, false), budget_(kMemoryShare * usable_memory_bytes()) {}
   bool null() { return value(dom_.null()); }
   bool boolean(bool v) { return value(dom_.boolean(v)); }
   bool number_integer(json::number_integer_t v) { return value(dom_.number_integer(v)); }
@@ -158,14 +159,15 @@ class PathTrackingSax {
   bool number_float(json::number_float_t v, const std::string& s) {
     return value(dom_.number_float(v, s));
   }
-  bool string(std::string& v) { return value(dom_.string(v)); }
+  bool string(std::string& v) { return costs(v.size()) && value(dom_.string(v)); }
   bool binary(json::binary_t& v) { return value(dom_.binary(v)); }
   bool start_object(std::size_t n) {
-    if (too_deep()) return false;
+    if (too_deep() || !costs(kObjectBytes)) return false;
     frames_.push_back({false, "", 0});
     return dom_.start_object(n);
   }
   bool key(std::string& k) {
+    if (!costs(kMemberBytes + k.size())) return false;
     frames_.back().key = k;
     return dom_.key(k);
   }
@@ -174,7 +176,7 @@ class PathTrackingSax {
     return value(dom_.end_object());
   }
   bool start_array(std::size_t n) {
-    if (too_deep()) return false;
+    if (too_deep() || !costs(kObjectBytes)) return false;
     frames_.push_back({true, "", 0});
     return dom_.start_array(n);
   }
@@ -208,9 +210,25 @@ class PathTrackingSax {
     problem_ = "arrays and objects nested deeper than " + std::to_string(kMaxJsonDepth) + " levels";
     return true;
   }
+  // The DOM's bytes, estimated as it grows (a value and its array slot: at worst 2 slots of a
+  // vector grown by doubling, 3 while it moves; an object's member node and key; a string's
+  // characters): past the budget the parse stops with
+  // the path reached, before an allocation can fail (which nlohmann's destructors cannot survive).
+  static constexpr double kValueBytes = 96, kObjectBytes = 128, kMemberBytes = 128;
+  bool costs(double bytes) {
+    used_ += bytes;
+    if (budget_ <= 0.0 || used_ <= budget_) return true;
+    path_ = current_path();
+    char msg[200];
+    std::snprintf(msg, sizeof msg, "the document would take more than %.2f GiB in memory, %.0f %% of the %.2f GiB this "
+                  "process may use", budget_ / (1 << 30), 100 * kMemoryShare, budget_ / kMemoryShare / (1 << 30));
+    problem_ = msg;
+    return false;
+  }
   // A value was completed: the next one in an array has the next index, an object member
   // is over until the next key.
   bool value(bool ok) {
+    if (!costs(kValueBytes)) return false;
     if (frames_.empty()) return ok;
     if (frames_.back().array) {
       ++frames_.back().index;
@@ -234,6 +252,7 @@ class PathTrackingSax {
     return p;
   }
   nlohmann::detail::json_sax_dom_parser<json> dom_;
+  double budget_, used_ = 0.0;
   std::vector<Frame> frames_;
   std::string path_, problem_;
 };

@@ -179,6 +179,7 @@ SimulationSummary simulate(const Model& model, const SimulationSettings& s, cons
 
   while (!caps_converged(buffer, caps.size(), n_pc, eps)) {
     if (summary.extra_cycles == kMaxExtraCycles) return fail(SolveStatus::kNoPeriodicState, time, false);
+    if (!observer.keep_going()) return fail(SolveStatus::kStopped, time, false);
     std::copy(buffer.begin() + static_cast<std::ptrdiff_t>((n_pc - 1) * caps.size()), buffer.end(),
               buffer.begin());
     for (int i = 1; i < n_pc; ++i) {
@@ -190,7 +191,6 @@ SimulationSummary simulate(const Model& model, const SimulationSettings& s, cons
     }
     ++summary.extra_cycles;
     ++summary.cycles;
-    if (!observer.keep_going()) return fail(SolveStatus::kStopped, time, false);
   }
   return summary;
 }

@@ -15,7 +15,7 @@
 
 #include "../support/cli.hpp"
 #include "app/calibration_problem.hpp"
-#include "app/cli.hpp"
+#include "io/memory_limit.hpp"
 #include "app/windkessel_calibration.hpp"
 #include "io/hash.hpp"
 #include "io/input_error.hpp"
@@ -570,12 +570,12 @@ TEST_CASE("calibration problem: the object form writes pinned bytes") {
 TEST_CASE("calibration problem: particles whose clouds outgrow the machine's memory are refused before anything is allocated") {
   // 4 runs of 2.5·10^8 particles of 2 parameters: at least 8 bytes × 10^9 × (2 + 3) of clouds
   // alone, 40 GB, beyond 3/4 of this machine's memory (checked below); 10^5 fit.
-  const double memory = app::physical_memory_bytes();
+  const double memory = io::usable_memory_bytes();
   REQUIRE(memory > 0);
   json cfg = config_for(case_file("pulsatileFlow_R_RCR.json"), {{"kind", "log_total_resistance"}}, {{"from_model", true}});
   cfg["smc"] = {{"particles_per_run", 250000000}, {"runs", 4}, {"threads", 1}};
   std::string message;
-  if (8.0 * 1e9 * 5 > app::kMemoryShare * memory) {
+  if (8.0 * 1e9 * 5 > io::kMemoryShare * memory) {
     CHECK(refusal(cfg, &message) == "smc.particles_per_run");
     CHECK(message.find("GiB") != std::string::npos);
   }

@@ -15,9 +15,18 @@
 
 namespace kessel::fuzz {
 
+// This process's own folder for its inputs (and the files they name).
+inline const std::filesystem::path& input_folder() {
+  static const std::filesystem::path dir = [] {
+    auto d = std::filesystem::temp_directory_path() / ("kessel_fuzz_" + std::to_string(::getpid()));
+    std::filesystem::create_directories(d);
+    return d;
+  }();
+  return dir;
+}
+
 inline std::string input_file(const std::uint8_t* data, std::size_t size, const char* extension) {
-  static const std::string path =
-      (std::filesystem::temp_directory_path() / ("kessel_fuzz_" + std::to_string(::getpid()) + extension)).string();
+  static const std::string path = (input_folder() / (std::string("input") + extension)).string();
   std::ofstream(path, std::ios::binary | std::ios::trunc).write(reinterpret_cast<const char*>(data),
                                                                 static_cast<std::streamsize>(size));
   return path;

@@ -3,6 +3,7 @@
 // atomic writer with the system's error and leaves the previous file intact.
 #include <doctest/doctest.h>
 
+#include <fcntl.h>
 #include <sys/mount.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -66,6 +67,12 @@ int killed_while_writing(const std::vector<std::string>& args, const fs::path& l
 TEST_CASE("outputs: simulate and optimize killed while writing leave the previous output or none, never a partial file") {
   const fs::path dir = scratch_dir() / "killed";
   fs::create_directories(dir);
+  if (const int probe = open(dir.c_str(), O_TMPFILE | O_WRONLY, 0644); probe < 0) {
+    MESSAGE("no O_TMPFILE on this file system: the writer falls back to a named temporary file");
+    return;
+  } else {
+    close(probe);
+  }
   const std::string model = kessel::test::case_file("pulsatileFlow_R_RCR.json").string();
   const std::string input = kessel::test::case_file("steadyFlow_calibration.json").string();
   const struct {

@@ -3,6 +3,7 @@
 // allocation or time step, as exit 2 naming the JSON path.
 #include <doctest/doctest.h>
 
+#include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -78,4 +79,38 @@ TEST_CASE("resource bounds: time steps, Newton iterations and the stored output"
   m = small_model();
   m["simulation_parameters"]["maximum_nonlinear_iterations"] = 1000;
   CHECK(simulate(m, "fine", err) == 0);
+}
+
+// A model file of 2·10^7 numbers (40 MB, under the 256 MiB cap) read by a kessel whose address
+// space is limited to 600 MB (`ulimit -v`): the DOM would need about 1 GB, so the parse stops
+// where its estimate passes 3/4 of what is left, with exit 2 naming the path reached — instead
+// of std::bad_alloc, which nlohmann's destructors turn into an abort. Without the limit the
+// same file is read. (The sanitizer tree reserves terabytes of shadow memory: not run there.)
+TEST_CASE("resource bounds: a JSON document larger than the memory left is refused while parsing, not aborted") {
+#if defined(__SANITIZE_ADDRESS__)
+  MESSAGE("address-space limits and AddressSanitizer do not mix: not exercised in this tree");
+#else
+  const fs::path dir = kessel::test::scratch_dir("json_memory");
+  std::string text = kessel::test::slurp(kessel::test::case_file("pulsatileFlow_R_RCR.json"));
+  text.resize(text.rfind('}'));
+  text += ", \"_padding\": [1";
+  for (int k = 1; k < 20000000; ++k) text += ",1";
+  text += "]}";
+  std::ofstream(dir / "big.json") << text;
+  const auto limited = [&](const std::string& tag, long bytes) {
+    const pid_t pid = kessel::test::start_kessel({"simulate", (dir / "big.json").string(), (dir / "out.csv").string()},
+                                                 dir / (tag + ".log"), [bytes] {
+                                                   const rlimit as{static_cast<rlim_t>(bytes), static_cast<rlim_t>(bytes)};
+                                                   if (bytes > 0) setrlimit(RLIMIT_AS, &as);
+                                                 });
+    return kessel::test::wait_exit(pid);
+  };
+  CHECK(limited("limited", 600L << 20) == 2);
+  const std::string log = kessel::test::slurp(dir / "limited.log");
+  INFO(log);
+  CHECK(log.find("big.json: _padding[") != std::string::npos);
+  CHECK(log.find("this process may use") != std::string::npos);
+  CHECK(limited("free", 0) == 0);
+  fs::remove_all(dir);
+#endif
 }

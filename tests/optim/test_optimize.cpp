@@ -217,7 +217,9 @@ TEST_CASE("optimize: calibrate, calibrate_stenosis_coefficient and nonnegative b
   int negative = 0;
   for (double s : test::vessel_values(ref, "stenosis_coefficient")) negative += s < 0.0;
   REQUIRE(negative > 0);
-  const app::OptimizeOutcome unbounded = optimize(input);
+  json free_input = input;
+  free_input["calibration_parameters"]["nonnegative"] = json::array();
+  const app::OptimizeOutcome unbounded = optimize(free_input);
   for (const char* control : {"gradient_ratio", "accept_reject"}) {
     CAPTURE(control);
     in = input;
