@@ -1,5 +1,6 @@
 #include "app/optimize_command.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -11,6 +12,7 @@
 #include "app/cli.hpp"
 #include "app/help.hpp"
 #include "app/lpn_least_squares.hpp"
+#include "io/memory_limit.hpp"
 #include "io/csv_output.hpp"
 #include "io/input_error.hpp"
 #include "io/svzerod_model.hpp"
@@ -423,6 +425,29 @@ void resample_with_spline(const Input& in, const Config& config, double period, 
   }
 }
 
+// The fit's memory for m observations, before anything of that size is allocated: y and ẏ of
+// every variable, and per fitted equation its residual (3 copies in the optimizer) and Jacobian
+// row (values twice, column indices). Refused at `path` above 3/4 of what the process may use.
+void check_memory(const Input& in, const Prepared& p, int m, const std::string& path) {
+  const lpn::Model& model = *p.loaded.model;
+  std::vector<int> free_of(model.num_elements(), 0);
+  for (const FreeParameter& f : p.free) ++free_of[f.element];
+  double equations = 0.0, entries = 0.0;
+  for (int i : p.elements) {
+    equations += model.element(i).num_equations();
+    entries += static_cast<double>(model.element(i).num_equations()) * free_of[i];
+  }
+  const double bytes = static_cast<double>(m) * (16.0 * model.num_variables() + 28.0 * equations + 20.0 * entries);
+  const double memory = io::usable_memory_bytes();
+  if (memory > 0 && bytes > io::kMemoryShare * memory) {
+    char msg[240];
+    std::snprintf(msg, sizeof msg, "%d samples of %d variables would take about %.1f GiB to fit, more than %.0f %% of the "
+                  "%.1f GiB this process may use", m, model.num_variables(), bytes / (1 << 30), 100 * io::kMemoryShare,
+                  memory / (1 << 30));
+    in.fail(path, msg);
+  }
+}
+
 // The samples of every variable the fitted equations use, and ẏ (given, or from a spline).
 void read_trajectories(const Input& in, const json& ys, const json* dys, Prepared& p) {
   const Config& config = p.config;
@@ -443,6 +468,10 @@ void read_trajectories(const Input& in, const json& ys, const json* dys, Prepare
       read_series(in, ys, "y", model.variable_names()[v], model.element(user[v]).name(), n_obs,
                   first_path, nullptr, 0);
   if (n_obs < 0) in.fail("", "the model has no vessel or junction to optimize");
+  if (dys)
+    check_memory(in, p, n_obs, first_path);
+  else
+    check_memory(in, p, std::max(n_obs, config.number_of_samples), "calibration_parameters.number_of_samples");
   data.n_vars = n_vars;
   const double period = loaded.settings.cardiac_period;
   std::vector<double> raw_y(static_cast<std::size_t>(n_obs) * n_vars, 0.0);

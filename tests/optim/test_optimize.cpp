@@ -9,6 +9,7 @@
 
 #include "app/optimize_command.hpp"
 #include "io/input_error.hpp"
+#include "io/memory_limit.hpp"
 #include "io/svzerod_model.hpp"
 #include "support.hpp"
 
@@ -283,4 +284,25 @@ TEST_CASE("optimize: R, C and L stay physical by default, and the written model 
   bool warned = false;
   for (const auto& w : free.warnings) warned = warned || w.find("R_poiseuille values are negative") != std::string::npos;
   CHECK(warned);
+}
+
+TEST_CASE("optimize: a fit that would outgrow the memory is refused before it allocates, naming number_of_samples") {
+  // 0080_0001 resampled at 10^6 points: y and ẏ of 860+ variables alone are 14 GB; with the
+  // residuals and Jacobian rows well beyond 3/4 of a machine with less than 40 GB.
+  if (io::usable_memory_bytes() > 40e9) {
+    MESSAGE("this machine could hold it: not exercised");
+    return;
+  }
+  json in = input_of("0080_0001");
+  in.erase("dy");
+  in["calibration_parameters"]["number_of_samples"] = 1000000;
+  try {
+    (void)app::optimize_document(in, "input.json");
+    FAIL("a 10^6-sample fit of 0080_0001 was accepted");
+  } catch (const io::InputError& e) {
+    CHECK(e.json_path() == "calibration_parameters.number_of_samples");
+    CHECK(std::string(e.what()).find("GiB") != std::string::npos);
+  }
+  in["calibration_parameters"]["number_of_samples"] = 1000;  // fits
+  CHECK_NOTHROW((void)app::check_optimization_input(in, "input.json"));
 }
