@@ -3,7 +3,8 @@
 # ASan and UBSan, then runs every target for SECONDS seconds (default 60) from the checked-in
 # corpus. Inputs that crash land in build-fuzz/crashes/; copy a fixed one into
 # tests/fuzz/corpus/<target>/ so that every CTest run replays it, named bad_* if the reader must
-# refuse it (the replay checks each file's outcome).
+# refuse it (the replay checks each file's outcome). Prints a table and one JSON line at the end;
+# exits 1 if any target crashed.
 #   scripts/fuzz.sh [SECONDS] [TARGET...]
 # targets: model checkpoint measurements calibrate_config pipeline_config optimizer_input results
 set -euo pipefail
@@ -15,11 +16,43 @@ targets=("$@")
 CC=clang CXX=clang++ cmake -S . -B build-fuzz -DCMAKE_BUILD_TYPE=RelWithDebInfo -DKESSEL_FUZZ=ON \
   -DKESSEL_MPI=OFF -DKESSEL_BUILD_BENCHMARKS=OFF >/dev/null
 cmake --build build-fuzz -j"${JOBS:-2}" $(printf -- '--target fuzz_%s ' "${targets[@]}")
-mkdir -p build-fuzz/crashes
-for t in "${targets[@]}"; do
+rm -rf build-fuzz/crashes build-fuzz/logs  # this run's
+mkdir -p build-fuzz/crashes build-fuzz/logs
+# FUZZ_PARALLEL targets at a time (default 1); each target's libFuzzer log in build-fuzz/logs/.
+fuzz_one() {
+  local t=$1
   mkdir -p "build-fuzz/corpus/$t"
   cp -n tests/fuzz/corpus/"$t"/* "build-fuzz/corpus/$t/" 2>/dev/null || true
   echo "fuzzing $t for $seconds s"
-  build-fuzz/tests/fuzz/fuzz_"$t" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=4096 \
-    -artifact_prefix=build-fuzz/crashes/"$t"- "build-fuzz/corpus/$t"
+  build-fuzz/tests/fuzz/fuzz_"$t" -max_total_time="$seconds" -timeout="${FUZZ_TIMEOUT:-10}" -rss_limit_mb=4096 \
+    -artifact_prefix=build-fuzz/crashes/"$t"- "build-fuzz/corpus/$t" > "build-fuzz/logs/$t.log" 2>&1
+}
+status=0
+pids=()
+for t in "${targets[@]}"; do
+  fuzz_one "$t" &
+  pids+=($!)
+  if [ ${#pids[@]} -ge "${FUZZ_PARALLEL:-1}" ]; then wait "${pids[0]}" || status=1; pids=("${pids[@]:1}"); fi
 done
+for p in "${pids[@]}"; do wait "$p" || status=1; done
+
+# The table, then one JSON object: runs, speed, corpus and crashes per target.
+printf '%-18s %8s %12s %9s %8s %8s\n' target seconds runs exec/s corpus crashes
+json="{\"seconds_per_target\": $seconds, \"targets\": {"
+sep=""
+for t in "${targets[@]}"; do
+  log=build-fuzz/logs/$t.log
+  runs=$(grep -oE 'Done [0-9]+ runs' "$log" | grep -oE '[0-9]+' || echo 0)
+  crashes=$(ls build-fuzz/crashes/ 2>/dev/null | grep -c "^$t-" || true)
+  corpus=$(ls "build-fuzz/corpus/$t" | wc -l)
+  rate=$(( runs / (seconds > 0 ? seconds : 1) ))
+  printf '%-18s %8s %12s %9s %8s %8s\n' "$t" "$seconds" "$runs" "$rate" "$corpus" "$crashes"
+  json+="$sep\"$t\": {\"runs\": $runs, \"exec_per_s\": $rate, \"corpus\": $corpus, \"crashes\": $crashes}"
+  sep=", "
+  if [ "$crashes" -gt 0 ] || ! grep -q 'Done [0-9]* runs' "$log"; then
+    status=1
+    tail -40 "$log" >&2
+  fi
+done
+echo "$json}}"
+exit $status

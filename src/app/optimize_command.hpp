@@ -28,6 +28,9 @@
 namespace kessel::app {
 
 inline constexpr const char* kOptimizationSummaryKey = "_kessel_optimization";
+// Names the defaults that decide an optimization's result beyond its calibration_parameters
+// (part of the pipeline's stage-3 identity: a change of them redoes the stage).
+inline constexpr const char* kOptimizerDefaults = "nonnegative: the registry's nonnegative parameters";
 
 // The keys of calibration_parameters (the one list; keys starting with '_' are ignored).
 inline const std::set<std::string> kCalibrationParameterKeys = {

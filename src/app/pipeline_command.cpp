@@ -379,7 +379,7 @@ int optimization_stage(const Context& c, Log& console) {
   const std::string results_bytes = io::read_file_bytes(results_file);
   const std::string geometric_bytes = io::read_file_bytes(c.cfg.model_path);
   const std::string identity =
-      identity_of({c.cfg.optimization.dump(), map_bytes, results_bytes, geometric_bytes, c.cfg.hf_mode});
+      identity_of({c.cfg.optimization.dump(), kOptimizerDefaults, map_bytes, results_bytes, geometric_bytes, c.cfg.hf_mode});
   if (stage_done(dir, identity, {"optimized_model.json", "optimized_model_at_map.json", "errors.json"})) {
     console.print("[3-optimization] unchanged, skipped\n");
     return kExitOk;
