@@ -569,7 +569,7 @@ TEST_CASE("calibration problem: the object form writes pinned bytes") {
 
 TEST_CASE("calibration problem: particles whose clouds outgrow the machine's memory are refused before anything is allocated") {
   // 4 runs of 2.5·10^8 particles of 2 parameters: at least 8 bytes × 10^9 × (2 + 3) of clouds
-  // alone, 40 GB, beyond 3/4 of this machine's memory (checked below); 10^5 fit.
+  // alone, 40 GB, beyond 3/4 of the memory this process may use (checked below); 10^5 fit.
   const double memory = io::usable_memory_bytes();
   REQUIRE(memory > 0);
   json cfg = config_for(case_file("pulsatileFlow_R_RCR.json"), {{"kind", "log_total_resistance"}}, {{"from_model", true}});
