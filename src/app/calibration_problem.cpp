@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <map>
 
+#include "io/csv_output.hpp"
 #include "io/json_reader.hpp"
 #include "io/measurements.hpp"
 #include "lpn/registry.hpp"
@@ -740,6 +741,11 @@ CalibrationProblem read_calibration_problem(const json& cfg, const std::string& 
   if (cfg.contains("output")) c.output = r.string(cfg.at("output"), "output");
   c.output_written = c.output;
   c.output = resolve_path(file, c.output);
+  try {
+    (void)io::output_file(c.output);
+  } catch (const io::InputError& e) {
+    r.fail("output", c.output + ": " + e.problem());
+  }
   return problem;
 }
 

@@ -340,6 +340,34 @@ std::string mean_model_path(const std::string& output) { return stem_of(output) 
 
 namespace {
 
+// No output may be one of the run's inputs (the config, the model, the data model or file) or
+// another output: refused before anything is written, naming the key.
+void check_outputs_apart(const CalibrationConfig& cfg, const std::string& checkpoint) {
+  const auto same = [](const std::string& a, const std::string& b) {
+    std::error_code ec;
+    return !a.empty() && !b.empty() && std::filesystem::weakly_canonical(a, ec) == std::filesystem::weakly_canonical(b, ec);
+  };
+  const std::string data = cfg.data_file_written.empty() ? "" : resolve_path(cfg.file, cfg.data_file_written);
+  const std::pair<std::string, std::string> inputs[] = {
+      {"the config", cfg.file}, {"model", cfg.model_path}, {"observations.from_model", cfg.data_model_path},
+      {"observations.data", data}};
+  const std::pair<std::string, std::string> outputs[] = {
+      {"output", cfg.output}, {"output's MAP model", map_model_path(cfg.output)},
+      {"output's posterior-mean model", mean_model_path(cfg.output)}, {"--checkpoint", checkpoint}};
+  for (std::size_t o = 0; o < std::size(outputs); ++o) {
+    const bool option = o + 1 == std::size(outputs);  // --checkpoint: named by the command line
+    for (const auto& [name, path] : inputs)
+      if (same(outputs[o].second, path))
+        throw io::InputError(option ? checkpoint : cfg.file, option ? "" : "output",
+                             (option ? "--checkpoint" : "the " + outputs[o].first + " " + outputs[o].second) + " is " + name +
+                                 ": an output must not overwrite an input");
+    for (std::size_t q = 0; q < o; ++q)
+      if (same(outputs[o].second, outputs[q].second))
+        throw io::InputError(cfg.file, "output", "the " + outputs[o].first + " and the " + outputs[q].first +
+                                                     " are one file, " + outputs[o].second);
+  }
+}
+
 smc::RunsCallbacks runs_callbacks(const CalibrationConfig& cfg, const CalibrationRunOptions& options, Log& log,
                                   std::chrono::steady_clock::time_point t0) {
   smc::RunsCallbacks callbacks;
@@ -435,6 +463,7 @@ CalibrationRunResult run_calibration(const WindkesselCalibration& problem,
   log.print("kessel calibrate: %s, %d parameter(s), %zu observable(s), SNR %g, %d run(s) × %d particles, %s\n",
             cfg.model_path.c_str(), problem.dimension(), cfg.values.size(), cfg.snr, cfg.runs, cfg.smc.particles,
             placement(threads).c_str());
+  check_outputs_apart(cfg, options.checkpoint);
   io::check_writable(cfg.output);  // before hours of sampling, not after
   if (!options.checkpoint.empty()) io::check_writable(options.checkpoint);
   std::vector<smc::SmcState> start = initial_states(options, cfg, log);

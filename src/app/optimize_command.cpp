@@ -115,8 +115,10 @@ Config read_config(const Input& in, const json& cp, const std::string& base) {
       c.calibrate_stenosis = in.boolean(v, path);
     else if (key == "set_capacitance_to_zero")
       c.capacitance_zero = in.boolean(v, path);
-    else if (key == "calibrate")
+    else if (key == "calibrate") {
       c.calibrate = in.names(v, path);
+      if (c.calibrate.empty()) in.fail(path, "an empty list fits nothing (leave 'calibrate' out to fit every parameter)");
+    }
     else if (key == "step_control")
       c.lm.step_control = in.choice(v, path, {"gradient_ratio", "accept_reject"}) == "accept_reject"
                               ? optim::StepControl::kAcceptReject

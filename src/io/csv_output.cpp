@@ -152,7 +152,8 @@ bool write_unnamed(const std::string& path, const std::string& text) {
 
 }  // namespace
 
-void write_file_atomically(const std::string& path, const std::string& text) {
+void write_file_atomically(const std::string& given, const std::string& text) {
+  const std::string path = output_file(given);
   if (write_unnamed(path, text)) return;
   // Written and fsync'ed before the rename, so that after a crash the file is the old or the new
   // version, never a truncated one.
@@ -168,7 +169,21 @@ void write_file_atomically(const std::string& path, const std::string& text) {
   }
 }
 
-void check_writable(const std::string& path) {
+std::string output_file(const std::string& path) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  if (path.empty() || path.back() == '/' || fs::is_directory(path, ec))
+    throw InputError(path, "", "names a folder, not a file");
+  const std::string target = fs::is_symlink(path, ec) ? fs::weakly_canonical(path, ec).string() : path;
+  const fs::file_status st = fs::status(target, ec);
+  if (fs::exists(st) && !fs::is_regular_file(st))
+    throw InputError(path, "", "exists and is not a regular file (a device, FIFO or socket): kessel writes its "
+                               "outputs as files, replacing the previous one");
+  return target;
+}
+
+void check_writable(const std::string& given) {
+  const std::string path = output_file(given);
   const std::string probe = path + ".probe-" + std::to_string(::getpid());
   const int fd = open(probe.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
   if (fd < 0) throw InputError(path, "", std::string("cannot create files here: ") + std::strerror(errno));

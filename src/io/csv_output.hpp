@@ -30,6 +30,10 @@ std::string format_csv(const LoadedModel& model, const StateRecorder& states);
 // Writes text atomically (temporary file + rename); throws InputError with the system's error if
 // it cannot (the previous file, if any, is then left as it was).
 void write_file_atomically(const std::string& path, const std::string& text);
+// The file an output path names, checked: a symlink's target; refused (InputError naming path)
+// if it names a folder ("", "dir/", an existing folder) or an existing device, FIFO or socket,
+// which the atomic writers would otherwise replace.
+std::string output_file(const std::string& path);
 // Checks, before a long run, that a file can be created next to path (where the atomic writers
 // put their temporary files): creates and removes a probe file; throws InputError naming path
 // and the system's error (a missing or read-only folder, a path through a file, ...) if not.

@@ -1,5 +1,7 @@
 #include "io/netcdf_h5.hpp"
 
+#include "io/csv_output.hpp"
+
 #include <fcntl.h>
 #include <hdf5.h>
 #include <hdf5_hl.h>
@@ -438,7 +440,8 @@ void sync_to_disk(const std::string& path) {
 
 }  // namespace
 
-void write_netcdf_atomically(const std::string& path, const std::function<void(Group&)>& fill) {
+void write_netcdf_atomically(const std::string& given, const std::function<void(Group&)>& fill) {
+  const std::string path = output_file(given);
   const std::lock_guard lock(hdf5_mutex());
   const std::string tmp = path + ".tmp";
   std::optional<File> file;

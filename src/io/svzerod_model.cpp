@@ -452,6 +452,15 @@ const json& array_field(const Reader& r, const json& doc, const char* key, bool 
   return doc.at(key);
 }
 
+// The simulation parameters kessel reads (the one list), and the peer's descriptive ones it
+// ignores without a word; any other key is ignored with a warning (a typo must not pass silently).
+const std::set<std::string> kSimulationParameterKeys = {
+    "coupled_simulation", "number_of_cardiac_cycles", "number_of_time_pts_per_cardiac_cycle",
+    "absolute_tolerance", "maximum_nonlinear_iterations", "steady_initial", "rho_infty",
+    "output_variable_based", "output_mean_only", "output_derivative", "output_all_cycles",
+    "output_interval", "use_cycle_to_cycle_error", "sim_cycle_to_cycle_percent_error", "cardiac_period"};
+const std::set<std::string> kIgnoredSimulationParameterKeys = {"model_name", "density", "viscosity"};
+
 void read_simulation_parameters(const Reader& r, const json& doc, LoadedModel& out) {
   const json& sp = r.object(doc, "", "simulation_parameters");
   const std::string path = "simulation_parameters";
@@ -472,7 +481,10 @@ void read_simulation_parameters(const Reader& r, const json& doc, LoadedModel& o
     return sp.contains(key) ? r.number(sp.at(key), path + "." + key) : fallback;
   };
   s.absolute_tolerance = num("absolute_tolerance", 1e-8);
-  if (s.absolute_tolerance <= 0.0) r.fail(path + ".absolute_tolerance", "must be > 0");
+  // Newton's test on the residual, whose entries are pressures (~1e5) and flows (~1e2): above 1e-3
+  // a first guess passes without an iteration.
+  if (s.absolute_tolerance <= 0.0 || s.absolute_tolerance > 1e-3)
+    r.fail(path + ".absolute_tolerance", "must be > 0 and at most 1e-3 (got " + format_number(s.absolute_tolerance) + ")");
   s.maximum_nonlinear_iterations =
       sp.contains("maximum_nonlinear_iterations")
           ? r.integer(sp.at("maximum_nonlinear_iterations"), path + ".maximum_nonlinear_iterations", 1)
@@ -495,6 +507,9 @@ void read_simulation_parameters(const Reader& r, const json& doc, LoadedModel& o
   if (s.use_cycle_to_cycle_error && !(s.sim_cycle_to_cycle_percent_error > 0.0))
     r.fail(path + ".sim_cycle_to_cycle_percent_error", "must be > 0");
   s.cardiac_period = num("cardiac_period", -1.0);
+  for (const auto& [key, value] : sp.items())
+    if (!kSimulationParameterKeys.count(key) && !kIgnoredSimulationParameterKeys.count(key))
+      out.warnings.push_back(r.file() + ": " + path + "." + key + ": not a simulation parameter kessel knows; ignored");
 }
 
 

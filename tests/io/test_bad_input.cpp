@@ -196,6 +196,19 @@ json with_second_junction(json j1_inlets, json j1_outlets) {
 
 }  // namespace
 
+TEST_CASE("bad input: an unknown simulation parameter is a warning naming it, the peer's descriptive ones are not") {
+  json doc = good_model();
+  doc["simulation_parameters"]["output_all_cycle"] = true;  // a typo of output_all_cycles
+  doc["simulation_parameters"]["model_name"] = "test";
+  doc["simulation_parameters"]["density"] = 1.06;
+  const io::LoadedModel m = io::load_model(doc, "model.json");
+  REQUIRE(m.warnings.size() == 1);
+  CHECK(contains(m.warnings[0], "model.json: simulation_parameters.output_all_cycle: not a simulation parameter"));
+  const CliResult r = run_cli(doc.dump(), "typo");
+  CHECK(r.exit_code == app::kExitOk);
+  CHECK(contains(r.err, "output_all_cycle"));
+}
+
 TEST_CASE("bad input: the base models are valid (so each refusal below is due to its edit)") {
   for (const json& doc : {good_model(), good_bvj_model()}) {
     const io::LoadedModel m = io::load_model(doc, "model.json");
@@ -737,6 +750,8 @@ TEST_CASE("bad input: invalid simulation parameters") {
   check_refused(sim("rho_infty", 1.5), "rho", "simulation_parameters.rho_infty", {"[0, 1]"});
   check_refused(sim("absolute_tolerance", 0.0), "tol", "simulation_parameters.absolute_tolerance",
                 {"> 0"});
+  check_refused(sim("absolute_tolerance", 1e308), "huge_tol", "simulation_parameters.absolute_tolerance",
+                {"at most 1e-3"});
   check_refused(sim("steady_initial", "yes"), "steady", "simulation_parameters.steady_initial",
                 {"true or false"});
   check_refused(sim("cardiac_period", -2.0), "neg_period", "simulation_parameters.cardiac_period",

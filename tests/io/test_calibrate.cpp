@@ -306,11 +306,18 @@ TEST_CASE("calibrate --checkpoint: a damaged checkpoint is set aside with a warn
   CHECK(err.find("moved to " + ckpt.string() + ".corrupt") != std::string::npos);
   CHECK(fs::exists(ckpt.string() + ".corrupt"));
   CHECK(fs::exists(dir / "posterior.h5"));
-  // A file that is not a checkpoint at all (here the config itself) is refused, never renamed.
+  // A file that is not a checkpoint at all is refused, never renamed; the config itself is
+  // refused as an input.
   fs::remove(dir / "posterior.h5");
+  const fs::path notes = dir / "notes.txt";
+  std::ofstream(notes) << "not a checkpoint";
+  CHECK(run(config, "--checkpoint " + notes.string(), &err) == 2);
+  CHECK(err.find("is not a kessel SMC checkpoint: refusing to overwrite it") != std::string::npos);
+  CHECK(slurp(notes) == "not a checkpoint");
+  CHECK_FALSE(fs::exists(notes.string() + ".corrupt"));
   const std::string before = slurp(config);
   CHECK(run(config, "--checkpoint " + config.string(), &err) == 2);
-  CHECK(err.find("is not a kessel SMC checkpoint: refusing to overwrite it") != std::string::npos);
+  CHECK(err.find("is the config: an output must not overwrite an input") != std::string::npos);
   CHECK(slurp(config) == before);
   CHECK_FALSE(fs::exists(config.string() + ".corrupt"));
   CHECK_FALSE(fs::exists(dir / "posterior.h5"));

@@ -5,6 +5,7 @@
 
 #include <fcntl.h>
 #include <sys/mount.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -181,4 +182,52 @@ TEST_CASE("outputs: a full disk keeps the previous file and names the error") {
   CHECK(entries(dir) == std::vector<std::string>{"state.ckpt"});  // no temporary file left
   umount(dir.c_str());
   fs::remove_all(dir.parent_path());
+}
+
+// The atomic writers replace what is at the path: a device or FIFO there is refused before the
+// run (never turned into a regular file), a symlink is written through, a folder is refused.
+TEST_CASE("outputs: a FIFO or folder as the output is refused, a symlink is written through") {
+  const fs::path dir = scratch_dir() / "kinds";
+  fs::create_directories(dir);
+  const std::string model = kessel::test::case_file("steadyFlow_R_R.json").string();
+  REQUIRE(mkfifo((dir / "fifo").c_str(), 0644) == 0);
+  auto r = kessel::test::run_kessel("simulate " + model + " " + (dir / "fifo").string(), dir.parent_path() / "fifo");
+  CHECK(r.exit_code == 2);
+  CHECK(r.err.find("fifo: exists and is not a regular file") != std::string::npos);
+  CHECK(fs::is_fifo(dir / "fifo"));
+  r = kessel::test::run_kessel("simulate " + model + " " + dir.string() + "/", dir.parent_path() / "folder");
+  CHECK(r.exit_code == 2);
+  CHECK(r.err.find("names a folder, not a file") != std::string::npos);
+  std::ofstream(dir / "target.csv") << "old";
+  fs::create_symlink(dir / "target.csv", dir / "link.csv");
+  r = kessel::test::run_kessel("simulate " + model + " " + (dir / "link.csv").string(), dir.parent_path() / "link");
+  CHECK(r.exit_code == 0);
+  CHECK(fs::is_symlink(dir / "link.csv"));
+  CHECK(slurp(dir / "target.csv").rfind("name,time", 0) == 0);  // the CSV's header, through the link
+  fs::remove_all(dir);
+}
+
+// calibrate refuses, before sampling, an output that is one of its inputs (here the model, and
+// the model under the name of the output's MAP model) or an output of no file name.
+TEST_CASE("outputs: calibrate refuses outputs that would overwrite its model, naming output") {
+  const fs::path dir = scratch_dir() / "own_inputs";
+  fs::create_directories(dir);
+  fs::copy_file(kessel::test::case_file("pulsatileFlow_R_RCR.json"), dir / "m.json");
+  const std::string model_bytes = slurp(dir / "m.json");
+  for (const char* output : {"m.json", "m.h5", "", "."}) {
+    INFO(output);
+    // m.h5's MAP model is m_map.json; here the model is named so.
+    if (std::string(output) == "m.h5") fs::copy_file(dir / "m.json", dir / "m_map.json", fs::copy_options::overwrite_existing);
+    const json cfg = {{"model", std::string(output) == "m.h5" ? "m_map.json" : "m.json"},
+                      {"observations", {{"from_model", true}, {"snr", 100}}},
+                      {"smc", {{"particles", 100}, {"seed", 7}}},
+                      {"output", output}};
+    std::ofstream(dir / "c.json") << cfg.dump();
+    const auto r = kessel::test::run_kessel("calibrate " + (dir / "c.json").string(), dir.parent_path() / "own");
+    CHECK(r.exit_code == 2);
+    CHECK(r.err.find("c.json: output: ") != std::string::npos);
+    CHECK(r.out.find("stage") == std::string::npos);
+    CHECK(slurp(dir / "m.json") == model_bytes);
+  }
+  fs::remove_all(dir);
 }

@@ -415,10 +415,10 @@ TEST_CASE("posterior file: an unwritable path is a clear error and leaves no fil
     CHECK_FALSE(fs::exists(dir / "missing"));
   }
 
-  SUBCASE("the path is a directory: the rename fails and the temporary file is removed") {
+  SUBCASE("the path is a directory: refused before anything is written") {
     const std::string file = dir / "taken";
     fs::create_directories(dir / "taken/inside");
-    CHECK_THROWS_WITH_AS(io::write_posterior_file(file, data), doctest::Contains("cannot move"),
+    CHECK_THROWS_WITH_AS(io::write_posterior_file(file, data), doctest::Contains("names a folder, not a file"),
                          io::InputError);
     CHECK_FALSE(fs::exists(file + ".tmp"));
     CHECK(fs::is_directory(dir / "taken/inside"));

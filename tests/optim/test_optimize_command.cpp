@@ -153,6 +153,9 @@ TEST_CASE("optimize command: bad calibration_parameters name the field") {
   doc["calibration_parameters"]["tolerance_gradient"] = -1.0;
   CHECK(contains(bad("negative_tol", doc.dump()), "calibration_parameters.tolerance_gradient"));
   doc = steady();
+  doc["calibration_parameters"]["calibrate"] = json::array();
+  CHECK(contains(bad("calibrate_nothing", doc.dump()), "calibration_parameters.calibrate: an empty list fits nothing"));
+  doc = steady();
   doc["calibration_parameters"]["nonnegative"] = {"Q"};
   CHECK(contains(bad("bound_name", doc.dump()), "calibration_parameters.nonnegative[0]"));
   doc = steady();
