@@ -567,6 +567,9 @@ void read_observations(const Reader& r, const json& obs, CalibrationProblem& pro
 
 // ---- smc ----
 
+// smc.mcmc_steps, when fixed: moves per particle per stage (the adaptive rule stops far below).
+constexpr int kMaxMcmcSteps = 10000;
+
 // A coarse-grid step factor (smc.coarse_grid): "auto" or true, false/0 (off) or k ≥ 2, the
 // coarse grid keeping ≥ 10 steps. Auto: k = min(16, steps per cycle / 50), off below 2.
 int read_grid_factor(const Reader& r, const json& sm, const std::string& key, int steps) {
@@ -652,6 +655,8 @@ void read_sampler_options(const Reader& r, const json& sm, smc::SmcOptions& o) {
       o.mcmc_steps = 0;
     else
       o.mcmc_steps = r.integer(m, "smc.mcmc_steps", 1);
+    if (o.mcmc_steps > kMaxMcmcSteps)
+      r.fail("smc.mcmc_steps", "must be at most " + std::to_string(kMaxMcmcSteps) + " moves per stage");
   }
   if (sm.contains("waste_free")) {
     o.waste_free = r.integer(sm.at("waste_free"), "smc.waste_free", 0);

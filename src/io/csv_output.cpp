@@ -169,6 +169,14 @@ void write_file_atomically(const std::string& given, const std::string& text) {
   }
 }
 
+void check_input_file(const std::string& path) {
+  std::error_code ec;
+  const std::filesystem::file_status st = std::filesystem::status(path, ec);
+  if (std::filesystem::is_directory(st)) throw InputError(path, "", "is a folder, not a file");
+  if (std::filesystem::exists(st) && !std::filesystem::is_regular_file(st))
+    throw InputError(path, "", "is not a regular file (a device, FIFO or socket)");
+}
+
 std::string output_file(const std::string& path) {
   namespace fs = std::filesystem;
   std::error_code ec;

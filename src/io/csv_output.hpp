@@ -30,6 +30,10 @@ std::string format_csv(const LoadedModel& model, const StateRecorder& states);
 // Writes text atomically (temporary file + rename); throws InputError with the system's error if
 // it cannot (the previous file, if any, is then left as it was).
 void write_file_atomically(const std::string& path, const std::string& text);
+// Refuses (InputError naming path) an existing input that is not a regular file: a folder, a
+// device, a FIFO or a socket (reading one could block, or never end). A missing one passes: its
+// reader names the error.
+void check_input_file(const std::string& path);
 // The file an output path names, checked: a symlink's target; refused (InputError naming path)
 // if it names a folder ("", "dir/", an existing folder) or an existing device, FIFO or socket,
 // which the atomic writers would otherwise replace.

@@ -4,6 +4,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "io/csv_output.hpp"
 #include "io/input_error.hpp"
 
 namespace kessel::io {
@@ -15,6 +16,7 @@ std::string hex(std::uint64_t h) {
 }
 
 std::string read_file_bytes(const std::string& path) {
+  check_input_file(path);
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(path, "", "cannot read file");
   std::ostringstream bytes;

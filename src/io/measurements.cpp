@@ -5,6 +5,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "io/csv_output.hpp"
 #include "io/input_error.hpp"
 
 namespace kessel::io {
@@ -57,6 +58,7 @@ MeasurementRow parse_row(const std::vector<std::string>& cells, int line, const 
 }  // namespace
 
 std::vector<MeasurementRow> read_measurements(const std::string& path) {
+  check_input_file(path);
   std::ifstream in(path);
   if (!in) throw InputError(path, "", "cannot open the measurements file");
   std::string line;

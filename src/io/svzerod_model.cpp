@@ -10,6 +10,7 @@
 #include <set>
 #include <sstream>
 
+#include "io/csv_output.hpp"
 #include "io/input_error.hpp"
 #include "io/json_reader.hpp"
 #include "io/memory_limit.hpp"
@@ -274,6 +275,7 @@ json parse_json_text(const std::string& text, const std::string& name) {
 }
 
 json read_json_file(const std::string& path) {
+  check_input_file(path);
   std::error_code ec;
   const std::uintmax_t bytes = std::filesystem::file_size(path, ec);
   if (!ec && bytes > kMaxJsonBytes)

@@ -584,3 +584,11 @@ TEST_CASE("calibration problem: particles whose clouds outgrow the machine's mem
   cfg["smc"] = {{"particles", 100000}, {"threads", 1}};
   CHECK(refusal(cfg) == "accepted");
 }
+
+TEST_CASE("calibration problem: a fixed number of MCMC moves beyond 10^4 per stage is refused") {
+  json cfg = config_for(case_file("pulsatileFlow_R_RCR.json"), {{"kind", "log_total_resistance"}}, {{"from_model", true}});
+  cfg["smc"]["mcmc_steps"] = 1e9;
+  CHECK(refusal(cfg) == "smc.mcmc_steps");
+  cfg["smc"]["mcmc_steps"] = 10000;
+  CHECK(refusal(cfg) == "accepted");
+}

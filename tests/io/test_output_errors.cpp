@@ -21,6 +21,7 @@
 
 #include "../support/cli.hpp"
 #include "io/csv_output.hpp"
+#include "io/hash.hpp"
 #include "io/input_error.hpp"
 
 namespace {
@@ -229,5 +230,21 @@ TEST_CASE("outputs: calibrate refuses outputs that would overwrite its model, na
     CHECK(r.out.find("stage") == std::string::npos);
     CHECK(slurp(dir / "m.json") == model_bytes);
   }
+  fs::remove_all(dir);
+}
+
+// An input that is a FIFO would block the reader forever, a device such as /dev/zero would never
+// end: every reader refuses anything but a regular file, naming it.
+TEST_CASE("inputs: a FIFO or a device as an input file is refused, not read") {
+  const fs::path dir = scratch_dir() / "inputs";
+  fs::create_directories(dir);
+  REQUIRE(mkfifo((dir / "model.json").c_str(), 0644) == 0);
+  for (const std::string& input : {(dir / "model.json").string(), std::string("/dev/zero")}) {
+    INFO(input);
+    const auto r = kessel::test::run_kessel("simulate " + input + " " + (dir / "out.csv").string(), dir.parent_path() / "fifo_in");
+    CHECK(r.exit_code == 2);
+    CHECK(r.err.find(input + ": is not a regular file") != std::string::npos);
+  }
+  CHECK_THROWS_AS(kessel::io::read_file_bytes("/dev/zero"), kessel::io::InputError);
   fs::remove_all(dir);
 }
