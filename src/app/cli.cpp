@@ -89,14 +89,10 @@ void check_output_fits(const io::LoadedModel& loaded, const std::string& file) {
   const double steps = static_cast<double>(s.number_of_cardiac_cycles) * (s.number_of_time_pts_per_cardiac_cycle - 1) + 1;
   const double rows = (s.output_all_cycles ? steps : s.number_of_time_pts_per_cardiac_cycle) / s.output_interval + 1;
   const double bytes = rows * loaded.model->num_variables() * (16.0 + 60.0);
-  const double memory = io::usable_memory_bytes();
-  if (memory > 0 && bytes > io::kMemoryShare * memory) {
-    char msg[200];
-    std::snprintf(msg, sizeof msg, "the output of %.0f stored times would take about %.1f GiB, more than 3/4 of the "
-                  "%.1f GiB this process may use", rows, bytes / (1 << 30), memory / (1 << 30));
-    throw io::InputError(file, s.output_all_cycles ? "simulation_parameters.output_all_cycles"
-                                                   : "simulation_parameters.number_of_time_pts_per_cardiac_cycle", msg);
-  }
+  char what[80];
+  std::snprintf(what, sizeof what, "the output of %.0f stored times", rows);
+  io::require_memory(bytes, file, s.output_all_cycles ? "simulation_parameters.output_all_cycles"
+                                                     : "simulation_parameters.number_of_time_pts_per_cardiac_cycle", what);
 }
 
 int simulate_command(int argc, char** argv) {

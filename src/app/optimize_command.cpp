@@ -440,14 +440,8 @@ void check_memory(const Input& in, const Prepared& p, int m, const std::string& 
     entries += static_cast<double>(model.element(i).num_equations()) * free_of[i];
   }
   const double bytes = static_cast<double>(m) * (16.0 * model.num_variables() + 28.0 * equations + 20.0 * entries);
-  const double memory = io::usable_memory_bytes();
-  if (memory > 0 && bytes > io::kMemoryShare * memory) {
-    char msg[240];
-    std::snprintf(msg, sizeof msg, "%d samples of %d variables would take about %.1f GiB to fit, more than %.0f %% of the "
-                  "%.1f GiB this process may use", m, model.num_variables(), bytes / (1 << 30), 100 * io::kMemoryShare,
-                  memory / (1 << 30));
-    in.fail(path, msg);
-  }
+  io::require_memory(bytes, in.file(), path,
+                     "fitting " + std::to_string(m) + " samples of " + std::to_string(model.num_variables()) + " variables");
 }
 
 // The samples of every variable the fitted equations use, and ẏ (given, or from a spline).

@@ -33,14 +33,10 @@ void WindkesselCalibration::check_memory() const {
   const double d = static_cast<double>(config_.parameters.size()), p = payload_size();
   const double particles = static_cast<double>(config_.runs) * config_.smc.particles;
   const double bytes = 8.0 * particles * (6.0 * d + 4.0 * p + handoff_size_ + 20.0);
-  const double memory = io::usable_memory_bytes();
-  if (memory > 0 && bytes > io::kMemoryShare * memory) {
-    char msg[240];
-    std::snprintf(msg, sizeof msg, "%.0f particles of %.0f parameter(s) would take about %.1f GiB, more than %.0f %% of "
-                  "the %.1f GiB this process may use", particles, d, bytes / (1 << 30), 100 * io::kMemoryShare, memory / (1 << 30));
-    throw io::InputError(config_.file, config_.source.contains("smc") && config_.source.at("smc").contains("particles_per_run")
-                                           ? "smc.particles_per_run" : "smc.particles", msg);
-  }
+  const bool per_run = config_.source.contains("smc") && config_.source.at("smc").contains("particles_per_run");
+  char what[80];
+  std::snprintf(what, sizeof what, "%.0f particles of %.0f parameter(s)", particles, d);
+  io::require_memory(bytes, config_.file, per_run ? "smc.particles_per_run" : "smc.particles", what);
 }
 
 // Synthetic data: the observables at the model file's own values, or those of a data model.

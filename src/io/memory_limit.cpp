@@ -1,9 +1,12 @@
 #include "io/memory_limit.hpp"
 
+#include "io/input_error.hpp"
+
 #include <sys/resource.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <cstdio>
 #include <fstream>
 #include <string>
 
@@ -62,6 +65,15 @@ double usable_memory_bytes() {
     bytes = std::min(bytes, std::max(static_cast<double>(as.rlim_cur) - mapped_bytes(), 1.0));
   if (const double cg = cgroup_limit(); cg > 0.0) bytes = std::min(bytes, cg);
   return bytes;
+}
+
+void require_memory(double bytes, const std::string& file, const std::string& path, const std::string& what) {
+  const double memory = usable_memory_bytes();
+  if (memory <= 0.0 || bytes <= kMemoryShare * memory) return;
+  char msg[160];
+  std::snprintf(msg, sizeof msg, " would take about %.1f GiB, more than %.0f %% of the %.1f GiB this process may use",
+                bytes / (1 << 30), 100 * kMemoryShare, memory / (1 << 30));
+  throw InputError(file, path, what + msg);
 }
 
 }  // namespace kessel::io

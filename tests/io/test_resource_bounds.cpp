@@ -74,7 +74,7 @@ TEST_CASE("resource bounds: time steps, Newton iterations and the stored output"
   m["simulation_parameters"]["output_all_cycles"] = true;
   CHECK(simulate(m, "output", err) == 2);
   CHECK(err.find("simulation_parameters.output_all_cycles: the output of") != std::string::npos);
-  CHECK(err.find("GiB, more than 3/4 of the ") != std::string::npos);
+  CHECK(err.find("GiB, more than 75 % of the ") != std::string::npos);
   CHECK(err.find("GiB this process may use") != std::string::npos);
   // Within the bounds the same model runs.
   m = small_model();
