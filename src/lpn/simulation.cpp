@@ -165,14 +165,17 @@ SimulationSummary simulate(const Model& model, const SimulationSettings& s, cons
   if (cap_rule && first_kept == 0) keep(0);
 
   double time = 0.0;
-  for (int i = 1; i < n_steps; ++i) {
+  // The step that ends each cardiac cycle, where the observer is asked whether to go on.
+  for (int i = 1, cycle_end = n_pc - 1; i < n_steps; ++i) {
     const SolveStatus st = integrator.step(params, time, unsteady, ws);
     if (st != SolveStatus::kOk) return fail(st, time, false);
     time = dt * i;
     if (cap_rule && i >= first_kept) keep(i - first_kept);
     storage.after_step(i, time, ws);
-    if (i % (n_pc - 1) == 0 && i + 1 < n_steps && !observer.keep_going())
-      return fail(SolveStatus::kStopped, time, false);
+    if (i == cycle_end) {
+      cycle_end += n_pc - 1;
+      if (i + 1 < n_steps && !observer.keep_going()) return fail(SolveStatus::kStopped, time, false);
+    }
   }
   summary.cycles = n_cyc;
   if (!cap_rule) return summary;
