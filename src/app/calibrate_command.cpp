@@ -36,15 +36,12 @@ std::string calibrate_help() {
 }
 
 int calibrate_command(int argc, char** argv) {
-  int threads = 0;
-  std::string config_file, checkpoint;
-  for (int i = 2; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "--threads" && i + 1 < argc) threads = parse_threads(argv[++i]);
-    else if (a == "--checkpoint" && i + 1 < argc) checkpoint = argv[++i];
-    else if (config_file.empty()) config_file = a;
-    else throw io::InputError(a, "", std::string("unexpected argument (") + kCalibrateUsage + ")");
-  }
+  const Arguments args = parse_arguments(argc, argv, {"--threads", "--checkpoint"}, 1, kCalibrateUsage);
+  const int threads = args.options.count("--threads") ? parse_threads(args.option("--threads")) : 0;
+  const std::string checkpoint = args.option("--checkpoint");
+  if (args.options.count("--checkpoint") && checkpoint.empty())
+    throw io::InputError("--checkpoint", "", "needs a file name");
+  const std::string config_file = args.positional.empty() ? "" : args.positional[0];
   if (config_file.empty()) {
     std::cerr << kCalibrateUsage << "\n";
     return kExitBadInput;

@@ -379,6 +379,11 @@ void add_quantity(const Reader& r, CalibrationProblem& problem, ObservationSpec 
   cfg.quantities.push_back(std::move(q));
 }
 
+// σ's floor: (y − ŷ)/σ stays far from overflow for any |y − ŷ| up to 1e50, so a tiny σ gives a
+// small likelihood, never a −∞ that reads as a failed forward solve.
+constexpr double kMinSigma = 1e-100;
+const char* const kSigmaRule = "σ must be >= 1e-100 (and > 0)";
+
 // A quantity's σ: one number, or (waveform) one per time.
 void read_sigma(const Reader& r, const json& s, const std::string& path, std::size_t n,
                 std::vector<double>& out) {
@@ -388,7 +393,7 @@ void read_sigma(const Reader& r, const json& s, const std::string& path, std::si
     r.fail(path,
            "needs one σ per time (" + std::to_string(n) + "), got " + std::to_string(sigma.size()));
   for (std::size_t k = 0; k < n; ++k)
-    if (!(sigma[k] > 0.0)) r.fail(s.is_array() ? at(path, k) : path, "σ must be > 0");
+    if (!(sigma[k] >= kMinSigma)) r.fail(s.is_array() ? at(path, k) : path, kSigmaRule);
   out.insert(out.end(), sigma.begin(), sigma.end());
 }
 
@@ -442,7 +447,7 @@ void read_data_file(const std::string& path, CalibrationProblem& problem,
     if (waveform == std::isnan(row.time))
       data.fail(where + ", column time",
                 waveform ? "a waveform row needs its time" : "only waveform rows have a time");
-    if (!(row.sigma > 0.0)) data.fail(where + ", column sigma", "σ must be > 0");
+    if (!(row.sigma >= kMinSigma)) data.fail(where + ", column sigma", kSigmaRule);
     const auto [it, fresh] =
         waveform_of.emplace(waveform ? row.variable : std::string(), groups.size());
     if (!waveform || fresh) groups.push_back({{row.variable, row.stat, {}, true, 0}, {}});
@@ -537,6 +542,7 @@ void read_observations(const Reader& r, const json& obs, CalibrationProblem& pro
     if (fm.is_string()) {
       cfg.data_model_written = fm.get<std::string>();
       cfg.data_model_path = resolve_path(cfg.file, cfg.data_model_written);
+      io::check_named_file(cfg.data_model_path, cfg.file, "observations.from_model");
       cfg.from_model = true;
     } else if (fm.is_boolean()) {
       cfg.from_model = fm.get<bool>();
@@ -545,7 +551,8 @@ void read_observations(const Reader& r, const json& obs, CalibrationProblem& pro
     }
   }
   if (obs.contains("snr")) cfg.snr = r.number(obs.at("snr"), "observations.snr");
-  if (!(cfg.snr > 0.0)) r.fail("observations.snr", "must be > 0");
+  if (!(cfg.snr > 0.0 && cfg.snr <= 1e24))  // σ = |y|/√SNR ≥ 1e-12·|y|, above the solve's own error
+    r.fail("observations.snr", "must be > 0 and at most 1e24");
   std::vector<double> given;
   std::set<std::string> seen;
   if (obs.contains("quantities") && obs.contains("data"))
@@ -558,7 +565,9 @@ void read_observations(const Reader& r, const json& obs, CalibrationProblem& pro
       read_quantity(r, qs[k], at("observations.quantities", k), problem, given, seen);
   } else if (obs.contains("data")) {
     cfg.data_file_written = r.string(obs.at("data"), "observations.data");
-    read_data_file(resolve_path(cfg.file, cfg.data_file_written), problem, given, seen);
+    const std::string data = resolve_path(cfg.file, cfg.data_file_written);
+    io::check_named_file(data, cfg.file, "observations.data");
+    read_data_file(data, problem, given, seen);
   } else {
     default_quantities(r, problem, given, seen);
   }
@@ -643,6 +652,7 @@ void read_runs(const Reader& r, const json& sm, CalibrationConfig& cfg) {
 
 void read_sampler_options(const Reader& r, const json& sm, smc::SmcOptions& o) {
   if (sm.contains("ess_target")) o.ess_target = r.number(sm.at("ess_target"), "smc.ess_target");
+  if (!(o.ess_target > 0.0 && o.ess_target < 1.0)) r.fail("smc.ess_target", "must lie in (0, 1)");
   if (sm.contains("resampling") &&
       !smc::parse_resampling_scheme(r.string(sm.at("resampling"), "smc.resampling"), &o.resampling))
     r.fail("smc.resampling", "must be systematic, stratified, multinomial or residual");
@@ -734,6 +744,7 @@ CalibrationProblem read_calibration_problem(const json& cfg, const std::string& 
   r.only_keys(cfg, "", kCalibrateKeys);
   c.model_written = r.string(cfg, "", "model");
   c.model_path = resolve_path(file, c.model_written);
+  if (model == nullptr) io::check_named_file(c.model_path, file, "model");
   problem.loaded = model != nullptr ? io::load_model(*model, c.model_path) : io::load_model_file(c.model_path);
   const json params = cfg.contains("parameters") ? cfg.at("parameters") : json::object();
   if (params.is_array())

@@ -246,7 +246,7 @@ void summarize(const WindkesselCalibration& problem, io::PosteriorData& out, Log
   const Eigen::Index n = out.draws.cols(), map = map_column(out);
   const auto& truth = problem.truth();
   const io::PosteriorDiagnostics& x = out.diagnostics;
-  std::string warnings, rhat_warnings;
+  std::string warnings, rhat_warnings, undefined;
   log.print("\n%-24s %9s %9s %9s %9s %9s %9s%s %6s %7s %7s %8s\n", "parameter", "mean", "sd", "5%", "50%",
             "95%", "MAP", truth.empty() ? "" : "     truth", "R-hat", "ESS", "ESStail", "MCSE");
   for (int k = 0; k < d; ++k) {
@@ -260,12 +260,20 @@ void summarize(const WindkesselCalibration& problem, io::PosteriorData& out, Log
     const std::string w = bound_warning(cfg.parameters[static_cast<std::size_t>(k)], v);
     if (!w.empty()) warnings += w + "\n";
     if (x.rhat(k) > kRhatLimit) rhat_warnings += name + ": R-hat " + std::to_string(x.rhat(k)) + "\n";
+    if (!std::isfinite(x.rhat(k)) || !std::isfinite(x.ess_bulk(k)) || !std::isfinite(x.ess_tail(k)) ||
+        !std::isfinite(x.mcse_mean(k)))
+      undefined += name + "\n";
   }
   if (!warnings.empty()) log.warn("kessel: warning: posterior piles up against the prior box:\n%s", warnings.c_str());
   if (!rhat_warnings.empty()) {
     log.warn("kessel: warning: R-hat above %.2f, the runs (chains) disagree; raise smc.particles:\n%s", kRhatLimit,
              rhat_warnings.c_str());
     warnings += rhat_warnings;
+  }
+  if (!undefined.empty()) {
+    log.warn("kessel: warning: R-hat, ESS or MCSE undefined (too few particles per run, or draws without spread); "
+             "convergence is not checked for:\n%s", undefined.c_str());
+    warnings += "convergence diagnostics undefined:\n" + undefined;
   }
   const std::string evidence =
       evidence_warning(out.diagnostics, cfg.smc.resampling == smc::ResamplingScheme::kMultinomial);

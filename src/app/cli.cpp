@@ -1,3 +1,4 @@
+#include <algorithm>
 #include "app/cli.hpp"
 
 #include <unistd.h>
@@ -34,6 +35,28 @@ int parse_threads(const std::string& text) {
     throw io::InputError("--threads", "", "must be an integer from 0 (all cores) to " + std::to_string(kMaxThreads) +
                                               ", got '" + text + "'");
   return static_cast<int>(n);
+}
+
+std::string Arguments::option(const std::string& name) const {
+  const auto it = options.find(name);
+  return it == options.end() ? std::string() : it->second;
+}
+
+Arguments parse_arguments(int argc, char** argv, const std::vector<std::string>& options, std::size_t max_positional,
+                          const std::string& usage) {
+  Arguments out;
+  for (int i = 2; i < argc; ++i) {
+    const std::string a = argv[i];
+    const bool known = std::find(options.begin(), options.end(), a) != options.end();
+    if (known && i + 1 >= argc) throw io::InputError(a, "", "needs a value (" + usage + ")");
+    if (known && !out.options.emplace(a, argv[++i]).second)
+      throw io::InputError(a, "", "given twice (" + usage + ")");
+    if (known) continue;
+    if (a.rfind("--", 0) == 0) throw io::InputError(a, "", "unknown option (" + usage + ")");
+    if (out.positional.size() == max_positional) throw io::InputError(a, "", "unexpected argument (" + usage + ")");
+    out.positional.push_back(a);
+  }
+  return out;
 }
 
 namespace {

@@ -1,5 +1,6 @@
 #include "app/command_template.hpp"
 
+#include <cctype>
 #include <cstring>
 
 #include "io/input_error.hpp"
@@ -31,18 +32,39 @@ fs::path path_of(const std::string& key, const fs::path& dir) {
 }
 
 enum class Quote { kNone, kSingle, kDouble };
+constexpr const char* kQuoteAdvice =
+    ": kessel puts each path in single quotes itself; write the placeholder unquoted, e.g. cp out.json {results}";
 
-// The first placeholder inside quotes or after a backslash, described for the message; or "".
-std::string quoted_placeholder(const std::string& p) {
+// The word of a mistyped placeholder at p[at], "{name}" with name in [a-z_]+ and not one of
+// kCommandPlaceholders nor a shell ${name}; or "". (Outside quotes only: awk's '{print}' stays.)
+std::string unknown_placeholder(const std::string& p, std::size_t at) {
+  if (p[at] != '{' || (at > 0 && p[at - 1] == '$') || placeholder_at(p, at) != nullptr) return "";
+  std::size_t end = at + 1;
+  while (end < p.size() && (std::islower(static_cast<unsigned char>(p[end])) || p[end] == '_')) ++end;
+  return end > at + 1 && end < p.size() && p[end] == '}' ? p.substr(at, end + 1 - at) : "";
+}
+
+std::string placeholder_list() {
+  std::string out;
+  for (const char* key : kCommandPlaceholders) {
+    if (!out.empty()) out += ' ';
+    out += key;
+  }
+  return out;
+}
+
+// The first placeholder inside quotes or after a backslash, or the first unknown one, described
+// for the message; or "".
+std::string template_problem(const std::string& p) {
   Quote quote = Quote::kNone;
   for (std::size_t i = 0; i < p.size(); ++i) {
     const char ch = p[i];
     if (const char* key = placeholder_at(p, i); key != nullptr && quote != Quote::kNone)
-      return std::string(key) + " stands inside " + (quote == Quote::kSingle ? "'...'" : "\"...\"");
+      return std::string(key) + " stands inside " + (quote == Quote::kSingle ? "'...'" : "\"...\"") + kQuoteAdvice;
     if (quote == Quote::kSingle) {
       if (ch == '\'') quote = Quote::kNone;
     } else if (ch == '\\') {
-      if (const char* key = placeholder_at(p, i + 1)) return std::string(key) + " stands after a backslash";
+      if (const char* key = placeholder_at(p, i + 1)) return std::string(key) + " stands after a backslash" + kQuoteAdvice;
       ++i;  // the escaped character has no meaning of its own
     } else if (quote == Quote::kDouble) {
       if (ch == '"') quote = Quote::kNone;
@@ -52,6 +74,8 @@ std::string quoted_placeholder(const std::string& p) {
       quote = Quote::kDouble;
     } else if (ch == '#' && starts_comment(p, i)) {
       while (i + 1 < p.size() && p[i + 1] != '\n') ++i;
+    } else if (const std::string word = unknown_placeholder(p, i); !word.empty()) {
+      return word + " is not a placeholder (kessel's: " + placeholder_list() + ")";
     }
   }
   return "";
@@ -60,11 +84,8 @@ std::string quoted_placeholder(const std::string& p) {
 }  // namespace
 
 void check_command_template(const std::string& pattern, const std::string& file, const std::string& json_path) {
-  const std::string problem = quoted_placeholder(pattern);
-  if (!problem.empty())
-    throw io::InputError(file, json_path,
-                         problem + ": kessel puts each path in single quotes itself; write the placeholder "
-                                   "unquoted, e.g. cp out.json {results}");
+  const std::string problem = template_problem(pattern);
+  if (!problem.empty()) throw io::InputError(file, json_path, problem);
 }
 
 std::string shell_quote(const std::string& s) {

@@ -109,8 +109,11 @@ Config read_config(const Input& in, const json& cp, const std::string& base) {
       c.lm.increment_tolerance = in.number(v, path, 0.0);
     else if (key == "maximum_iterations")
       c.lm.max_iterations = in.integer(v, path, 1, kMaxIterations);
-    else if (key == "initial_damping_factor")
+    else if (key == "initial_damping_factor") {
       c.lm.initial_damping = in.number(v, path, 0.0);
+      if (!(c.lm.initial_damping < c.lm.max_damping))  // λ's cap in LmOptions, Appendix C
+        in.fail(path, "must be < " + fmt(c.lm.max_damping) + " (got " + fmt(c.lm.initial_damping) + ")");
+    }
     else if (key == "calibrate_stenosis_coefficient")
       c.calibrate_stenosis = in.boolean(v, path);
     else if (key == "set_capacitance_to_zero")
@@ -245,6 +248,16 @@ void read_series(const Input& in, const json& obj, const char* key, const std::s
     if (!std::isfinite(x)) in.fail(path + "[" + std::to_string(k) + "]", "must be finite");
     out[static_cast<std::size_t>(k) * stride] = x;
   }
+}
+
+// A series under a name that is no variable of the model (a typo, another model's output) is
+// refused, not ignored.
+void refuse_unknown_series(const Input& in, const json& obj, const char* key, const lpn::Model& model) {
+  const std::vector<std::string>& names = model.variable_names();
+  for (const auto& item : obj.items())
+    if (std::find(names.begin(), names.end(), item.key()) == names.end())
+      in.fail(std::string(key) + "." + item.key(), "no variable of the model has this name (they read like " +
+                                                       (names.empty() ? std::string("flow:A:B") : names.front()) + ")");
 }
 
 json summary_json(const OptimizeOutcome& o, const Config& c, std::size_t n_free,
@@ -457,6 +470,8 @@ void read_trajectories(const Input& in, const json& ys, const json* dys, Prepare
   for (int i : p.elements)
     for (int v : model.element(i).variables())
       if (user[v] < 0) user[v] = i;
+  refuse_unknown_series(in, ys, "y", model);
+  if (dys) refuse_unknown_series(in, *dys, "dy", model);
   int n_obs = -1;
   std::string first_path;
   for (int v = 0; v < n_vars; ++v)

@@ -432,16 +432,11 @@ int stoppable(const Context& c, int k, Log& console, int (*stage)(const Context&
   }
 }
 
-Context parse_arguments(int argc, char** argv) {
+Context read_context(int argc, char** argv) {
   Context c;
-  std::string config, workdir;
-  for (int i = 2; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "--workdir" && i + 1 < argc) workdir = argv[++i];
-    else if (a == "--threads" && i + 1 < argc) c.threads = parse_threads(argv[++i]);
-    else if (config.empty() && a.rfind("--", 0) != 0) config = a;
-    else throw io::InputError(a, "", std::string("unexpected argument (") + kUsage + ")");
-  }
+  const Arguments args = parse_arguments(argc, argv, {"--workdir", "--threads"}, 1, kUsage);
+  if (args.options.count("--threads")) c.threads = parse_threads(args.option("--threads"));
+  const std::string config = args.positional.empty() ? "" : args.positional[0], workdir = args.option("--workdir");
   if (config.empty() || workdir.empty()) throw io::InputError("kessel pipeline", "", std::string("missing argument (") + kUsage + ")");
   c.cfg = read_pipeline_config(config, c.threads);
   c.workdir = workdir;
@@ -537,7 +532,7 @@ std::string pipeline_help() {
 }
 
 int pipeline_command(int argc, char** argv) {
-  const Context c = parse_arguments(argc, argv);
+  const Context c = read_context(argc, argv);
   check_foreign(c.workdir);
   std::string lock_note;
   const WorkdirLock lock(c.workdir, lock_note);

@@ -8,6 +8,7 @@
 #include "app/command_template.hpp"
 #include "app/optimize_command.hpp"
 #include "app/windkessel_calibration.hpp"
+#include "io/csv_output.hpp"
 #include "io/input_error.hpp"
 #include "io/json_fields.hpp"
 #include "io/svzerod_model.hpp"
@@ -77,6 +78,7 @@ void read_high_fidelity(const json& doc, PipelineConfig& c) {
   c.hf_mode = required_string(c.high_fidelity, "mode", c.file, "high_fidelity");
   if (c.hf_mode == "surrogate") {
     c.hf_model_path = resolve(c.file, required_string(c.high_fidelity, "model", c.file, "high_fidelity"));
+    io::check_named_file(c.hf_model_path, c.file, "high_fidelity.model");
     (void)io::load_model_file(c.hf_model_path);  // refused now, not after the first SMC run
     require_same_outlets(c);
   } else if (c.hf_mode == "command") {
@@ -120,12 +122,18 @@ void read_smc(const json& doc, PipelineConfig& c) {
 void read_observations(const json& doc, PipelineConfig& c) {
   c.parameters = doc.value("parameters", json::object());
   c.observations = doc.value("observations", json::object());
-  if (c.observations.is_object() && c.observations.contains("data") && c.observations.at("data").is_string())
+  if (c.observations.is_object() && c.observations.contains("data") && c.observations.at("data").is_string()) {
     c.data_file_path = resolve(c.file, c.observations.at("data").get<std::string>());
+    io::check_named_file(c.data_file_path, c.file, "observations.data");
+  }
   if (!c.observations.is_object() || !c.observations.contains("from_model")) return;
   const json& fm = c.observations.at("from_model");
-  if (fm.is_string()) c.data_model_path = resolve(c.file, fm.get<std::string>());
-  else if (fm.is_boolean() && fm.get<bool>()) c.data_model_path = c.model_path;
+  if (fm.is_string()) {
+    c.data_model_path = resolve(c.file, fm.get<std::string>());
+    io::check_named_file(c.data_model_path, c.file, "observations.from_model");
+  } else if (fm.is_boolean() && fm.get<bool>()) {
+    c.data_model_path = c.model_path;
+  }
 }
 
 // The run config with the original files' paths, for checking before anything is written.
@@ -181,6 +189,7 @@ PipelineConfig read_pipeline_config(const std::string& file, int threads) {
   c.canonical = fs::weakly_canonical(fs::absolute(file)).string();
   require_known_keys(doc, file, "", kPipelineKeys);
   c.model_path = resolve(file, required_string(doc, "model", file, ""));
+  io::check_named_file(c.model_path, file, "model");
   read_observations(doc, c);
   read_smc(doc, c);
   read_high_fidelity(doc, c);

@@ -134,16 +134,8 @@ std::string report_help() {
 }
 
 int report_command(int argc, char** argv) {
-  std::string input, out;
-  for (int i = 2; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "--out" && i + 1 < argc)
-      out = argv[++i];
-    else if (input.empty() && a.rfind("--", 0) != 0)
-      input = a;
-    else
-      throw io::InputError(a, "", std::string("unexpected argument (") + kUsage + ")");
-  }
+  const Arguments args = parse_arguments(argc, argv, {"--out"}, 1, kUsage);
+  const std::string input = args.positional.empty() ? "" : args.positional[0], out = args.option("--out");
   if (input.empty()) {
     std::cerr << kUsage << "\n";
     return kExitBadInput;

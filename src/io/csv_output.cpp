@@ -177,6 +177,16 @@ void check_input_file(const std::string& path) {
     throw InputError(path, "", "is not a regular file (a device, FIFO or socket)");
 }
 
+void check_named_file(const std::string& path, const std::string& config_file, const std::string& json_path) {
+  std::error_code ec;
+  const std::filesystem::file_status st = std::filesystem::status(path, ec);
+  if (!std::filesystem::exists(st))
+    throw InputError(config_file, json_path, "'" + path + "' does not exist");
+  if (std::filesystem::is_directory(st)) throw InputError(config_file, json_path, "'" + path + "' is a folder");
+  if (!std::filesystem::is_regular_file(st))
+    throw InputError(config_file, json_path, "'" + path + "' is not a regular file (a device, FIFO or socket)");
+}
+
 std::string output_file(const std::string& path) {
   namespace fs = std::filesystem;
   std::error_code ec;

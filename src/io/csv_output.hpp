@@ -34,6 +34,9 @@ void write_file_atomically(const std::string& path, const std::string& text);
 // device, a FIFO or a socket (reading one could block, or never end). A missing one passes: its
 // reader names the error.
 void check_input_file(const std::string& path);
+// A file a config names at json_path (its resolved path): refused, naming the config and the
+// key, if it does not exist or is not a regular file; its own errors then name the file itself.
+void check_named_file(const std::string& path, const std::string& config_file, const std::string& json_path);
 // The file an output path names, checked: a symlink's target; refused (InputError naming path)
 // if it names a folder ("", "dir/", an existing folder) or an existing device, FIFO or socket,
 // which the atomic writers would otherwise replace.

@@ -1,5 +1,6 @@
 #include "io/measurements.hpp"
 
+#include <charconv>
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
@@ -30,11 +31,15 @@ std::string trim(const std::string& s) {
   return s.substr(a, s.find_last_not_of(" \t\r") - a + 1);
 }
 
+// A decimal number as JSON or a spreadsheet writes it (an optional sign, digits, a fraction, an
+// exponent), whatever the C locale; hexadecimal, inf and nan refused.
 double parse_number(const std::string& text, const std::string& file, const std::string& where) {
-  char* end = nullptr;
-  const double v = std::strtod(text.c_str(), &end);
-  if (text.empty() || *end != '\0' || !std::isfinite(v))
-    throw InputError(file, where, "must be a finite number, got '" + text + "'");
+  const char* first = text.data() + (!text.empty() && text[0] == '+' ? 1 : 0);
+  const char* last = text.data() + text.size();
+  double v = 0.0;
+  const auto [end, ec] = std::from_chars(first, last, v, std::chars_format::general);
+  if (text.empty() || ec != std::errc() || end != last || !std::isfinite(v))
+    throw InputError(file, where, "must be a finite decimal number, got '" + text + "'");
   return v;
 }
 

@@ -350,6 +350,12 @@ TEST_CASE(
        "branch0_seg0,max,,2,1\n",
        "line 3"},
       {"variable,stat,time,value,sigma\n", ""},
+      // Decimal numbers only, read the same in any locale: no hex floats, inf or nan.
+      {"variable,stat,time,value,sigma\npressure:INFLOW:branch0_seg0,max,,0x1p14,1\n", "line 2, column value"},
+      {"variable,stat,time,value,sigma\npressure:INFLOW:branch0_seg0,max,,1,inf\n", "line 2, column sigma"},
+      {"variable,stat,time,value,sigma\npressure:INFLOW:branch0_seg0,max,,nan,1\n", "line 2, column value"},
+      {"variable,stat,time,value,sigma\npressure:INFLOW:branch0_seg0,max,,1e999,1\n", "line 2, column value"},
+      {"variable,stat,time,value,sigma\npressure:INFLOW:branch0_seg0,max,,1,1e-300\n", "line 2, column sigma"},
   };
   for (const auto& f : bad_files) {
     std::ofstream(dir / "edge.csv") << f.text;
@@ -359,7 +365,7 @@ TEST_CASE(
   }
   // A byte-order mark and CRLF line ends (a spreadsheet's export) are read as plain text.
   std::ofstream(dir / "excel.csv") << "\xEF\xBB\xBFvariable,stat,time,value,sigma\r\npressure:"
-                                      "INFLOW:branch0_seg0,max,,15731.5,800\r\n";
+                                      "INFLOW:branch0_seg0,max,,+1.57315E4,800\r\n";
   cfg["observations"]["data"] = (dir / "excel.csv").string();
   CHECK(refusal(cfg) == "accepted");
 }

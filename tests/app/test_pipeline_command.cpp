@@ -224,11 +224,19 @@ TEST_CASE("pipeline config: quoted placeholders and bad kill_grace_seconds are r
     CHECK_FALSE(fs::exists(work));
   }
   for (const char* fine : {"awk '{print $1}' {rcrt} > {results}", "echo \"it's\" {results}", "x={dir}/sub; run $x",
-                           "run {map_model} # writes '{results}'", "cp \"a b\" {results}", "cp $(cat {dir}/list) {results}"}) {
+                           "run {map_model} # writes '{results}'", "cp \"a b\" {results}", "cp $(cat {dir}/list) {results}", "echo ${HOME} {results}",
+                           "f() { run {rcrt}; }; f > {results}", "run {map_model} # not {resluts}"}) {
     INFO(fine);
     CHECK_NOTHROW(kessel::app::check_command_template(fine, "f", "high_fidelity.command"));
   }
   CHECK_THROWS_AS(kessel::app::check_command_template("echo 'a' '{dir}'", "f", "c"), kessel::io::InputError);
+  // A mistyped placeholder would reach the shell as a literal word: refused, naming it.
+  try {
+    kessel::app::check_command_template("run {map_modle} > {results}", "f", "high_fidelity.command");
+    FAIL("a mistyped placeholder was accepted");
+  } catch (const kessel::io::InputError& e) {
+    CHECK(std::string(e.what()).find("high_fidelity.command: {map_modle} is not a placeholder") != std::string::npos);
+  }
 }
 
 TEST_CASE("pipeline command template: each path reaches the shell as one word, spaces and quotes included") {

@@ -166,8 +166,9 @@ TEST_CASE("calibrate refuses bad configs with exit code 2 and writes nothing") {
   struct Case {
     const char* what;
     std::function<void(json&)> edit;
-    const char* expect;
+    std::string expect;
   };
+  const std::string d = dir.string();
   const Case cases[] = {
       {"unknown key", [](json& c) { c["smc"]["particle"] = 3; }, "smc.particle"},
       {"not an RCR", [](json& c) { c["parameters"]["groups"] = json::array({json::array({"INFLOW"})}); },
@@ -237,6 +238,27 @@ TEST_CASE("calibrate refuses bad configs with exit code 2 and writes nothing") {
       {"two_grid too coarse", [](json& c) { c["smc"]["two_grid"] = 40; }, "smc.two_grid"},
       {"delayed_acceptance too coarse", [](json& c) { c["smc"]["delayed_acceptance"] = 50; },
        "leaves 4 time steps per cardiac cycle"},
+      {"ess_target 1", [](json& c) { c["smc"]["ess_target"] = 1; }, "smc.ess_target: must lie in (0, 1)"},
+      {"snr 1e300 (σ below the solve's accuracy)", [](json& c) { c["observations"]["snr"] = 1e300; },
+       "observations.snr: must be > 0 and at most 1e24"},
+      {"σ 1e-300 (the likelihood would underflow to -inf)",
+       [](json& c) {
+         c["observations"]["from_model"] = false;
+         c["observations"]["quantities"] = {{{"variable", "pressure:INFLOW:branch0_seg0"}, {"stat", "max"},
+                                             {"value", 1000.0}, {"sigma", 1e-300}}};
+       },
+       "observations.quantities[0].sigma: σ must be >= 1e-100"},
+      {"a model that does not exist", [](json& c) { c["model"] = "no_such_model.json"; },
+       "c.json: model: '" + d + "/no_such_model.json' does not exist"},
+      {"a folder as the model", [](json& c) { c["model"] = "."; }, "c.json: model: '" + d + "/' is a folder"},
+      {"a data model that does not exist", [](json& c) { c["observations"]["from_model"] = "nothing.json"; },
+       "c.json: observations.from_model: '" + d + "/nothing.json' does not exist"},
+      {"a data file that does not exist",
+       [](json& c) {
+         c["observations"]["from_model"] = false;
+         c["observations"]["data"] = "nothing.csv";
+       },
+       "c.json: observations.data: '" + d + "/nothing.csv' does not exist"},
       {"values count",
        [](json& c) {
          c["observations"]["from_model"] = false;
@@ -256,6 +278,19 @@ TEST_CASE("calibrate refuses bad configs with exit code 2 and writes nothing") {
     CHECK(!fs::exists(dir / "out.h5"));
   }
   write(dir / "c.json", small_config(dir / "out.h5"));
+  const std::pair<const char*, const char*> arguments[] = {
+      {"--threads 1 --threads 2", "--threads: given twice"},
+      {"--checkpoint a.ckpt --checkpoint b.ckpt", "--checkpoint: given twice"},
+      {"--checkpoint", "--checkpoint: needs a value"},
+      {"--thread 2", "--thread: unknown option"},
+      {"other.json", "other.json: unexpected argument"}};
+  for (const auto& [extra, expect] : arguments) {
+    CAPTURE(extra);
+    std::string err;
+    CHECK(run(dir / "c.json", extra, &err) == 2);
+    CHECK(err.find(expect) != std::string::npos);
+    CHECK(!fs::exists(dir / "out.h5"));
+  }
   for (const char* threads : {"abc", "-1", "2.5", "99999", "3x"}) {
     CAPTURE(threads);
     std::string err;
@@ -263,6 +298,22 @@ TEST_CASE("calibrate refuses bad configs with exit code 2 and writes nothing") {
     CHECK(err.find("--threads: must be an integer from 0 (all cores) to 4096") != std::string::npos);
     CHECK(!fs::exists(dir / "out.h5"));
   }
+}
+
+// Two particles per run leave split R-hat, ESS and MCSE undefined (NaN): said, not printed bare.
+TEST_CASE("calibrate: undefined convergence diagnostics are warned about") {
+  const fs::path dir = scratch_dir("undefined_diagnostics");
+  json cfg = small_config(dir / "out.h5");
+  cfg["smc"]["particles"] = 8;  // 4 runs × 2
+  write(dir / "c.json", cfg);
+  std::string err;
+  REQUIRE(run(dir / "c.json", "", &err) == 0);
+  CHECK(err.find("R-hat, ESS or MCSE undefined") != std::string::npos);
+  CHECK(err.find("piles up against the prior box") == std::string::npos);
+  // With 100 particles per run they are defined, and nothing is said.
+  write(dir / "c.json", small_config(dir / "out.h5"));
+  REQUIRE(run(dir / "c.json", "", &err) == 0);
+  CHECK(err.find("undefined") == std::string::npos);
 }
 
 TEST_CASE("calibrate --checkpoint: SIGTERM stops with 75 and the rerun resumes to the same bytes") {

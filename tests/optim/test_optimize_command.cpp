@@ -88,6 +88,15 @@ TEST_CASE("optimize command: a missing y or dy series names the variable and its
   doc = steady();
   doc.erase("y");
   CHECK(contains(bad("no_y", doc.dump()), "'y'"));
+
+  // A series under a name the model does not have (a typo) is refused, not ignored.
+  doc = steady();
+  doc["y"]["flow:branch0_seg0:OUTT"] = doc["y"]["flow:branch0_seg0:OUT"];
+  m = bad("unknown_y", doc.dump());
+  CHECK(contains(m, "y.flow:branch0_seg0:OUTT: no variable of the model has this name"));
+  doc = steady();
+  doc["dy"]["pressure:nowhere"] = doc["dy"]["pressure:INFLOW:branch0_seg0"];
+  CHECK(contains(bad("unknown_dy", doc.dump()), "dy.pressure:nowhere: no variable of the model has this name"));
 }
 
 TEST_CASE("optimize command: unequal lengths and non-finite samples name the series") {
@@ -169,6 +178,9 @@ TEST_CASE("optimize command: bad calibration_parameters name the field") {
   doc = steady();
   doc["calibration_parameters"]["number_of_samples"] = 2e9;
   CHECK(contains(bad("samples", doc.dump()), "calibration_parameters.number_of_samples: must be at most 1000000"));
+  doc = steady();
+  doc["calibration_parameters"]["initial_damping_factor"] = 1e308;  // at or above λ's cap
+  CHECK(contains(bad("damping", doc.dump()), "calibration_parameters.initial_damping_factor: must be < 1e+32"));
   doc = steady();
   doc["calibration_parameters"]["number_of_samples"] = 50.5;
   CHECK(contains(bad("samples_fraction", doc.dump()), "calibration_parameters.number_of_samples: must be an integer"));
