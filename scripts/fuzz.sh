@@ -5,7 +5,7 @@
 # tests/fuzz/corpus/<target>/ so that every CTest run replays it, named bad_* if the reader must
 # refuse it (the replay checks each file's outcome). Prints a table and one JSON line at the end;
 # exits 1 if any target crashed.
-#   scripts/fuzz.sh [SECONDS] [TARGET...]
+#   [FUZZ_PARALLEL=P] [FUZZ_TIMEOUT=S] [FUZZ_CPU=1] scripts/fuzz.sh [SECONDS] [TARGET...]
 # targets: model checkpoint measurements calibrate_config pipeline_config optimizer_input results
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -19,13 +19,30 @@ cmake --build build-fuzz -j"${JOBS:-2}" $(printf -- '--target fuzz_%s ' "${targe
 rm -rf build-fuzz/crashes build-fuzz/logs  # this run's
 mkdir -p build-fuzz/crashes build-fuzz/logs
 # FUZZ_PARALLEL targets at a time (default 1); each target's libFuzzer log in build-fuzz/logs/.
+# FUZZ_CPU=1: SECONDS of CPU time per target instead of wall time (runs of at most 600 s, the
+# corpus carried from one to the next, until the target's CPU time reaches SECONDS), for long
+# campaigns on a machine that does other work meanwhile.
+run_target() {  # target, wall seconds, log
+  build-fuzz/tests/fuzz/fuzz_"$1" -max_total_time="$2" -timeout="${FUZZ_TIMEOUT:-10}" -rss_limit_mb=4096 \
+    -artifact_prefix=build-fuzz/crashes/"$1"- "build-fuzz/corpus/$1" > "$3" 2>&1
+}
 fuzz_one() {
   local t=$1
   mkdir -p "build-fuzz/corpus/$t"
   cp -n tests/fuzz/corpus/"$t"/* "build-fuzz/corpus/$t/" 2>/dev/null || true
-  echo "fuzzing $t for $seconds s"
-  build-fuzz/tests/fuzz/fuzz_"$t" -max_total_time="$seconds" -timeout="${FUZZ_TIMEOUT:-10}" -rss_limit_mb=4096 \
-    -artifact_prefix=build-fuzz/crashes/"$t"- "build-fuzz/corpus/$t" > "build-fuzz/logs/$t.log" 2>&1
+  echo "fuzzing $t for $seconds s${FUZZ_CPU:+ of CPU time}"
+  if [ -z "${FUZZ_CPU:-}" ]; then run_target "$t" "$seconds" "build-fuzz/logs/$t.log"; return; fi
+  local used=0 runs=0 chunk=0 cpu
+  while [ "$used" -lt "$seconds" ]; do
+    chunk=$((chunk + 1))
+    local TIMEFORMAT='%U %S' status=0
+    { time run_target "$t" 600 "build-fuzz/logs/$t.$chunk.log" || status=$?; } 2> "build-fuzz/logs/$t.time"
+    [ "$status" -eq 0 ] || { cat "build-fuzz/logs/$t.$chunk.log" > "build-fuzz/logs/$t.log"; return 1; }
+    cpu=$(awk '{printf "%d", $1 + $2}' "build-fuzz/logs/$t.time")
+    used=$((used + cpu))
+    runs=$((runs + $(grep -oE 'Done [0-9]+ runs' "build-fuzz/logs/$t.$chunk.log" | grep -oE '[0-9]+' || echo 0)))
+  done
+  echo "Done $runs runs in $used s of CPU time ($chunk runs of libFuzzer)" > "build-fuzz/logs/$t.log"
 }
 status=0
 pids=()

@@ -379,10 +379,7 @@ void add_quantity(const Reader& r, CalibrationProblem& problem, ObservationSpec 
   cfg.quantities.push_back(std::move(q));
 }
 
-// σ's floor: (y − ŷ)/σ stays far from overflow for any |y − ŷ| up to 1e50, so a tiny σ gives a
-// small likelihood, never a −∞ that reads as a failed forward solve.
-constexpr double kMinSigma = 1e-100;
-const char* const kSigmaRule = "σ must be >= 1e-100 (and > 0)";
+const char* const kSigmaRule = "σ must be >= 1e-100";
 
 // A quantity's σ: one number, or (waveform) one per time.
 void read_sigma(const Reader& r, const json& s, const std::string& path, std::size_t n,
@@ -652,6 +649,7 @@ void read_runs(const Reader& r, const json& sm, CalibrationConfig& cfg) {
 
 void read_sampler_options(const Reader& r, const json& sm, smc::SmcOptions& o) {
   if (sm.contains("ess_target")) o.ess_target = r.number(sm.at("ess_target"), "smc.ess_target");
+  // SmcOptions::validate checks it too, for callers of the library; here the message names the key.
   if (!(o.ess_target > 0.0 && o.ess_target < 1.0)) r.fail("smc.ess_target", "must lie in (0, 1)");
   if (sm.contains("resampling") &&
       !smc::parse_resampling_scheme(r.string(sm.at("resampling"), "smc.resampling"), &o.resampling))

@@ -25,6 +25,10 @@
 
 namespace kessel::app {
 
+// σ's floor, given or |y|/√SNR: (y − ŷ)/σ stays far from overflow for any |y − ŷ| up to 1e50, so
+// a tiny σ gives a small likelihood, never a −∞ that reads as a failed forward solve.
+inline constexpr double kMinSigma = 1e-100;
+
 // The keys of each config section (the one list of each).
 inline const std::set<std::string> kCalibrateKeys = {"model", "parameters", "observations", "smc",
                                                      "output"};

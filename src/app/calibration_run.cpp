@@ -262,7 +262,7 @@ void summarize(const WindkesselCalibration& problem, io::PosteriorData& out, Log
     if (x.rhat(k) > kRhatLimit) rhat_warnings += name + ": R-hat " + std::to_string(x.rhat(k)) + "\n";
     if (!std::isfinite(x.rhat(k)) || !std::isfinite(x.ess_bulk(k)) || !std::isfinite(x.ess_tail(k)) ||
         !std::isfinite(x.mcse_mean(k)))
-      undefined += name + "\n";
+      undefined += name + ": R-hat, ESS or MCSE undefined\n";
   }
   if (!warnings.empty()) log.warn("kessel: warning: posterior piles up against the prior box:\n%s", warnings.c_str());
   if (!rhat_warnings.empty()) {
@@ -271,9 +271,9 @@ void summarize(const WindkesselCalibration& problem, io::PosteriorData& out, Log
     warnings += rhat_warnings;
   }
   if (!undefined.empty()) {
-    log.warn("kessel: warning: R-hat, ESS or MCSE undefined (too few particles per run, or draws without spread); "
-             "convergence is not checked for:\n%s", undefined.c_str());
-    warnings += "convergence diagnostics undefined:\n" + undefined;
+    log.warn("kessel: warning: convergence not checked (too few particles per run, or draws without spread):\n%s",
+             undefined.c_str());
+    warnings += undefined;
   }
   const std::string evidence =
       evidence_warning(out.diagnostics, cfg.smc.resampling == smc::ResamplingScheme::kMultinomial);

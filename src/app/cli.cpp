@@ -1,8 +1,8 @@
-#include <algorithm>
 #include "app/cli.hpp"
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstdio>
 #include <cstdlib>
@@ -48,7 +48,8 @@ Arguments parse_arguments(int argc, char** argv, const std::vector<std::string>&
   for (int i = 2; i < argc; ++i) {
     const std::string a = argv[i];
     const bool known = std::find(options.begin(), options.end(), a) != options.end();
-    if (known && i + 1 >= argc) throw io::InputError(a, "", "needs a value (" + usage + ")");
+    if (known && (i + 1 >= argc || std::string(argv[i + 1]).rfind("--", 0) == 0))
+      throw io::InputError(a, "", "needs a value (" + usage + ")");
     if (known && !out.options.emplace(a, argv[++i]).second)
       throw io::InputError(a, "", "given twice (" + usage + ")");
     if (known) continue;

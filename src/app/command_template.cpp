@@ -75,7 +75,8 @@ std::string template_problem(const std::string& p) {
     } else if (ch == '#' && starts_comment(p, i)) {
       while (i + 1 < p.size() && p[i + 1] != '\n') ++i;
     } else if (const std::string word = unknown_placeholder(p, i); !word.empty()) {
-      return word + " is not a placeholder (kessel's: " + placeholder_list() + ")";
+      return word + " is not a placeholder (kessel's: " + placeholder_list() + "); quote it, '" + word +
+             "', if it is meant literally";
     }
   }
   return "";

@@ -111,7 +111,7 @@ Config read_config(const Input& in, const json& cp, const std::string& base) {
       c.lm.max_iterations = in.integer(v, path, 1, kMaxIterations);
     else if (key == "initial_damping_factor") {
       c.lm.initial_damping = in.number(v, path, 0.0);
-      if (!(c.lm.initial_damping < c.lm.max_damping))  // λ's cap in LmOptions, Appendix C
+      if (!(c.lm.initial_damping < c.lm.max_damping))  // as LmOptions::validate, naming the key
         in.fail(path, "must be < " + fmt(c.lm.max_damping) + " (got " + fmt(c.lm.initial_damping) + ")");
     }
     else if (key == "calibrate_stenosis_coefficient")

@@ -1,5 +1,6 @@
 #include "app/pipeline_command.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <iostream>
@@ -372,6 +373,21 @@ json with_file_boundary_conditions(json fitted, const json& geometric) {
   return fitted;
 }
 
+// The series of `series` (results.json's y or dy) whose names are variables of the 0D model: a
+// surrogate's or a 3D post-processing's extra variables are no input error of the optimizer's;
+// counts the others in left_out.
+json series_of_model(const json& series, const lpn::Model& model, int& left_out) {
+  json kept = json::object();
+  const std::vector<std::string>& names = model.variable_names();
+  for (const auto& item : series.items()) {
+    if (std::find(names.begin(), names.end(), item.key()) != names.end())
+      kept[item.key()] = item.value();
+    else
+      ++left_out;
+  }
+  return kept;
+}
+
 int optimization_stage(const Context& c, Log& console) {
   const fs::path dir = c.stage(2), hf = c.stage(1);
   const std::string results_file = (hf / "results.json").string();
@@ -386,14 +402,18 @@ int optimization_stage(const Context& c, Log& console) {
   }
   const json results = io::read_json_file(results_file), map_doc = io::parse_json_text(map_bytes, (hf / "map_model.json").string());
   validate_results(results, results_file);  // it may have been replaced since stage 2 accepted it
-  require_cap_variables(io::load_model(map_doc, (hf / "map_model.json").string()), results, results_file);
+  const io::LoadedModel map_model = io::load_model(map_doc, (hf / "map_model.json").string());
+  require_cap_variables(map_model, results, results_file);
   begin_stage(dir);
   json input = map_doc;
-  input["y"] = results.at("y");
-  if (results.contains("dy")) input["dy"] = results.at("dy");
+  int left_out = 0;
+  input["y"] = series_of_model(results.at("y"), *map_model.model, left_out);
+  if (results.contains("dy")) input["dy"] = series_of_model(results.at("dy"), *map_model.model, left_out);
   input["calibration_parameters"] = c.cfg.optimization;
   Log log((dir / "log.txt").string());
   log.print("[3-optimization] Levenberg-Marquardt of the 0D parameters to %s\n", results_file.c_str());
+  if (left_out > 0)
+    log.print("  %d series of variables the 0D model does not have (the high-fidelity model's own) left out\n", left_out);
   const OptimizeOutcome outcome = optimize_document(input, results_file, [&](const optim::LmIteration& it) {
     log.print("  iteration %3d  cost %.6e  lambda %.3e\n", it.iteration, it.cost, it.lambda);
     throw_if_stop_requested();

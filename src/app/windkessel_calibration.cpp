@@ -26,13 +26,20 @@ WindkesselCalibration::WindkesselCalibration(CalibrationProblem problem)
   resolved_ = resolved_config(config_);
 }
 
-// The SMC runs' memory, before anything is allocated: per particle of each run its cloud entries
-// (θ, weights, likelihoods, payload, eve), about 6 copies of θ and 4 of the payload in flight
-// (proposals, resampling, the stage records), and one surrogate handoff in a batch.
-void WindkesselCalibration::check_memory() const {
+// The SMC runs' memory, before anything is allocated, in doubles per particle of each run: its
+// cloud entries (θ, weights, likelihoods, payload, eve), about 6 copies of θ, 4 of the payload
+// and 4 of the surrogate's handoff in flight (proposals, resampling, the batches), and 80 for the
+// rest (stage records, the posterior's arrays and file image, the allocator's slack). Above the
+// peak RSS of every run benchmarks/smc_memory measures.
+double WindkesselCalibration::memory_estimate() const {
   const double d = static_cast<double>(config_.parameters.size()), p = payload_size();
   const double particles = static_cast<double>(config_.runs) * config_.smc.particles;
-  const double bytes = 8.0 * particles * (6.0 * d + 4.0 * p + handoff_size_ + 20.0);
+  return 8.0 * particles * (6.0 * d + 4.0 * p + 4.0 * handoff_size_ + 80.0);
+}
+
+void WindkesselCalibration::check_memory() const {
+  const double particles = static_cast<double>(config_.runs) * config_.smc.particles;
+  const double d = static_cast<double>(config_.parameters.size()), bytes = memory_estimate();
   const bool per_run = config_.source.contains("smc") && config_.source.at("smc").contains("particles_per_run");
   char what[80];
   std::snprintf(what, sizeof what, "%.0f particles of %.0f parameter(s)", particles, d);
@@ -64,10 +71,11 @@ void WindkesselCalibration::set_noise() {
     for (std::size_t k = first; k < end; ++k) {
       if (!std::isnan(sigma_[k])) continue;
       sigma_[k] = (spec.stat == "waveform" ? scale : std::fabs(config_.values[k])) / std::sqrt(config_.snr);
-      if (!(sigma_[k] > 0.0))
+      if (!(sigma_[k] >= kMinSigma))
         throw io::InputError(config_.file, "observations.quantities[" + std::to_string(q) + "]",
-                             config_.observable_names[k] + ": an observed value of 0 has no noise scale "
-                             "(σ = |y|/√SNR); give its sigma");
+                             config_.observable_names[k] + ": an observed value of " +
+                                 io::format_number(config_.values[k]) +
+                                 " has no usable noise scale (σ = |y|/√SNR below 1e-100); give its sigma");
     }
   }
   for (double s : sigma_) log_normalizer_ -= std::log(s * std::sqrt(2.0 * std::numbers::pi));

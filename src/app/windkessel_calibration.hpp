@@ -77,6 +77,10 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   // (config().coarse_grid = k), or null when off.
   const smc::LogLikelihood* surrogate() const override { return coarse_.get(); }
   double surrogate_cost() const override;
+  // The SMC runs' memory in bytes, estimated before anything is allocated (the constructor
+  // refuses a config whose estimate exceeds 3/4 of what the process may use);
+  // benchmarks/smc_memory checks it against the peak RSS of runs.
+  double memory_estimate() const;
   // Full solves whose two-grid start did not converge and that were redone cold.
   long transfer_fallbacks() const { return transfer_fallbacks_; }
   // The model file's JSON with every calibrated value for θ (a ready-to-run svZeroDSolver input).

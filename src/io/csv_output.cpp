@@ -169,22 +169,30 @@ void write_file_atomically(const std::string& given, const std::string& text) {
   }
 }
 
-void check_input_file(const std::string& path) {
+namespace {
+
+// What is wrong with path as a file to read ("" if nothing): missing, a folder, not a regular
+// file, or the system's error reaching it (a folder without permission, a symlink loop, ...).
+std::string input_file_problem(const std::string& path) {
   std::error_code ec;
   const std::filesystem::file_status st = std::filesystem::status(path, ec);
-  if (std::filesystem::is_directory(st)) throw InputError(path, "", "is a folder, not a file");
-  if (std::filesystem::exists(st) && !std::filesystem::is_regular_file(st))
-    throw InputError(path, "", "is not a regular file (a device, FIFO or socket)");
+  if (ec && ec != std::errc::no_such_file_or_directory && ec != std::errc::not_a_directory) return ec.message();
+  if (!std::filesystem::exists(st)) return "does not exist";
+  if (std::filesystem::is_directory(st)) return "is a folder, not a file";
+  if (!std::filesystem::is_regular_file(st)) return "is not a regular file (a device, FIFO or socket)";
+  return "";
+}
+
+}  // namespace
+
+void check_input_file(const std::string& path) {
+  const std::string problem = input_file_problem(path);
+  if (!problem.empty() && problem != "does not exist") throw InputError(path, "", problem);  // the reader says it
 }
 
 void check_named_file(const std::string& path, const std::string& config_file, const std::string& json_path) {
-  std::error_code ec;
-  const std::filesystem::file_status st = std::filesystem::status(path, ec);
-  if (!std::filesystem::exists(st))
-    throw InputError(config_file, json_path, "'" + path + "' does not exist");
-  if (std::filesystem::is_directory(st)) throw InputError(config_file, json_path, "'" + path + "' is a folder");
-  if (!std::filesystem::is_regular_file(st))
-    throw InputError(config_file, json_path, "'" + path + "' is not a regular file (a device, FIFO or socket)");
+  const std::string problem = input_file_problem(path);
+  if (!problem.empty()) throw InputError(config_file, json_path, "'" + path + "' " + problem);
 }
 
 std::string output_file(const std::string& path) {

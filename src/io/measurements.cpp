@@ -32,13 +32,20 @@ std::string trim(const std::string& s) {
 }
 
 // A decimal number as JSON or a spreadsheet writes it (an optional sign, digits, a fraction, an
-// exponent), whatever the C locale; hexadecimal, inf and nan refused.
+// exponent), whatever the C locale; hexadecimal, inf, nan and magnitudes beyond 1.8e308 refused,
+// one below the smallest double read as 0 (as strtod does).
 double parse_number(const std::string& text, const std::string& file, const std::string& where) {
-  const char* first = text.data() + (!text.empty() && text[0] == '+' ? 1 : 0);
+  const bool plus = !text.empty() && text[0] == '+';
+  const char* first = text.data() + (plus ? 1 : 0);
   const char* last = text.data() + text.size();
   double v = 0.0;
-  const auto [end, ec] = std::from_chars(first, last, v, std::chars_format::general);
-  if (text.empty() || ec != std::errc() || end != last || !std::isfinite(v))
+  auto [end, ec] = std::from_chars(first, last, v, std::chars_format::general);
+  if (ec == std::errc::result_out_of_range && end == last && std::fabs(std::strtod(first, nullptr)) < 1.0) {
+    v = 0.0;  // underflow
+    ec = std::errc();
+  }
+  if (text.empty() || (plus && first != last && *first == '-') || ec != std::errc() || end != last ||
+      !std::isfinite(v))
     throw InputError(file, where, "must be a finite decimal number, got '" + text + "'");
   return v;
 }

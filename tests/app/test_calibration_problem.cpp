@@ -355,6 +355,8 @@ TEST_CASE(
       {"variable,stat,time,value,sigma\npressure:INFLOW:branch0_seg0,max,,1,inf\n", "line 2, column sigma"},
       {"variable,stat,time,value,sigma\npressure:INFLOW:branch0_seg0,max,,nan,1\n", "line 2, column value"},
       {"variable,stat,time,value,sigma\npressure:INFLOW:branch0_seg0,max,,1e999,1\n", "line 2, column value"},
+      {"variable,stat,time,value,sigma\npressure:INFLOW:branch0_seg0,max,,+-5,1\n", "line 2, column value"},
+      {"variable,stat,time,value,sigma\npressure:INFLOW:branch0_seg0,max,,5,1e-400\n", "line 2, column sigma"},
       {"variable,stat,time,value,sigma\npressure:INFLOW:branch0_seg0,max,,1,1e-300\n", "line 2, column sigma"},
   };
   for (const auto& f : bad_files) {

@@ -271,10 +271,15 @@ TEST_CASE("pipeline: external mode stops with 75 until the results exist, refusi
   CHECK(r.err.find("results.json: y: missing samples for variable '" + var + "'") != std::string::npos);
   CHECK_FALSE(fs::exists(work / "3-optimization/optimized_model.json"));
 
+  // A 3D probe the 0D model does not have: left out of the optimization, not an error.
+  results["y"]["pressure:probe_3d"] = results["y"][var];
+  results["dy"]["pressure:probe_3d"] = results["dy"][var];
   std::ofstream(hf / "results.json") << results.dump();
   r = pipeline(config, work, "resume");
   REQUIRE(r.exit_code == 0);
   CHECK(r.out.find("[1-smc-geometric] unchanged, skipped") != std::string::npos);
+  CHECK(slurp(work / "3-optimization/log.txt").find("2 series of variables the 0D model does not have") !=
+        std::string::npos);
   CHECK_FALSE(fs::exists(hf / "WAITING"));
 
   // Results replaced by bad ones after a finished run: refused, and no later output changes.
