@@ -19,7 +19,7 @@ cmake --build build-fuzz -j"${JOBS:-2}" $(printf -- '--target fuzz_%s ' "${targe
 rm -rf build-fuzz/crashes build-fuzz/logs  # this run's
 mkdir -p build-fuzz/crashes build-fuzz/logs
 # FUZZ_PARALLEL targets at a time (default 1); each target's libFuzzer log in build-fuzz/logs/.
-# FUZZ_CPU=1: SECONDS of CPU time per target instead of wall time (runs of at most 600 s, the
+# FUZZ_CPU=1: SECONDS of CPU time per target instead of wall time (runs of at most 600 s wall, the
 # corpus carried from one to the next, until the target's CPU time reaches SECONDS), for long
 # campaigns on a machine that does other work meanwhile.
 run_target() {  # target, wall seconds, log
@@ -35,8 +35,8 @@ fuzz_one() {
   local used=0 runs=0 chunk=0 cpu
   while [ "$used" -lt "$seconds" ]; do
     chunk=$((chunk + 1))
-    local TIMEFORMAT='%U %S' status=0
-    { time run_target "$t" 600 "build-fuzz/logs/$t.$chunk.log" || status=$?; } 2> "build-fuzz/logs/$t.time"
+    local TIMEFORMAT='%U %S' status=0 wall=$((seconds - used < 600 ? seconds - used : 600))
+    { time run_target "$t" "$wall" "build-fuzz/logs/$t.$chunk.log" || status=$?; } 2> "build-fuzz/logs/$t.time"
     [ "$status" -eq 0 ] || { cat "build-fuzz/logs/$t.$chunk.log" > "build-fuzz/logs/$t.log"; return 1; }
     cpu=$(awk '{printf "%d", $1 + $2}' "build-fuzz/logs/$t.time")
     used=$((used + cpu))
