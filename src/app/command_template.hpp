@@ -15,9 +15,9 @@ inline constexpr const char* kCommandPlaceholders[] = {"{map_model}", "{rcrt}", 
                                                        "{dir}"};
 
 // Throws io::InputError(file, json_path) if a placeholder stands inside quotes or after a
-// backslash, or an unquoted {word} (lowercase letters and _, not after $) is none. The check follows the shell's quoting as far as it matters here: '…' and "…"
-// (with backslash escapes inside "…"), backslash escapes outside quotes, and # comments at the
-// start of a word. A placeholder inside "$(…)" counts as quoted: write $(… {results} …) bare.
+// backslash, or an unquoted {word} (lowercase letters and _, not after $) is none. The check
+// follows the shell's quoting as far as it matters here: '…' and "…" (with backslash escapes
+// inside "…"), backslash escapes outside quotes, and # comments at the start of a word. A placeholder inside "$(…)" counts as quoted: write $(… {results} …) bare.
 void check_command_template(const std::string& pattern, const std::string& file, const std::string& json_path);
 
 // The template with every placeholder replaced by the single-quoted absolute path it stands for
