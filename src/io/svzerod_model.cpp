@@ -14,6 +14,7 @@
 #include "io/input_error.hpp"
 #include "io/json_reader.hpp"
 #include "io/memory_limit.hpp"
+#include "lpn/activation.hpp"
 #include "lpn/registry.hpp"
 
 namespace kessel::io {
@@ -25,8 +26,7 @@ namespace {
 // Block types of svZeroDSolver that kessel does not model (heart and closed-loop elements).
 const std::set<std::string> kUnsupported = {
     "ClosedLoopRCR", "ClosedLoopCoronaryLeft", "ClosedLoopCoronaryRight",
-    "ClosedLoopHeartAndPulmonary", "ValveTanh", "PiecewiseValve", "ChamberElastanceInductor",
-    "ChamberElastanceInductorExponential", "LinearElastanceChamber", "ChamberSphere",
+    "ClosedLoopHeartAndPulmonary", "ChamberElastanceInductorExponential", "ChamberSphere",
     "BloodVesselRC", "BloodVesselRCR"};
 
 std::string fmt(double v) { return format_number(v); }
@@ -39,6 +39,9 @@ struct RawBlock {
   lpn::Category category;
   const json* values = nullptr;  // the value object (may be null for a junction)
   std::string values_path;
+  // A chamber's activation_function object and its type.
+  const json* activation = nullptr;
+  std::string activation_path = {}, activation_type = {};
 };
 
 // The parameters of one block in registry order, flattened, validated.
@@ -50,17 +53,21 @@ class ParameterReader {
   std::vector<lpn::TimeFunction> read(const RawBlock& b, const lpn::ElementSpec& spec,
                                       std::size_t n_inlets, std::size_t n_outlets) {
     static const json kEmpty = json::object();
-    const json& values = b.values ? *b.values : kEmpty;
-    check_keys(b, spec, values);
+    const json& own = b.values ? *b.values : kEmpty;
+    const auto specs = lpn::block_parameter_specs(spec, b.activation_type);
+    check_keys(b, specs, own, false);
+    if (b.activation) check_keys(b, specs, *b.activation, true);
     std::vector<lpn::TimeFunction> out;
-    for (const auto& p : spec.parameters) {
-      const std::string path = b.values_path + "." + p.name;
+    for (const auto& p : specs) {
+      const json& values = p.activation ? *b.activation : own;
+      const std::string& values_path = p.activation ? b.activation_path : b.values_path;
+      const std::string path = values_path + "." + p.name;
       const std::size_t count = p.multiplicity == lpn::Multiplicity::kPerOutlet ? n_outlets
                                 : p.multiplicity == lpn::Multiplicity::kPerPort
                                     ? n_inlets + n_outlets
                                     : 1;
       if (!values.contains(p.name)) {
-        if (p.required) r_.fail(b.values_path, "missing required parameter '" + p.name + "'");
+        if (p.required) r_.fail(values_path, "missing required parameter '" + p.name + "'");
         for (std::size_t k = 0; k < count; ++k) out.emplace_back(p.default_value);
         continue;
       }
@@ -91,16 +98,26 @@ class ParameterReader {
   const std::string& period_path() const { return period_path_; }
 
  private:
-  void check_keys(const RawBlock& b, const lpn::ElementSpec& spec, const json& values) const {
-    if (!values.is_object()) r_.fail(b.values_path, "must be an object");
+  // Keys of the block's own value object, or of its activation_function object.
+  void check_keys(const RawBlock& b, const std::vector<lpn::ParameterSpec>& specs, const json& values,
+                  bool activation) const {
+    const std::string& where = activation ? b.activation_path : b.values_path;
+    if (!values.is_object()) r_.fail(where, "must be an object");
     for (const auto& [key, v] : values.items()) {
-      if (key.empty() || key[0] == '_' || key == "t" || key == "closed_loop_outlet") continue;
+      if (key.empty() || key[0] == '_' || key == "closed_loop_outlet") continue;
+      if (activation ? key == "type" : key == "t") continue;
+      if (!activation && b.category == lpn::Category::kValve &&
+          (key == "upstream_block" || key == "downstream_block"))
+        continue;
       bool known = false;
-      for (const auto& p : spec.parameters) known = known || p.name == key;
-      if (!known) r_.fail(b.values_path + "." + key, "unknown parameter for block type " + b.type);
+      for (const auto& p : specs) known = known || (p.name == key && p.activation == activation);
+      if (!known)
+        r_.fail(where + "." + key, activation ? "unknown parameter for activation function " + b.activation_type
+                                              : "unknown parameter for block type " + b.type);
     }
   }
   double checked(double x, const std::string& path, const lpn::ParameterSpec& p) const {
+    if (!(x > 0.0) && p.positive) r_.fail(path, "must be > 0 (got " + fmt(x) + ")");
     if (x < 0.0 && p.nonnegative) r_.fail(path, "must be >= 0 (got " + fmt(x) + ")");
     if (x < 0.0 && p.warn_if_negative)
       warnings_.push_back(r_.file() + ": " + path + ": negative value " + fmt(x) + " accepted");
@@ -299,13 +316,18 @@ struct Connection {
   std::string path;
 };
 
-// "vessel 'V1'", "junction 'J0'", "boundary condition 'OUT1'".
-std::string describe(const RawBlock& b) {
-  const char* kind = b.category == lpn::Category::kVessel     ? "vessel"
-                     : b.category == lpn::Category::kJunction ? "junction"
-                                                              : "boundary condition";
-  return std::string(kind) + " '" + b.name + "'";
+// "vessel", "junction", "valve", "chamber" or "boundary condition".
+const char* kind_of(const RawBlock& b) {
+  using lpn::Category;
+  return b.category == Category::kVessel     ? "vessel"
+         : b.category == Category::kJunction ? "junction"
+         : b.category == Category::kValve    ? "valve"
+         : b.category == Category::kChamber  ? "chamber"
+                                             : "boundary condition";
 }
+
+// "vessel 'V1'", "junction 'J0'", "boundary condition 'OUT1'".
+std::string describe(const RawBlock& b) { return std::string(kind_of(b)) + " '" + b.name + "'"; }
 
 // Block names become node and variable names (flow:V0:J0, pressure_c:OUT1) and CSV cells: an
 // empty name, ':' (which would let two joined names coincide), ',', '"' and control characters
@@ -399,10 +421,10 @@ struct Builder {
                        " (a boundary condition closes exactly one vessel or junction end)");
     }
     const auto& side = inlet_side ? ins[block] : outs[block];
-    if (b.category == lpn::Category::kVessel && !side.empty())
+    if (lpn::two_port(b.category) && !side.empty())
       r.fail(path, describe(b) + " already has its " + (inlet_side ? "inlet" : "outlet") +
-                       " connected at " + connections[side[0]].path +
-                       " (a vessel has one inlet and one outlet connection)");
+                       " connected at " + connections[side[0]].path + " (a " + kind_of(b) +
+                       " has one inlet and one outlet connection)");
   }
 };
 
@@ -427,8 +449,7 @@ void check_heart_period(const Reader& r, const json& doc) {
 
 void reject_heart_sections(const Reader& r, const json& doc) {
   check_heart_period(r, doc);
-  for (const char* key : {"chambers", "valves", "closed_loop_blocks",
-                          "external_solver_coupling_blocks"}) {
+  for (const char* key : {"closed_loop_blocks", "external_solver_coupling_blocks"}) {
     if (!doc.contains(key)) continue;
     const json& v = doc.at(key);
     if (!v.is_array()) r.fail(key, "must be an array");
@@ -439,7 +460,7 @@ void reject_heart_sections(const Reader& r, const json& doc) {
       if (first.is_object() && first.contains(t) && first.at(t).is_string())
         type = first.at(t).get<std::string>();
     r.fail(std::string(key) + "[0]", "unsupported block type '" + type +
-                                         "' (heart, valve, chamber and coupling blocks are not "
+                                         "' (closed-loop heart and coupling blocks are not "
                                          "part of kessel)");
   }
 }
@@ -522,15 +543,15 @@ int find_root(std::vector<int>& parent, int i) {
 
 void check_ports(const Reader& r, const RawBlock& blk, std::size_t n_in, std::size_t n_out) {
   using lpn::Category;
-  if (blk.category == Category::kVessel) {
+  if (lpn::two_port(blk.category)) {
     if (n_in != 1)
-      r.fail(blk.path, "vessel '" + blk.name + "' has " + std::to_string(n_in) +
-                           " inlet connections (needs exactly one: an inlet boundary condition "
-                           "or a junction outlet)");
+      r.fail(blk.path, describe(blk) + " has " + std::to_string(n_in) +
+                           " inlet connections (needs exactly one: an inlet boundary condition, "
+                           "a junction outlet or a valve)");
     if (n_out != 1)
-      r.fail(blk.path, "vessel '" + blk.name + "' has " + std::to_string(n_out) +
+      r.fail(blk.path, describe(blk) + " has " + std::to_string(n_out) +
                            " outlet connections (needs exactly one: an outlet boundary "
-                           "condition or a junction inlet)");
+                           "condition, a junction inlet or a valve)");
   } else if (blk.category == Category::kBoundaryCondition) {
     if (n_in + n_out != 1)
       r.fail(blk.path, "boundary condition '" + blk.name + "' is used by " +
@@ -567,10 +588,13 @@ std::string describe_loop(const Builder& b, const std::vector<std::pair<int, std
 }
 
 // Flow runs from the inlet boundary conditions through a directed acyclic network to the
-// outlets; a directed cycle of blocks is refused at the connection that closes it. With every
-// vessel end connected and only FLOW or PRESSURE upstream of a network, a block that no inlet
-// feeds lies on or downstream of such a cycle. Depth-first without recursion: `path` holds each
-// block of the current path and the index of its next outgoing connection.
+// outlets, or around a closed circulation driven by a heart chamber. A directed cycle of blocks
+// that passes no chamber (no pump, and no compliance that could hold its volume) is refused at
+// the connection that closes it: the search leaves out the connections into chambers, so every
+// cycle it still finds has none. With every vessel end connected and only FLOW or PRESSURE
+// upstream of a network, a block that no inlet feeds lies on or downstream of such a cycle.
+// Depth-first without recursion: `path` holds each block of the current path and the index of
+// its next outgoing connection.
 void check_no_loops(const Reader& r, const Builder& b) {
   enum State : char { kUnseen, kOnPath, kDone };
   std::vector<State> state(b.blocks.size(), kUnseen);
@@ -587,8 +611,10 @@ void check_no_loops(const Reader& r, const Builder& b) {
         continue;
       }
       const Connection& c = b.connections[b.outs[u][path.back().second++]];
+      if (b.blocks[c.down].category == lpn::Category::kChamber) continue;
       if (state[c.down] == kOnPath)
-        r.fail(c.path, "closed loops are not supported: " + describe_loop(b, path, c.down));
+        r.fail(c.path, "a closed loop without a heart chamber: " + describe_loop(b, path, c.down) +
+                           " (only a loop through a chamber can hold and drive its volume)");
       if (state[c.down] == kUnseen) {
         state[c.down] = kOnPath;
         path.emplace_back(c.down, 0);
@@ -611,8 +637,11 @@ double resolve_period(const Reader& r, const ParameterReader& params, double t_p
   return given ? t_param : 1.0;
 }
 
+// A name of no variable is warned and left out, as svZeroDSolver leaves it out (its own
+// piecewise_Chamber_and_Valve case names a node the model lacks).
 std::vector<double> read_initial(const Reader& r, const json& doc, const char* key,
-                                 const lpn::Model& model, bool all_keys) {
+                                 const lpn::Model& model, bool all_keys,
+                                 std::vector<std::string>& warnings) {
   std::vector<double> y;
   if (!doc.contains(key)) return y;
   const json& ic = doc.at(key);
@@ -622,7 +651,11 @@ std::vector<double> read_initial(const Reader& r, const json& doc, const char* k
     const double x = r.number(v, std::string(key) + "." + name);
     if (all_keys && (name == "pressure_all" || name == "flow_all")) continue;
     const int k = model.variable_index(name);
-    if (k < 0) r.fail(std::string(key) + "." + name, "no variable named '" + name + "' in the model");
+    if (k < 0) {
+      warnings.push_back(r.file() + ": " + key + "." + name + ": no variable named '" + name +
+                         "' in the model; ignored");
+      continue;
+    }
     y[k] = x;
   }
   if (!all_keys) return y;
@@ -657,14 +690,15 @@ void build_network(Builder& b, const json& doc) {
     const RawBlock& blk = b.blocks[i];
     const auto* spec = lpn::find_element_spec(blk.type);
     net.blocks.push_back({blk.type, blk.name, in[i], outn[i],
-                          params.read(blk, *spec, in[i].size(), outn[i].size())});
+                          params.read(blk, *spec, in[i].size(), outn[i].size()),
+                          blk.activation_type});
     if (blk.category == lpn::Category::kVessel) out.vessel_blocks.push_back(static_cast<int>(i));
   }
   auto& s = out.settings;
   s.cardiac_period = resolve_period(r, params, s.cardiac_period);
   out.model = std::make_unique<lpn::Model>(net);
-  s.initial_y = read_initial(r, doc, "initial_condition", *out.model, true);
-  s.initial_ydot = read_initial(r, doc, "initial_condition_d", *out.model, false);
+  s.initial_y = read_initial(r, doc, "initial_condition", *out.model, true, out.warnings);
+  s.initial_ydot = read_initial(r, doc, "initial_condition_d", *out.model, false, out.warnings);
 }
 
 // Vessels become blocks 0 … n−1 in file order; `by_id` maps each vessel_id to its block.
@@ -744,8 +778,7 @@ int listed_block(const Builder& b, const json& entry, const std::string& kpath, 
   return it->second;
 }
 
-void read_junction(Builder& b, const json& v, const std::string& path,
-                   const std::map<long long, int>& vessel_by_id) {
+int read_junction(Builder& b, const json& v, const std::string& path) {
   const Reader& r = b.r;
   if (!v.is_object()) r.fail(path, "must be an object");
   RawBlock blk{r.string(v, path, "junction_type"), r.string(v, path, "junction_name"), path,
@@ -753,7 +786,13 @@ void read_junction(Builder& b, const json& v, const std::string& path,
   b.spec_of(blk.type, path + ".junction_type", lpn::Category::kJunction);
   check_name(r, blk.name, path + ".junction_name");
   if (v.contains("junction_values")) blk.values = &r.object(v, path, "junction_values");
-  const int self = b.add_block(std::move(blk));
+  return b.add_block(std::move(blk));
+}
+
+// The junction `self`'s ports, by vessel_id or by block name.
+void connect_junction(Builder& b, const json& v, const std::string& path, int self,
+                      const std::map<long long, int>& vessel_by_id) {
+  const Reader& r = b.r;
   const bool by_id = v.contains("inlet_vessels") || v.contains("outlet_vessels");
   for (const char* key : {"inlet_blocks", "outlet_blocks"})
     if (by_id && v.contains(key))
@@ -774,6 +813,54 @@ void read_junction(Builder& b, const json& v, const std::string& path,
   }
 }
 
+// valves[i]: {"type", "name", "params": {<parameters>, "upstream_block", "downstream_block"}}.
+int read_valve(Builder& b, const json& v, const std::string& path) {
+  const Reader& r = b.r;
+  if (!v.is_object()) r.fail(path, "must be an object");
+  RawBlock blk{r.string(v, path, "type"), r.string(v, path, "name"), path, lpn::Category::kValve,
+               &r.object(v, path, "params"), path + ".params"};
+  b.spec_of(blk.type, path + ".type", lpn::Category::kValve);
+  check_name(r, blk.name, path + ".name");
+  return b.add_block(std::move(blk));
+}
+
+// The valve `self` between its upstream and its downstream block.
+void connect_valve(Builder& b, const json& v, const std::string& path, int self) {
+  const Reader& r = b.r;
+  const std::string ppath = path + ".params";
+  const json& params = r.object(v, path, "params");
+  int ends[2];
+  for (int k = 0; k < 2; ++k) {
+    const char* key = k == 0 ? "upstream_block" : "downstream_block";
+    const std::string name = r.string(params, ppath, key);
+    const auto it = b.by_name.find(name);
+    if (it == b.by_name.end()) r.fail(ppath + "." + key, "no block named '" + name + "'");
+    ends[k] = it->second;
+  }
+  b.connect(ends[0], self, ppath + ".upstream_block", self);
+  b.connect(self, ends[1], ppath + ".downstream_block", self);
+}
+
+// chambers[i]: {"type", "name", "values": {...}, "activation_function": {"type", ...}}.
+int read_chamber(Builder& b, const json& v, const std::string& path) {
+  const Reader& r = b.r;
+  if (!v.is_object()) r.fail(path, "must be an object");
+  RawBlock blk{r.string(v, path, "type"), r.string(v, path, "name"), path,
+               lpn::Category::kChamber, &r.object(v, path, "values"), path + ".values"};
+  const lpn::ElementSpec& spec = b.spec_of(blk.type, path + ".type", lpn::Category::kChamber);
+  check_name(r, blk.name, path + ".name");
+  if (spec.activated) {
+    blk.activation = &r.object(v, path, "activation_function");
+    blk.activation_path = path + ".activation_function";
+    blk.activation_type = r.string(*blk.activation, blk.activation_path, "type");
+    if (lpn::find_activation(blk.activation_type) == nullptr)
+      r.fail(blk.activation_path + ".type", "unknown activation function type '" +
+                                                blk.activation_type + "' (known: " +
+                                                lpn::activation_types() + ")");
+  }
+  return b.add_block(std::move(blk));
+}
+
 }  // namespace
 
 LoadedModel load_model(const json& doc, const std::string& file) {
@@ -785,17 +872,28 @@ LoadedModel load_model(const json& doc, const std::string& file) {
   read_simulation_parameters(r, doc, out);
   Builder b{r, out, {}, {}, {}, {}, {}};
 
-  // Blocks in svZeroDSolver's creation order: vessels, boundary conditions, junctions;
-  // connections in the peer's node order: vessel BCs, then junction ports.
+  // Blocks in svZeroDSolver's creation order: vessels, boundary conditions, junctions, valves,
+  // chambers; then connections in the peer's node order: vessel BCs, junction ports, valves.
   const json& vessels = array_field(r, doc, "vessels", false);
   const json& bcs = array_field(r, doc, "boundary_conditions", true);
   const json& junctions = array_field(r, doc, "junctions", false);
+  const json& valves = array_field(r, doc, "valves", false);
+  const json& chambers = array_field(r, doc, "chambers", false);
   std::map<long long, int> vessel_by_id;
   read_vessels(b, vessels, vessel_by_id);
   read_boundary_conditions(b, bcs);
+  auto at = [](const char* list, std::size_t i) { return std::string(list) + "[" + std::to_string(i) + "]"; };
+  std::vector<int> junction_blocks, valve_blocks;
+  for (std::size_t i = 0; i < junctions.size(); ++i)
+    junction_blocks.push_back(read_junction(b, junctions[i], at("junctions", i)));
+  for (std::size_t i = 0; i < valves.size(); ++i)
+    valve_blocks.push_back(read_valve(b, valves[i], at("valves", i)));
+  for (std::size_t i = 0; i < chambers.size(); ++i) read_chamber(b, chambers[i], at("chambers", i));
   connect_vessel_ends(b, vessels);
   for (std::size_t i = 0; i < junctions.size(); ++i)
-    read_junction(b, junctions[i], "junctions[" + std::to_string(i) + "]", vessel_by_id);
+    connect_junction(b, junctions[i], at("junctions", i), junction_blocks[i], vessel_by_id);
+  for (std::size_t i = 0; i < valves.size(); ++i)
+    connect_valve(b, valves[i], at("valves", i), valve_blocks[i]);
   build_network(b, doc);
   out.json = doc;
   return out;
@@ -804,15 +902,20 @@ LoadedModel load_model(const json& doc, const std::string& file) {
 namespace {
 
 // The block's value object (created if absent) and its place, or null if there is no such block.
-json* block_values(json& doc, const std::string& block) {
-  const std::pair<const char*, const char*> lists[] = {{"boundary_conditions", "bc_name"},
-                                                       {"vessels", "vessel_name"},
-                                                       {"junctions", "junction_name"}};
-  const char* values[] = {"bc_values", "zero_d_element_values", "junction_values"};
-  for (std::size_t k = 0; k < 3; ++k) {
+// A chamber's activation parameter lives in its activation_function object.
+json* block_values(json& doc, const std::string& block, const std::string& parameter) {
+  const std::pair<const char*, const char*> lists[] = {
+      {"boundary_conditions", "bc_name"}, {"vessels", "vessel_name"}, {"junctions", "junction_name"},
+      {"valves", "name"}, {"chambers", "name"}};
+  const char* values[] = {"bc_values", "zero_d_element_values", "junction_values", "params", "values"};
+  for (std::size_t k = 0; k < 5; ++k) {
     if (!doc.contains(lists[k].first) || !doc.at(lists[k].first).is_array()) continue;
-    for (json& b : doc.at(lists[k].first))
-      if (string_field(b, lists[k].second) == block) return &b[values[k]];
+    for (json& b : doc.at(lists[k].first)) {
+      if (string_field(b, lists[k].second) != block) continue;
+      const json* a = b.is_object() && b.contains("activation_function") ? &b.at("activation_function") : nullptr;
+      if (a != nullptr && a->is_object() && a->contains(parameter)) return &b["activation_function"];
+      return &b[values[k]];
+    }
   }
   return nullptr;
 }
@@ -821,7 +924,7 @@ json* block_values(json& doc, const std::string& block) {
 
 void set_block_value(json& doc, const std::string& block, const std::string& parameter, const json& value,
                      const std::string& file) {
-  json* values = block_values(doc, block);
+  json* values = block_values(doc, block, parameter);
   if (values == nullptr) throw InputError(file, "", "no block named '" + block + "'");
   (*values)[parameter] = value;
 }

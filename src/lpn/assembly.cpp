@@ -71,7 +71,10 @@ void assemble_matrices(const Model& model, const double* params, const EvalConte
   for (int i = 0; i < model.num_elements(); ++i) {
     const Element& e = model.element(i);
     const double* p = params + e.first_parameter();
-    e.stamp_matrices(p, element_context(ctx, ws, i), stamp_of(model, i, ws, ws.c_time.data()));
+    const EvalContext local = element_context(ctx, ws, i);
+    if (e.num_state_constants() > 0)
+      e.compute_parameter_constants(p, local, ws.state_constants.data() + ws.state_offset[i]);
+    e.stamp_matrices(p, local, stamp_of(model, i, ws, ws.c_time.data()));
     if (!e.nonlinear(p)) continue;
     ws.nonlinear.push_back(i);
     for (int eq = 0; eq < e.num_equations(); ++eq)

@@ -64,6 +64,7 @@ class Element {
   struct Connections {
     std::string name;
     std::vector<int> inlet_nodes, outlet_nodes;  // node ids, each node = (P, Q) variables
+    std::string activation = {};  // a chamber's activation function type (lpn/activation.hpp)
   };
   Element(Connections connections, std::vector<TimeFunction> parameters);
   virtual ~Element() = default;
@@ -86,9 +87,13 @@ class Element {
   virtual bool time_varying_matrix() const { return false; }
   // Whether stamp_solution contributes for these parameter values (e.g. stenosis S != 0).
   virtual bool nonlinear(const double* /*p*/) const { return false; }
-  // Constants an element fixes from the initial state of the unsteady run (coronary BCs:
-  // P_im,0 and P_cim,0), computed after the steady pre-run; ctx.t = 0.
+  // Constants an element fixes once per solve, in ctx.state_constants: from the parameters
+  // when the matrices are assembled (compute_parameter_constants: a two-hill activation's
+  // normalization), or from the initial state of the unsteady run, after the steady pre-run
+  // (compute_state_constants, ctx.t = 0: the coronary BCs' P_im,0 and P_cim,0).
   virtual int num_state_constants() const { return 0; }
+  virtual void compute_parameter_constants(const double* /*p*/, const EvalContext& /*ctx*/,
+                                           double* /*out*/) const {}
   virtual void compute_state_constants(const double* /*p*/, const double* /*y*/,
                                        const double* /*ydot*/, const EvalContext& /*ctx*/,
                                        double* /*out*/) const {}

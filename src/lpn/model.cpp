@@ -11,7 +11,7 @@ std::vector<std::string> flattened_parameter_names(const ElementSpec& spec,
                                                    const BlockDescription& block) {
   std::vector<std::string> names;
   const std::size_t n_ports = block.inlet_nodes.size() + block.outlet_nodes.size();
-  for (const auto& p : spec.parameters) {
+  for (const auto& p : block_parameter_specs(spec, block.activation)) {
     const std::size_t n = p.multiplicity == Multiplicity::kPerOutlet ? block.outlet_nodes.size()
                           : p.multiplicity == Multiplicity::kPerPort ? n_ports
                                                                      : 1;
@@ -41,7 +41,7 @@ Model::Model(const NetworkDescription& network) : node_names_(network.node_names
     for (int node : block.inlet_nodes) node_down_[node] = index;
     for (int node : block.outlet_nodes) node_up_[node] = index;
     categories_.push_back(spec->category);
-    auto element = spec->make({block.name, block.inlet_nodes, block.outlet_nodes}, block.parameters);
+    auto element = spec->make({block.name, block.inlet_nodes, block.outlet_nodes, block.activation}, block.parameters);
     element->set_node_variables(node_pq_);
     std::vector<int> internals;
     for (const auto& var : element->internal_variable_names()) {

@@ -19,6 +19,7 @@ struct BlockDescription {
   std::string name;
   std::vector<int> inlet_nodes, outlet_nodes;  // indices into NetworkDescription::node_names
   std::vector<TimeFunction> parameters;        // in the registry's flattened parameter order
+  std::string activation = {};                 // a chamber's activation function type
 };
 
 struct NetworkDescription {

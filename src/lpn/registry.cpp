@@ -2,17 +2,22 @@
 
 #include <map>
 
+#include "lpn/activation.hpp"
 #include "lpn/elements/blood_vessel.hpp"
 #include "lpn/elements/blood_vessel_crl.hpp"
 #include "lpn/elements/blood_vessel_junction.hpp"
+#include "lpn/elements/chamber_elastance_inductor.hpp"
 #include "lpn/elements/coronary_bc.hpp"
 #include "lpn/elements/coronary_var_res_bc.hpp"
 #include "lpn/elements/flow_bc.hpp"
 #include "lpn/elements/junction.hpp"
+#include "lpn/elements/linear_elastance_chamber.hpp"
+#include "lpn/elements/piecewise_valve.hpp"
 #include "lpn/elements/pressure_bc.hpp"
 #include "lpn/elements/rcr_bc.hpp"
 #include "lpn/elements/resistance_bc.hpp"
 #include "lpn/elements/resistive_junction.hpp"
+#include "lpn/elements/valve_tanh.hpp"
 
 namespace kessel::lpn {
 
@@ -27,6 +32,12 @@ ElementSpec spec(std::string type, Category category, std::vector<ParameterSpec>
           false};
 }
 
+// A chamber with an activation function.
+ElementSpec activated(ElementSpec s) {
+  s.activated = true;
+  return s;
+}
+
 // A boundary condition that may also close an inlet.
 ElementSpec inlet(ElementSpec s) {
   s.inlet = true;
@@ -36,6 +47,11 @@ ElementSpec inlet(ElementSpec s) {
 // Parameter shorthands: a resistance/capacitance/inductance (≥ 0), a signed value.
 ParameterSpec positive(std::string name) { return {std::move(name)}; }
 ParameterSpec optional(std::string name) { return {std::move(name), false, 0.0}; }
+ParameterSpec signed_value(std::string name) {
+  ParameterSpec p{std::move(name)};
+  p.nonnegative = false;
+  return p;
+}
 ParameterSpec signal(std::string name, bool required = true) {
   ParameterSpec p{std::move(name), required, 0.0};
   p.may_vary_in_time = true;
@@ -83,6 +99,16 @@ const std::map<std::string, ElementSpec>& registry() {
         {positive("Ra1"), positive("Ra2_min"), positive("Ra2_max"), positive("Rv1"),
          positive("Ca"), positive("Cc"), signal("Pim"), signal("P_v"), positive("T_vc"),
          positive("T_vr")}));
+    add(spec<ValveTanh>("ValveTanh", kValve,
+                        {positive("Rmax"), positive("Rmin"), positive("Steepness")}));
+    add(spec<PiecewiseValve>("PiecewiseValve", kValve, {positive("Rmax"), positive("Rmin")}));
+    add(activated(spec<ChamberElastanceInductor>(
+        "ChamberElastanceInductor", kChamber,
+        {positive("Emax"), positive("Emin"), positive("Vrd"), positive("Vrs"),
+         positive("Impedance")})));
+    add(activated(spec<LinearElastanceChamber>(
+        "LinearElastanceChamber", kChamber,
+        {positive("Emax"), positive("Epass"), signed_value("Vrest")})));
     return t;
   }();
   return table;
@@ -94,6 +120,20 @@ const ElementSpec* find_element_spec(const std::string& type) {
   const auto& table = registry();
   auto it = table.find(type);
   return it == table.end() ? nullptr : &it->second;
+}
+
+std::vector<ParameterSpec> block_parameter_specs(const ElementSpec& spec,
+                                                 const std::string& activation) {
+  std::vector<ParameterSpec> out = spec.parameters;
+  const ActivationSpec* a = spec.activated ? find_activation(activation) : nullptr;
+  if (a == nullptr) return out;
+  for (std::size_t k = 0; k < a->parameters.size(); ++k) {
+    ParameterSpec p{a->parameters[k]};
+    p.positive = a->positive[k];
+    p.activation = true;
+    out.push_back(std::move(p));
+  }
+  return out;
 }
 
 std::vector<std::string> registered_types(Category category) {

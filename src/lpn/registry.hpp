@@ -11,7 +11,11 @@
 
 namespace kessel::lpn {
 
-enum class Category { kVessel, kJunction, kBoundaryCondition };
+enum class Category { kVessel, kJunction, kBoundaryCondition, kValve, kChamber };
+// Vessels, valves and chambers have one inlet and one outlet.
+inline bool two_port(Category c) {
+  return c == Category::kVessel || c == Category::kValve || c == Category::kChamber;
+}
 // How many values a parameter has: one, one per junction outlet, or one per junction port.
 enum class Multiplicity { kScalar, kPerOutlet, kPerPort };
 
@@ -23,6 +27,8 @@ struct ParameterSpec {
   bool may_vary_in_time = false;  // may be given as an array over `t`
   bool nonnegative = true;      // negative values are refused (stenosis: warned)
   bool warn_if_negative = false;
+  bool positive = false;        // must be > 0
+  bool activation = false;      // read from a chamber's activation_function object
 };
 
 struct ElementSpec {
@@ -33,12 +39,18 @@ struct ElementSpec {
   // A boundary condition that may close a vessel's or junction's inlet (FLOW, PRESSURE); the
   // others (RCR, RESISTANCE, CORONARY, ...) are written for flow into them and close outlets only.
   bool inlet = false;
+  // A chamber driven by an activation function, whose parameters follow the spec's own.
+  bool activated = false;
 };
 
 struct BlockDescription;
 // "name" or "name[k]" for each flattened parameter of a block, in element parameter order.
 std::vector<std::string> flattened_parameter_names(const ElementSpec& spec,
                                                    const BlockDescription& block);
+// The specs of a block's parameters in element order: the type's, then for an activated
+// chamber its activation function's (activation = true).
+std::vector<ParameterSpec> block_parameter_specs(const ElementSpec& spec,
+                                                 const std::string& activation);
 
 // nullptr if the type is unknown.
 const ElementSpec* find_element_spec(const std::string& type);

@@ -117,6 +117,12 @@ PEER_CASE(steadyFlow_blood_vessel_junction)
 PEER_CASE(steadyFlow_confluenceR_R)
 PEER_CASE(steadyFlow_stenosis_R)
 
+// Valves, chambers and closed loops of the manifest's heart list.
+PEER_CASE(valve_tanh)
+PEER_CASE(chamber_elastance_inductor)
+PEER_CASE(piecewise_Chamber_and_Valve)
+PEER_CASE(closed_loop_two_hill)
+
 TEST_CASE("every core case of the manifest has a test") {
   const json manifest = io::read_json_file((cases_root() / "manifest.json").string());
   CHECK(manifest.at("core").size() == 28);
