@@ -130,7 +130,7 @@ bool LpnLeastSquares::evaluate(const double* x, double* residuals, double* jacob
         ydl[v] = ydot[vars[v]];
       }
       std::fill(c.begin(), c.begin() + e.n_eq, 0.0);
-      if (nonlinear) el.stamp_solution(pe, yl.data(), ydl.data(), stamp);
+      if (nonlinear) el.stamp_solution(pe, yl.data(), ydl.data(), ctx, stamp);
       const std::size_t base = static_cast<std::size_t>(o) * n_eq_ + e.first_row;
       double* r = residuals + base;
       for (int k = 0; k < e.n_eq; ++k) r[k] = c[k];

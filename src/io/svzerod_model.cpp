@@ -26,8 +26,7 @@ namespace {
 // Block types of svZeroDSolver that kessel does not model (heart and closed-loop elements).
 const std::set<std::string> kUnsupported = {
     "ClosedLoopRCR", "ClosedLoopCoronaryLeft", "ClosedLoopCoronaryRight",
-    "ClosedLoopHeartAndPulmonary", "ChamberElastanceInductorExponential", "ChamberSphere",
-    "BloodVesselRC", "BloodVesselRCR"};
+    "ClosedLoopHeartAndPulmonary", "ChamberSphere", "BloodVesselRCR"};
 
 std::string fmt(double v) { return format_number(v); }
 
@@ -692,7 +691,7 @@ void build_network(Builder& b, const json& doc) {
     net.blocks.push_back({blk.type, blk.name, in[i], outn[i],
                           params.read(blk, *spec, in[i].size(), outn[i].size()),
                           blk.activation_type});
-    if (blk.category == lpn::Category::kVessel) out.vessel_blocks.push_back(static_cast<int>(i));
+    if (spec->vessel_csv) out.vessel_blocks.push_back(static_cast<int>(i));
   }
   auto& s = out.settings;
   s.cardiac_period = resolve_period(r, params, s.cardiac_period);

@@ -28,7 +28,7 @@ struct LoadedModel {
   lpn::SimulationSettings settings;
   OutputOptions output;
   std::vector<std::string> warnings;  // accepted but suspicious input (e.g. negative stenosis)
-  std::vector<int> vessel_blocks;     // element indices of vessels, in file order
+  std::vector<int> vessel_blocks;     // element indices of the vessel-based CSV's blocks, in order
 };
 
 // Parses a file; throws InputError naming file, JSON path and problem.

@@ -15,13 +15,24 @@
 //                    g_i = (s/τ_i)^m_i,  A = N·g₁/(1 + g₁)·1/(1 + g₂), N = 1/max over [0, T) of
 //                    the product (Kaiser et al. 2022), so that max A = 1. The maximum is found
 //                    exactly (the root of d ln A/ds, bisection); the peer samples s every 10⁻⁵.
+//   wrapping_cosine  (Tsa, tpwave):  the atrial activation of Sankaran et al. 2012 / Menon et al.
+//                    2023, a raised cosine of duration T_sa = Tsa·T that ends at t_p = T/tpwave
+//                    and wraps across the start of the beat:  τ = t mod T,
+//                    A = ½[1 − cos(2π(τ − t_p + T_sa)/T_sa)] if τ ≤ t_p,
+//                    A = ½[1 − cos(2π(τ − t_p − T + T_sa)/T_sa)] if τ ≥ T − T_sa + t_p, else 0.
+//   fourier          (no parameters): the 25-mode ventricular elastance series of J. Tran's
+//                    tuning framework (Menon et al. 2023), θ = 2π(t mod T)/T,
+//                    f(θ) = Σₖ aₖ·cos(kθ) − bₖ·sin(kθ),  A = (f − min f)/(max f − min f),
+//                    min and max over the scan θ = 2πk/10⁴ as svZeroDSolver defines them: the
+//                    chambers' Emax, Emin were tuned with that scaling, and the true extremes
+//                    move the peer's closedLoopHeart_singleVessel_decomposed results by 5·10⁻⁷.
 #include <span>
 #include <string>
 #include <vector>
 
 namespace kessel::lpn {
 
-enum class ActivationKind { kHalfCosine, kPiecewiseCosine, kTwoHill };
+enum class ActivationKind { kHalfCosine, kPiecewiseCosine, kTwoHill, kWrappingCosine, kFourier };
 
 struct ActivationSpec {
   std::string type;  // the JSON "type"

@@ -103,7 +103,7 @@ void assemble_time(const Model& model, const double* params, const EvalContext& 
 }
 
 void assemble_solution(const Model& model, const double* params, const double* y,
-                       const double* ydot, Workspace& ws) {
+                       const double* ydot, const EvalContext& ctx, Workspace& ws) {
   for (const StenosisTerm& term : ws.stenosis)
     term.stamp(y, ydot, ws.c_solution.data(), ws.dc_dy.data(), ws.dc_dydot.data());
   for (int i : ws.nonlinear_other) {
@@ -114,7 +114,7 @@ void assemble_solution(const Model& model, const double* params, const double* y
       ws.local_ydot[k] = ydot[vars[k]];
     }
     e.stamp_solution(params + e.first_parameter(), ws.local_y.data(), ws.local_ydot.data(),
-                     stamp_of(model, i, ws, ws.c_solution.data()));
+                     element_context(ctx, ws, i), stamp_of(model, i, ws, ws.c_solution.data()));
   }
 }
 

@@ -13,9 +13,9 @@ void assemble_matrices(const Model& model, const double* params, const EvalConte
 // Time-dependent c (and E, F entries of time-varying elements) at ctx.t.
 void assemble_time(const Model& model, const double* params, const EvalContext& ctx,
                    Workspace& ws);
-// Solution-dependent c, dc/dy, dc/dẏ at (y, ẏ).
+// Solution-dependent c, dc/dy, dc/dẏ at (y, ẏ) and ctx.t.
 void assemble_solution(const Model& model, const double* params, const double* y,
-                       const double* ydot, Workspace& ws);
+                       const double* ydot, const EvalContext& ctx, Workspace& ws);
 // r = −(E·ẏ + F·y + c_time + c_solution); returns max_i |r_i| (NaN if any entry is not finite).
 double assemble_residual(const Model& model, const double* y, const double* ydot, Workspace& ws);
 // The same with z = [ẏ; y] stacked (the integrator's layout, no copies).

@@ -4,7 +4,8 @@
 // what they depend on, so that each is assembled only as often as it changes:
 //   stamp_matrices : E and F entries from the parameters (once per solve),
 //   stamp_time     : time-dependent c entries, and matrix entries if time_varying_matrix(),
-//   stamp_solution : solution-dependent c with dc/dy and dc/dẏ (every Newton iteration).
+//   stamp_solution : solution-dependent c with dc/dy and dc/dẏ (every Newton iteration, at
+//                    the time of the step).
 // The inverse problem (paper eq. 10) uses parameter_jacobian: dr/dα at a given (y, ẏ).
 //
 // Local numbering: variables are the element's nodes (P then Q of each, inlets first, then
@@ -82,7 +83,7 @@ class Element {
   virtual void stamp_time(const double* /*p*/, const EvalContext& /*ctx*/,
                           const Stamp& /*s*/) const {}
   virtual void stamp_solution(const double* /*p*/, const double* /*y*/, const double* /*ydot*/,
-                              const Stamp& /*s*/) const {}
+                              const EvalContext& /*ctx*/, const Stamp& /*s*/) const {}
   virtual bool time_dependent() const { return false; }
   virtual bool time_varying_matrix() const { return false; }
   // Whether stamp_solution contributes for these parameter values (e.g. stenosis S != 0).

@@ -83,7 +83,7 @@ SolveStatus GeneralizedAlpha::step(const double* params, double t_n, const EvalC
   bool fresh = false;  // refactored in this step: exact Newton from then on
   double res_chord = 0.0;  // max|r| before the last correction, if that was a chord step
   for (int k = 0; k < settings_.maximum_nonlinear_iterations; ++k) {
-    if (nonlinear) assemble_solution(model_, params, y_af, yd_am, ws);
+    if (nonlinear) assemble_solution(model_, params, y_af, yd_am, at, ws);
     // After a correction only the nonlinear rows can be off (assembly.hpp), unless the
     // correction itself was not finite.
     const double res = k == 0 ? assemble_residual(model_, ws.z.data(), ws)

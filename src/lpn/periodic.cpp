@@ -225,7 +225,7 @@ bool quasi_static_start(const Model& model, const double* params, const EvalCont
   NumericLu lu;
   bool converged = false;
   for (int it = 0; it < kQuasiStaticIterations && !converged; ++it) {
-    assemble_solution(model, params, ws.y.data(), ws.ydot.data(), ws);
+    assemble_solution(model, params, ws.y.data(), ws.ydot.data(), ctx, ws);
     assemble_residual(model, ws.y.data(), ws.ydot.data(), ws);
     double worst = 0.0;
     for (int i = 0; i < n; ++i)

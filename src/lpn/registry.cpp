@@ -6,7 +6,9 @@
 #include "lpn/elements/blood_vessel.hpp"
 #include "lpn/elements/blood_vessel_crl.hpp"
 #include "lpn/elements/blood_vessel_junction.hpp"
+#include "lpn/elements/blood_vessel_rc.hpp"
 #include "lpn/elements/chamber_elastance_inductor.hpp"
+#include "lpn/elements/chamber_elastance_inductor_exponential.hpp"
 #include "lpn/elements/coronary_bc.hpp"
 #include "lpn/elements/coronary_var_res_bc.hpp"
 #include "lpn/elements/flow_bc.hpp"
@@ -32,6 +34,12 @@ ElementSpec spec(std::string type, Category category, std::vector<ParameterSpec>
           false};
 }
 
+// A block of the vessel-based CSV.
+ElementSpec in_vessel_csv(ElementSpec s) {
+  s.vessel_csv = true;
+  return s;
+}
+
 // A chamber with an activation function.
 ElementSpec activated(ElementSpec s) {
   s.activated = true;
@@ -47,9 +55,9 @@ ElementSpec inlet(ElementSpec s) {
 // Parameter shorthands: a resistance/capacitance/inductance (≥ 0), a signed value.
 ParameterSpec positive(std::string name) { return {std::move(name)}; }
 ParameterSpec optional(std::string name) { return {std::move(name), false, 0.0}; }
-ParameterSpec signed_value(std::string name) {
+ParameterSpec strictly_positive(std::string name) {
   ParameterSpec p{std::move(name)};
-  p.nonnegative = false;
+  p.positive = true;
   return p;
 }
 ParameterSpec signal(std::string name, bool required = true) {
@@ -79,8 +87,8 @@ const std::map<std::string, ElementSpec>& registry() {
     std::map<std::string, ElementSpec> t;
     auto add = [&t](ElementSpec s) { t.emplace(s.type, std::move(s)); };
     // ---- the one place where element types are registered ----
-    add(spec<BloodVessel>("BloodVessel", kVessel, vessel_parameters()));
-    add(spec<BloodVesselCRL>("BloodVesselCRL", kVessel, vessel_parameters()));
+    add(in_vessel_csv(spec<BloodVessel>("BloodVessel", kVessel, vessel_parameters())));
+    add(in_vessel_csv(spec<BloodVesselCRL>("BloodVesselCRL", kVessel, vessel_parameters())));
     add(spec<Junction>("NORMAL_JUNCTION", kJunction, {}));
     add(spec<BloodVesselJunction>("BloodVesselJunction", kJunction,
                                   {per(M::kPerOutlet, "R_poiseuille", true),
@@ -101,14 +109,20 @@ const std::map<std::string, ElementSpec>& registry() {
          positive("T_vr")}));
     add(spec<ValveTanh>("ValveTanh", kValve,
                         {positive("Rmax"), positive("Rmin"), positive("Steepness")}));
-    add(spec<PiecewiseValve>("PiecewiseValve", kValve, {positive("Rmax"), positive("Rmin")}));
+    add(in_vessel_csv(
+        spec<PiecewiseValve>("PiecewiseValve", kValve, {positive("Rmax"), positive("Rmin")})));
     add(activated(spec<ChamberElastanceInductor>(
         "ChamberElastanceInductor", kChamber,
         {positive("Emax"), positive("Emin"), positive("Vrd"), positive("Vrs"),
          positive("Impedance")})));
-    add(activated(spec<LinearElastanceChamber>(
+    add(activated(spec<ChamberElastanceInductorExponential>(
+        "ChamberElastanceInductorExponential", kChamber,
+        {positive("Emax"), positive("Impedance"), positive("Kxp"), positive("Kxv"),
+         positive("Vaso")})));
+    add(in_vessel_csv(activated(spec<LinearElastanceChamber>(
         "LinearElastanceChamber", kChamber,
-        {positive("Emax"), positive("Epass"), signed_value("Vrest")})));
+        {positive("Emax"), positive("Epass"), positive("Vrest")}))));
+    add(spec<BloodVesselRC>("BloodVesselRC", kVessel, {strictly_positive("Rpd"), positive("Cp")}));
     return t;
   }();
   return table;

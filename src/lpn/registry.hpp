@@ -41,6 +41,9 @@ struct ElementSpec {
   bool inlet = false;
   // A chamber driven by an activation function, whose parameters follow the spec's own.
   bool activated = false;
+  // Written in svZeroDSolver's vessel-based CSV (BloodVessel, BloodVesselCRL,
+  // LinearElastanceChamber, PiecewiseValve; the format leaves the other two-port blocks out).
+  bool vessel_csv = false;
 };
 
 struct BlockDescription;

@@ -122,6 +122,7 @@ PEER_CASE(valve_tanh)
 PEER_CASE(chamber_elastance_inductor)
 PEER_CASE(piecewise_Chamber_and_Valve)
 PEER_CASE(closed_loop_two_hill)
+PEER_CASE(closedLoopHeart_singleVessel_decomposed)
 
 TEST_CASE("every core case of the manifest has a test") {
   const json manifest = io::read_json_file((cases_root() / "manifest.json").string());

@@ -64,7 +64,7 @@ Local stamp_local(const Model& m, int elem, const Vec& params, const EvalContext
   }
   assemble_matrices(m, params.data(), ctx, ws);
   assemble_time(m, params.data(), ctx, ws);
-  assemble_solution(m, params.data(), y.data(), ydot.data(), ws);
+  assemble_solution(m, params.data(), y.data(), ydot.data(), ctx, ws);
   const Element& e = m.element(elem);
   Local l;
   l.n_eq = e.num_equations();
@@ -622,7 +622,7 @@ TEST_CASE("assemble_residual is -(E·ydot + F·y + c) of the stamped rows") {
   Workspace ws(m);
   assemble_matrices(m, p.data(), kUnsteady, ws);
   assemble_time(m, p.data(), kUnsteady, ws);
-  assemble_solution(m, p.data(), y.data(), ydot.data(), ws);
+  assemble_solution(m, p.data(), y.data(), ydot.data(), kUnsteady, ws);
   const double max_abs = assemble_residual(m, y.data(), ydot.data(), ws);
   double want_max = 0.0;
   for (int e = 0; e < m.num_elements(); ++e) {

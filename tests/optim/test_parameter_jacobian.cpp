@@ -39,7 +39,7 @@ std::vector<double> element_residual(const lpn::Element& el, const std::vector<d
   el.stamp_time(p.data(), ctx, stamp);
   for (int k = 0; k < n_eq; ++k) r[k] += c[k];
   std::fill(c.begin(), c.end(), 0.0);
-  el.stamp_solution(p.data(), y.data(), ydot.data(), stamp);
+  el.stamp_solution(p.data(), y.data(), ydot.data(), ctx, stamp);
   for (int k = 0; k < n_eq; ++k) r[k] += c[k];
   for (std::size_t s = 0; s < ns; ++s)
     r[structure[s].first] += E[s] * ydot[structure[s].second] + F[s] * y[structure[s].second];

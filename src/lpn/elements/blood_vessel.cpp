@@ -25,7 +25,7 @@ void BloodVessel::stamp_matrices(const double* p, const EvalContext& ctx, const 
 }
 
 void BloodVessel::stamp_solution(const double* p, const double* y, const double* ydot,
-                                 const Stamp& s) const {
+                                 const EvalContext& /*ctx*/, const Stamp& s) const {
   const StenosisTerm::Values v = StenosisTerm::terms(p[kC], p[kS], y[Qin], ydot[Qin]);
   s.c(0, v.c0);
   s.c(1, v.c1);

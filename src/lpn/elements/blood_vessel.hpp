@@ -55,7 +55,7 @@ class BloodVessel final : public Element {
   std::vector<std::pair<int, int>> structure() const override;
   void stamp_matrices(const double* p, const EvalContext& ctx, const Stamp& s) const override;
   void stamp_solution(const double* p, const double* y, const double* ydot,
-                      const Stamp& s) const override;
+                      const EvalContext& /*ctx*/, const Stamp& s) const override;
   bool nonlinear(const double* p) const override { return p[kS] != 0.0; }
   // This vessel's stenosis part on global indices (slots: Model::element_slots).
   StenosisTerm stenosis_term(const double* p, const int* slots) const;

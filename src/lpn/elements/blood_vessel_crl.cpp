@@ -25,7 +25,7 @@ void BloodVesselCRL::stamp_matrices(const double* p, const EvalContext& ctx,
 }
 
 void BloodVesselCRL::stamp_solution(const double* p, const double* y, const double* /*ydot*/,
-                                    const Stamp& s) const {
+                                    const EvalContext& /*ctx*/, const Stamp& s) const {
   const double S = p[kS], Q = y[Qout];
   s.c(0, -S * std::fabs(Q) * Q);
   s.dc_dy(0, Qout, -2.0 * S * std::fabs(Q));

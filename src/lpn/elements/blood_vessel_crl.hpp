@@ -23,7 +23,7 @@ class BloodVesselCRL final : public Element {
   std::vector<std::pair<int, int>> structure() const override;
   void stamp_matrices(const double* p, const EvalContext& ctx, const Stamp& s) const override;
   void stamp_solution(const double* p, const double* y, const double* ydot,
-                      const Stamp& s) const override;
+                      const EvalContext& /*ctx*/, const Stamp& s) const override;
   bool nonlinear(const double* p) const override { return p[kS] != 0.0; }
 
   enum : int { kR = 0, kC = 1, kL = 2, kS = 3 };

@@ -29,7 +29,7 @@ void BloodVesselJunction::stamp_matrices(const double* p, const EvalContext& ctx
 }
 
 void BloodVesselJunction::stamp_solution(const double* p, const double* y, const double* /*ydot*/,
-                                         const Stamp& s) const {
+                                         const EvalContext& /*ctx*/, const Stamp& s) const {
   for (int i = 0; i < n_outlets(); ++i) {
     const double Qi = y[Q(1 + i)], Si = p[S(i)];
     s.c(1 + i, -Si * std::fabs(Qi) * Qi);

@@ -21,7 +21,7 @@ class BloodVesselJunction final : public Element {
   std::vector<std::pair<int, int>> structure() const override;
   void stamp_matrices(const double* p, const EvalContext& ctx, const Stamp& s) const override;
   void stamp_solution(const double* p, const double* y, const double* ydot,
-                      const Stamp& s) const override;
+                      const EvalContext& /*ctx*/, const Stamp& s) const override;
   bool nonlinear(const double* p) const override;
   bool parameter_jacobian(const double* p, const double* y, const double* ydot,
                           const ParameterJacobian& J) const override;

@@ -34,9 +34,13 @@ void ElastanceChamber::stamp_matrices(const double* p, const EvalContext& /*ctx*
   s.E(2, Vc, -1.0);
 }
 
-void ElastanceChamber::stamp_time(const double* p, const EvalContext& ctx, const Stamp& s) const {
+double ElastanceChamber::activation_at(const double* p, const EvalContext& ctx) const {
   const double N = kind_ == ActivationKind::kTwoHill ? ctx.state_constants[0] : 1.0;
-  const Law l = law(p, activation(kind_, p + n_law_, ctx.t, ctx.period, N));
+  return activation(kind_, p + n_law_, ctx.t, ctx.period, N);
+}
+
+void ElastanceChamber::stamp_time(const double* p, const EvalContext& ctx, const Stamp& s) const {
+  const Law l = law(p, activation_at(p, ctx));
   s.F(0, Vc, -l.E);
   s.c(0, l.E * l.V_rest);
 }

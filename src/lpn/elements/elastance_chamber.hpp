@@ -1,6 +1,6 @@
 #pragma once
-// The common part of the time-varying elastance chambers (ChamberElastanceInductor,
-// LinearElastanceChamber): a capacitor of elastance E(t) and rest volume V_rest(t) at the
+// The common part of the time-varying elastance chambers (ChamberElastanceInductor, its
+// exponential variant, LinearElastanceChamber): a capacitor of elastance E(t) and rest volume V_rest(t) at the
 // inlet, an inductor L to the outlet (Kerckhoffs et al. 2007, eqs. 1 and 2):
 //
 //   P_in ──┬──L── P_out        Q_in →            → Q_out
@@ -42,6 +42,8 @@ class ElastanceChamber : public Element {
   };
 
  protected:
+  // A(t) at ctx.t for these parameters.
+  double activation_at(const double* p, const EvalContext& ctx) const;
   virtual double inductance(const double* p) const = 0;
   // E(t) and V_rest(t) at activation A.
   virtual Law law(const double* p, double A) const = 0;

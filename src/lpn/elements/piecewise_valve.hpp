@@ -29,7 +29,7 @@ class PiecewiseValve final : public Element {
     s.F(1, 3, -1.0);
   }
   void stamp_solution(const double* p, const double* y, const double* /*ydot*/,
-                      const Stamp& s) const override {
+                      const EvalContext& /*ctx*/, const Stamp& s) const override {
     const double R = y[2] < y[0] ? p[kRmin] : p[kRmax];
     s.c(0, -R * y[1]);
     s.dc_dy(0, 1, -R);

@@ -22,7 +22,7 @@ void ValveTanh::stamp_matrices(const double* p, const EvalContext& ctx, const St
 }
 
 void ValveTanh::stamp_solution(const double* p, const double* y, const double* /*ydot*/,
-                               const Stamp& s) const {
+                               const EvalContext& /*ctx*/, const Stamp& s) const {
   const double dR = p[kRmax] - p[kRmin], k = p[kSteepness];
   const double th = std::tanh(k * (y[Pout] - y[Pin]));
   const double sech2 = 1.0 - th * th;

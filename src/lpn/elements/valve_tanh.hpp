@@ -29,7 +29,7 @@ class ValveTanh final : public Element {
   std::vector<std::pair<int, int>> structure() const override;
   void stamp_matrices(const double* p, const EvalContext& ctx, const Stamp& s) const override;
   void stamp_solution(const double* p, const double* y, const double* ydot,
-                      const Stamp& s) const override;
+                      const EvalContext& /*ctx*/, const Stamp& s) const override;
   bool nonlinear(const double* /*p*/) const override { return true; }
 
   enum : int { kRmax = 0, kRmin = 1, kSteepness = 2 };
