@@ -45,7 +45,7 @@ double wrapping_cosine(const double* a, double t, double T) {
 }
 
 // The series' coefficients (aₖ, bₖ), k = 0 … 24.
-constexpr double kFourier[25][2] = {
+constexpr FourierMode kFourier[25] = {
     {0.283748803, 0.000000000},   {0.031830626, -0.374299825}, {-0.209472400, -0.018127770},
     {0.020520047, 0.073971113},   {0.008316883, -0.047249597}, {-0.041677660, 0.003212163},
     {0.000867323, 0.019441411},   {-0.001675379, -0.005565534}, {-0.011252277, 0.003401432},
@@ -105,6 +105,8 @@ const std::vector<ActivationSpec>& activation_specs() {
   };
   return specs;
 }
+
+std::span<const FourierMode> fourier_modes() { return kFourier; }
 
 const ActivationSpec* find_activation(const std::string& type) {
   for (const auto& s : activation_specs())

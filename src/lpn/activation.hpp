@@ -50,5 +50,10 @@ std::string activation_types();  // "half_cosine, piecewise_cosine, two_hill"
 double activation(ActivationKind kind, const double* a, double t, double T, double normalization);
 // two_hill's N from its parameters a (t_shift, tau_1, tau_2, m1, m2) and T.
 double two_hill_normalization(const double* a, double T);
+// fourier's coefficients (aₖ, bₖ), k = 0 … 24.
+struct FourierMode {
+  double a, b;
+};
+std::span<const FourierMode> fourier_modes();
 
 }  // namespace kessel::lpn

@@ -326,18 +326,94 @@ TEST_CASE("bad input: unknown block, BC and junction types") {
                 {"unknown block type 'T_JUNCTION'", "NORMAL_JUNCTION", "resistive_junction"});
 }
 
-TEST_CASE("bad input: heart, valve, chamber and closed-loop blocks name the unsupported type") {
-  check_refused(edited([](json& d) {
-                  d["chambers"] = json::array({{{"type", "ChamberElastanceInductor"},
-                                                {"name", "ventricle"},
-                                                {"values", json::object()}}});
+// PRESSURE INLET → valve0 (ValveTanh) → ventricle (ChamberElastanceInductor, half_cosine)
+//                → valve1 (PiecewiseValve) → V0 → RESISTANCE OUT
+json heart_model() {
+  return json::parse(R"({
+    "simulation_parameters": {"number_of_cardiac_cycles": 2,
+                              "number_of_time_pts_per_cardiac_cycle": 11},
+    "boundary_conditions": [
+      {"bc_name": "INLET", "bc_type": "PRESSURE", "bc_values": {"P": 10.0}},
+      {"bc_name": "OUT", "bc_type": "RESISTANCE", "bc_values": {"R": 1000.0, "Pd": 5.0}}
+    ],
+    "vessels": [
+      {"vessel_id": 0, "vessel_name": "V0", "boundary_conditions": {"outlet": "OUT"},
+       "zero_d_element_values": {"R_poiseuille": 100.0, "C": 1e-4}}
+    ],
+    "valves": [
+      {"type": "ValveTanh", "name": "valve0",
+       "params": {"Rmax": 1e5, "Rmin": 100.0, "Steepness": 100.0,
+                  "upstream_block": "INLET", "downstream_block": "ventricle"}},
+      {"type": "PiecewiseValve", "name": "valve1",
+       "params": {"Rmax": 1e5, "Rmin": 100.0,
+                  "upstream_block": "ventricle", "downstream_block": "V0"}}
+    ],
+    "chambers": [
+      {"type": "ChamberElastanceInductor", "name": "ventricle",
+       "values": {"Emax": 1.0, "Emin": 0.1, "Vrd": 26.0, "Vrs": 18.0, "Impedance": 1e-3},
+       "activation_function": {"type": "half_cosine", "t_active": 0.2, "t_twitch": 0.3}}
+    ],
+    "initial_condition": {"Vc:ventricle": 96.0}
+  })");
+}
+
+TEST_CASE("bad input: valves and chambers name the section, the block and the field") {
+  REQUIRE_FALSE(load_error(heart_model()).has_value());
+  auto heart = [](const std::function<void(json&)>& edit) { return edited(edit, heart_model()); };
+  check_refused(heart([](json& d) { d["valves"][0]["type"] = "Diode"; }), "valve_type",
+                "valves[0].type", {"unknown block type 'Diode'", "PiecewiseValve", "ValveTanh"});
+  check_refused(heart([](json& d) { d["valves"][0].erase("params"); }), "valve_no_params",
+                "valves[0]", {"params"});
+  check_refused(heart([](json& d) { d["valves"][0]["params"].erase("upstream_block"); }),
+                "valve_no_up", "valves[0].params", {"upstream_block"});
+  check_refused(heart([](json& d) { d["valves"][1]["params"]["downstream_block"] = "NOPE"; }),
+                "valve_nowhere", "valves[1].params.downstream_block", {"no block named 'NOPE'"});
+  check_refused(heart([](json& d) { d["valves"][0]["params"]["Rmax"] = -1.0; }), "valve_neg",
+                "valves[0].params.Rmax", {">= 0"});
+  check_refused(heart([](json& d) { d["valves"][0]["params"].erase("Steepness"); }),
+                "valve_no_k", "valves[0].params", {"missing required parameter 'Steepness'"});
+  check_refused(heart([](json& d) { d["valves"][1]["params"]["Rmid"] = 3.0; }), "valve_key",
+                "valves[1].params.Rmid", {"unknown parameter for block type PiecewiseValve"});
+  check_refused(heart([](json& d) { d["valves"][1]["name"] = "valve:1"; }), "valve_colon",
+                "valves[1].name", {"contains ':'"});
+  check_refused(heart([](json& d) { d["valves"][1]["name"] = "V0"; }), "valve_dup",
+                "valves[1]", {"duplicate block name 'V0'"});
+  // V0's inlet is the valve already: a boundary condition cannot feed it too.
+  check_refused(heart([](json& d) {
+                  d["boundary_conditions"].push_back(bc_entry("IN2", "FLOW", {{"Q", 1.0}}));
+                  d["vessels"][0]["boundary_conditions"]["inlet"] = "IN2";
                 }),
-                "chamber", "chambers[0]", {"unsupported block type 'ChamberElastanceInductor'"});
-  check_refused(edited([](json& d) {
-                  d["valves"] = json::array({{{"type", "ValveTanh"}, {"name", "mitral"},
-                                              {"params", json::object()}}});
-                }),
-                "valve", "valves[0]", {"unsupported block type 'ValveTanh'"});
+                "vessel_two_inlets", "valves[1].params.downstream_block",
+                {"vessel 'V0' already has its inlet connected at vessels[0].boundary_conditions.inlet"});
+  check_refused(heart([](json& d) { d["valves"].erase(1); }), "valve_missing", "vessels[0]",
+                {"vessel 'V0' has 0 inlet connections", "or a valve"});
+  check_refused(heart([](json& d) { d["valves"][1]["params"]["upstream_block"] = "INLET"; }),
+                "valve_bc_twice", "valves[1].params.upstream_block",
+                {"boundary condition 'INLET' is already used at valves[0].params.upstream_block"});
+  check_refused(heart([](json& d) { d["chambers"][0]["type"] = "Atrium"; }), "chamber_type",
+                "chambers[0].type", {"unknown block type 'Atrium'", "LinearElastanceChamber"});
+  check_refused(heart([](json& d) { d["chambers"][0].erase("activation_function"); }),
+                "no_activation", "chambers[0]", {"activation_function"});
+  check_refused(heart([](json& d) { d["chambers"][0]["activation_function"]["type"] = "sawtooth"; }),
+                "activation_type", "chambers[0].activation_function.type",
+                {"unknown activation function type 'sawtooth'", "half_cosine", "two_hill", "fourier"});
+  check_refused(heart([](json& d) { d["chambers"][0]["activation_function"]["t_twitch"] = 0.0; }),
+                "twitch_zero", "chambers[0].activation_function.t_twitch", {"> 0"});
+  check_refused(heart([](json& d) { d["chambers"][0]["activation_function"].erase("t_active"); }),
+                "no_t_active", "chambers[0].activation_function",
+                {"missing required parameter 't_active'"});
+  check_refused(heart([](json& d) { d["chambers"][0]["activation_function"]["tau_1"] = 0.1; }),
+                "activation_key", "chambers[0].activation_function.tau_1",
+                {"unknown parameter for activation function half_cosine"});
+  check_refused(heart([](json& d) { d["chambers"][0]["values"]["Emax"] = -1.0; }), "emax_neg",
+                "chambers[0].values.Emax", {">= 0"});
+  check_refused(heart([](json& d) { d["chambers"][0]["values"].erase("Vrd"); }), "no_vrd",
+                "chambers[0].values", {"missing required parameter 'Vrd'"});
+  check_refused(heart([](json& d) { d["chambers"][0]["values"]["Emax"] = json::array({1.0, 2.0}); }),
+                "emax_series", "chambers[0].values.Emax", {"number"});
+}
+
+TEST_CASE("bad input: closed-loop heart and coupling blocks name the unsupported type") {
   check_refused(edited([](json& d) {
                   d["closed_loop_blocks"] = json::array(
                       {{{"closed_loop_type", "ClosedLoopHeartAndPulmonary"},
@@ -348,20 +424,16 @@ TEST_CASE("bad input: heart, valve, chamber and closed-loop blocks name the unsu
   check_refused(edited([](json& d) { d["boundary_conditions"][1]["bc_type"] = "ClosedLoopRCR"; }),
                 "clrcr", "boundary_conditions[1].bc_type",
                 {"unsupported block type 'ClosedLoopRCR'"});
-  check_refused(edited([](json& d) { d["vessels"][1]["zero_d_element_type"] = "BloodVesselRC"; }),
-                "bvrc", "vessels[1].zero_d_element_type", {"unsupported block type 'BloodVesselRC'"});
+  check_refused(edited([](json& d) { d["vessels"][1]["zero_d_element_type"] = "ChamberSphere"; }),
+                "sphere", "vessels[1].zero_d_element_type", {"unsupported block type 'ChamberSphere'"});
 
-  // The peer's own heart cases: each refused, naming one of the non-core types it contains.
-  const std::set<std::string> core = {"BloodVessel", "BloodVesselCRL", "NORMAL_JUNCTION",
-                                      "BloodVesselJunction", "resistive_junction", "FLOW",
-                                      "PRESSURE", "RESISTANCE", "RCR", "CORONARY",
-                                      "CORONARY_VAR_RES"};
+  // The peer's heart cases kessel does not run yet: each refused, naming a type it contains.
+  const std::set<std::string> supported = {
+      "BloodVessel", "BloodVesselCRL", "BloodVesselRC", "NORMAL_JUNCTION", "BloodVesselJunction",
+      "resistive_junction", "FLOW", "PRESSURE", "RESISTANCE", "RCR", "CORONARY", "CORONARY_VAR_RES"};
   for (const char* name :
-       {"chamber_elastance_inductor", "chamber_sphere", "closedLoopHeart_singleVessel",
-        "closedLoopHeart_singleVessel_decomposed", "closedLoopHeart_withCoronaries",
-        "closed_loop_two_hill", "coupledBlock_closedLoopHeart_singleVessel",
-        "coupledBlock_closedLoopHeart_withCoronaries", "piecewise_Chamber_and_Valve",
-        "valve_tanh"}) {
+       {"chamber_sphere", "closedLoopHeart_singleVessel", "closedLoopHeart_withCoronaries",
+        "coupledBlock_closedLoopHeart_singleVessel", "coupledBlock_closedLoopHeart_withCoronaries"}) {
     CAPTURE(name);
     const fs::path file = cases_root() / (std::string(name) + ".json");
     const json doc = io::read_json_file(file.string());
@@ -369,11 +441,9 @@ TEST_CASE("bad input: heart, valve, chamber and closed-loop blocks name the unsu
     auto collect = [&](const char* list, const char* key) {
       if (!doc.contains(list)) return;
       for (const auto& b : doc.at(list))
-        if (b.contains(key) && !core.count(b.at(key).get<std::string>()))
+        if (b.contains(key) && !supported.count(b.at(key).get<std::string>()))
           heart_types.insert(b.at(key).get<std::string>());
     };
-    collect("chambers", "type");
-    collect("valves", "type");
     collect("closed_loop_blocks", "closed_loop_type");
     collect("boundary_conditions", "bc_type");
     collect("vessels", "zero_d_element_type");
@@ -530,7 +600,7 @@ TEST_CASE("bad input: closed loops, blocks no inlet feeds, a vessel connected no
   loop["vessels"].push_back(vessel_entry(3, "V3"));
   loop["junctions"][0]["inlet_vessels"] = {0, 3};
   check_refused(loop, "closed_loop", "junctions[0].inlet_vessels[1]",
-                {"closed loops are not supported: J0 -> V2 -> J1 -> V3 -> J0"});
+                {"a closed loop without a heart chamber: J0 -> V2 -> J1 -> V3 -> J0"});
   // A ring J1 → V4 → J2 → V3 → J1 that no inlet feeds, draining through V5 into J0.
   check_refused(edited([](json& d) {
                   for (const auto& [id, name] :
@@ -546,7 +616,7 @@ TEST_CASE("bad input: closed loops, blocks no inlet feeds, a vessel connected no
                                               {"outlet_vessels", out}});
                 }),
                 "unfed_ring", "junctions[2].outlet_vessels[0]",
-                {"closed loops are not supported: V3 -> J1 -> V4 -> J2 -> V3"});
+                {"a closed loop without a heart chamber: V3 -> J1 -> V4 -> J2 -> V3"});
   check_refused(edited([](json& d) { d["vessels"].push_back(vessel_entry(3, "V3")); }),
                 "vessel_nowhere", "vessels[3]", {"'V3' has 0 inlet connections"});
 }
@@ -756,8 +826,15 @@ TEST_CASE("bad input: invalid simulation parameters") {
                 {"true or false"});
   check_refused(sim("cardiac_period", -2.0), "neg_period", "simulation_parameters.cardiac_period",
                 {"> 0"});
-  check_refused(edited([](json& d) { d["initial_condition"] = {{"pressure:nowhere", 1.0}}; }),
-                "ic_name", "initial_condition.pressure:nowhere", {"no variable named"});
+}
+
+TEST_CASE("an initial condition of no variable is warned and left out, as svZeroDSolver does") {
+  const io::LoadedModel m = io::load_model(
+      edited([](json& d) { d["initial_condition"] = {{"pressure:nowhere", 1.0}, {"flow:INFLOW:V0", 2.0}}; }),
+      "model.json");
+  REQUIRE(m.warnings.size() == 1);
+  CHECK(contains(m.warnings[0], "model.json: initial_condition.pressure:nowhere: no variable named"));
+  CHECK(m.settings.initial_y[static_cast<std::size_t>(m.model->variable_index("flow:INFLOW:V0"))] == 2.0);
 }
 
 TEST_CASE("bad input: the two must_fail inputs are refused naming both conflicting periods") {

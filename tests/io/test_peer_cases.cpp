@@ -183,3 +183,43 @@ TEST_CASE("VMR optimized models run as forward models and conserve mass") {
     CHECK(std::fabs(in - out) <= 1e-3 * scale);
   }
 }
+
+namespace {
+
+// Blood held in the model at state y: the chambers' V_c plus each vessel's C times its
+// capacitor's pressure (BloodVessel: P_in − R·Q_in without stenosis; BloodVesselCRL: P_in).
+double blood_volume(const io::LoadedModel& m, const double* y) {
+  const lpn::Model& model = *m.model;
+  const double* p = model.default_parameters().data();
+  double v = 0.0;
+  for (int i = 0; i < model.num_elements(); ++i) {
+    const lpn::Element& e = model.element(i);
+    const auto& vars = e.variables();
+    const double* pe = p + e.first_parameter();
+    const std::string type = e.type();
+    if (model.category(i) == lpn::Category::kChamber) v += y[vars[4]];
+    if (type == "BloodVessel") v += pe[1] * (y[vars[0]] - pe[0] * y[vars[1]]);
+    if (type == "BloodVesselCRL") v += pe[1] * y[vars[0]];
+  }
+  return v;
+}
+
+}  // namespace
+
+TEST_CASE("closed loops through chambers conserve their blood volume at every output step") {
+  for (const std::string name : {"piecewise_Chamber_and_Valve", "closed_loop_two_hill"}) {
+    CAPTURE(name);
+    const io::LoadedModel m = io::load_model_file((cases_root() / (std::string(name) + ".json")).string());
+    lpn::Workspace ws(*m.model);
+    io::StateRecorder states(m.model->num_variables());
+    const auto summary = lpn::simulate(*m.model, m.settings, m.model->default_parameters().data(), ws, states);
+    REQUIRE(summary.status == lpn::SolveStatus::kOk);
+    const double v0 = blood_volume(m, m.settings.initial_y.data());
+    REQUIRE(v0 > 0.0);
+    double worst = 0.0;
+    for (int k = 0; k < states.size(); ++k)
+      worst = std::max(worst, std::fabs(blood_volume(m, states.y(k)) - v0) / v0);
+    MESSAGE(name << ": largest relative volume change " << worst << " over " << summary.cycles << " cycles");
+    CHECK(worst < 1e-9);
+  }
+}

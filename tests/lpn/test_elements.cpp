@@ -679,3 +679,152 @@ TEST_CASE("TimeFunction: periodic piecewise-linear interpolation as svZeroDSolve
     CHECK(c.period() == 0.0);
   }
 }
+
+namespace {
+
+// PRESSURE → <two-port type> → RESISTANCE, the element first, with its parameters `p`
+// (a chamber's `activation` type given).
+Net two_port_network(const std::string& type, const Vec& p, const std::string& activation = "") {
+  Net n;
+  const int a = n.node("IN:X"), b = n.node("X:OUT");
+  std::vector<TimeFunction> params;
+  for (double x : p) params.emplace_back(x);
+  n.d.blocks.push_back({type, "X", {a}, {b}, std::move(params), activation});
+  n.block("PRESSURE", "IN", {}, {a}, constants(1));
+  n.block("RESISTANCE", "OUT", {b}, {}, constants(2));
+  return n;
+}
+
+enum : int { kPin = 0, kQin = 1, kPout = 2, kQout = 3, kInternal = 4 };
+
+}  // namespace
+
+TEST_CASE("ValveTanh: matrices and c of its header, dc/dy by central differences") {
+  const double Rmax = 1e3, Rmin = 10.0, k = 0.4;
+  const Model m(two_port_network("ValveTanh", {Rmax, Rmin, k}).d);
+  CHECK(m.variable_names()[static_cast<std::size_t>(m.element(0).variables()[kInternal])] ==
+        "valve_status:X");
+  Random rnd;
+  for (int trial = 0; trial < 5; ++trial) {
+    const Vec y = rnd.state(m.num_variables()), ydot = rnd.state(m.num_variables());
+    const Vec yl = local_of(m, 0, y);
+    const Local l = stamp_local(m, 0, m.default_parameters(), kUnsteady, y, ydot);
+    check_matrix(l, l.E, zeros(3, 5), "E");
+    check_matrix(l, l.F, {{1, -(Rmax + Rmin) / 2, -1, 0, 0}, {0, 1, 0, -1, 0}, {0, 0, 0, 0, 1}}, "F");
+    // The equations of the header, summed: r₀ = P_in − P_out − Q_in·R(s), r₂ = status − s.
+    const double s = 0.5 * (1.0 + std::tanh(k * (yl[kPout] - yl[kPin])));
+    const Vec r = l.residual(yl, local_of(m, 0, ydot));
+    CHECK(r[0] == doctest::Approx(yl[kPin] - yl[kPout] - yl[kQin] * (Rmin + (Rmax - Rmin) * s)).epsilon(1e-12));
+    CHECK(r[1] == doctest::Approx(yl[kQin] - yl[kQout]).epsilon(1e-12));
+    CHECK(r[2] == doctest::Approx(yl[kInternal] - s).epsilon(1e-12));
+    check_solution_derivatives(m, 0, m.default_parameters(), y, ydot);
+  }
+}
+
+TEST_CASE("PiecewiseValve: R_min while P_out < P_in, R_max otherwise; dc/dQ_in by differences") {
+  const double Rmax = 1e4, Rmin = 5.0;
+  const Model m(two_port_network("PiecewiseValve", {Rmax, Rmin}).d);
+  Random rnd;
+  for (const double dp : {+2.0, -2.0, 0.0}) {  // P_in − P_out: open, closed, and equal (closed)
+    Vec y = rnd.state(m.num_variables());
+    const Vec ydot = rnd.state(m.num_variables());
+    const auto& vars = m.element(0).variables();
+    y[vars[kPin]] = y[vars[kPout]] + dp;
+    const Vec yl = local_of(m, 0, y);
+    const Local l = stamp_local(m, 0, m.default_parameters(), kUnsteady, y, ydot);
+    const double R = dp > 0.0 ? Rmin : Rmax;
+    const Vec r = l.residual(yl, local_of(m, 0, ydot));
+    CHECK(r[0] == doctest::Approx(yl[kPin] - yl[kPout] - R * yl[kQin]).epsilon(1e-12));
+    CHECK(r[1] == doctest::Approx(yl[kQin] - yl[kQout]).epsilon(1e-12));
+    if (dp != 0.0) check_solution_derivatives(m, 0, m.default_parameters(), y, ydot);
+  }
+}
+
+TEST_CASE("BloodVesselRC: the flow-through RC of its header") {
+  const double Rpd = 0.1, Cp = 1.09;
+  const Model m(two_port_network("BloodVesselRC", {Rpd, Cp}).d);
+  Random rnd;
+  const Vec y = rnd.state(m.num_variables()), ydot = rnd.state(m.num_variables());
+  const Local l = stamp_local(m, 0, m.default_parameters(), kUnsteady, y, ydot);
+  check_matrix(l, l.E, {{Cp, 0, 0, 0}, {0, 0, 0, 0}}, "E");
+  check_matrix(l, l.F, {{1 / Rpd, -1, -1 / Rpd, 0}, {0, 1, 0, -1}}, "F");
+  check_vector(l.c, {0, 0}, "c");
+}
+
+namespace {
+
+// A chamber's local view at t: its E(t), V_rest(t) laws against the stamped row 0.
+void check_chamber(const Local& l, double L, double E_t, double V_rest) {
+  check_matrix(l, l.E, {{0, 0, 0, 0, 0}, {0, 0, 0, -L, 0}, {0, 0, 0, 0, -1}}, "E");
+  check_matrix(l, l.F, {{1, 0, 0, 0, -E_t}, {1, 0, -1, 0, 0}, {0, 1, 0, -1, 0}}, "F");
+  CHECK(l.c[0] == doctest::Approx(E_t * V_rest).epsilon(1e-12));
+  CHECK(l.c[1] == 0.0);
+  CHECK(l.c[2] == 0.0);
+}
+
+}  // namespace
+
+TEST_CASE("elastance chambers: E(t), V_rest(t) of their headers at t, with the activation A(t)") {
+  Random rnd;
+  const double t = 0.37;  // kUnsteady's time; T = 1
+  SUBCASE("ChamberElastanceInductor with half_cosine (t_active 0.2, t_twitch 0.3)") {
+    const double Emax = 1.057, Emin = 0.091, Vrd = 26.1, Vrs = 18.0, L = 3.5e-4;
+    const Model m(two_port_network("ChamberElastanceInductor", {Emax, Emin, Vrd, Vrs, L, 0.2, 0.3},
+                                   "half_cosine")
+                      .d);
+    CHECK(m.variable_names()[static_cast<std::size_t>(m.element(0).variables()[kInternal])] == "Vc:X");
+    CHECK(m.parameter_names()[5] == "X.t_active");
+    const double A = 0.5 * (1.0 - std::cos(2.0 * std::numbers::pi * (t - 0.2) / 0.3));
+    const Vec y = rnd.state(m.num_variables());
+    check_chamber(stamp_local(m, 0, m.default_parameters(), kUnsteady, y, y), L,
+                  Emin + (Emax - Emin) * A, Vrs + (1.0 - A) * (Vrd - Vrs));
+  }
+  SUBCASE("LinearElastanceChamber with piecewise_cosine, in its relaxation") {
+    const double Emax = 1662.0, Epass = 40.9, Vrest = 72.1;
+    const double tC = 0.1, tR = 0.25, TC = 0.15, TR = 0.3;
+    const Model m(two_port_network("LinearElastanceChamber", {Emax, Epass, Vrest, tC, tR, TC, TR},
+                                   "piecewise_cosine")
+                      .d);
+    const double A = 0.5 * (1.0 + std::cos(std::numbers::pi * (t - tR) / TR));
+    const Vec y = rnd.state(m.num_variables());
+    check_chamber(stamp_local(m, 0, m.default_parameters(), kUnsteady, y, y), 0.0,
+                  Epass + Emax * A, Vrest);
+  }
+  SUBCASE("ChamberElastanceInductorExponential with wrapping_cosine: the passive law in c") {
+    const double Emax = 0.2, L = 1e-4, Kxp = 0.5, Kxv = 0.05, Vaso = 10.0, Tsa = 0.4, tpwave = 8.0;
+    const Model m(two_port_network("ChamberElastanceInductorExponential",
+                                   {Emax, L, Kxp, Kxv, Vaso, Tsa, tpwave}, "wrapping_cosine")
+                      .d);
+    // τ = 0.37 lies between t_p = 0.125 and T − T_sa + t_p = 0.725: the atrium is at rest.
+    Vec y = rnd.state(m.num_variables());
+    const Local rest = stamp_local(m, 0, m.default_parameters(), kUnsteady, y, y);
+    const double Vc = y[static_cast<std::size_t>(m.element(0).variables()[kInternal])];
+    CHECK(rest.at(rest.F, 0, kInternal) == 0.0);
+    CHECK(rest.c[0] == doctest::Approx(-Kxp * (std::exp(Kxv * (Vc - Vaso)) - 1.0)).epsilon(1e-12));
+    // At τ = 0.9 the cosine that wraps over the beat's end is active.
+    const EvalContext late{0.9, false, 1.0, nullptr};
+    const double A = 0.5 * (1.0 - std::cos(2.0 * std::numbers::pi * (0.9 - 0.125 - 0.6) / 0.4));
+    const Local act = stamp_local(m, 0, m.default_parameters(), late, y, y);
+    CHECK(act.at(act.F, 0, kInternal) == doctest::Approx(-A * Emax).epsilon(1e-12));
+    CHECK(act.c[0] == doctest::Approx(A * Emax * Vaso - (1.0 - A) * Kxp * (std::exp(Kxv * (Vc - Vaso)) - 1.0))
+                          .epsilon(1e-12));
+    check_solution_derivatives(m, 0, m.default_parameters(), y, y);
+  }
+  SUBCASE("two_hill: the normalization makes the peak 1 (against a 10⁶-point scan)") {
+    const double Emax = 3e8, Epass = 1.3e7, Vrest = 2e-6;
+    const Vec a = {0.207, 0.1855, 0.3117, 1.32, 27.4};
+    const Model m(two_port_network("LinearElastanceChamber", {Emax, Epass, Vrest, a[0], a[1], a[2], a[3], a[4]},
+                                   "two_hill")
+                      .d);
+    double peak = 0.0;
+    auto raw = [&](double s) {
+      const double g1 = std::pow(s / a[1], a[3]), g2 = std::pow(s / a[2], a[4]);
+      return g1 / (1.0 + g1) / (1.0 + g2);
+    };
+    for (int k = 0; k < 1000000; ++k) peak = std::max(peak, raw(k * 1e-6));
+    const double A = raw(t - a[0]) / peak;
+    const Vec y = rnd.state(m.num_variables());
+    const Local l = stamp_local(m, 0, m.default_parameters(), kUnsteady, y, y);
+    CHECK(l.at(l.F, 0, kInternal) == doctest::Approx(-(Epass + Emax * A)).epsilon(1e-10));
+  }
+}
