@@ -101,9 +101,9 @@ std::string simulate_help() {
          "A forward 0D simulation of an svZeroDSolver model file, writing the CSV svZeroDSolver\n"
          "writes (values as %.16e).\n\n"
          "MODEL.json: svZeroDSolver's input format — boundary_conditions, vessels, junctions,\n"
-         "valves, chambers, initial_condition and simulation_parameters (number_of_cardiac_cycles,\n"
-         "number_of_time_pts_per_cardiac_cycle, output_variable_based, output_mean_only,\n"
-         "output_all_cycles, output_derivative, ...).\n" +
+         "valves, chambers, initial_condition and simulation_parameters\n"
+         "(number_of_cardiac_cycles, number_of_time_pts_per_cardiac_cycle,\n"
+         "output_variable_based, output_mean_only, output_all_cycles, output_derivative, ...).\n" +
          kExitCodesHelp + "reference: docs/simulate.md\n";
 }
 

@@ -350,9 +350,10 @@ void find_elements(const Input& in, const json& input, Prepared& p) {
   for (int i = 0; i < model.num_elements(); ++i) {
     if (model.category(i) == lpn::Category::kBoundaryCondition) continue;
     if (model.category(i) == lpn::Category::kValve || model.category(i) == lpn::Category::kChamber)
-      in.fail(model.category(i) == lpn::Category::kValve ? "valves" : "chambers", "block '" + model.element(i).name() + "' of type " + model.element(i).type() +
-                           ": models with valves or chambers cannot be optimized (their blocks "
-                           "have no parameter Jacobian)");
+      in.fail(model.category(i) == lpn::Category::kValve ? "valves" : "chambers",
+              "block '" + model.element(i).name() + "' of type " + model.element(i).type() +
+                  ": models with valves or chambers cannot be optimized (their blocks "
+                  "have no parameter Jacobian)");
     BlockPlace& place = places[i];
     place.vessel = model.category(i) == lpn::Category::kVessel;
     place.index = place.vessel ? i : i - static_cast<int>(n_vessels + n_bcs);

@@ -1,11 +1,11 @@
 #include "io/svzerod_model.hpp"
 
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
-#include <array>
 #include <map>
 #include <set>
 #include <sstream>
@@ -25,8 +25,9 @@ namespace {
 
 // Block types of svZeroDSolver that kessel does not model (heart and closed-loop elements).
 const std::set<std::string> kUnsupported = {
-    "ClosedLoopRCR", "ClosedLoopCoronaryLeft", "ClosedLoopCoronaryRight",
-    "ClosedLoopHeartAndPulmonary", "ChamberSphere", "BloodVesselRCR"};
+    "ClosedLoopRCR",           "ClosedLoopCoronaryLeft",
+    "ClosedLoopCoronaryRight", "ClosedLoopHeartAndPulmonary",
+    "ChamberSphere",           "BloodVesselRCR"};
 
 std::string fmt(double v) { return format_number(v); }
 
@@ -98,8 +99,8 @@ class ParameterReader {
 
  private:
   // Keys of the block's own value object, or of its activation_function object.
-  void check_keys(const RawBlock& b, const std::vector<lpn::ParameterSpec>& specs, const json& values,
-                  bool activation) const {
+  void check_keys(const RawBlock& b, const std::vector<lpn::ParameterSpec>& specs,
+                  const json& values, bool activation) const {
     const std::string& where = activation ? b.activation_path : b.values_path;
     if (!values.is_object()) r_.fail(where, "must be an object");
     for (const auto& [key, v] : values.items()) {
@@ -111,8 +112,9 @@ class ParameterReader {
       bool known = false;
       for (const auto& p : specs) known = known || (p.name == key && p.activation == activation);
       if (!known)
-        r_.fail(where + "." + key, activation ? "unknown parameter for activation function " + b.activation_type
-                                              : "unknown parameter for block type " + b.type);
+        r_.fail(where + "." + key,
+                activation ? "unknown parameter for activation function " + b.activation_type
+                           : "unknown parameter for block type " + b.type);
     }
   }
   double checked(double x, const std::string& path, const lpn::ParameterSpec& p) const {
@@ -816,8 +818,8 @@ void connect_junction(Builder& b, const json& v, const std::string& path, int se
 int read_valve(Builder& b, const json& v, const std::string& path) {
   const Reader& r = b.r;
   if (!v.is_object()) r.fail(path, "must be an object");
-  RawBlock blk{r.string(v, path, "type"), r.string(v, path, "name"), path, lpn::Category::kValve,
-               &r.object(v, path, "params"), path + ".params"};
+  RawBlock blk{r.string(v, path, "type"), r.string(v, path, "name"),    path,
+               lpn::Category::kValve,     &r.object(v, path, "params"), path + ".params"};
   b.spec_of(blk.type, path + ".type", lpn::Category::kValve);
   check_name(r, blk.name, path + ".name");
   return b.add_block(std::move(blk));
@@ -844,8 +846,8 @@ void connect_valve(Builder& b, const json& v, const std::string& path, int self)
 int read_chamber(Builder& b, const json& v, const std::string& path) {
   const Reader& r = b.r;
   if (!v.is_object()) r.fail(path, "must be an object");
-  RawBlock blk{r.string(v, path, "type"), r.string(v, path, "name"), path,
-               lpn::Category::kChamber, &r.object(v, path, "values"), path + ".values"};
+  RawBlock blk{r.string(v, path, "type"), r.string(v, path, "name"),    path,
+               lpn::Category::kChamber,   &r.object(v, path, "values"), path + ".values"};
   const lpn::ElementSpec& spec = b.spec_of(blk.type, path + ".type", lpn::Category::kChamber);
   check_name(r, blk.name, path + ".name");
   if (spec.activated) {
@@ -854,8 +856,8 @@ int read_chamber(Builder& b, const json& v, const std::string& path) {
     blk.activation_type = r.string(*blk.activation, blk.activation_path, "type");
     if (lpn::find_activation(blk.activation_type) == nullptr)
       r.fail(blk.activation_path + ".type", "unknown activation function type '" +
-                                                blk.activation_type + "' (known: " +
-                                                lpn::activation_types() + ")");
+                                                blk.activation_type +
+                                                "' (known: " + lpn::activation_types() + ")");
   }
   return b.add_block(std::move(blk));
 }
@@ -881,7 +883,9 @@ LoadedModel load_model(const json& doc, const std::string& file) {
   std::map<long long, int> vessel_by_id;
   read_vessels(b, vessels, vessel_by_id);
   read_boundary_conditions(b, bcs);
-  auto at = [](const char* list, std::size_t i) { return std::string(list) + "[" + std::to_string(i) + "]"; };
+  auto at = [](const char* list, std::size_t i) {
+    return std::string(list) + "[" + std::to_string(i) + "]";
+  };
   std::vector<int> junction_blocks, valve_blocks;
   for (std::size_t i = 0; i < junctions.size(); ++i)
     junction_blocks.push_back(read_junction(b, junctions[i], at("junctions", i)));
@@ -903,16 +907,22 @@ namespace {
 // The block's value object (created if absent) and its place, or null if there is no such block.
 // A chamber's activation parameter lives in its activation_function object.
 json* block_values(json& doc, const std::string& block, const std::string& parameter) {
-  const std::pair<const char*, const char*> lists[] = {
-      {"boundary_conditions", "bc_name"}, {"vessels", "vessel_name"}, {"junctions", "junction_name"},
-      {"valves", "name"}, {"chambers", "name"}};
-  const char* values[] = {"bc_values", "zero_d_element_values", "junction_values", "params", "values"};
+  const std::pair<const char*, const char*> lists[] = {{"boundary_conditions", "bc_name"},
+                                                       {"vessels", "vessel_name"},
+                                                       {"junctions", "junction_name"},
+                                                       {"valves", "name"},
+                                                       {"chambers", "name"}};
+  const char* values[] = {"bc_values", "zero_d_element_values", "junction_values", "params",
+                          "values"};
   for (std::size_t k = 0; k < 5; ++k) {
     if (!doc.contains(lists[k].first) || !doc.at(lists[k].first).is_array()) continue;
     for (json& b : doc.at(lists[k].first)) {
       if (string_field(b, lists[k].second) != block) continue;
-      const json* a = b.is_object() && b.contains("activation_function") ? &b.at("activation_function") : nullptr;
-      if (a != nullptr && a->is_object() && a->contains(parameter)) return &b["activation_function"];
+      const json* a = b.is_object() && b.contains("activation_function")
+                          ? &b.at("activation_function")
+                          : nullptr;
+      if (a != nullptr && a->is_object() && a->contains(parameter))
+        return &b["activation_function"];
       return &b[values[k]];
     }
   }

@@ -40,20 +40,21 @@ double wrapping_cosine(const double* a, double t, double T) {
   const double Tsa = T * a[0], tp = T / a[1], tau = std::fmod(t, T);
   const double two_pi = 2.0 * std::numbers::pi;
   if (tau <= tp) return 0.5 * (1.0 - std::cos(two_pi * (tau - tp + Tsa) / Tsa));
-  if (tau >= T - Tsa + tp && tau < T) return 0.5 * (1.0 - std::cos(two_pi * (tau - tp - (T - Tsa)) / Tsa));
+  if (tau >= T - Tsa + tp && tau < T)
+    return 0.5 * (1.0 - std::cos(two_pi * (tau - tp - (T - Tsa)) / Tsa));
   return 0.0;
 }
 
 // The series' coefficients (aₖ, bₖ), k = 0 … 24.
 constexpr FourierMode kFourier[25] = {
-    {0.283748803, 0.000000000},   {0.031830626, -0.374299825}, {-0.209472400, -0.018127770},
-    {0.020520047, 0.073971113},   {0.008316883, -0.047249597}, {-0.041677660, 0.003212163},
-    {0.000867323, 0.019441411},   {-0.001675379, -0.005565534}, {-0.011252277, 0.003401432},
-    {-0.000414677, 0.008376795},  {0.000253749, -0.000071880}, {-0.002584966, 0.001566861},
-    {0.000584752, 0.003143555},   {0.000028502, -0.000024787}, {0.000022961, -0.000007476},
-    {0.000018735, -0.000001281},  {0.000015573, 0.000001781},  {0.000013133, 0.000003494},
-    {0.000011199, 0.000004507},   {0.000009634, 0.000005117},  {0.000008343, 0.000005481},
-    {0.000007265, 0.000005687},   {0.000006354, 0.000005789},  {0.000005575, 0.000005821},
+    {0.283748803, 0.000000000},  {0.031830626, -0.374299825},  {-0.209472400, -0.018127770},
+    {0.020520047, 0.073971113},  {0.008316883, -0.047249597},  {-0.041677660, 0.003212163},
+    {0.000867323, 0.019441411},  {-0.001675379, -0.005565534}, {-0.011252277, 0.003401432},
+    {-0.000414677, 0.008376795}, {0.000253749, -0.000071880},  {-0.002584966, 0.001566861},
+    {0.000584752, 0.003143555},  {0.000028502, -0.000024787},  {0.000022961, -0.000007476},
+    {0.000018735, -0.000001281}, {0.000015573, 0.000001781},   {0.000013133, 0.000003494},
+    {0.000011199, 0.000004507},  {0.000009634, 0.000005117},   {0.000008343, 0.000005481},
+    {0.000007265, 0.000005687},  {0.000006354, 0.000005789},   {0.000005575, 0.000005821},
     {0.000004903, 0.000005805}};
 
 // f(θ), with cos kθ and sin kθ by the angle-addition recurrence.
@@ -122,11 +123,16 @@ std::string activation_types() {
 
 double activation(ActivationKind kind, const double* a, double t, double T, double normalization) {
   switch (kind) {
-    case ActivationKind::kHalfCosine: return half_cosine(a, t, T);
-    case ActivationKind::kPiecewiseCosine: return piecewise_cosine(a, t, T);
-    case ActivationKind::kTwoHill: return normalization * two_hill_raw(a, wrap(wrap(t, T) - a[0], T));
-    case ActivationKind::kWrappingCosine: return wrapping_cosine(a, t, T);
-    case ActivationKind::kFourier: return fourier(t, T);
+    case ActivationKind::kHalfCosine:
+      return half_cosine(a, t, T);
+    case ActivationKind::kPiecewiseCosine:
+      return piecewise_cosine(a, t, T);
+    case ActivationKind::kTwoHill:
+      return normalization * two_hill_raw(a, wrap(wrap(t, T) - a[0], T));
+    case ActivationKind::kWrappingCosine:
+      return wrapping_cosine(a, t, T);
+    case ActivationKind::kFourier:
+      return fourier(t, T);
   }
   return 0.0;
 }

@@ -41,7 +41,8 @@ Model::Model(const NetworkDescription& network) : node_names_(network.node_names
     for (int node : block.inlet_nodes) node_down_[node] = index;
     for (int node : block.outlet_nodes) node_up_[node] = index;
     categories_.push_back(spec->category);
-    auto element = spec->make({block.name, block.inlet_nodes, block.outlet_nodes, block.activation}, block.parameters);
+    auto element = spec->make({block.name, block.inlet_nodes, block.outlet_nodes, block.activation},
+                              block.parameters);
     element->set_node_variables(node_pq_);
     std::vector<int> internals;
     for (const auto& var : element->internal_variable_names()) {

@@ -111,17 +111,17 @@ const std::map<std::string, ElementSpec>& registry() {
                         {positive("Rmax"), positive("Rmin"), positive("Steepness")}));
     add(in_vessel_csv(
         spec<PiecewiseValve>("PiecewiseValve", kValve, {positive("Rmax"), positive("Rmin")})));
-    add(activated(spec<ChamberElastanceInductor>(
-        "ChamberElastanceInductor", kChamber,
-        {positive("Emax"), positive("Emin"), positive("Vrd"), positive("Vrs"),
-         positive("Impedance")})));
+    add(activated(
+        spec<ChamberElastanceInductor>("ChamberElastanceInductor", kChamber,
+                                       {positive("Emax"), positive("Emin"), positive("Vrd"),
+                                        positive("Vrs"), positive("Impedance")})));
     add(activated(spec<ChamberElastanceInductorExponential>(
         "ChamberElastanceInductorExponential", kChamber,
         {positive("Emax"), positive("Impedance"), positive("Kxp"), positive("Kxv"),
          positive("Vaso")})));
-    add(in_vessel_csv(activated(spec<LinearElastanceChamber>(
-        "LinearElastanceChamber", kChamber,
-        {positive("Emax"), positive("Epass"), positive("Vrest")}))));
+    add(in_vessel_csv(activated(
+        spec<LinearElastanceChamber>("LinearElastanceChamber", kChamber,
+                                     {positive("Emax"), positive("Epass"), positive("Vrest")}))));
     add(spec<BloodVesselRC>("BloodVesselRC", kVessel, {strictly_positive("Rpd"), positive("Cp")}));
     return t;
   }();

@@ -27,8 +27,8 @@ struct ParameterSpec {
   bool may_vary_in_time = false;  // may be given as an array over `t`
   bool nonnegative = true;      // negative values are refused (stenosis: warned)
   bool warn_if_negative = false;
-  bool positive = false;        // must be > 0
-  bool activation = false;      // read from a chamber's activation_function object
+  bool positive = false;    // must be > 0
+  bool activation = false;  // read from a chamber's activation_function object
 };
 
 struct ElementSpec {

@@ -370,21 +370,22 @@ TEST_CASE("bad input: valves and chambers name the section, the block and the fi
                 "valve_nowhere", "valves[1].params.downstream_block", {"no block named 'NOPE'"});
   check_refused(heart([](json& d) { d["valves"][0]["params"]["Rmax"] = -1.0; }), "valve_neg",
                 "valves[0].params.Rmax", {">= 0"});
-  check_refused(heart([](json& d) { d["valves"][0]["params"].erase("Steepness"); }),
-                "valve_no_k", "valves[0].params", {"missing required parameter 'Steepness'"});
+  check_refused(heart([](json& d) { d["valves"][0]["params"].erase("Steepness"); }), "valve_no_k",
+                "valves[0].params", {"missing required parameter 'Steepness'"});
   check_refused(heart([](json& d) { d["valves"][1]["params"]["Rmid"] = 3.0; }), "valve_key",
                 "valves[1].params.Rmid", {"unknown parameter for block type PiecewiseValve"});
   check_refused(heart([](json& d) { d["valves"][1]["name"] = "valve:1"; }), "valve_colon",
                 "valves[1].name", {"contains ':'"});
-  check_refused(heart([](json& d) { d["valves"][1]["name"] = "V0"; }), "valve_dup",
-                "valves[1]", {"duplicate block name 'V0'"});
+  check_refused(heart([](json& d) { d["valves"][1]["name"] = "V0"; }), "valve_dup", "valves[1]",
+                {"duplicate block name 'V0'"});
   // V0's inlet is the valve already: a boundary condition cannot feed it too.
-  check_refused(heart([](json& d) {
-                  d["boundary_conditions"].push_back(bc_entry("IN2", "FLOW", {{"Q", 1.0}}));
-                  d["vessels"][0]["boundary_conditions"]["inlet"] = "IN2";
-                }),
-                "vessel_two_inlets", "valves[1].params.downstream_block",
-                {"vessel 'V0' already has its inlet connected at vessels[0].boundary_conditions.inlet"});
+  check_refused(
+      heart([](json& d) {
+        d["boundary_conditions"].push_back(bc_entry("IN2", "FLOW", {{"Q", 1.0}}));
+        d["vessels"][0]["boundary_conditions"]["inlet"] = "IN2";
+      }),
+      "vessel_two_inlets", "valves[1].params.downstream_block",
+      {"vessel 'V0' already has its inlet connected at vessels[0].boundary_conditions.inlet"});
   check_refused(heart([](json& d) { d["valves"].erase(1); }), "valve_missing", "vessels[0]",
                 {"vessel 'V0' has 0 inlet connections", "or a valve"});
   check_refused(heart([](json& d) { d["valves"][1]["params"]["upstream_block"] = "INLET"; }),
@@ -394,9 +395,10 @@ TEST_CASE("bad input: valves and chambers name the section, the block and the fi
                 "chambers[0].type", {"unknown block type 'Atrium'", "LinearElastanceChamber"});
   check_refused(heart([](json& d) { d["chambers"][0].erase("activation_function"); }),
                 "no_activation", "chambers[0]", {"activation_function"});
-  check_refused(heart([](json& d) { d["chambers"][0]["activation_function"]["type"] = "sawtooth"; }),
-                "activation_type", "chambers[0].activation_function.type",
-                {"unknown activation function type 'sawtooth'", "half_cosine", "two_hill", "fourier"});
+  check_refused(
+      heart([](json& d) { d["chambers"][0]["activation_function"]["type"] = "sawtooth"; }),
+      "activation_type", "chambers[0].activation_function.type",
+      {"unknown activation function type 'sawtooth'", "half_cosine", "two_hill", "fourier"});
   check_refused(heart([](json& d) { d["chambers"][0]["activation_function"]["t_twitch"] = 0.0; }),
                 "twitch_zero", "chambers[0].activation_function.t_twitch", {"> 0"});
   check_refused(heart([](json& d) { d["chambers"][0]["activation_function"].erase("t_active"); }),
@@ -409,7 +411,9 @@ TEST_CASE("bad input: valves and chambers name the section, the block and the fi
                 "chambers[0].values.Emax", {">= 0"});
   check_refused(heart([](json& d) { d["chambers"][0]["values"].erase("Vrd"); }), "no_vrd",
                 "chambers[0].values", {"missing required parameter 'Vrd'"});
-  check_refused(heart([](json& d) { d["chambers"][0]["values"]["Emax"] = json::array({1.0, 2.0}); }),
+  check_refused(heart([](json& d) {
+                  d["chambers"][0]["values"]["Emax"] = json::array({1.0, 2.0});
+                }),
                 "emax_series", "chambers[0].values.Emax", {"number"});
 }
 
@@ -425,15 +429,26 @@ TEST_CASE("bad input: closed-loop heart and coupling blocks name the unsupported
                 "clrcr", "boundary_conditions[1].bc_type",
                 {"unsupported block type 'ClosedLoopRCR'"});
   check_refused(edited([](json& d) { d["vessels"][1]["zero_d_element_type"] = "ChamberSphere"; }),
-                "sphere", "vessels[1].zero_d_element_type", {"unsupported block type 'ChamberSphere'"});
+                "sphere", "vessels[1].zero_d_element_type",
+                {"unsupported block type 'ChamberSphere'"});
 
   // The peer's heart cases kessel does not run yet: each refused, naming a type it contains.
-  const std::set<std::string> supported = {
-      "BloodVessel", "BloodVesselCRL", "BloodVesselRC", "NORMAL_JUNCTION", "BloodVesselJunction",
-      "resistive_junction", "FLOW", "PRESSURE", "RESISTANCE", "RCR", "CORONARY", "CORONARY_VAR_RES"};
+  const std::set<std::string> supported = {"BloodVessel",
+                                           "BloodVesselCRL",
+                                           "BloodVesselRC",
+                                           "NORMAL_JUNCTION",
+                                           "BloodVesselJunction",
+                                           "resistive_junction",
+                                           "FLOW",
+                                           "PRESSURE",
+                                           "RESISTANCE",
+                                           "RCR",
+                                           "CORONARY",
+                                           "CORONARY_VAR_RES"};
   for (const char* name :
        {"chamber_sphere", "closedLoopHeart_singleVessel", "closedLoopHeart_withCoronaries",
-        "coupledBlock_closedLoopHeart_singleVessel", "coupledBlock_closedLoopHeart_withCoronaries"}) {
+        "coupledBlock_closedLoopHeart_singleVessel",
+        "coupledBlock_closedLoopHeart_withCoronaries"}) {
     CAPTURE(name);
     const fs::path file = cases_root() / (std::string(name) + ".json");
     const json doc = io::read_json_file(file.string());
@@ -830,11 +845,15 @@ TEST_CASE("bad input: invalid simulation parameters") {
 
 TEST_CASE("an initial condition of no variable is warned and left out, as svZeroDSolver does") {
   const io::LoadedModel m = io::load_model(
-      edited([](json& d) { d["initial_condition"] = {{"pressure:nowhere", 1.0}, {"flow:INFLOW:V0", 2.0}}; }),
+      edited([](json& d) {
+        d["initial_condition"] = {{"pressure:nowhere", 1.0}, {"flow:INFLOW:V0", 2.0}};
+      }),
       "model.json");
   REQUIRE(m.warnings.size() == 1);
-  CHECK(contains(m.warnings[0], "model.json: initial_condition.pressure:nowhere: no variable named"));
-  CHECK(m.settings.initial_y[static_cast<std::size_t>(m.model->variable_index("flow:INFLOW:V0"))] == 2.0);
+  CHECK(
+      contains(m.warnings[0], "model.json: initial_condition.pressure:nowhere: no variable named"));
+  CHECK(m.settings.initial_y[static_cast<std::size_t>(m.model->variable_index("flow:INFLOW:V0"))] ==
+        2.0);
 }
 
 TEST_CASE("bad input: the two must_fail inputs are refused naming both conflicting periods") {

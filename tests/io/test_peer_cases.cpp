@@ -209,17 +209,20 @@ double blood_volume(const io::LoadedModel& m, const double* y) {
 TEST_CASE("closed loops through chambers conserve their blood volume at every output step") {
   for (const std::string name : {"piecewise_Chamber_and_Valve", "closed_loop_two_hill"}) {
     CAPTURE(name);
-    const io::LoadedModel m = io::load_model_file((cases_root() / (std::string(name) + ".json")).string());
+    const io::LoadedModel m =
+        io::load_model_file((cases_root() / (std::string(name) + ".json")).string());
     lpn::Workspace ws(*m.model);
     io::StateRecorder states(m.model->num_variables());
-    const auto summary = lpn::simulate(*m.model, m.settings, m.model->default_parameters().data(), ws, states);
+    const auto summary =
+        lpn::simulate(*m.model, m.settings, m.model->default_parameters().data(), ws, states);
     REQUIRE(summary.status == lpn::SolveStatus::kOk);
     const double v0 = blood_volume(m, m.settings.initial_y.data());
     REQUIRE(v0 > 0.0);
     double worst = 0.0;
     for (int k = 0; k < states.size(); ++k)
       worst = std::max(worst, std::fabs(blood_volume(m, states.y(k)) - v0) / v0);
-    MESSAGE(name << ": largest relative volume change " << worst << " over " << summary.cycles << " cycles");
+    MESSAGE(name << ": largest relative volume change " << worst << " over " << summary.cycles
+                 << " cycles");
     CHECK(worst < 1e-9);
   }
 }

@@ -14,7 +14,8 @@ namespace {
 using namespace kessel::lpn;
 constexpr double kPi = std::numbers::pi;
 
-double A(ActivationKind kind, const std::vector<double>& a, double t, double T = 1.0, double N = 1.0) {
+double A(ActivationKind kind, const std::vector<double>& a, double t, double T = 1.0,
+         double N = 1.0) {
   return activation(kind, a.data(), t, T, N);
 }
 
@@ -29,7 +30,8 @@ TEST_CASE("activation: half_cosine rises from t_active to 1 at half the twitch a
   CHECK(A(k, a, 0.35) == doctest::Approx(1.0));
   CHECK(A(k, a, 0.5) == doctest::Approx(0.0).epsilon(1e-15));
   CHECK(A(k, a, 0.7) == 0.0);
-  for (double t : {0.05, 0.26, 0.41, 0.77}) CHECK(A(k, a, t + 3.0) == doctest::Approx(A(k, a, t)).epsilon(1e-12));
+  for (double t : {0.05, 0.26, 0.41, 0.77})
+    CHECK(A(k, a, t + 3.0) == doctest::Approx(A(k, a, t)).epsilon(1e-12));
 }
 
 TEST_CASE("activation: piecewise_cosine contracts over T_C, relaxes over T_R, wraps the beat") {
@@ -53,12 +55,14 @@ TEST_CASE("activation: two_hill normalized to a peak of 1 (exact maximum against
   const double T = 0.689655;
   const double N = two_hill_normalization(a.data(), T);
   double peak = 0.0;
-  for (int i = 0; i < 2000000; ++i) peak = std::max(peak, A(ActivationKind::kTwoHill, a, a[0] + i * T / 2e6, T, N));
+  for (int i = 0; i < 2000000; ++i)
+    peak = std::max(peak, A(ActivationKind::kTwoHill, a, a[0] + i * T / 2e6, T, N));
   CHECK(peak <= 1.0 + 1e-12);
   CHECK(peak >= 1.0 - 1e-10);
   // The defining formula at one time, and the shift by t_shift modulo T.
   const double s = 0.3, g1 = std::pow(s / a[1], a[3]), g2 = std::pow(s / a[2], a[4]);
-  CHECK(A(ActivationKind::kTwoHill, a, a[0] + s, T, N) == doctest::Approx(N * g1 / (1 + g1) / (1 + g2)));
+  CHECK(A(ActivationKind::kTwoHill, a, a[0] + s, T, N) ==
+        doctest::Approx(N * g1 / (1 + g1) / (1 + g2)));
   CHECK(A(ActivationKind::kTwoHill, a, a[0] + s + 2 * T, T, N) ==
         doctest::Approx(A(ActivationKind::kTwoHill, a, a[0] + s, T, N)).epsilon(1e-12));
   CHECK(A(ActivationKind::kTwoHill, a, a[0] - 0.05, T, N) ==
@@ -77,7 +81,8 @@ TEST_CASE("activation: wrapping_cosine is one raised cosine of T_sa ending at T/
   for (double d : {0.01, 0.05, 0.1}) {
     const double phase = (T - d) - (T - Tsa + tp);  // time since the cosine began
     CHECK(A(k, a, T - d) == doctest::Approx(0.5 * (1 - std::cos(2 * kPi * phase / Tsa))));
-    CHECK(A(k, a, 0.05) == doctest::Approx(0.5 * (1 - std::cos(2 * kPi * (0.05 + Tsa - tp) / Tsa))));
+    CHECK(A(k, a, 0.05) ==
+          doctest::Approx(0.5 * (1 - std::cos(2 * kPi * (0.05 + Tsa - tp) / Tsa))));
   }
 }
 
@@ -103,7 +108,8 @@ TEST_CASE("activation: fourier is the 25-mode series scaled to [0, 1] on the 10â
     hi = std::max(hi, v);
   }
   for (double t : {0.0, 0.13, 0.31, 0.5, 0.77})
-    CHECK(A(k, none, t) == doctest::Approx((series(2 * kPi * t) - f_lo) / (f_hi - f_lo)).epsilon(1e-12));
+    CHECK(A(k, none, t) ==
+          doctest::Approx((series(2 * kPi * t) - f_lo) / (f_hi - f_lo)).epsilon(1e-12));
   CHECK(lo == doctest::Approx(0.0).epsilon(1e-15));
   CHECK(hi == doctest::Approx(1.0).epsilon(1e-15));
   // Periodic in T, whatever T.

@@ -710,11 +710,13 @@ TEST_CASE("ValveTanh: matrices and c of its header, dc/dy by central differences
     const Vec yl = local_of(m, 0, y);
     const Local l = stamp_local(m, 0, m.default_parameters(), kUnsteady, y, ydot);
     check_matrix(l, l.E, zeros(3, 5), "E");
-    check_matrix(l, l.F, {{1, -(Rmax + Rmin) / 2, -1, 0, 0}, {0, 1, 0, -1, 0}, {0, 0, 0, 0, 1}}, "F");
+    check_matrix(l, l.F, {{1, -(Rmax + Rmin) / 2, -1, 0, 0}, {0, 1, 0, -1, 0}, {0, 0, 0, 0, 1}},
+                 "F");
     // The equations of the header, summed: r₀ = P_in − P_out − Q_in·R(s), r₂ = status − s.
     const double s = 0.5 * (1.0 + std::tanh(k * (yl[kPout] - yl[kPin])));
     const Vec r = l.residual(yl, local_of(m, 0, ydot));
-    CHECK(r[0] == doctest::Approx(yl[kPin] - yl[kPout] - yl[kQin] * (Rmin + (Rmax - Rmin) * s)).epsilon(1e-12));
+    CHECK(r[0] == doctest::Approx(yl[kPin] - yl[kPout] - yl[kQin] * (Rmin + (Rmax - Rmin) * s))
+                      .epsilon(1e-12));
     CHECK(r[1] == doctest::Approx(yl[kQin] - yl[kQout]).epsilon(1e-12));
     CHECK(r[2] == doctest::Approx(yl[kInternal] - s).epsilon(1e-12));
     check_solution_derivatives(m, 0, m.default_parameters(), y, ydot);
@@ -772,7 +774,8 @@ TEST_CASE("elastance chambers: E(t), V_rest(t) of their headers at t, with the a
     const Model m(two_port_network("ChamberElastanceInductor", {Emax, Emin, Vrd, Vrs, L, 0.2, 0.3},
                                    "half_cosine")
                       .d);
-    CHECK(m.variable_names()[static_cast<std::size_t>(m.element(0).variables()[kInternal])] == "Vc:X");
+    CHECK(m.variable_names()[static_cast<std::size_t>(m.element(0).variables()[kInternal])] ==
+          "Vc:X");
     CHECK(m.parameter_names()[5] == "X.t_active");
     const double A = 0.5 * (1.0 - std::cos(2.0 * std::numbers::pi * (t - 0.2) / 0.3));
     const Vec y = rnd.state(m.num_variables());
@@ -787,8 +790,8 @@ TEST_CASE("elastance chambers: E(t), V_rest(t) of their headers at t, with the a
                       .d);
     const double A = 0.5 * (1.0 + std::cos(std::numbers::pi * (t - tR) / TR));
     const Vec y = rnd.state(m.num_variables());
-    check_chamber(stamp_local(m, 0, m.default_parameters(), kUnsteady, y, y), 0.0,
-                  Epass + Emax * A, Vrest);
+    check_chamber(stamp_local(m, 0, m.default_parameters(), kUnsteady, y, y), 0.0, Epass + Emax * A,
+                  Vrest);
   }
   SUBCASE("ChamberElastanceInductorExponential with wrapping_cosine: the passive law in c") {
     const double Emax = 0.2, L = 1e-4, Kxp = 0.5, Kxv = 0.05, Vaso = 10.0, Tsa = 0.4, tpwave = 8.0;
@@ -806,15 +809,16 @@ TEST_CASE("elastance chambers: E(t), V_rest(t) of their headers at t, with the a
     const double A = 0.5 * (1.0 - std::cos(2.0 * std::numbers::pi * (0.9 - 0.125 - 0.6) / 0.4));
     const Local act = stamp_local(m, 0, m.default_parameters(), late, y, y);
     CHECK(act.at(act.F, 0, kInternal) == doctest::Approx(-A * Emax).epsilon(1e-12));
-    CHECK(act.c[0] == doctest::Approx(A * Emax * Vaso - (1.0 - A) * Kxp * (std::exp(Kxv * (Vc - Vaso)) - 1.0))
-                          .epsilon(1e-12));
+    CHECK(act.c[0] ==
+          doctest::Approx(A * Emax * Vaso - (1.0 - A) * Kxp * (std::exp(Kxv * (Vc - Vaso)) - 1.0))
+              .epsilon(1e-12));
     check_solution_derivatives(m, 0, m.default_parameters(), y, y);
   }
   SUBCASE("two_hill: the normalization makes the peak 1 (against a 10⁶-point scan)") {
     const double Emax = 3e8, Epass = 1.3e7, Vrest = 2e-6;
     const Vec a = {0.207, 0.1855, 0.3117, 1.32, 27.4};
-    const Model m(two_port_network("LinearElastanceChamber", {Emax, Epass, Vrest, a[0], a[1], a[2], a[3], a[4]},
-                                   "two_hill")
+    const Model m(two_port_network("LinearElastanceChamber",
+                                   {Emax, Epass, Vrest, a[0], a[1], a[2], a[3], a[4]}, "two_hill")
                       .d);
     double peak = 0.0;
     auto raw = [&](double s) {

@@ -17,8 +17,8 @@ class ChamberElastanceInductorExponential final : public ElastanceChamber {
       : ElastanceChamber(std::move(c), std::move(p), 5) {}
   const char* type() const override { return "ChamberElastanceInductorExponential"; }
   bool nonlinear(const double* /*p*/) const override { return true; }
-  void stamp_solution(const double* p, const double* y, const double* ydot,
-                      const EvalContext& ctx, const Stamp& s) const override;
+  void stamp_solution(const double* p, const double* y, const double* ydot, const EvalContext& ctx,
+                      const Stamp& s) const override;
   enum : int { kEmax = 0, kL = 1, kKxp = 2, kKxv = 3, kVaso = 4 };
 
  private:

@@ -16,7 +16,8 @@ ActivationKind kind_of(const std::string& type) {
 
 ElastanceChamber::ElastanceChamber(Connections connections, std::vector<TimeFunction> parameters,
                                    int n_law)
-    : Element(connections, std::move(parameters)), kind_(kind_of(connections.activation)),
+    : Element(connections, std::move(parameters)),
+      kind_(kind_of(connections.activation)),
       n_law_(n_law) {}
 
 std::vector<std::pair<int, int>> ElastanceChamber::structure() const {

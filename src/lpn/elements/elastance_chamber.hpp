@@ -1,7 +1,7 @@
 #pragma once
 // The common part of the time-varying elastance chambers (ChamberElastanceInductor, its
-// exponential variant, LinearElastanceChamber): a capacitor of elastance E(t) and rest volume V_rest(t) at the
-// inlet, an inductor L to the outlet (Kerckhoffs et al. 2007, eqs. 1 and 2):
+// exponential variant, LinearElastanceChamber): a capacitor of elastance E(t) and rest volume
+// V_rest(t) at the inlet, an inductor L to the outlet (Kerckhoffs et al. 2007, eqs. 1 and 2):
 //
 //   P_in ──┬──L── P_out        Q_in →            → Q_out
 //          E(t)

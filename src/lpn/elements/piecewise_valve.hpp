@@ -22,7 +22,8 @@ class PiecewiseValve final : public Element {
   std::vector<std::pair<int, int>> structure() const override {
     return {{0, 0}, {0, 1}, {0, 2}, {1, 1}, {1, 3}};
   }
-  void stamp_matrices(const double* /*p*/, const EvalContext& /*ctx*/, const Stamp& s) const override {
+  void stamp_matrices(const double* /*p*/, const EvalContext& /*ctx*/,
+                      const Stamp& s) const override {
     s.F(0, 0, 1.0);
     s.F(0, 2, -1.0);
     s.F(1, 1, 1.0);

@@ -11,8 +11,8 @@
 // Local variables: 0 P_in, 1 Q_in, 2 P_out, 3 Q_out, 4 status ("valve_status:<name>").
 //   E = 0,  F = [1 −(R_max + R_min)/2 −1 0 0; 0 1 0 −1 0; 0 0 0 0 1],
 //   c = [−½(R_max − R_min)·Q_in·tanh(kΔ); 0; −½(1 + tanh(kΔ))],  Δ = P_out − P_in,
-//   ∂c₀/∂P_in = ½k(R_max − R_min)Q_in·sech²(kΔ) = −∂c₀/∂P_out,  ∂c₀/∂Q_in = −½(R_max − R_min)tanh(kΔ),
-//   ∂c₂/∂P_in = ½k·sech²(kΔ) = −∂c₂/∂P_out.
+//   ∂c₀/∂P_in = ½k(R_max − R_min)Q_in·sech²(kΔ) = −∂c₀/∂P_out,  ∂c₀/∂Q_in = −½(R_max −
+//   R_min)tanh(kΔ), ∂c₂/∂P_in = ½k·sech²(kΔ) = −∂c₂/∂P_out.
 // Parameters (svZeroDSolver keys, this order): Rmax, Rmin, Steepness (k).
 #include "lpn/element.hpp"
 
