@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <filesystem>
 #include <map>
+#include <optional>
 
 #include "io/csv_output.hpp"
 #include "io/json_reader.hpp"
@@ -340,6 +341,19 @@ struct QuantityPlace {
   }
 };
 
+// The statistics of a quantity over the last cycle (a "waveform" is one value per time).
+std::optional<lpn::Statistic> scalar_statistic(const std::string& stat) {
+  static const std::map<std::string, lpn::Statistic> kStats = {
+      {"min", lpn::Statistic::kMin},
+      {"max", lpn::Statistic::kMax},
+      {"amplitude", lpn::Statistic::kAmplitude},
+      {"mean", lpn::Statistic::kMean}};
+  const auto it = kStats.find(stat);
+  if (it == kStats.end()) return std::nullopt;
+  return it->second;
+}
+const char* const kStatChoices = "must be \"min\", \"max\", \"amplitude\", \"mean\" or \"waveform\"";
+
 // A quantity's variable and statistic, checked against the model; its flat observables.
 void add_quantity(const Reader& r, CalibrationProblem& problem, ObservationSpec q,
                   const QuantityPlace& place, std::set<std::string>& seen) {
@@ -347,9 +361,10 @@ void add_quantity(const Reader& r, CalibrationProblem& problem, ObservationSpec 
   const lpn::Model& model = *problem.loaded.model;
   auto& cfg = problem.config;
   const int v = model.variable_index(q.variable);
-  if (v < 0 || (q.variable.rfind("pressure:", 0) != 0 && q.variable.rfind("flow:", 0) != 0))
-    r.fail(place.field("variable"),
-           "no pressure or flow variable '" + q.variable + "' in the model");
+  if (v < 0)
+    r.fail(place.field("variable"), "no variable '" + q.variable +
+                                        "' in the model (the names of kessel simulate's "
+                                        "variable-based output: pressure:, flow:, Vc:, ...)");
   q.first = static_cast<int>(cfg.observables.size());
   if (q.stat == "waveform") {
     const double T = problem.loaded.settings.cardiac_period;
@@ -363,14 +378,9 @@ void add_quantity(const Reader& r, CalibrationProblem& problem, ObservationSpec 
                                      io::format_number(q.times[k]));
     }
   } else {
-    lpn::Statistic s = lpn::Statistic::kMean;
-    if (q.stat == "min")
-      s = lpn::Statistic::kMin;
-    else if (q.stat == "max")
-      s = lpn::Statistic::kMax;
-    else if (q.stat != "mean")
-      r.fail(place.field("stat"), "must be \"min\", \"max\", \"mean\" or \"waveform\"");
-    cfg.observables.push_back({v, s, 0.0});
+    const auto s = scalar_statistic(q.stat);
+    if (!s) r.fail(place.field("stat"), kStatChoices);
+    cfg.observables.push_back({v, *s, 0.0});
     cfg.observable_names.push_back(q.stat + ":" + q.variable);
   }
   for (std::size_t k = static_cast<std::size_t>(q.first); k < cfg.observables.size(); ++k)
@@ -439,8 +449,7 @@ void read_data_file(const std::string& path, CalibrationProblem& problem,
   for (const auto& row : rows) {
     const std::string where = "line " + std::to_string(row.line);
     const bool waveform = row.stat == "waveform";
-    if (!waveform && row.stat != "min" && row.stat != "max" && row.stat != "mean")
-      data.fail(where + ", column stat", "must be \"min\", \"max\", \"mean\" or \"waveform\"");
+    if (!waveform && !scalar_statistic(row.stat)) data.fail(where + ", column stat", kStatChoices);
     if (waveform == std::isnan(row.time))
       data.fail(where + ", column time",
                 waveform ? "a waveform row needs its time" : "only waveform rows have a time");

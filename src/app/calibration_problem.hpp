@@ -59,7 +59,7 @@ struct CalibrationParameter {
 // One observed quantity: a statistic of a variable over the last cycle, or its waveform.
 struct ObservationSpec {
   std::string variable;
-  std::string stat;           // "min" | "max" | "mean" | "waveform"
+  std::string stat;           // "min" | "max" | "amplitude" | "mean" | "waveform"
   std::vector<double> times;  // waveform: seconds from the cycle's start, increasing, in [0, T]
   bool sigma_given = false;   // else σ = |y|/√SNR
   int first = 0;              // its first entry in the flat observable list

@@ -65,6 +65,7 @@ bool ObservableAccumulator::values(double* out) const {
     switch (observables_[k].statistic) {
       case Statistic::kMin: out[k] = min_[k]; break;
       case Statistic::kMax: out[k] = max_[k]; break;
+      case Statistic::kAmplitude: out[k] = max_[k] - min_[k]; break;
       case Statistic::kMean: out[k] = integral_[k] / (t_last_ - t_first_); break;
       // Not reached: the phase lies past the last recorded step by rounding (τ = T).
       case Statistic::kAt: out[k] = std::isnan(at_[k]) ? last_[k] : at_[k]; break;

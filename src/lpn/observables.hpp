@@ -1,7 +1,8 @@
 #pragma once
 // What a sampler needs from a forward solve: Windkessel parameters in, a few numbers out.
-// Observables are min, max or time mean (trapezoidal, exact for the piecewise-linear
-// interpolant) of any pressure or flow variable over the last cardiac cycle, or its value at a
+// Observables are min, max, amplitude (max − min: a chamber's stroke volume, a pulse pressure)
+// or time mean (trapezoidal, exact for the piecewise-linear interpolant) of any variable over
+// the last cardiac cycle, or its value at a
 // phase of the cycle (linear interpolation between the two time steps around it; a waveform is
 // one such observable per sample time), accumulated on the fly: nothing per time step is stored
 // and no file is written. Thread-safe for distinct
@@ -15,7 +16,7 @@
 
 namespace kessel::lpn {
 
-enum class Statistic { kMin, kMax, kMean, kAt };
+enum class Statistic { kMin, kMax, kMean, kAt, kAmplitude };
 
 struct Observable {
   int variable = -1;  // Model::variable_index

@@ -600,3 +600,38 @@ TEST_CASE("calibration problem: a fixed number of MCMC moves beyond 10^4 per sta
   cfg["smc"]["mcmc_steps"] = 10000;
   CHECK(refusal(cfg) == "accepted");
 }
+
+TEST_CASE("calibration problem: a chamber's Emax and Emin from stroke volume, pressures and flow") {
+  const fs::path model = case_file("chamber_elastance_inductor.json");
+  const json parameters = json::array({entry("ventricle", "Emax", "log_scale", uniform(-0.5, 0.5)),
+                                       entry("ventricle", "Emin", "log_scale", uniform(-0.5, 0.5))});
+  const json observations = {
+      {"quantities",
+       {{{"variable", "Vc:ventricle"}, {"stat", "amplitude"}},
+        {{"variable", "pressure:ventricle:valve1"}, {"stat", "max"}},
+        {{"variable", "pressure:ventricle:valve1"}, {"stat", "min"}},
+        {{"variable", "flow:valve1:vessel"}, {"stat", "mean"}}}},
+      {"from_model", true},
+      {"snr", 100}};
+  const app::WindkesselCalibration problem(config_for(model, parameters, observations), "t.json", 1);
+  CHECK(problem.parameter_names() == std::vector<std::string>{"ventricle.Emax", "ventricle.Emin"});
+  check_round_trip(problem, {0.2, -0.3});
+  check_recovers(problem, {1.0 / std::sqrt(12.0), 1.0 / std::sqrt(12.0)});
+  // The same particles and weights, bit for bit, on 2 threads.
+  json two = config_for(model, parameters, observations);
+  two["smc"]["threads"] = 2;
+  const app::WindkesselCalibration on_two(two, "t.json", 2);
+  const smc::SmcResult a = smc::run(app::make_prior(problem.config()), problem, problem.config().smc);
+  const smc::SmcResult b = smc::run(app::make_prior(on_two.config()), on_two, on_two.config().smc);
+  REQUIRE(a.particles().theta.size() == b.particles().theta.size());
+  CHECK(a.particles().theta == b.particles().theta);
+  CHECK(a.particles().normalized_weights() == b.particles().normalized_weights());
+  // An activation parameter is written back into the chamber's activation_function.
+  const app::WindkesselCalibration timing(
+      config_for(model, json::array({entry("ventricle", "t_twitch", "log_scale", uniform(-0.2, 0.2))}),
+                 observations),
+      "t.json", 1);
+  check_round_trip(timing, {0.1});
+  CHECK(timing.model_json(std::vector<double>{0.1}.data())["chambers"][0]["activation_function"]["t_twitch"] ==
+        doctest::Approx(0.3 * std::exp(0.1)).epsilon(1e-14));
+}

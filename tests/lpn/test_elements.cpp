@@ -723,7 +723,7 @@ TEST_CASE("ValveTanh: matrices and c of its header, dc/dy by central differences
   }
 }
 
-TEST_CASE("PiecewiseValve: R_min while P_out < P_in, R_max otherwise; dc/dQ_in by differences") {
+TEST_CASE("PiecewiseValve: R_min while P_out < P_in, R_max otherwise, dc/dQ_in by differences") {
   const double Rmax = 1e4, Rmin = 5.0;
   const Model m(two_port_network("PiecewiseValve", {Rmax, Rmin}).d);
   Random rnd;

@@ -145,3 +145,29 @@ TEST_CASE("observables: a value at a phase interpolates the recorded cycle from 
     CHECK(out.back() == doctest::Approx(1.0));
   }
 }
+
+TEST_CASE("observables of a chamber: its volume's max, min and amplitude (stroke volume)") {
+  const io::LoadedModel m = io::load_model_file(case_file("chamber_elastance_inductor.json").string());
+  const lpn::ForwardModel fm(*m.model, m.settings);
+  const int vc = m.model->variable_index("Vc:ventricle");
+  REQUIRE(vc >= 0);
+  const std::vector<lpn::Observable> obs{{vc, lpn::Statistic::kMax},
+                                         {vc, lpn::Statistic::kMin},
+                                         {vc, lpn::Statistic::kAmplitude}};
+  lpn::Workspace ws(*m.model);
+  std::vector<double> out(obs.size());
+  REQUIRE(fm.evaluate(fm.defaults().data(), obs, ws, out.data()).status == lpn::SolveStatus::kOk);
+  lpn::Workspace ws2(*m.model);
+  io::StateRecorder states(m.model->num_variables());
+  REQUIRE(lpn::simulate(*m.model, m.settings, fm.defaults().data(), ws2, states).status ==
+          lpn::SolveStatus::kOk);
+  double lo = INFINITY, hi = -INFINITY;
+  for (int i = 0; i < states.size(); ++i) {
+    lo = std::min(lo, states.y(i)[vc]);
+    hi = std::max(hi, states.y(i)[vc]);
+  }
+  CHECK(out[0] == doctest::Approx(hi).epsilon(1e-12));
+  CHECK(out[1] == doctest::Approx(lo).epsilon(1e-12));
+  CHECK(out[2] == doctest::Approx(hi - lo).epsilon(1e-12));
+  CHECK(out[2] > 0.0);
+}
