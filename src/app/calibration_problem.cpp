@@ -114,13 +114,13 @@ int parameter_entry(const Reader& r, const ModelIndex& index, const std::string&
   return it->second;
 }
 
-const lpn::ParameterSpec* spec_of(const lpn::BlockDescription& block, const std::string& name) {
+std::optional<lpn::ParameterSpec> spec_of(const lpn::BlockDescription& block, const std::string& name) {
   const lpn::ElementSpec* spec = lpn::find_element_spec(block.type);
   const std::string base = name.substr(0, name.find('['));
-  if (spec != nullptr)
-    for (const auto& p : spec->parameters)
-      if (p.name == base) return &p;
-  return nullptr;
+  if (spec == nullptr) return std::nullopt;
+  for (const auto& p : lpn::block_parameter_specs(*spec, block.activation))
+    if (p.name == base) return p;
+  return std::nullopt;
 }
 
 // The prior and transform can only give values the element accepts.
@@ -128,17 +128,18 @@ void check_range(const Reader& r, const CalibrationParameter& p, const lpn::Bloc
                  double file_value, const std::string& path) {
   const Transform* t = find_transform(p.transform);
   const bool total = p.element_parameter == "Rp+Rd";
-  const lpn::ParameterSpec* spec = total ? nullptr : spec_of(block, p.element_parameter);
-  const bool nonnegative = total || (spec != nullptr && spec->nonnegative);
+  const std::optional<lpn::ParameterSpec> spec = total ? std::nullopt : spec_of(block, p.element_parameter);
+  const bool nonnegative = total || (spec && spec->nonnegative);
+  const bool positive = total || (spec && spec->positive);
   if (total && !(file_value > 0.0))
     r.fail(path + ".name", block.name + ".Rp+Rd is " + io::format_number(file_value) +
                                " in the model file: it has no ratio Rd/Rp to keep");
-  if (!t->positive() && nonnegative &&
-      (total ? !(p.prior.support_lower() > 0.0) : p.prior.support_lower() < 0.0))
+  if (!t->positive() && (nonnegative || positive) &&
+      (positive ? !(p.prior.support_lower() > 0.0) : p.prior.support_lower() < 0.0))
     r.fail(path + ".prior",
-           "the identity transform of " + block.name + "." + p.element_parameter +
-               " (a resistance, capacitance or inductance) needs a prior with lower " +
-               (total ? "> 0" : ">= 0") + "; use \"log\" for a positive parameter");
+           "the identity transform of " + block.name + "." + p.element_parameter + " (which must be " +
+               (positive ? "> 0" : ">= 0") + ") needs a prior with lower " + (positive ? "> 0" : ">= 0") +
+               "; use \"log\" for a positive parameter");
   if (p.transform == "log_scale" && !(std::fabs(file_value) > 0.0))
     r.fail(path + ".transform", "log_scale cannot move " + block.name + "." + p.element_parameter +
                                     ", whose value in the model file is 0");
@@ -158,7 +159,7 @@ ParameterTarget resolve_target(const Reader& r, const ModelIndex& index, Calibra
                               : p.blocks.size() == 1 ? path + ".block"
                                                      : at(path + ".blocks", b);
     if (block == nullptr || element < 0)
-      r.fail(bpath, "no boundary condition, vessel or junction named '" + p.blocks[b] + "' in " +
+      r.fail(bpath, "no boundary condition, vessel, junction, valve or chamber named '" + p.blocks[b] + "' in " +
                         index.loaded.file);
     if (t.total_resistance) {
       if (block->type != "RCR")

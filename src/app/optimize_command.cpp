@@ -171,12 +171,20 @@ json fit_document(const Input& in, const json& input) {
   if (!fit.contains("simulation_parameters"))
     fit["simulation_parameters"] = {{"number_of_cardiac_cycles", 1},
                                     {"number_of_time_pts_per_cardiac_cycle", 2}};
+  // A vessel type with an R_poiseuille (BloodVessel, the default, and BloodVesselCRL) may leave
+  // it out of the input: the fit finds it.
   if (fit.contains("vessels") && fit["vessels"].is_array())
-    for (json& v : fit["vessels"])
-      if (v.is_object() && v.contains("zero_d_element_values") &&
-          v["zero_d_element_values"].is_object() &&
-          !v["zero_d_element_values"].contains("R_poiseuille"))
-        v["zero_d_element_values"]["R_poiseuille"] = 0.0;
+    for (json& v : fit["vessels"]) {
+      if (!v.is_object() || !v.contains("zero_d_element_values") ||
+          !v["zero_d_element_values"].is_object() || v["zero_d_element_values"].contains("R_poiseuille"))
+        continue;
+      const json type = v.value("zero_d_element_type", json("BloodVessel"));
+      const lpn::ElementSpec* spec = type.is_string() ? lpn::find_element_spec(type.get<std::string>()) : nullptr;
+      bool has_R = false;
+      for (const auto& ps : spec != nullptr ? spec->parameters : std::vector<lpn::ParameterSpec>{})
+        has_R = has_R || ps.name == "R_poiseuille";
+      if (has_R) v["zero_d_element_values"]["R_poiseuille"] = 0.0;
+    }
   if (!fit.contains("junctions") || !fit["junctions"].is_array()) return fit;
   json& junctions = fit["junctions"];
   for (std::size_t i = 0; i < junctions.size(); ++i) {
@@ -349,11 +357,6 @@ void find_elements(const Input& in, const json& input, Prepared& p) {
   places.resize(model.num_elements());
   for (int i = 0; i < model.num_elements(); ++i) {
     if (model.category(i) == lpn::Category::kBoundaryCondition) continue;
-    if (model.category(i) == lpn::Category::kValve || model.category(i) == lpn::Category::kChamber)
-      in.fail(model.category(i) == lpn::Category::kValve ? "valves" : "chambers",
-              "block '" + model.element(i).name() + "' of type " + model.element(i).type() +
-                  ": models with valves or chambers cannot be optimized (their blocks "
-                  "have no parameter Jacobian)");
     BlockPlace& place = places[i];
     place.vessel = model.category(i) == lpn::Category::kVessel;
     place.index = place.vessel ? i : i - static_cast<int>(n_vessels + n_bcs);
@@ -362,10 +365,7 @@ void find_elements(const Input& in, const json& input, Prepared& p) {
     bool constant = !el.time_dependent();
     for (int k = 0; k < el.num_parameters(); ++k)
       constant = constant && el.parameter_function(k).is_constant();
-    std::vector<double> p0(el.num_parameters() + 1), y0(el.variables().size() + 1),
-        j0(static_cast<std::size_t>(el.num_equations()) * el.num_parameters() + 1);
-    const bool has_jacobian = el.parameter_jacobian(
-        p0.data(), y0.data(), y0.data(), lpn::ParameterJacobian{j0.data(), el.num_parameters()});
+    const bool has_jacobian = lpn::has_parameter_jacobian(el);
     KESSEL_CHECK(place.vessel
                      ? input.at("vessels").at(place.index).value("vessel_name", "") == el.name()
                      : input.at("junctions").at(place.index).value("junction_name", "") ==
@@ -529,6 +529,12 @@ Prepared prepare(const json& input, const std::string& file) {
     dys = &input.at("dy");
     if (!dys->is_object()) in.fail("dy", "must be an object (variable name -> samples)");
   }
+  // Valves and chambers have no parameter Jacobian (and the fit's junction form cannot take them).
+  for (const char* key : {"valves", "chambers"})
+    if (input.contains(key) && input.at(key).is_array() && !input.at(key).empty())
+      in.fail(std::string(key) + "[0]", std::string("a model with ") + key +
+                                            " cannot be optimized (their blocks have no parameter "
+                                            "Jacobian); calibrate it with kessel calibrate");
   p.loaded = io::load_model(fit_document(in, input), file);
   p.outcome.warnings = p.loaded.warnings;
   find_elements(in, input, p);

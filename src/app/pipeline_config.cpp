@@ -162,6 +162,21 @@ void check_run(const PipelineConfig& c, const json& doc, int run, int threads) {
 }
 
 // Stage 3 refits every vessel and junction parameter at the MAP: stage 4 cannot calibrate them too.
+// Stage 3 fits every vessel and junction: each needs a parameter Jacobian, known before the
+// first SMC starts.
+void refuse_unfittable_model(const PipelineConfig& c) {
+  const io::LoadedModel model = io::load_model_file(c.model_path);
+  for (int i = 0; i < model.model->num_elements(); ++i) {
+    const lpn::Element& e = model.model->element(i);
+    if (model.model->category(i) != lpn::Category::kBoundaryCondition && !lpn::has_parameter_jacobian(e))
+      throw io::InputError(c.file, "model",
+                           "block '" + e.name() + "' of type " + e.type() +
+                               " has no parameter Jacobian, so the optimization (stage 3) cannot fit "
+                               "this model; calibrate it with kessel calibrate");
+  }
+}
+
+// A calibrated parameter of a fitted block would be fitted twice.
 void refuse_refitted_parameters(const PipelineConfig& c) {
   if (!c.parameters.is_array()) return;
   const io::LoadedModel model = io::load_model_file(c.model_path);
@@ -190,6 +205,7 @@ PipelineConfig read_pipeline_config(const std::string& file, int threads) {
   require_known_keys(doc, file, "", kPipelineKeys);
   c.model_path = resolve(file, required_string(doc, "model", file, ""));
   io::check_named_file(c.model_path, file, "model");
+  refuse_unfittable_model(c);
   read_observations(doc, c);
   read_smc(doc, c);
   read_high_fidelity(doc, c);

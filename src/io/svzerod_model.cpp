@@ -98,6 +98,11 @@ class ParameterReader {
   const std::string& period_path() const { return period_path_; }
 
  private:
+  static bool has_signal(const std::vector<lpn::ParameterSpec>& specs) {
+    for (const auto& p : specs)
+      if (p.may_vary_in_time) return true;
+    return false;
+  }
   // Keys of the block's own value object, or of its activation_function object.
   void check_keys(const RawBlock& b, const std::vector<lpn::ParameterSpec>& specs,
                   const json& values, bool activation) const {
@@ -105,7 +110,7 @@ class ParameterReader {
     if (!values.is_object()) r_.fail(where, "must be an object");
     for (const auto& [key, v] : values.items()) {
       if (key.empty() || key[0] == '_' || key == "closed_loop_outlet") continue;
-      if (activation ? key == "type" : key == "t") continue;
+      if (activation ? key == "type" : key == "t" && has_signal(specs)) continue;
       if (!activation && b.category == lpn::Category::kValve &&
           (key == "upstream_block" || key == "downstream_block"))
         continue;
@@ -671,6 +676,26 @@ std::vector<double> read_initial(const Reader& r, const json& doc, const char* k
   return y;
 }
 
+// A chamber's activation runs on the heart beat: the period must be the file's (cardiac_period
+// or a time series), not a default; a two_hill activation must have a finite peak.
+void check_chambers(const Builder& b, const lpn::NetworkDescription& net, bool period_given, double T) {
+  for (std::size_t i = 0; i < b.blocks.size(); ++i) {
+    const RawBlock& blk = b.blocks[i];
+    if (blk.category != lpn::Category::kChamber) continue;
+    if (!period_given)
+      b.r.fail("simulation_parameters", "chamber '" + blk.name + "' needs the heart beat's period: give "
+                                        "cardiac_period (no time series of the model sets it)");
+    if (blk.activation_type != "two_hill") continue;
+    const auto& p = net.blocks[i].parameters;
+    const std::size_t first = lpn::find_element_spec(blk.type)->parameters.size();
+    double a[5];
+    for (std::size_t k = 0; k < 5; ++k) a[k] = p[first + k].constant_value();
+    if (!std::isfinite(lpn::two_hill_normalization(a, T)))
+      b.r.fail(blk.activation_path, "two_hill has no finite peak for these tau_1, tau_2, m1, m2 "
+                                    "(it underflows to 0 within the beat)");
+  }
+}
+
 void build_network(Builder& b, const json& doc) {
   const Reader& r = b.r;
   LoadedModel& out = b.out;
@@ -696,7 +721,9 @@ void build_network(Builder& b, const json& doc) {
     if (spec->vessel_csv) out.vessel_blocks.push_back(static_cast<int>(i));
   }
   auto& s = out.settings;
+  const bool period_given = s.cardiac_period != -1.0 || params.period() > 0.0;
   s.cardiac_period = resolve_period(r, params, s.cardiac_period);
+  check_chambers(b, net, period_given, s.cardiac_period);
   out.model = std::make_unique<lpn::Model>(net);
   s.initial_y = read_initial(r, doc, "initial_condition", *out.model, true, out.warnings);
   s.initial_ydot = read_initial(r, doc, "initial_condition_d", *out.model, false, out.warnings);

@@ -31,9 +31,9 @@ double piecewise_cosine(const double* a, double t, double T) {
 }
 
 // The unnormalized two-hill product g₁/(1 + g₁)·1/(1 + g₂) at s ≥ 0.
+// Written as 1/(1 + g₁⁻¹)·1/(1 + g₂), which stays finite where a power overflows.
 double two_hill_raw(const double* a, double s) {
-  const double g1 = std::pow(s / a[1], a[3]), g2 = std::pow(s / a[2], a[4]);
-  return g1 / (1.0 + g1) / (1.0 + g2);
+  return 1.0 / (1.0 + std::pow(a[1] / s, a[3])) / (1.0 + std::pow(s / a[2], a[4]));
 }
 
 double wrapping_cosine(const double* a, double t, double T) {
@@ -140,9 +140,8 @@ double activation(ActivationKind kind, const double* a, double t, double T, doub
 // d ln(product)/ds · s = m₁/(1 + g₁) − m₂·g₂/(1 + g₂) decreases from m₁ > 0 as s grows: its
 // root is the product's only maximum (or the maximum is at T if the root lies beyond it).
 double two_hill_normalization(const double* a, double T) {
-  auto slope = [a](double s) {
-    const double g1 = std::pow(s / a[1], a[3]), g2 = std::pow(s / a[2], a[4]);
-    return a[3] / (1.0 + g1) - a[4] * g2 / (1.0 + g2);
+  auto slope = [a](double s) {  // m₁·(1 − g₁/(1 + g₁)) − m₂·(1 − 1/(1 + g₂)), overflow-safe
+    return a[3] / (1.0 + std::pow(s / a[1], a[3])) - a[4] / (1.0 + std::pow(a[2] / s, a[4]));
   };
   double lo = 0.0, hi = T;
   if (slope(T) < 0.0) {
@@ -152,8 +151,8 @@ double two_hill_normalization(const double* a, double T) {
     }
   }
   const double peak = std::fmax(two_hill_raw(a, lo), two_hill_raw(a, hi));
-  // Exponents so large that g overflows leave no finite maximum: the solve then fails as a
-  // non-finite state, as any other unusable parameter value.
+  // A peak that underflows to 0 (tau_1 far beyond the beat with a large m1) has no usable
+  // normalization: the loader refuses it, a sampled one fails its solve as non-finite.
   return peak > 0.0 && std::isfinite(peak) ? 1.0 / peak : std::numeric_limits<double>::quiet_NaN();
 }
 

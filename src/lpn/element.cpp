@@ -32,6 +32,12 @@ void Element::set_node_variables(const std::vector<std::pair<int, int>>& node_pq
   }
 }
 
+bool has_parameter_jacobian(const Element& e) {
+  std::vector<double> p(static_cast<std::size_t>(e.num_parameters()) + 1), y(e.variables().size() + 1),
+      J(static_cast<std::size_t>(e.num_equations()) * static_cast<std::size_t>(e.num_parameters()) + 1);
+  return e.parameter_jacobian(p.data(), y.data(), y.data(), ParameterJacobian{J.data(), e.num_parameters()});
+}
+
 double Element::param(int k, const double* p, const EvalContext& ctx) const {
   const TimeFunction& f = parameters_[k];
   if (f.is_constant()) return p[k];

@@ -135,4 +135,7 @@ class Element {
   int first_eq_ = -1, first_param_ = -1;
 };
 
+// Whether e implements parameter_jacobian (the optimizer can fit it).
+bool has_parameter_jacobian(const Element& e);
+
 }  // namespace kessel::lpn

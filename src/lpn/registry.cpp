@@ -144,6 +144,7 @@ std::vector<ParameterSpec> block_parameter_specs(const ElementSpec& spec,
   for (std::size_t k = 0; k < a->parameters.size(); ++k) {
     ParameterSpec p{a->parameters[k]};
     p.positive = a->positive[k];
+    p.nonnegative = a->positive[k];  // start times may be negative (wrapped into the beat)
     p.activation = true;
     out.push_back(std::move(p));
   }

@@ -365,6 +365,9 @@ TEST_CASE("pipeline: bad configs and foreign workdirs are refused with exit code
       {{{"parameters", json::array({{{"block", "RCR_0"}, {"name", "Rq"}, {"transform", "log"},
                                       {"prior", {{"type", "uniform"}, {"lower", 7}, {"upper", 9}}}}})}},
        "parameters[0].name: 'RCR_0' has no parameter 'Rq'"},
+      // Stage 3 cannot fit valves and chambers: said before the first SMC.
+      {{{"model", case_file("valve_tanh.json").string()}},
+       "model: block 'valve' of type ValveTanh has no parameter Jacobian"},
   };
   for (const auto& c : cases) {
     const fs::path config = write_config(dir, c.changes);

@@ -331,7 +331,7 @@ TEST_CASE("bad input: unknown block, BC and junction types") {
 json heart_model() {
   return json::parse(R"({
     "simulation_parameters": {"number_of_cardiac_cycles": 2,
-                              "number_of_time_pts_per_cardiac_cycle": 11},
+                              "number_of_time_pts_per_cardiac_cycle": 11, "cardiac_period": 1.0},
     "boundary_conditions": [
       {"bc_name": "INLET", "bc_type": "PRESSURE", "bc_values": {"P": 10.0}},
       {"bc_name": "OUT", "bc_type": "RESISTANCE", "bc_values": {"R": 1000.0, "Pd": 5.0}}
@@ -415,6 +415,37 @@ TEST_CASE("bad input: valves and chambers name the section, the block and the fi
                   d["chambers"][0]["values"]["Emax"] = json::array({1.0, 2.0});
                 }),
                 "emax_series", "chambers[0].values.Emax", {"number"});
+  check_refused(heart([](json& d) {
+                  d["chambers"][0]["activation_function"]["t_twitch"] = json::array({0.3});
+                }),
+                "twitch_series", "chambers[0].activation_function.t_twitch", {"number"});
+  check_refused(heart([](json& d) { d["chambers"][0].erase("values"); }), "no_values",
+                "chambers[0]", {"values"});
+  check_refused(heart([](json& d) { d["valves"][0] = "valve0"; }), "valve_string", "valves[0]",
+                {"must be an object"});
+  check_refused(heart([](json& d) { d["valves"][0]["params"]["t"] = json::array({0.0, 1.0}); }),
+                "valve_t", "valves[0].params.t", {"unknown parameter for block type ValveTanh"});
+  // The heart beat needs its period, which no time series of this model gives.
+  check_refused(heart([](json& d) { d["simulation_parameters"].erase("cardiac_period"); }),
+                "no_period", "simulation_parameters",
+                {"chamber 'ventricle' needs the heart beat's period"});
+  auto two_hill = [&heart](double tau_1, double m1) {
+    return heart([=](json& d) {
+      d["chambers"][0]["activation_function"] = {{"type", "two_hill"}, {"t_shift", -0.1},
+                                                 {"tau_1", tau_1}, {"tau_2", 0.3},
+                                                 {"m1", m1}, {"m2", 20.0}};
+    });
+  };
+  REQUIRE_FALSE(load_error(two_hill(0.2, 1.3)).has_value());  // a negative t_shift wraps
+  check_refused(two_hill(0.0, 1.3), "tau_zero", "chambers[0].activation_function.tau_1", {"> 0"});
+  REQUIRE_FALSE(load_error(two_hill(0.2, 1e6)).has_value());  // a power overflows: still finite
+  check_refused(two_hill(10.0, 1e3), "two_hill_underflow", "chambers[0].activation_function",
+                {"no finite peak"});
+  check_refused(edited([](json& d) {
+                  d["vessels"][1]["zero_d_element_type"] = "BloodVesselRC";
+                  d["vessels"][1]["zero_d_element_values"] = {{"Rpd", 0.0}, {"Cp", 1.0}};
+                }),
+                "rpd_zero", "vessels[1].zero_d_element_values.Rpd", {"> 0"});
 }
 
 TEST_CASE("bad input: closed-loop heart and coupling blocks name the unsupported type") {

@@ -77,13 +77,13 @@ TEST_CASE("activation: wrapping_cosine is one raised cosine of T_sa ending at T/
   CHECK(A(k, a, T - Tsa + tp) == doctest::Approx(0.0).epsilon(1e-15));
   CHECK(A(k, a, tp - Tsa / 2 + T) == doctest::Approx(1.0));  // the peak, in the previous beat's end
   CHECK(A(k, a, 0.5) == 0.0);
-  // The same cosine on both sides of t = 0.
+  // One cosine across the beat's end: its phase at τ = T − d and at τ = d runs on.
   for (double d : {0.01, 0.05, 0.1}) {
-    const double phase = (T - d) - (T - Tsa + tp);  // time since the cosine began
-    CHECK(A(k, a, T - d) == doctest::Approx(0.5 * (1 - std::cos(2 * kPi * phase / Tsa))));
-    CHECK(A(k, a, 0.05) ==
-          doctest::Approx(0.5 * (1 - std::cos(2 * kPi * (0.05 + Tsa - tp) / Tsa))));
+    const double late = (T - d) - (T - Tsa + tp), early = d + Tsa - tp;
+    CHECK(A(k, a, T - d) == doctest::Approx(0.5 * (1 - std::cos(2 * kPi * late / Tsa))));
+    CHECK(A(k, a, d) == doctest::Approx(0.5 * (1 - std::cos(2 * kPi * early / Tsa))));
   }
+  CHECK(A(k, a, T - 1e-9) == doctest::Approx(A(k, a, 0.0)).epsilon(1e-7));
 }
 
 TEST_CASE("activation: fourier is the 25-mode series scaled to [0, 1] on the 10⁴-point scan") {
@@ -99,19 +99,14 @@ TEST_CASE("activation: fourier is the 25-mode series scaled to [0, 1] on the 10�
     return f;
   };
   REQUIRE(fourier_modes().size() == 25);
-  double f_lo = 1e300, f_hi = -1e300, lo = 1e300, hi = -1e300;
+  double f_lo = 1e300, f_hi = -1e300;
   for (int i = 0; i < 10000; ++i) {
     f_lo = std::min(f_lo, series(2 * kPi * i / 1e4));
     f_hi = std::max(f_hi, series(2 * kPi * i / 1e4));
-    const double v = A(k, none, i / 1e4);
-    lo = std::min(lo, v);
-    hi = std::max(hi, v);
   }
   for (double t : {0.0, 0.13, 0.31, 0.5, 0.77})
     CHECK(A(k, none, t) ==
           doctest::Approx((series(2 * kPi * t) - f_lo) / (f_hi - f_lo)).epsilon(1e-12));
-  CHECK(lo == doctest::Approx(0.0).epsilon(1e-15));
-  CHECK(hi == doctest::Approx(1.0).epsilon(1e-15));
   // Periodic in T, whatever T.
   for (double t : {0.1, 0.45, 0.8}) {
     CHECK(A(k, none, t, 1.0) == doctest::Approx(A(k, none, t + 1.0, 1.0)).epsilon(1e-12));

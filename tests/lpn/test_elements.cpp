@@ -196,8 +196,8 @@ void check_parameter_jacobian(const Model& m, int elem, const Vec& p, const Vec&
 
 // Central differences of c w.r.t. each local y and ẏ, against the stamped dc/dy and dc/dẏ.
 void check_solution_derivatives(const Model& m, int elem, const Vec& params, const Vec& y,
-                                const Vec& ydot) {
-  const Local l = stamp_local(m, elem, params, kUnsteady, y, ydot);
+                                const Vec& ydot, const EvalContext& ctx = kUnsteady) {
+  const Local l = stamp_local(m, elem, params, ctx, y, ydot);
   const auto& vars = m.element(elem).variables();
   for (int j = 0; j < l.n_var; ++j) {
     for (int which = 0; which < 2; ++which) {
@@ -207,8 +207,8 @@ void check_solution_derivatives(const Model& m, int elem, const Vec& params, con
       const double h = 1e-6 * std::max(1.0, std::fabs(xp[vars[j]]));
       xp[vars[j]] += h;
       xm[vars[j]] -= h;
-      const Vec cp = stamp_local(m, elem, params, kUnsteady, yp, dp).c;
-      const Vec cm = stamp_local(m, elem, params, kUnsteady, ym, dm).c;
+      const Vec cp = stamp_local(m, elem, params, ctx, yp, dp).c;
+      const Vec cm = stamp_local(m, elem, params, ctx, ym, dm).c;
       for (int i = 0; i < l.n_eq; ++i) {
         INFO((which == 0 ? "dc/dy(" : "dc/dydot(") << i << ", " << j << ")");
         const double fd = (cp[i] - cm[i]) / (2 * h);
@@ -748,6 +748,10 @@ TEST_CASE("BloodVesselRC: the flow-through RC of its header") {
   Random rnd;
   const Vec y = rnd.state(m.num_variables()), ydot = rnd.state(m.num_variables());
   const Local l = stamp_local(m, 0, m.default_parameters(), kUnsteady, y, ydot);
+  // The header's equations at (y, ẏ).
+  const Vec yl = local_of(m, 0, y), ydl = local_of(m, 0, ydot), r = l.residual(yl, ydl);
+  CHECK(r[0] == doctest::Approx(Cp * ydl[kPin] + (yl[kPin] - yl[kPout]) / Rpd - yl[kQin]).epsilon(1e-12));
+  CHECK(r[1] == doctest::Approx(yl[kQin] - yl[kQout]).epsilon(1e-12));
   check_matrix(l, l.E, {{Cp, 0, 0, 0}, {0, 0, 0, 0}}, "E");
   check_matrix(l, l.F, {{1 / Rpd, -1, -1 / Rpd, 0}, {0, 1, 0, -1}}, "F");
   check_vector(l.c, {0, 0}, "c");
@@ -812,7 +816,7 @@ TEST_CASE("elastance chambers: E(t), V_rest(t) of their headers at t, with the a
     CHECK(act.c[0] ==
           doctest::Approx(A * Emax * Vaso - (1.0 - A) * Kxp * (std::exp(Kxv * (Vc - Vaso)) - 1.0))
               .epsilon(1e-12));
-    check_solution_derivatives(m, 0, m.default_parameters(), y, y);
+    check_solution_derivatives(m, 0, m.default_parameters(), y, y, late);  // A(0.9) ≈ 0.96
   }
   SUBCASE("two_hill: the normalization makes the peak 1 (against a 10⁶-point scan)") {
     const double Emax = 3e8, Epass = 1.3e7, Vrest = 2e-6;

@@ -152,6 +152,18 @@ TEST_CASE("optimize command: a block type that cannot be optimized is named") {
   m = bad("resistive", net.dump());
   CHECK(contains(m, "junctions[0].junction_type"));
   CHECK(contains(m, "resistive_junction"));
+
+  // A BloodVesselRC (no R_poiseuille to add) is named as such, valves and chambers before the fit.
+  doc = steady();
+  doc["vessels"][0]["zero_d_element_type"] = "BloodVesselRC";
+  doc["vessels"][0]["zero_d_element_values"] = {{"Rpd", 1.0}, {"Cp", 1e-3}};
+  m = bad("rc", doc.dump());
+  CHECK(contains(m, "vessels[0].zero_d_element_type"));
+  CHECK(contains(m, "BloodVesselRC cannot be optimized"));
+  doc = steady();
+  doc["valves"] = json::array({{{"type", "PiecewiseValve"}, {"name", "v"}, {"params", json::object()}}});
+  m = bad("valves", doc.dump());
+  CHECK(contains(m, "valves[0]: a model with valves cannot be optimized"));
 }
 
 TEST_CASE("optimize command: bad calibration_parameters name the field") {
