@@ -11,6 +11,9 @@ namespace kessel::lpn {
 
 namespace {
 
+constexpr int kPlainCycles = 200;  // cycles allowed a model without RCR outlets
+
+
 constexpr int kQuasiStaticIterations = 20;
 
 // Relative change of the observables from one cycle to the next.
@@ -450,7 +453,10 @@ PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
   std::vector<double> previous(n_obs), y0(n), scale(n_obs), largest;
   Anderson anderson(slow, observables);
   const int restart_after = from != nullptr ? options.transfer_cycles : -1;
-  while (result.cycles < options.max_cycles) {
+  // Nothing to shoot on (a closed loop through heart chambers): the loop settles only by
+  // cycling, 10–25 cycles on the peer's closed loops, so the cap is kPlainCycles.
+  const int max_cycles = slow.empty() ? std::max(options.max_cycles, kPlainCycles) : options.max_cycles;
+  while (result.cycles < max_cycles) {
     shooting.mark_start(ws);
     y0 = ws.y;
     if (!runner.run(ws, steps, &acc, 0)) return result;

@@ -34,7 +34,10 @@
 //     damped; its observed-variable defect is ~5e-3 after one cycle, ~1e-6 after two), so ≈ 2
 //     fine cycles plus the coarse run replace ≈ 3.4 cycle costs. Not converged after
 //     transfer_cycles: cold.
-// Models without RCR outlets cycle until the observables change less than the tolerance.
+// Models without RCR outlets cycle until the observables change less than the tolerance, for
+// up to 200 cycles whatever max_cycles says: closed loops through heart chambers, whose blood
+// volume settles slowly between the compartments (the peer's closed_loop_two_hill: 12–25
+// cycles over LV Emax·e^θ, θ ∈ [−1, 1], within 7.3e-5 of runs to a 1e-11 tolerance).
 // Verified against 60-cycle runs in tests/lpn/test_periodic.cpp (1e-4 relative on the VMR models
 // over θ ∈ [−1, 1] and at the edges of the prior box).
 #include <vector>

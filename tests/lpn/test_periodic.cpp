@@ -2,6 +2,7 @@
 // (the peer's way: many cycles) to 1e-4 relative on every observable, in far fewer cycles.
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 
@@ -270,4 +271,33 @@ TEST_CASE("periodic: waveform samples match a 60-cycle run at the same phases") 
       CHECK(std::fabs(fast[8 * w] - fast[8 * w + 7]) <= 1e-4 * scale);
     }
   }
+}
+
+// No RCR to shoot on: the loop cycles to its periodic state, past the shooting's cycle cap.
+TEST_CASE("periodic: a closed loop through heart chambers matches runs to 1e-11 within 1e-4 over LV Emax") {
+  const io::LoadedModel m = io::load_model_file(case_file("closed_loop_two_hill.json").string());
+  std::vector<lpn::Observable> obs;
+  for (const char* name : {"pressure:LV:AV", "Vc:LV", "pressure:AV:AR_SYS", "flow:AV:AR_SYS"})
+    for (auto s : {lpn::Statistic::kMax, lpn::Statistic::kMin, lpn::Statistic::kMean, lpn::Statistic::kAmplitude})
+      obs.push_back({m.model->variable_index(name), s, 0.0});
+  const auto& names = m.model->parameter_names();
+  const auto emax = static_cast<std::size_t>(std::find(names.begin(), names.end(), "LV.Emax") - names.begin());
+  REQUIRE(emax < names.size());
+  lpn::Workspace ws(*m.model);
+  int most = 0;
+  for (double theta : {-1.0, -0.5, 0.0, 0.5, 1.0}) {
+    CAPTURE(theta);
+    std::vector<double> p = m.model->default_parameters(), periodic(obs.size()), settled(obs.size());
+    p[emax] *= std::exp(theta);
+    const auto a = lpn::simulate_periodic(*m.model, m.settings, p.data(), {}, obs, ws, periodic.data());
+    lpn::PeriodicOptions tight;
+    tight.tolerance = 1e-11;
+    const auto b = lpn::simulate_periodic(*m.model, m.settings, p.data(), tight, obs, ws, settled.data());
+    REQUIRE(a.simulation.status == lpn::SolveStatus::kOk);
+    REQUIRE(b.simulation.status == lpn::SolveStatus::kOk);
+    most = std::max(most, a.cycles);
+    for (std::size_t k = 0; k < obs.size(); ++k)
+      CHECK(std::fabs(periodic[k] - settled[k]) <= 1e-4 * std::fabs(settled[k]));
+  }
+  CHECK(most > 20);  // past the cycle cap of the models that shoot
 }
