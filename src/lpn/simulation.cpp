@@ -33,6 +33,8 @@ bool has_rcr(const Model& model) {
 
 // The (flow, pressure) variables of each vessel cap: a vessel with a BC at its inlet only is
 // checked at its inlet node, one with a BC at its outlet (or at both ends) at its outlet node.
+// A closed loop has no caps (the peer's check then passes at once, whatever the state): there
+// each chamber's volume and inlet pressure are checked.
 std::vector<int> cap_variables(const Model& model) {
   std::vector<int> vars;
   auto is_bc = [&](int e) { return e >= 0 && model.category(e) == Category::kBoundaryCondition; };
@@ -45,6 +47,13 @@ std::vector<int> cap_variables(const Model& model) {
     const int node = outlet ? e.outlet_nodes()[0] : e.inlet_nodes()[0];
     vars.push_back(model.node_flow(node));
     vars.push_back(model.node_pressure(node));
+  }
+  if (!vars.empty()) return vars;
+  for (int i = 0; i < model.num_elements(); ++i) {
+    if (model.category(i) != Category::kChamber) continue;
+    const Element& e = model.element(i);
+    vars.push_back(e.variables()[4]);  // V_c
+    vars.push_back(model.node_pressure(e.inlet_nodes()[0]));
   }
   return vars;
 }

@@ -14,6 +14,7 @@
 #include <string>
 #include <vector>
 
+#include "io/csv_output.hpp"
 #include "io/svzerod_model.hpp"
 #include "lpn/integrator.hpp"
 #include "lpn/model.hpp"
@@ -521,5 +522,38 @@ TEST_CASE("integrator: the step tangent matches central differences of the run")
     }
     CHECK(err_y <= 1e-6 * scale_y);
     CHECK(err_yd <= 1e-5 * scale_yd);
+  }
+}
+
+// A closed loop has no vessel caps: the cycle-to-cycle rule watches its chambers instead of
+// passing at once.
+TEST_CASE("simulate: the cycle-to-cycle rule runs a closed loop until its chambers settle") {
+  io::LoadedModel lm =
+      io::load_model_file(std::string(KESSEL_TEST_DATA) + "/svzerod/closed_loop_two_hill.json");
+  lm.settings.use_cycle_to_cycle_error = true;
+  lm.settings.sim_cycle_to_cycle_percent_error = 0.1;
+  const lpn::Model& model = *lm.model;
+  const double* params = model.default_parameters().data();
+  lpn::Workspace ws(model);
+  io::StateRecorder states(model.num_variables());
+  const auto summary = lpn::simulate(model, lm.settings, params, ws, states);
+  REQUIRE(summary.status == lpn::SolveStatus::kOk);
+  CHECK(summary.extra_cycles > 0);
+  // The last cycle's mean chamber volumes against the periodic state's (1e-11 tolerance).
+  std::vector<lpn::Observable> obs;
+  for (const char* v : {"Vc:LA", "Vc:LV", "Vc:RA", "Vc:RV"})
+    obs.push_back({model.variable_index(v), lpn::Statistic::kMean, 0.0});
+  lpn::PeriodicOptions tight;
+  tight.tolerance = 1e-11;
+  std::vector<double> settled(obs.size());
+  REQUIRE(lpn::simulate_periodic(model, lm.settings, params, tight, obs, ws, settled.data())
+              .simulation.status == lpn::SolveStatus::kOk);
+  for (std::size_t k = 0; k < obs.size(); ++k) {
+    double integral = 0.0;
+    for (int i = 1; i < states.size(); ++i)
+      integral += 0.5 * (states.y(i)[obs[k].variable] + states.y(i - 1)[obs[k].variable]) *
+                  (states.times[i] - states.times[i - 1]);
+    const double mean = integral / (states.times.back() - states.times.front());
+    CHECK(std::fabs(mean - settled[k]) <= 5e-3 * settled[k]);
   }
 }
