@@ -263,7 +263,7 @@ void read_series(const Input& in, const json& obj, const char* key, const std::s
 void refuse_unknown_series(const Input& in, const json& obj, const char* key, const lpn::Model& model) {
   const std::vector<std::string>& names = model.variable_names();
   for (const auto& item : obj.items())
-    if (std::find(names.begin(), names.end(), item.key()) == names.end())
+    if (model.variable_index(item.key()) < 0)
       in.fail(std::string(key) + "." + item.key(), "no variable of the model has this name (they read like " +
                                                        (names.empty() ? std::string("flow:A:B") : names.front()) + ")");
 }

@@ -378,9 +378,8 @@ json with_file_boundary_conditions(json fitted, const json& geometric) {
 // counts the others in left_out.
 json series_of_model(const json& series, const lpn::Model& model, int& left_out) {
   json kept = json::object();
-  const std::vector<std::string>& names = model.variable_names();
   for (const auto& item : series.items()) {
-    if (std::find(names.begin(), names.end(), item.key()) != names.end())
+    if (model.variable_index(item.key()) >= 0)
       kept[item.key()] = item.value();
     else
       ++left_out;

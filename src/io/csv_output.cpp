@@ -171,28 +171,32 @@ void write_file_atomically(const std::string& given, const std::string& text) {
 
 namespace {
 
-// What is wrong with path as a file to read ("" if nothing): missing, a folder, not a regular
-// file, or the system's error reaching it (a folder without permission, a symlink loop, ...).
-std::string input_file_problem(const std::string& path) {
+// What is wrong with path as a file to read (message "" if nothing): missing, a folder, not a
+// regular file, or the system's error reaching it (a folder without permission, a symlink loop).
+struct FileProblem {
+  bool missing = false;
+  std::string message;
+};
+FileProblem input_file_problem(const std::string& path) {
   std::error_code ec;
   const std::filesystem::file_status st = std::filesystem::status(path, ec);
-  if (ec && ec != std::errc::no_such_file_or_directory && ec != std::errc::not_a_directory) return ec.message();
-  if (!std::filesystem::exists(st)) return "does not exist";
-  if (std::filesystem::is_directory(st)) return "is a folder, not a file";
-  if (!std::filesystem::is_regular_file(st)) return "is not a regular file (a device, FIFO or socket)";
-  return "";
+  if (ec && ec != std::errc::no_such_file_or_directory && ec != std::errc::not_a_directory) return {false, ec.message()};
+  if (!std::filesystem::exists(st)) return {true, "does not exist"};
+  if (std::filesystem::is_directory(st)) return {false, "is a folder, not a file"};
+  if (!std::filesystem::is_regular_file(st)) return {false, "is not a regular file (a device, FIFO or socket)"};
+  return {};
 }
 
 }  // namespace
 
 void check_input_file(const std::string& path) {
-  const std::string problem = input_file_problem(path);
-  if (!problem.empty() && problem != "does not exist") throw InputError(path, "", problem);  // the reader says it
+  const FileProblem problem = input_file_problem(path);
+  if (!problem.message.empty() && !problem.missing) throw InputError(path, "", problem.message);  // the reader says it
 }
 
 void check_named_file(const std::string& path, const std::string& config_file, const std::string& json_path) {
-  const std::string problem = input_file_problem(path);
-  if (!problem.empty()) throw InputError(config_file, json_path, "'" + path + "' " + problem);
+  const FileProblem problem = input_file_problem(path);
+  if (!problem.message.empty()) throw InputError(config_file, json_path, "'" + path + "' " + problem.message);
 }
 
 std::string output_file(const std::string& path) {

@@ -58,6 +58,29 @@ TEST_CASE("observables of a steady RCR network follow Ohm's law") {
   }
 }
 
+namespace {
+
+// An observable's statistic computed from the stored last cycle (the trapezoidal mean).
+double recorded_statistic(const io::StateRecorder& states, const lpn::Observable& o) {
+  double lo = INFINITY, hi = -INFINITY, integral = 0.0;
+  for (int i = 0; i < states.size(); ++i) {
+    const double v = states.y(i)[o.variable];
+    lo = std::min(lo, v);
+    hi = std::max(hi, v);
+    if (i > 0) integral += 0.5 * (v + states.y(i - 1)[o.variable]) * (states.times[i] - states.times[i - 1]);
+  }
+  switch (o.statistic) {
+    case lpn::Statistic::kMin: return lo;
+    case lpn::Statistic::kMax: return hi;
+    case lpn::Statistic::kAmplitude: return hi - lo;
+    case lpn::Statistic::kMean: return integral / (states.times.back() - states.times.front());
+    case lpn::Statistic::kAt: break;
+  }
+  return NAN;
+}
+
+}  // namespace
+
 // The accumulated statistics equal those computed from the full stored last cycle.
 TEST_CASE("observables agree with the stored last cycle of 0104_0001") {
   const io::LoadedModel m =
@@ -79,21 +102,8 @@ TEST_CASE("observables agree with the stored last cycle of 0104_0001") {
   io::StateRecorder states(m.model->num_variables());
   REQUIRE(lpn::simulate(*m.model, m.settings, fm.defaults().data(), ws2, states).status ==
           lpn::SolveStatus::kOk);
-  for (std::size_t k = 0; k < obs.size(); ++k) {
-    double lo = INFINITY, hi = -INFINITY, integral = 0.0;
-    for (int i = 0; i < states.size(); ++i) {
-      const double v = states.y(i)[obs[k].variable];
-      lo = std::min(lo, v);
-      hi = std::max(hi, v);
-      if (i > 0)
-        integral += 0.5 * (v + states.y(i - 1)[obs[k].variable]) * (states.times[i] - states.times[i - 1]);
-    }
-    const double mean = integral / (states.times.back() - states.times.front());
-    const double expected = obs[k].statistic == lpn::Statistic::kMin   ? lo
-                            : obs[k].statistic == lpn::Statistic::kMax ? hi
-                                                                       : mean;
-    CHECK(out[k] == doctest::Approx(expected).epsilon(1e-12));
-  }
+  for (std::size_t k = 0; k < obs.size(); ++k)
+    CHECK(out[k] == doctest::Approx(recorded_statistic(states, obs[k])).epsilon(1e-12));
   // Mass conservation over a periodic cycle: outlet mean flows sum to the mean inflow.
   double inflow = 0.0;
   {
@@ -161,13 +171,7 @@ TEST_CASE("observables of a chamber: its volume's max, min and amplitude (stroke
   io::StateRecorder states(m.model->num_variables());
   REQUIRE(lpn::simulate(*m.model, m.settings, fm.defaults().data(), ws2, states).status ==
           lpn::SolveStatus::kOk);
-  double lo = INFINITY, hi = -INFINITY;
-  for (int i = 0; i < states.size(); ++i) {
-    lo = std::min(lo, states.y(i)[vc]);
-    hi = std::max(hi, states.y(i)[vc]);
-  }
-  CHECK(out[0] == doctest::Approx(hi).epsilon(1e-12));
-  CHECK(out[1] == doctest::Approx(lo).epsilon(1e-12));
-  CHECK(out[2] == doctest::Approx(hi - lo).epsilon(1e-12));
+  for (std::size_t k = 0; k < obs.size(); ++k)
+    CHECK(out[k] == doctest::Approx(recorded_statistic(states, obs[k])).epsilon(1e-12));
   CHECK(out[2] > 0.0);
 }
