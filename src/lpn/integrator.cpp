@@ -67,16 +67,46 @@ SolveStatus GeneralizedAlpha::step(const double* params, double t_n, const EvalC
                                    Workspace& ws) const {
   const int n = model_.num_variables();
   const double dt = settings_.dt;
-  const double* y = ws.y.data();
-  const double* yd = ws.ydot.data();
+  predict(n, dt, alpha_m_, alpha_f_, ws.y.data(), ws.ydot.data(), ws.y_next.data(), ws.ydot_next.data(),
+          ws.z.data(), ws.z.data() + n);
+  EvalContext at = ctx;
+  at.t = t_n + alpha_f_ * dt;
+  assemble_time(model_, params, at, ws);
+  const SolveStatus status = newton(params, at, ws);
+  if (status != SolveStatus::kNewtonDidNotConverge || settings_.halvings <= 0) return status;
+  return two_half_steps(params, t_n, ctx, ws);
+}
+
+// Where a steep valve switches within the step (ValveTanh's Steepness 1e4/mmHg switches within
+// 1e-4 mmHg), Newton from the predictor can cycle between two iterates and never converge: the
+// step is taken as two steps of Δt/2 (each halved again if it fails, down to Δt/2^halvings).
+// ws's factorization is then of the half step's K: marked stale, the next step and tangent()
+// refactor.
+SolveStatus GeneralizedAlpha::two_half_steps(const double* params, double t_n, const EvalContext& ctx,
+                                             Workspace& ws) const {
+  IntegratorSettings half = settings_;
+  half.dt *= 0.5;
+  half.halvings -= 1;
+  const GeneralizedAlpha h(model_, half);
+  ws.factor_current = false;
+  SolveStatus status = h.step(params, t_n, ctx, ws);
+  if (status == SolveStatus::kOk) status = h.step(params, t_n + half.dt, ctx, ws);
+  ws.factor_current = ws.factor_fresh = false;
+  if (status == SolveStatus::kOk) {
+    --ws.counters.steps;  // two half steps, one step
+    ++ws.counters.halved_steps;
+  }
+  return status;
+}
+
+// Newton on the step's α-level iterate (ws.z, ws.y_next, ws.ydot_next hold the predictor).
+SolveStatus GeneralizedAlpha::newton(const double* params, const EvalContext& at, Workspace& ws) const {
+  const int n = model_.num_variables();
+  const double dt = settings_.dt;
   double* y1 = ws.y_next.data();
   double* yd1 = ws.ydot_next.data();
   double* yd_am = ws.z.data();
   double* y_af = ws.z.data() + n;
-  predict(n, dt, alpha_m_, alpha_f_, y, yd, y1, yd1, yd_am, y_af);
-  EvalContext at = ctx;
-  at.t = t_n + alpha_f_ * dt;
-  assemble_time(model_, params, at, ws);
   const bool nonlinear = !ws.nonlinear.empty();
   const double dy_step = gamma_ * dt, dyaf_step = alpha_f_ * gamma_ * dt;
   double d_sum = 0.0;  // of the last correction: not finite if any entry is not

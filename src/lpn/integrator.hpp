@@ -13,7 +13,9 @@
 // predicts ρ·max|r| < tol/2, and otherwise refactors at the current iterate (numeric
 // refactorization only, see sparse_lu.hpp), exact Newton from there on; a chord step that
 // misses is measured and the next correction refactors. Every accepted step satisfies the same
-// max|r| < tol as the peer's exact Newton.
+// max|r| < tol as the peer's exact Newton. A step whose Newton iteration does not converge
+// (it can cycle where a steep valve switches within the step) is taken as two half steps,
+// recursively; the peer fails there.
 #include "lpn/model.hpp"
 #include "lpn/workspace.hpp"
 
@@ -28,6 +30,9 @@ struct IntegratorSettings {
   // after the first refactors at its iterate (exact Newton, the reference the tests compare
   // chords against). Tangent runs need not turn it off: tangent() refactors where needed.
   bool chord = true;
+  // A step whose Newton iteration does not converge is taken as two half steps, recursively
+  // down to Δt/2^halvings (see GeneralizedAlpha::two_half_steps); 0: it fails.
+  int halvings = 10;
 };
 
 class GeneralizedAlpha {
@@ -54,6 +59,8 @@ class GeneralizedAlpha {
 
  private:
   bool refactor(Workspace& ws) const;
+  SolveStatus newton(const double* params, const EvalContext& at, Workspace& ws) const;
+  SolveStatus two_half_steps(const double* params, double t_n, const EvalContext& ctx, Workspace& ws) const;
   const Model& model_;
   IntegratorSettings settings_;
   double alpha_m_, alpha_f_, gamma_;

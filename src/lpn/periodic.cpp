@@ -12,6 +12,7 @@ namespace kessel::lpn {
 namespace {
 
 constexpr int kPlainCycles = 200;  // cycles allowed a model without RCR outlets
+constexpr std::size_t kClosedLoopDepth = 3;  // Anderson depth on closed loops (measured, see header)
 
 
 constexpr int kQuasiStaticIterations = 20;
@@ -284,6 +285,14 @@ std::vector<int> capacitor_pressures(const Model& model) {
 
 namespace {
 
+// The volume V_c of every heart chamber.
+std::vector<int> chamber_volumes(const Model& model) {
+  std::vector<int> out;
+  for (int i = 0; i < model.num_elements(); ++i)
+    if (model.category(i) == Category::kChamber) out.push_back(model.element(i).variables()[4]);
+  return out;
+}
+
 // Newton shooting on the k slow states P_c over the window [t₁, t₁ + T] (header, step 2): the
 // cycle map's Jacobian G and the correction directions M = S·A⁻¹ (rows of y, then of ẏ), from the
 // window's own tangents; after a two-grid transfer, the coarse G alone.
@@ -341,51 +350,91 @@ struct Shooting {
   }
 };
 
-// Anderson(1) acceleration of the chord iteration x ← g(x) (checked cycle, then chord step): a
-// slow mode the P_c shooting does not hold (vessel capacitors behind large outlet resistances)
-// makes the chord converge only linearly; one secant step along the last two iterates removes
-// its dominant part. f = g(x) − x on the P_c and the observed variables, scaled by P_c and by
-// the observables (the error estimate's own scales).
+// Anderson acceleration (type II, depth D) of a fixed-point iteration x ← g(x) over cycles.
+// f = g(x) − x is taken on a few variables: the first `self_scaled` scaled by their own size
+// (the P_c, a chamber's volume), the others by the observables' scales; the mixing is applied
+// to the whole state (y, ẏ). A mix of states of the same blood volume keeps that volume, so on
+// a closed loop the iterates stay on the volume-conserving subspace.
+//  - After a chord step (RCR outlets, D = 1): a slow mode the P_c shooting does not hold (vessel
+//    capacitors behind large outlet resistances) makes the chord converge only linearly; one
+//    secant step along the last two iterates removes its dominant part.
+//  - On a closed loop (nothing to shoot on, D = kClosedLoopDepth): the blood volume settles
+//    slowly between the compartments; the secant steps over the last cycles extrapolate it.
 struct Anderson {
-  std::vector<int> vars;  // P_c, then the observed variables
+  std::vector<int> vars;
+  std::size_t self_scaled, depth;
   std::vector<double> g, g_prev, f, f_prev;  // g(x_k), g(x_{k−1}) (y then ẏ), f_k, f_{k−1}
+  std::vector<std::vector<double>> dG, dF;  // the last ≤ D differences, newest last
   bool have_prev = false;
 
-  Anderson(const std::vector<int>& slow, const std::vector<Observable>& observables) : vars(slow) {
+  Anderson(std::vector<int> scaled_vars, const std::vector<Observable>& observables, std::size_t d)
+      : vars(std::move(scaled_vars)), self_scaled(vars.size()), depth(d) {
     for (const auto& o : observables) vars.push_back(o.variable);
   }
   // ws holds g(x_k); x0 is x_k. Replaces ws by the accelerated iterate.
-  void step(const std::vector<double>& x0, const std::vector<double>& scale, std::size_t m, Workspace& ws) {
+  void step(const std::vector<double>& x0, const std::vector<double>& scale, Workspace& ws) {
     const std::size_t n = ws.y.size(), k = vars.size();
     f.resize(k);
     for (std::size_t i = 0; i < k; ++i) {
       const auto v = static_cast<std::size_t>(vars[i]);
-      const double s = i < m ? std::fabs(ws.y[v]) : scale[i - m];
+      const double s = i < self_scaled ? std::fabs(ws.y[v]) : scale[i - self_scaled];
       f[i] = (ws.y[v] - x0[v]) / std::max(s, 1e-300);
     }
     g.resize(2 * n);
     std::copy(ws.y.begin(), ws.y.end(), g.begin());
     std::copy(ws.ydot.begin(), ws.ydot.end(), g.begin() + static_cast<std::ptrdiff_t>(n));
-    if (have_prev) {
-      double num = 0.0, den = 0.0, ff = 0.0, fp = 0.0;
-      for (std::size_t i = 0; i < k; ++i) {
-        const double d = f[i] - f_prev[i];
-        num += f[i] * d;
-        den += d * d;
-        ff += f[i] * f[i];
-        fp += f_prev[i] * f_prev[i];
-      }
-      const double gamma = den > 0.0 ? num / den : 0.0;
-      if (ff > 0.01 * fp && std::isfinite(gamma) && std::fabs(gamma) <= 10.0) {
-        for (std::size_t i = 0; i < n; ++i) {
-          ws.y[i] -= gamma * (g[i] - g_prev[i]);
-          ws.ydot[i] -= gamma * (g[n + i] - g_prev[n + i]);
-        }
-      }
-    }
+    if (have_prev) push_differences(n, k);
+    if (have_prev && mixing_allowed()) mix(n, k, ws);
     g_prev.swap(g);
     f_prev = f;
     have_prev = true;
+  }
+ private:
+  void push_differences(std::size_t n, std::size_t k) {
+    if (dF.size() == depth) {
+      dF.erase(dF.begin());
+      dG.erase(dG.begin());
+    }
+    dF.emplace_back(k);
+    dG.emplace_back(2 * n);
+    for (std::size_t i = 0; i < k; ++i) dF.back()[i] = f[i] - f_prev[i];
+    for (std::size_t i = 0; i < 2 * n; ++i) dG.back()[i] = g[i] - g_prev[i];
+  }
+  // Not once the residual has fallen tenfold in a cycle (the iteration converges fast alone).
+  bool mixing_allowed() const {
+    double ff = 0.0, fp = 0.0;
+    for (std::size_t i = 0; i < f.size(); ++i) {
+      ff += f[i] * f[i];
+      fp += f_prev[i] * f_prev[i];
+    }
+    return ff > 0.01 * fp;
+  }
+  // γ = argmin ‖f − ΔF·γ‖ (normal equations), x ← g − ΔG·γ; skipped if |γ| is large or not finite.
+  void mix(std::size_t n, std::size_t k, Workspace& ws) const {
+    const auto d = static_cast<Eigen::Index>(dF.size());
+    Eigen::MatrixXd A(d, d);
+    Eigen::VectorXd b(d);
+    for (Eigen::Index a = 0; a < d; ++a) {
+      const auto& fa = dF[static_cast<std::size_t>(a)];
+      double num = 0.0;
+      for (std::size_t i = 0; i < k; ++i) num += f[i] * fa[i];
+      b(a) = num;
+      for (Eigen::Index c = 0; c <= a; ++c) {
+        const auto& fc = dF[static_cast<std::size_t>(c)];
+        double den = 0.0;
+        for (std::size_t i = 0; i < k; ++i) den += fa[i] * fc[i];
+        A(a, c) = A(c, a) = den;
+      }
+    }
+    const Eigen::VectorXd gamma = A.ldlt().solve(b);
+    if (!gamma.allFinite() || gamma.cwiseAbs().maxCoeff() > 10.0) return;
+    for (Eigen::Index a = 0; a < d; ++a) {
+      const auto& ga = dG[static_cast<std::size_t>(a)];
+      for (std::size_t i = 0; i < n; ++i) {
+        ws.y[i] -= gamma(a) * ga[i];
+        ws.ydot[i] -= gamma(a) * ga[n + i];
+      }
+    }
   }
 };
 
@@ -451,7 +500,8 @@ PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
   result.transferred = from != nullptr;
 
   std::vector<double> previous(n_obs), y0(n), scale(n_obs), largest;
-  Anderson anderson(slow, observables);
+  const std::vector<int> volumes = chamber_volumes(model);
+  Anderson anderson(m > 0 ? slow : volumes, observables, m > 0 ? 1 : kClosedLoopDepth);
   const int restart_after = from != nullptr ? options.transfer_cycles : -1;
   // Nothing to shoot on (a closed loop through heart chambers): the loop settles only by
   // cycling, 10–25 cycles on the peer's closed loops, so the cap is kPlainCycles.
@@ -488,7 +538,9 @@ PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
     }
     if (m > 0) {
       if (from == nullptr) shooting.shoot(true, ws);  // chord step: the window's G and M
-      anderson.step(y0, scale, static_cast<std::size_t>(m), ws);
+      anderson.step(y0, scale, ws);
+    } else if (!volumes.empty() && options.shooting) {
+      anderson.step(y0, scale, ws);
     }
   }
   return fail(SolveStatus::kNoPeriodicState);

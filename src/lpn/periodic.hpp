@@ -35,9 +35,13 @@
 //     fine cycles plus the coarse run replace ≈ 3.4 cycle costs. Not converged after
 //     transfer_cycles: cold.
 // Models without RCR outlets cycle until the observables change less than the tolerance, for
-// up to 200 cycles whatever max_cycles says: closed loops through heart chambers, whose blood
-// volume settles slowly between the compartments (the peer's closed_loop_two_hill: 12–25
-// cycles over LV Emax·e^θ, θ ∈ [−1, 1], within 7.3e-5 of runs to a 1e-11 tolerance).
+// up to 200 cycles whatever max_cycles says. A closed loop through heart chambers conserves its
+// blood volume, which settles slowly between the compartments (plain cycling: 46–71 cycles to a
+// 1e-11 change on the peer's closed_loop_two_hill over LV Emax·e^θ, θ ∈ [−1, 1]); there the
+// cycle map is Anderson-accelerated (depth 3, on the chambers' volumes and the observed
+// variables, mixing whole states: a mix of states of one blood volume keeps that volume): 7–9
+// cycles on closed_loop_two_hill and closedLoopHeart_singleVessel_decomposed, within 4.5e-5 of
+// the plain runs (14–30 cycles, within 6.0e-5, without the acceleration).
 // Verified against 60-cycle runs in tests/lpn/test_periodic.cpp (1e-4 relative on the VMR models
 // over θ ∈ [−1, 1] and at the edges of the prior box).
 #include <vector>

@@ -18,6 +18,7 @@ struct SolveCounters {
   long newton_iterations = 0;
   long factorizations = 0;
   long tangent_steps = 0;  // GeneralizedAlpha::tangent calls
+  long halved_steps = 0;   // steps taken as two half steps (Newton did not converge)
 };
 
 class Workspace {

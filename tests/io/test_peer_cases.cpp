@@ -14,6 +14,7 @@
 #include "io/csv_output.hpp"
 #include "io/input_error.hpp"
 #include "io/svzerod_model.hpp"
+#include "lpn/periodic.hpp"
 #include "lpn/workspace.hpp"
 
 namespace {
@@ -225,4 +226,32 @@ TEST_CASE("closed loops through chambers conserve their blood volume at every ou
                  << " cycles");
     CHECK(worst < 1e-9);
   }
+}
+
+// The decomposed heart's valves switch within ~1e-4 mmHg (Steepness 1e4/mmHg): cycling it to its
+// periodic state at LV Emax·e^0.5, Newton from the predictor cycles between two iterates at
+// t = 0.75 s and the run failed. The step is taken as two half steps; a half step that left a
+// mass balance unsolved, or a step counted twice, would show here.
+TEST_CASE("a step where Newton cycles at a steep valve is taken as two half steps, conserving the blood volume") {
+  const io::LoadedModel m = io::load_model_file((cases_root() / "closedLoopHeart_singleVessel_decomposed.json").string());
+  const auto& names = m.model->parameter_names();
+  const auto emax = static_cast<std::size_t>(std::find(names.begin(), names.end(), "LV.Emax") - names.begin());
+  REQUIRE(emax < names.size());
+  std::vector<double> p = m.model->default_parameters();
+  p[emax] *= std::exp(0.5);
+  const std::vector<lpn::Observable> obs{{m.model->variable_index("Vc:LV"), lpn::Statistic::kMax, 0.0}};
+  lpn::PeriodicOptions plain;
+  plain.tolerance = 1e-11;
+  plain.shooting = false;
+  lpn::Workspace ws(*m.model);
+  double v_max = 0.0;
+  const auto summary = lpn::simulate_periodic(*m.model, m.settings, p.data(), plain, obs, ws, &v_max);
+  REQUIRE_MESSAGE(summary.simulation.status == lpn::SolveStatus::kOk, summary.simulation.message());
+  CHECK(ws.counters.halved_steps > 0);
+  const int steps = m.settings.number_of_time_pts_per_cardiac_cycle - 1;
+  CHECK(ws.counters.steps == static_cast<long>(summary.cycles) * steps);
+  const double v0 = blood_volume(m, m.settings.initial_y.data()), v_end = blood_volume(m, ws.y.data());
+  MESSAGE(summary.cycles << " cycles, " << ws.counters.halved_steps << " halved steps, relative volume change "
+                         << std::fabs(v_end - v0) / v0);
+  CHECK(std::fabs(v_end - v0) <= 1e-9 * v0);
 }

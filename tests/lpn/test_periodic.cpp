@@ -273,31 +273,51 @@ TEST_CASE("periodic: waveform samples match a 60-cycle run at the same phases") 
   }
 }
 
-// No RCR to shoot on: the loop cycles to its periodic state, past the shooting's cycle cap.
-TEST_CASE("periodic: a closed loop through heart chambers matches runs to 1e-11 within 1e-4 over LV Emax") {
-  const io::LoadedModel m = io::load_model_file(case_file("closed_loop_two_hill.json").string());
+// No RCR to shoot on: the loop cycles to its periodic state, Anderson-accelerated; the
+// reference is plain cycling (no acceleration) to a 1e-11 change per cycle.
+void check_closed_loop(const char* file, const char* lv_pressure, const char* aortic_flow,
+                       const std::vector<double>& thetas, int plain_cycles_at_least) {
+  const io::LoadedModel m = io::load_model_file(case_file(file).string());
   std::vector<lpn::Observable> obs;
-  for (const char* name : {"pressure:LV:AV", "Vc:LV", "pressure:AV:AR_SYS", "flow:AV:AR_SYS"})
-    for (auto s : {lpn::Statistic::kMax, lpn::Statistic::kMin, lpn::Statistic::kMean, lpn::Statistic::kAmplitude})
+  for (const char* name : {lv_pressure, "Vc:LV", aortic_flow}) {
+    REQUIRE(m.model->variable_index(name) >= 0);
+    for (auto s : {lpn::Statistic::kMax, lpn::Statistic::kMean, lpn::Statistic::kAmplitude})
       obs.push_back({m.model->variable_index(name), s, 0.0});
+  }
   const auto& names = m.model->parameter_names();
   const auto emax = static_cast<std::size_t>(std::find(names.begin(), names.end(), "LV.Emax") - names.begin());
   REQUIRE(emax < names.size());
   lpn::Workspace ws(*m.model);
-  int most = 0;
-  for (double theta : {-1.0, -0.5, 0.0, 0.5, 1.0}) {
+  int most = 0, fewest_plain = 1 << 30;
+  for (double theta : thetas) {
     CAPTURE(theta);
     std::vector<double> p = m.model->default_parameters(), periodic(obs.size()), settled(obs.size());
     p[emax] *= std::exp(theta);
     const auto a = lpn::simulate_periodic(*m.model, m.settings, p.data(), {}, obs, ws, periodic.data());
-    lpn::PeriodicOptions tight;
-    tight.tolerance = 1e-11;
-    const auto b = lpn::simulate_periodic(*m.model, m.settings, p.data(), tight, obs, ws, settled.data());
-    REQUIRE(a.simulation.status == lpn::SolveStatus::kOk);
-    REQUIRE(b.simulation.status == lpn::SolveStatus::kOk);
+    lpn::PeriodicOptions plain;
+    plain.tolerance = 1e-11;
+    plain.shooting = false;
+    const auto b = lpn::simulate_periodic(*m.model, m.settings, p.data(), plain, obs, ws, settled.data());
+    REQUIRE_MESSAGE(a.simulation.status == lpn::SolveStatus::kOk, a.simulation.message());
+    REQUIRE_MESSAGE(b.simulation.status == lpn::SolveStatus::kOk, b.simulation.message());
     most = std::max(most, a.cycles);
-    for (std::size_t k = 0; k < obs.size(); ++k)
-      CHECK(std::fabs(periodic[k] - settled[k]) <= 1e-4 * std::fabs(settled[k]));
+    fewest_plain = std::min(fewest_plain, b.cycles);
+    double worst = 0.0;
+    for (std::size_t k = 0; k < obs.size(); ++k) {
+      CAPTURE(k);
+      const double err = std::fabs(periodic[k] - settled[k]) / std::fabs(settled[k]);
+      worst = std::max(worst, err);
+      CHECK(err <= 1e-4);
+    }
+    MESSAGE(std::string(file) << " theta " << theta << ": " << a.cycles << " cycles (plain to 1e-11: " << b.cycles
+                 << "), worst relative error " << worst);
   }
-  CHECK(most > 20);  // past the cycle cap of the models that shoot
+  CHECK(most <= 12);
+  CHECK(fewest_plain >= plain_cycles_at_least);  // the loop is slow: acceleration is what makes it cheap
+}
+
+TEST_CASE("periodic: closed loops through heart chambers match plain cycling to 1e-11 within 1e-4 over LV Emax") {
+  check_closed_loop("closed_loop_two_hill.json", "pressure:LV:AV", "flow:AV:AR_SYS", {-1.0, -0.5, 0.0, 0.5, 1.0}, 40);
+  check_closed_loop("closedLoopHeart_singleVessel_decomposed.json", "pressure:MV:LV", "flow:AV:aortic_cap",
+                    {-1.0, -0.75, -0.5, 0.0, 0.5, 1.0}, 15);
 }
