@@ -21,30 +21,48 @@ EvalContext element_context(const EvalContext& ctx, const Workspace& ws, int i) 
   return local;
 }
 
-// The nonzeros of [E F] (values on the CSC pattern) by rows; F's columns shifted by n.
+// The nonzeros of [E F] (values on the CSC pattern) by rows, F's columns shifted by n, and the
+// time-varying elements' slots even where zero (updated in place, see update_time_entries).
 void compress_matrices(const Model& model, Workspace& ws) {
   const CscPattern& A = model.pattern();
   const int n = A.n();
+  const auto nnz = static_cast<std::size_t>(A.nnz());
   Workspace::Rows& rows = ws.M_rows;
   std::vector<int>& ptr = rows.ptr;
+  auto kept = [&](std::size_t k, double v) { return v != 0.0 || ws.time_slot_flag[k] != 0; };
   std::fill(ptr.begin(), ptr.end(), 0);
-  for (int k = 0; k < A.nnz(); ++k)
-    ptr[A.row_index()[k] + 1] += (ws.E[k] != 0.0) + (ws.F[k] != 0.0);
+  for (std::size_t k = 0; k < nnz; ++k) ptr[A.row_index()[k] + 1] += kept(k, ws.E[k]) + kept(k, ws.F[k]);
   for (int i = 0; i < n; ++i) ptr[i + 1] += ptr[i];
   rows.col.resize(static_cast<std::size_t>(ptr[n]));
   rows.val.resize(static_cast<std::size_t>(ptr[n]));
-  auto put = [&](int row, int col, double v) {
+  std::fill(ws.M_pos.begin(), ws.M_pos.end(), -1);
+  auto put = [&](int row, int col, double v, std::size_t pos) {
     const int slot = ptr[row]++;
     rows.col[slot] = col;
     rows.val[slot] = v;
+    ws.M_pos[pos] = slot;
   };
   for (int c = 0; c < n; ++c)
     for (int k = A.col_ptr()[c]; k < A.col_ptr()[c + 1]; ++k) {
-      if (ws.E[k] != 0.0) put(A.row_index()[k], c, ws.E[k]);
-      if (ws.F[k] != 0.0) put(A.row_index()[k], n + c, ws.F[k]);
+      const auto uk = static_cast<std::size_t>(k);
+      if (kept(uk, ws.E[uk])) put(A.row_index()[k], c, ws.E[uk], uk);
+      if (kept(uk, ws.F[uk])) put(A.row_index()[k], n + c, ws.F[uk], nnz + uk);
     }
   for (int i = n; i > 0; --i) ptr[i] = ptr[i - 1];  // undo the fill offsets
   ptr[0] = 0;
+}
+
+// The time-varying elements' E and F values into M_rows, where compress_matrices put them
+// (before the first assemble_matrices there is no M_rows yet: it will be built with them).
+void update_time_entries(Workspace& ws) {
+  const std::size_t nnz = ws.E.size();
+  for (const int k : ws.time_slots) {
+    const auto uk = static_cast<std::size_t>(k);
+    const int e = ws.M_pos[uk], f = ws.M_pos[nnz + uk];
+    if (e < 0 || f < 0) return;
+    ws.M_rows.val[static_cast<std::size_t>(e)] = ws.E[uk];
+    ws.M_rows.val[static_cast<std::size_t>(f)] = ws.F[uk];
+  }
 }
 
 void list_nonlinear_entries(const Model& model, Workspace& ws) {
@@ -97,7 +115,7 @@ void assemble_time(const Model& model, const double* params, const EvalContext& 
                  stamp_of(model, i, ws, ws.c_time.data()));
   }
   if (model.time_varying_matrix()) {
-    compress_matrices(model, ws);
+    update_time_entries(ws);
     ws.factor_current = false;
   }
 }

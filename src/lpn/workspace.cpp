@@ -41,6 +41,18 @@ Workspace::Workspace(const Model& model) {
   nonlinear_rows.reserve(n);
   nonlinear_entries.reserve(nnz);
   row_flag.assign(n, 0);
+  M_pos.assign(2 * nnz, -1);
+  time_slot_flag.assign(nnz, 0);
+  for (int i = 0; i < model.num_elements(); ++i) {
+    const Element& e = model.element(i);
+    if (!e.time_varying_matrix()) continue;
+    const int n_vars = static_cast<int>(e.variables().size());
+    for (const auto& [eq, var] : e.structure()) {
+      const int k = model.element_slots(i)[eq * n_vars + var];
+      if (time_slot_flag[static_cast<std::size_t>(k)] == 0) time_slots.push_back(k);
+      time_slot_flag[static_cast<std::size_t>(k)] = 1;
+    }
+  }
 }
 
 }  // namespace kessel::lpn

@@ -40,6 +40,12 @@ class Workspace {
     std::vector<int> ptr, col;
     std::vector<double> val;
   } M_rows;
+  // Where E's slot k sits in M_rows.val (M_pos[k]) and F's (M_pos[nnz + k]); −1: not stored.
+  std::vector<int> M_pos;
+  // The slots the time-varying-matrix elements write (a chamber's E(t)): kept in M_rows even
+  // when zero, so that each step updates their values in place instead of rebuilding M_rows.
+  std::vector<int> time_slots;
+  std::vector<unsigned char> time_slot_flag;
   std::vector<double> state_constants;  // per element, at state_offset[i]
   std::vector<int> state_offset;
   std::vector<int> nonlinear;  // elements with a solution-dependent part for the current α
