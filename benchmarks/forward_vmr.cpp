@@ -1,8 +1,12 @@
 // Forward-solver speed on the three VMR models (svZeroDSolver inputs, file settings), one
 // thread, in-process: time per cardiac cycle and per time step (median of repeats), Newton
-// iterations and LU factorizations, growth with the number of unknowns, peak memory.
+// iterations and LU factorizations, growth with the number of unknowns, peak memory; and the
+// peer's marginal CPU time per cycle as a process, timed in the same run (peer_process.hpp;
+// --peer PATH, default build/peer/svzerodsolver from scripts/build_peer.sh).
 // Last output line: one JSON object with the figures.
+//   build/benchmarks/forward_vmr [--repeats R] [--only NAME] [--peer PATH]
 #include <sys/resource.h>
+#include <unistd.h>
 
 #include <time.h>
 
@@ -10,6 +14,7 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -17,6 +22,7 @@
 #include "lpn/simulation.hpp"
 #include "lpn/workspace.hpp"
 
+#include "peer_process.hpp"
 #include "timing.hpp"
 
 namespace {
@@ -79,20 +85,32 @@ Row measure(const std::string& name, double peer_ms, double target_ms, int repea
 
 int main(int argc, char** argv) {
   int repeats = 7;
-  std::string only;
+  std::string only, peer = fs::exists("build/peer/svzerodsolver") ? "build/peer/svzerodsolver" : "";
   for (int i = 1; i + 1 < argc; ++i) {
     if (std::string(argv[i]) == "--repeats") repeats = std::stoi(argv[i + 1]);
     if (std::string(argv[i]) == "--only") only = argv[i + 1];
+    if (std::string(argv[i]) == "--peer") peer = argv[i + 1];
   }
-  // Peer figures: svZeroDSolver Release, in-process, same machine type.
+  if (!peer.empty()) peer = fs::absolute(peer).string();
+  const fs::path dir = fs::temp_directory_path() / ("forward_vmr." + std::to_string(getpid()));
+  fs::create_directories(dir);
   struct Case {
     const char* name;
-    double peer_ms, target_ms;
+    double target_ms;
   };
   std::vector<Row> rows;
-  for (const Case& c : {Case{"0104_0001", 29.0, 3.0}, Case{"0140_2001", 64.0, 6.0},
-                        Case{"0080_0001", 247.0, 25.0}})
-    if (only.empty() || only == c.name) rows.push_back(measure(c.name, c.peer_ms, c.target_ms, repeats));
+  for (const Case& c : {Case{"0104_0001", 0.6}, Case{"0140_2001", 1.5}, Case{"0080_0001", 6.0}}) {
+    if (!only.empty() && only != c.name) continue;
+    // The peer: 3 and 6 cycles (the marginal cost of 3), at least 3 repeats.
+    const double peer_ms = peer.empty() ? std::numeric_limits<double>::quiet_NaN()
+                                        : bench::process_ms_per_cycle(model_path(c.name), 3, std::max(3, repeats / 2), dir,
+                                                                      [&](const fs::path& f) {
+                                                                        return std::vector<std::string>{
+                                                                            peer, f.string(), (dir / "peer.csv").string()};
+                                                                      });
+    rows.push_back(measure(c.name, peer_ms, c.target_ms, repeats));
+  }
+  fs::remove_all(dir);
   rusage usage{};
   getrusage(RUSAGE_SELF, &usage);
   std::printf("%-10s %8s %6s %11s %12s %11s %9s %8s %10s %9s\n", "model", "unknowns", "nnz",
@@ -108,6 +126,8 @@ int main(int argc, char** argv) {
     std::printf("\"%s_ms_per_cycle\": %.4f, \"%s_us_per_step\": %.4f, \"%s_unknowns\": %d, ",
                 r.name.c_str(), r.ms_per_cycle, r.name.c_str(), r.us_per_step, r.name.c_str(),
                 r.unknowns);
+  for (const Row& r : rows)
+    std::printf("\"%s_peer_ms_per_cycle\": %s, ", r.name.c_str(), bench::json_number(r.peer_ms).c_str());
   std::printf("\"peak_rss_mib\": %.1f, \"repeats\": %d}\n", usage.ru_maxrss / 1024.0, repeats);
   return 0;
 }

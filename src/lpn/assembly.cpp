@@ -59,7 +59,7 @@ void update_time_entries(Workspace& ws) {
   for (const int k : ws.time_slots) {
     const auto uk = static_cast<std::size_t>(k);
     const int e = ws.M_pos[uk], f = ws.M_pos[nnz + uk];
-    if (e < 0 || f < 0) return;
+    if (e < 0 || f < 0) return;  // no M_rows yet: compress_matrices will take these values
     ws.M_rows.val[static_cast<std::size_t>(e)] = ws.E[uk];
     ws.M_rows.val[static_cast<std::size_t>(f)] = ws.F[uk];
   }

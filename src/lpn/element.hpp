@@ -86,6 +86,8 @@ class Element {
                               const EvalContext& /*ctx*/, const Stamp& /*s*/) const {}
   virtual bool time_dependent() const { return false; }
   virtual bool time_varying_matrix() const { return false; }
+  // The local (eq, var) pairs whose E or F stamp_time changes (time_varying_matrix elements).
+  virtual std::vector<std::pair<int, int>> time_structure() const { return structure(); }
   // Whether stamp_solution contributes for these parameter values (e.g. stenosis S != 0).
   virtual bool nonlinear(const double* /*p*/) const { return false; }
   // Constants an element fixes once per solve, in ctx.state_constants: from the parameters

@@ -65,6 +65,12 @@ void correct(int n, double dy_step, double am, double dyaf_step, const double* _
 
 SolveStatus GeneralizedAlpha::step(const double* params, double t_n, const EvalContext& ctx,
                                    Workspace& ws) const {
+  int budget = kHalfStepBudget;
+  return step_within(params, t_n, ctx, ws, budget);
+}
+
+SolveStatus GeneralizedAlpha::step_within(const double* params, double t_n, const EvalContext& ctx, Workspace& ws,
+                                          int& budget) const {
   const int n = model_.num_variables();
   const double dt = settings_.dt;
   predict(n, dt, alpha_m_, alpha_f_, ws.y.data(), ws.ydot.data(), ws.y_next.data(), ws.ydot_next.data(),
@@ -73,24 +79,28 @@ SolveStatus GeneralizedAlpha::step(const double* params, double t_n, const EvalC
   at.t = t_n + alpha_f_ * dt;
   assemble_time(model_, params, at, ws);
   const SolveStatus status = newton(params, at, ws);
-  if (status != SolveStatus::kNewtonDidNotConverge || settings_.halvings <= 0) return status;
-  return two_half_steps(params, t_n, ctx, ws);
+  if (status != SolveStatus::kNewtonDidNotConverge || settings_.halvings <= 0 || budget < 2) return status;
+  budget -= 2;
+  return two_half_steps(params, t_n, ctx, ws, budget);
 }
 
 // Where a steep valve switches within the step (ValveTanh's Steepness 1e4/mmHg switches within
 // 1e-4 mmHg), Newton from the predictor can cycle between two iterates and never converge: the
-// step is taken as two steps of Δt/2 (each halved again if it fails, down to Δt/2^halvings).
+// step is taken as two steps of Δt/2, each halved again if it fails, down to Δt/2^halvings and
+// at most kHalfStepBudget half steps in all (a step fails fast where no step size helps).
 // ws's factorization is then of the half step's K: marked stale, the next step and tangent()
-// refactor.
+// refactor; tangent() then linearizes one full step at the second half's state (an
+// approximation the shooting's chord and Anderson iterations absorb). On failure ws may hold
+// the first half step's state.
 SolveStatus GeneralizedAlpha::two_half_steps(const double* params, double t_n, const EvalContext& ctx,
-                                             Workspace& ws) const {
+                                             Workspace& ws, int& budget) const {
   IntegratorSettings half = settings_;
   half.dt *= 0.5;
   half.halvings -= 1;
   const GeneralizedAlpha h(model_, half);
   ws.factor_current = false;
-  SolveStatus status = h.step(params, t_n, ctx, ws);
-  if (status == SolveStatus::kOk) status = h.step(params, t_n + half.dt, ctx, ws);
+  SolveStatus status = h.step_within(params, t_n, ctx, ws, budget);
+  if (status == SolveStatus::kOk) status = h.step_within(params, t_n + half.dt, ctx, ws, budget);
   ws.factor_current = ws.factor_fresh = false;
   if (status == SolveStatus::kOk) {
     --ws.counters.steps;  // two half steps, one step
@@ -150,7 +160,7 @@ SolveStatus GeneralizedAlpha::newton(const double* params, const EvalContext& at
 namespace {
 
 // rhs = −[J_y·u + J_ẏ·w_ẏ] with u = δyₙ + cu·δẏₙ, w_ẏ = cw·δẏₙ, row-major n×m: the rows of
-// [E F] (ws.M_rows, nonzeros only) times w = [w_ẏ; u], then ∂c/∂y, ∂c/∂ẏ on the nonlinear
+// [E F] (ws.M_rows) times w = [w_ẏ; u], then ∂c/∂y, ∂c/∂ẏ on the nonlinear
 // elements' entries. The column count is a template parameter for the counts shooting uses
 // (one per RCR outlet), so the inner loops unroll; M = 0 reads it from m.
 template <int M>

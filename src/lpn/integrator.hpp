@@ -60,7 +60,10 @@ class GeneralizedAlpha {
  private:
   bool refactor(Workspace& ws) const;
   SolveStatus newton(const double* params, const EvalContext& at, Workspace& ws) const;
-  SolveStatus two_half_steps(const double* params, double t_n, const EvalContext& ctx, Workspace& ws) const;
+  static constexpr int kHalfStepBudget = 64;  // half steps one step may take (two_half_steps)
+  SolveStatus step_within(const double* params, double t_n, const EvalContext& ctx, Workspace& ws, int& budget) const;
+  SolveStatus two_half_steps(const double* params, double t_n, const EvalContext& ctx, Workspace& ws,
+                             int& budget) const;
   const Model& model_;
   IntegratorSettings settings_;
   double alpha_m_, alpha_f_, gamma_;

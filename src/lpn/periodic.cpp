@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "lpn/assembly.hpp"
+#include "lpn/elements/elastance_chamber.hpp"
 #include "lpn/elements/rcr_bc.hpp"
 #include "lpn/integrator.hpp"
 
@@ -285,11 +286,14 @@ std::vector<int> capacitor_pressures(const Model& model) {
 
 namespace {
 
-// The volume V_c of every heart chamber.
-std::vector<int> chamber_volumes(const Model& model) {
+// The volume V_c of every heart chamber of a closed loop (no boundary conditions); none if the
+// model is open.
+std::vector<int> closed_loop_volumes(const Model& model) {
   std::vector<int> out;
   for (int i = 0; i < model.num_elements(); ++i)
-    if (model.category(i) == Category::kChamber) out.push_back(model.element(i).variables()[4]);
+    if (model.category(i) == Category::kBoundaryCondition) return {};
+  for (int i = 0; i < model.num_elements(); ++i)
+    if (model.category(i) == Category::kChamber) out.push_back(model.element(i).variables()[ElastanceChamber::kVolume]);
   return out;
 }
 
@@ -409,8 +413,9 @@ struct Anderson {
     }
     return ff > 0.01 * fp;
   }
-  // γ = argmin ‖f − ΔF·γ‖ (normal equations), x ← g − ΔG·γ; skipped if |γ| is large or not finite.
-  void mix(std::size_t n, std::size_t k, Workspace& ws) const {
+  // γ = argmin ‖f − ΔF·γ‖ (normal equations), x ← g − ΔG·γ; skipped if |γ| is large or not
+  // finite, and then the history is dropped (nearly collinear differences would block later mixes).
+  void mix(std::size_t n, std::size_t k, Workspace& ws) {
     const auto d = static_cast<Eigen::Index>(dF.size());
     Eigen::MatrixXd A(d, d);
     Eigen::VectorXd b(d);
@@ -427,7 +432,13 @@ struct Anderson {
       }
     }
     const Eigen::VectorXd gamma = A.ldlt().solve(b);
-    if (!gamma.allFinite() || gamma.cwiseAbs().maxCoeff() > 10.0) return;
+    if (!gamma.allFinite() || gamma.cwiseAbs().maxCoeff() > 10.0) {
+      if (depth > 1) {
+        dF.clear();
+        dG.clear();
+      }
+      return;
+    }
     for (Eigen::Index a = 0; a < d; ++a) {
       const auto& ga = dG[static_cast<std::size_t>(a)];
       for (std::size_t i = 0; i < n; ++i) {
@@ -500,11 +511,11 @@ PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
   result.transferred = from != nullptr;
 
   std::vector<double> previous(n_obs), y0(n), scale(n_obs), largest;
-  const std::vector<int> volumes = chamber_volumes(model);
+  const std::vector<int> volumes = closed_loop_volumes(model);
   Anderson anderson(m > 0 ? slow : volumes, observables, m > 0 ? 1 : kClosedLoopDepth);
   const int restart_after = from != nullptr ? options.transfer_cycles : -1;
-  // Nothing to shoot on (a closed loop through heart chambers): the loop settles only by
-  // cycling, 10–25 cycles on the peer's closed loops, so the cap is kPlainCycles.
+  // Nothing to shoot on (no RCR outlets; a closed loop through heart chambers): cycling, on a
+  // closed loop Anderson-accelerated, up to kPlainCycles.
   const int max_cycles = slow.empty() ? std::max(options.max_cycles, kPlainCycles) : options.max_cycles;
   while (result.cycles < max_cycles) {
     shooting.mark_start(ws);
@@ -522,7 +533,10 @@ PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
         predicted = std::max(predicted, std::fabs(ws.y[v] - y0[v]) /
                                             std::max(std::fabs(ws.y[v]), 1e-300) / (1.0 - 0.95));
     } else {
+      // On a closed loop the cycles start from mixed states: their change between cycles is
+      // the step of the iteration, not its residual, so the periodicity defect is checked too.
       if (result.cycles > 1) predicted = observable_change(previous, out, scale);
+      if (!volumes.empty()) predicted = std::max(predicted, observed_defect(observables, y0, ws.y, scale));
       previous.assign(out, out + n_obs);
     }
     result.predicted_error = predicted;

@@ -4,6 +4,7 @@
 #include <sstream>
 
 #include "lpn/assembly.hpp"
+#include "lpn/elements/elastance_chamber.hpp"
 #include "lpn/elements/rcr_bc.hpp"
 #include "lpn/integrator.hpp"
 
@@ -52,7 +53,7 @@ std::vector<int> cap_variables(const Model& model) {
   for (int i = 0; i < model.num_elements(); ++i) {
     if (model.category(i) != Category::kChamber) continue;
     const Element& e = model.element(i);
-    vars.push_back(e.variables()[4]);  // V_c
+    vars.push_back(e.variables()[ElastanceChamber::kVolume]);
     vars.push_back(model.node_pressure(e.inlet_nodes()[0]));
   }
   return vars;

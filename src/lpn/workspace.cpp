@@ -47,7 +47,7 @@ Workspace::Workspace(const Model& model) {
     const Element& e = model.element(i);
     if (!e.time_varying_matrix()) continue;
     const int n_vars = static_cast<int>(e.variables().size());
-    for (const auto& [eq, var] : e.structure()) {
+    for (const auto& [eq, var] : e.time_structure()) {
       const int k = model.element_slots(i)[eq * n_vars + var];
       if (time_slot_flag[static_cast<std::size_t>(k)] == 0) time_slots.push_back(k);
       time_slot_flag[static_cast<std::size_t>(k)] = 1;

@@ -35,7 +35,8 @@ class Workspace {
   std::vector<double> c_time, c_solution, r, y, ydot, y_next, ydot_next;
   // The generalized-α iterate, stacked: z = [ẏ_{n+α_m}; y_{n+α_f}] (length 2n).
   std::vector<double> z;
-  // The nonzeros of [E F] by rows (rebuilt when the matrices change): residual = M·z + c.
+  // The nonzeros of [E F] by rows (rebuilt by assemble_matrices; a time-varying element's
+  // entries updated in place each step): residual = M·z + c.
   struct Rows {
     std::vector<int> ptr, col;
     std::vector<double> val;

@@ -275,7 +275,7 @@ TEST_CASE("periodic: waveform samples match a 60-cycle run at the same phases") 
 
 // No RCR to shoot on: the loop cycles to its periodic state, Anderson-accelerated; the
 // reference is plain cycling (no acceleration) to a 1e-11 change per cycle.
-void check_closed_loop(const char* file, const char* lv_pressure, const char* aortic_flow,
+static void check_closed_loop(const char* file, const char* lv_pressure, const char* aortic_flow,
                        const std::vector<double>& thetas, int plain_cycles_at_least) {
   const io::LoadedModel m = io::load_model_file(case_file(file).string());
   std::vector<lpn::Observable> obs;

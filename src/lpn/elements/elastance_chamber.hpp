@@ -28,6 +28,7 @@ class ElastanceChamber : public Element {
   int num_equations() const override { return 3; }
   std::vector<std::string> internal_variable_names() const override { return {"Vc:" + name()}; }
   std::vector<std::pair<int, int>> structure() const override;
+  std::vector<std::pair<int, int>> time_structure() const override { return {{0, kVolume}}; }
   void stamp_matrices(const double* p, const EvalContext& ctx, const Stamp& s) const override;
   void stamp_time(const double* p, const EvalContext& ctx, const Stamp& s) const override;
   bool time_dependent() const override { return true; }
@@ -40,6 +41,7 @@ class ElastanceChamber : public Element {
   struct Law {
     double E, V_rest;
   };
+  static constexpr int kVolume = 4;  // local index of V_c
 
  protected:
   // A(t) at ctx.t for these parameters.
