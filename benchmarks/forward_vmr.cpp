@@ -101,9 +101,9 @@ int main(int argc, char** argv) {
   std::vector<Row> rows;
   for (const Case& c : {Case{"0104_0001", 0.6}, Case{"0140_2001", 1.5}, Case{"0080_0001", 6.0}}) {
     if (!only.empty() && only != c.name) continue;
-    // The peer: 3 and 6 cycles (the marginal cost of 3), at least 3 repeats.
+    // The peer: 6 and 12 cycles (the marginal cost of 6), at least 3 repeats.
     const double peer_ms = peer.empty() ? std::numeric_limits<double>::quiet_NaN()
-                                        : bench::process_ms_per_cycle(model_path(c.name), 3, std::max(3, repeats / 2), dir,
+                                        : bench::process_ms_per_cycle(model_path(c.name), 6, std::max(3, repeats / 2), dir,
                                                                       [&](const fs::path& f) {
                                                                         return std::vector<std::string>{
                                                                             peer, f.string(), (dir / "peer.csv").string()};
