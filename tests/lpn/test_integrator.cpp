@@ -557,3 +557,47 @@ TEST_CASE("simulate: the cycle-to-cycle rule runs a closed loop until its chambe
     CHECK(std::fabs(mean - settled[k]) <= 5e-3 * settled[k]);
   }
 }
+
+// The decomposed heart at LV Emax·e^0.5: its step at t ≈ 0.752 s does not converge (Newton cycles
+// at a steep valve). The step is taken as two steps of Δt/2: written out here with integrators
+// that never halve (a full step, and on its failure two half steps on the state before it), the
+// run must give the same states bit for bit, and count one step per full step.
+TEST_CASE("integrator: a step that does not converge is taken as exactly two half steps") {
+  io::LoadedModel lm =
+      io::load_model_file(std::string(KESSEL_TEST_DATA) + "/svzerod/closedLoopHeart_singleVessel_decomposed.json");
+  const Model& model = *lm.model;
+  const auto& s = lm.settings;
+  const auto& names = model.parameter_names();
+  std::vector<double> params = model.default_parameters();
+  params[static_cast<std::size_t>(std::find(names.begin(), names.end(), "LV.Emax") - names.begin())] *= std::exp(0.5);
+  const int steps = s.number_of_time_pts_per_cardiac_cycle - 1;
+  const double dt = s.cardiac_period / steps;
+  const EvalContext ctx{0.0, false, s.cardiac_period, nullptr};
+  const IntegratorSettings base{s.rho_infty, dt, s.absolute_tolerance, s.maximum_nonlinear_iterations};
+  IntegratorSettings no_halving = base, half = base;
+  no_halving.halvings = half.halvings = 0;
+  half.dt = dt / 2;
+  const GeneralizedAlpha production(model, base), full(model, no_halving), halves(model, half);
+  Workspace a(model), b(model);
+  for (Workspace* ws : {&a, &b}) {
+    REQUIRE(initialize_state(model, s, params.data(), *ws).status == SolveStatus::kOk);
+    production.begin(params.data(), ctx, *ws);
+  }
+  int halved = 0;
+  for (int i = 0; i < steps; ++i) {
+    CAPTURE(i);
+    REQUIRE(production.step(params.data(), dt * i, ctx, a) == SolveStatus::kOk);
+    if (full.step(params.data(), dt * i, ctx, b) != SolveStatus::kOk) {
+      ++halved;
+      b.factor_current = false;
+      REQUIRE(halves.step(params.data(), dt * i, ctx, b) == SolveStatus::kOk);
+      REQUIRE(halves.step(params.data(), dt * i + dt / 2, ctx, b) == SolveStatus::kOk);
+      b.factor_current = b.factor_fresh = false;
+    }
+    REQUIRE(a.y == b.y);
+    REQUIRE(a.ydot == b.ydot);
+  }
+  CHECK(halved > 0);
+  CHECK(a.counters.halved_steps == halved);
+  CHECK(a.counters.steps == steps);
+}
