@@ -47,7 +47,7 @@ struct Row {
   std::string name, refused;
   int unknowns = 0, steps_per_cycle = 0;
   double in_process_ms = 0.0, kessel_ms = 0.0, peer_ms = std::numeric_limits<double>::quiet_NaN();
-  double newton_per_step = 0.0, lu_per_step = 0.0;
+  double newton_per_step = 0.0, lu_per_step = 0.0, updates_per_step = 0.0;
 };
 
 Row measure(const fs::path& file, const std::string& peer, int repeats, int n_min, const fs::path& dir) {
@@ -82,6 +82,7 @@ Row measure(const fs::path& file, const std::string& peer, int repeats, int n_mi
     const auto steps = static_cast<double>(ws.counters.steps);
     row.newton_per_step = static_cast<double>(ws.counters.newton_iterations) / steps;
     row.lu_per_step = static_cast<double>(ws.counters.factorizations) / steps;
+    row.updates_per_step = static_cast<double>(ws.counters.updates) / steps;
   }
   row.in_process_ms = 1e3 * bench::median(cpu);
   // Enough cycles that kessel's N of them take ≥ 0.25 s, well above the spread of a process's
@@ -95,8 +96,8 @@ Row measure(const fs::path& file, const std::string& peer, int repeats, int n_mi
 }
 
 void print(const std::vector<Row>& rows, const std::string& peer) {
-  std::printf("%-42s %8s %9s %9s %7s %12s %12s %12s %8s\n", "case", "unknowns", "steps/cyc", "newton/st", "LU/st",
-              "in-process", "kessel proc", "peer proc", "peer/k");
+  std::printf("%-42s %8s %9s %9s %7s %7s %12s %12s %12s %8s\n", "case", "unknowns", "steps/cyc",
+              "newton/st", "LU/st", "upd/st", "in-process", "kessel proc", "peer proc", "peer/k");
   for (const Row& r : rows) {
     if (!r.refused.empty()) {
       std::printf("%-42s kessel: %s", r.name.c_str(), r.refused.c_str());
@@ -104,9 +105,10 @@ void print(const std::vector<Row>& rows, const std::string& peer) {
       std::printf("\n");
       continue;
     }
-    std::printf("%-42s %8d %9d %9.2f %7.2f %12.4f %12.4f %12.4f %8.1f%s\n", r.name.c_str(), r.unknowns,
-                r.steps_per_cycle, r.newton_per_step, r.lu_per_step, r.in_process_ms, r.kessel_ms, r.peer_ms,
-                r.peer_ms / r.kessel_ms, std::isnan(r.peer_ms) ? "  (the peer failed)" : "");
+    std::printf("%-42s %8d %9d %9.2f %7.2f %7.2f %12.4f %12.4f %12.4f %8.1f%s\n", r.name.c_str(),
+                r.unknowns, r.steps_per_cycle, r.newton_per_step, r.lu_per_step, r.updates_per_step,
+                r.in_process_ms, r.kessel_ms, r.peer_ms, r.peer_ms / r.kessel_ms,
+                std::isnan(r.peer_ms) ? "  (the peer failed)" : "");
   }
   std::printf("ms per cardiac cycle (CPU); peer: %s\n{", peer.empty() ? "not given (--peer PATH)" : peer.c_str());
   bool first = true;

@@ -26,8 +26,8 @@ bool GeneralizedAlpha::refactor(Workspace& ws) const {
   const std::size_t nnz = ws.K.size();
   for (std::size_t k = 0; k < nnz; ++k)
     ws.K[k] = a * (ws.E[k] + ws.dc_dydot[k]) + b * (ws.F[k] + ws.dc_dy[k]);
-  ++ws.counters.factorizations;
   ws.factor_current = ws.lu.factor(model_.pattern(), model_.symbolic_lu(), ws.K.data());
+  ++(ws.lu.last_was_update() ? ws.counters.updates : ws.counters.factorizations);
   ws.chord_rate = 0.0;
   return ws.factor_current;
 }

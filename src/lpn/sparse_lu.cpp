@@ -17,6 +17,16 @@ namespace {
 constexpr double kMaxMultiplier = 1e8;
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
+double inf_norm(const double* A, int k) {  // row-major k×k
+  double norm = 0.0;
+  for (int i = 0; i < k; ++i) {
+    double row = 0.0;
+    for (int j = 0; j < k; ++j) row += std::fabs(A[i * k + j]);
+    norm = std::max(norm, row);
+  }
+  return norm;
+}
+
 klu_common defaults() {
   klu_common c;
   klu_defaults(&c);
@@ -43,9 +53,197 @@ SymbolicLu::~SymbolicLu() {
 
 bool NumericLu::factor(const CscPattern& pattern, const SymbolicLu& symbolic,
                        const double* values) {
+  last_full_ = !(ready_ && based_ && update(values));
+  if (!last_full_) return true;
+  updated_ = false;
   ready_ = scheduled_ && replay(values);
   if (!ready_) ready_ = pivot_with_klu(pattern, symbolic, values) && replay(values);
+  based_ = ready_ && !upd_slot_.empty();
+  y_ready_ = false;
+  if (based_) std::copy(values, values + base_.size(), base_.begin());
   return ready_;
+}
+
+void NumericLu::allow_updates(const CscPattern& pattern, const std::vector<int>& slots) {
+  std::vector<int> col_of(static_cast<std::size_t>(pattern.nnz()));
+  for (int c = 0; c < pattern.n(); ++c)
+    for (int k = pattern.col_ptr()[c]; k < pattern.col_ptr()[c + 1]; ++k)
+      col_of[static_cast<std::size_t>(k)] = c;
+  upd_slot_.clear();
+  upd_row_.clear();
+  upd_col_.clear();
+  for (int k : slots) {
+    upd_row_.push_back(pattern.row_index()[k]);
+    upd_col_.push_back(col_of[static_cast<std::size_t>(k)]);
+  }
+  std::vector<int> cols = upd_col_;
+  std::sort(cols.begin(), cols.end());
+  const bool one_per_column = std::adjacent_find(cols.begin(), cols.end()) == cols.end();
+  if (slots.empty() || slots.size() > static_cast<std::size_t>(kMaxUpdateColumns) ||
+      !one_per_column)
+    return;
+  upd_slot_ = slots;
+  sorted_slot_ = slots;
+  std::sort(sorted_slot_.begin(), sorted_slot_.end());
+  const std::size_t k = slots.size();
+  base_.assign(col_of.size(), 0.0);
+  delta_.assign(k, 0.0);
+  Y_.assign(static_cast<std::size_t>(pattern.n()) * k, 0.0);
+  W_.assign(k * k, 0.0);
+  S_.assign(k * k, 0.0);
+  S_inv_.assign(k * k, 0.0);
+  alpha_.assign(k * static_cast<std::size_t>(kMaxUpdateColumns), 0.0);
+}
+
+// K = K_base + Σ_s δ_s·e_{r_s}e_{c_s}ᵀ, one slot s per column c_s: U = [δ_s·e_{r_s}], V =
+// [e_{c_s}], K_base⁻¹U = Y·diag(δ) with Y_s = K_base⁻¹e_{r_s} (made once per base), and S = I +
+// W·diag(δ) with W(i, s) = Y_s[c_i]. False where K differs elsewhere or S is nearly singular: the
+// caller factorizes K afresh, which becomes the new base.
+bool NumericLu::update(const double* values) {
+  std::size_t from = 0;  // the runs between the allowed slots (ascending), compared whole
+  for (const int slot : sorted_slot_) {
+    const auto to = static_cast<std::size_t>(slot);
+    if (!std::equal(values + from, values + to, base_.data() + from)) return false;
+    from = to + 1;
+  }
+  if (!std::equal(values + from, values + base_.size(), base_.data() + from)) return false;
+  const std::size_t k = upd_slot_.size();
+  bool any = false;
+  for (std::size_t s = 0; s < k; ++s) {
+    const auto slot = static_cast<std::size_t>(upd_slot_[s]);
+    delta_[s] = values[slot] - base_[slot];
+    if (!std::isfinite(delta_[s])) return false;
+    any |= delta_[s] != 0.0;
+  }
+  updated_ = false;
+  if (!any) return true;
+  if (!y_ready_) make_y();
+  updated_ = factor_correction();
+  return updated_;
+}
+
+void NumericLu::make_y() {
+  const auto n = static_cast<std::size_t>(n_);
+  const std::size_t k = upd_slot_.size();
+  std::fill(Y_.begin(), Y_.end(), 0.0);
+  for (std::size_t s = 0; s < k; ++s) {
+    Y_[s * n + static_cast<std::size_t>(upd_row_[s])] = 1.0;
+    solve_base(Y_.data() + s * n);
+  }
+  for (std::size_t i = 0; i < k; ++i)
+    for (std::size_t s = 0; s < k; ++s)
+      W_[i * k + s] = Y_[s * n + static_cast<std::size_t>(upd_col_[i])];
+  y_ready_ = true;
+}
+
+// X = S⁻¹ for S = I + W·diag(δ), k×k row-major, by Gauss–Jordan elimination with partial
+// pivoting (k a template parameter: the loops unroll); false if S is singular or
+// ill-conditioned (‖S‖∞·‖S⁻¹‖∞ above 1e8: K is then far from its base).
+template <int k>
+bool invert_correction(const double* W, const double* delta, double* S, double* X) {
+  for (int i = 0; i < k; ++i)
+    for (int j = 0; j < k; ++j) {
+      S[i * k + j] = (i == j ? 1.0 : 0.0) + W[i * k + j] * delta[j];
+      X[i * k + j] = i == j ? 1.0 : 0.0;
+    }
+  const double norm = inf_norm(S, k);
+  for (int j = 0; j < k; ++j) {
+    int p = j;
+    for (int i = j + 1; i < k; ++i)
+      if (std::fabs(S[i * k + j]) > std::fabs(S[p * k + j])) p = i;
+    if (!(std::fabs(S[p * k + j]) > 0.0)) return false;  // also false for NaN
+    if (p != j)
+      for (int c = 0; c < k; ++c) {
+        std::swap(S[j * k + c], S[p * k + c]);
+        std::swap(X[j * k + c], X[p * k + c]);
+      }
+    const double inv = 1.0 / S[j * k + j];
+    for (int c = 0; c < k; ++c) {
+      S[j * k + c] *= inv;
+      X[j * k + c] *= inv;
+    }
+    for (int i = 0; i < k; ++i) {
+      if (i == j) continue;
+      const double l = S[i * k + j];
+      for (int c = 0; c < k; ++c) {
+        S[i * k + c] -= l * S[j * k + c];
+        X[i * k + c] -= l * X[j * k + c];
+      }
+    }
+  }
+  return norm * inf_norm(X, k) < 1e8;  // false for NaN and infinity as well
+}
+
+// x (already K_base⁻¹·b) −= Y·diag(δ)·S⁻¹·x[c]: one right-hand side, k unrolled.
+template <int k>
+void correct_one(int n, const int* col, const double* X, const double* delta, const double* Y,
+                 double* x) {
+  double a[k];
+  for (int i = 0; i < k; ++i) {
+    double v = 0.0;
+    for (int j = 0; j < k; ++j) v += X[i * k + j] * x[col[j]];
+    a[i] = delta[i] * v;
+  }
+  for (int i = 0; i < n; ++i) {
+    double v = x[i];
+    for (int j = 0; j < k; ++j) v -= Y[j * n + i] * a[j];
+    x[i] = v;
+  }
+}
+
+bool NumericLu::factor_correction() {
+  const double* W = W_.data();
+  const double* d = delta_.data();
+  double* S = S_.data();
+  double* X = S_inv_.data();
+  switch (upd_slot_.size()) {
+    case 1:
+      return invert_correction<1>(W, d, S, X);
+    case 2:
+      return invert_correction<2>(W, d, S, X);
+    case 3:
+      return invert_correction<3>(W, d, S, X);
+    case 4:
+      return invert_correction<4>(W, d, S, X);
+    case 5:
+      return invert_correction<5>(W, d, S, X);
+    case 6:
+      return invert_correction<6>(W, d, S, X);
+    case 7:
+      return invert_correction<7>(W, d, S, X);
+    case 8:
+      return invert_correction<8>(W, d, S, X);
+    default:
+      return false;
+  }
+}
+
+// B (row-major n×m, already K_base⁻¹·B) −= Y·diag(δ)·S⁻¹·B[c, :], kMaxUpdateColumns columns
+// of B at a time (alpha_ holds that many).
+void NumericLu::correct(double* B, int m) {
+  const int k = static_cast<int>(upd_slot_.size());
+  const auto n = static_cast<std::size_t>(n_);
+  const auto um = static_cast<std::size_t>(m);
+  const double* X = S_inv_.data();
+  for (int c0 = 0; c0 < m; c0 += kMaxUpdateColumns) {
+    const int w = std::min(kMaxUpdateColumns, m - c0);
+    double* a = alpha_.data();  // a[i·w + c] = δ_i·(S⁻¹·B[cols, :])(i, c)
+    for (int i = 0; i < k; ++i)
+      for (int c = 0; c < w; ++c) {
+        double v = 0.0;
+        for (int j = 0; j < k; ++j)
+          v += X[i * k + j] *
+               B[static_cast<std::size_t>(upd_col_[static_cast<std::size_t>(j)]) * um +
+                 static_cast<std::size_t>(c0 + c)];
+        a[i * w + c] = delta_[static_cast<std::size_t>(i)] * v;
+      }
+    for (int j = 0; j < k; ++j) {
+      const double* y = Y_.data() + static_cast<std::size_t>(j) * n;
+      for (std::size_t i = 0; i < n; ++i)
+        for (int c = 0; c < w; ++c)
+          B[i * um + static_cast<std::size_t>(c0 + c)] -= y[i] * a[j * w + c];
+    }
+  }
 }
 
 // Factorizes once with KLU to choose pivots, then freezes permutations and L/U structure.
@@ -184,6 +382,31 @@ bool NumericLu::replay(const double* values) {
 // w_i −= Ũ_ij·w_j with w_j not yet divided equals w_i −= U_ij·x_j.
 bool NumericLu::solve(double* rhs) {
   if (!ready_) return false;
+  solve_base(rhs);
+  if (!updated_) return true;
+  const int* c = upd_col_.data();
+  const double *X = S_inv_.data(), *d = delta_.data(), *Y = Y_.data();
+  switch (upd_slot_.size()) {
+    case 1:
+      correct_one<1>(n_, c, X, d, Y, rhs);
+      break;
+    case 2:
+      correct_one<2>(n_, c, X, d, Y, rhs);
+      break;
+    case 3:
+      correct_one<3>(n_, c, X, d, Y, rhs);
+      break;
+    case 4:
+      correct_one<4>(n_, c, X, d, Y, rhs);
+      break;
+    default:
+      correct(rhs, 1);
+      break;
+  }
+  return true;
+}
+
+void NumericLu::solve_base(double* rhs) {
   double* w = work_.data();
   for (int k = 0; k < n_; ++k) w[k] = rhs[P_[k]];
   const double* L = V_.data();
@@ -200,7 +423,6 @@ bool NumericLu::solve(double* rhs) {
     rhs[Q_[k]] = w[k] * inv_diag_[k];
     w[k] = 0.0;
   }
-  return true;
 }
 
 // The column count is a template parameter for the counts shooting uses (one column per RCR
@@ -250,6 +472,7 @@ bool NumericLu::solve(double* B, int m) {
     case 10: solve_columns<10>(B, m); break;
     default: solve_columns<0>(B, m); break;
   }
+  if (updated_) correct(B, m);
   return true;
 }
 

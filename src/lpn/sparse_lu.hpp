@@ -9,6 +9,9 @@
 // no allocation, no per-column loops. If a replayed pivot degrades (an L multiplier above 1e8,
 // i.e. threshold partial pivoting's acceptance rule, or a pivot 0 or not finite), KLU pivots
 // afresh and the schedule is rebuilt. Triangular solves are flat sweeps over the same arrays.
+// Where K changes from one factorization to the next only at a few given entries (a chamber's
+// E(t), every step), the last full factorization is kept and updated by the
+// Sherman–Morrison–Woodbury identity instead: one small dense system per solve.
 #include <memory>
 #include <vector>
 
@@ -40,10 +43,17 @@ class NumericLu {
   // B <- K⁻¹·B for m right-hand sides, B row-major n×m (B[i·m + c]: row i, column c).
   bool solve(double* B, int m);
   bool has_factor() const { return ready_; }
+  // The entries (slots of the pattern) where K may change between factorizations without a
+  // new one. Once given (at most kMaxUpdateColumns, in distinct columns), factor() of a K that
+  // differs from the last full factorization only there solves with that factorization and a
+  // rank-k correction (K + ΔK)⁻¹ = K⁻¹ − K⁻¹U(I + VᵀK⁻¹U)⁻¹VᵀK⁻¹, ΔK = UVᵀ.
+  void allow_updates(const CscPattern& pattern, const std::vector<int>& slots);
+  bool last_was_update() const { return !last_full_; }
+  static constexpr int kMaxUpdateColumns = 8;
   // Forgets the frozen pivot order: the next factor() pivots afresh with KLU. Called at the
   // start of every solve phase, so a result never depends on what a Workspace solved before
   // (which thread ran which particle), only on its own inputs.
-  void reset() { ready_ = scheduled_ = false; }
+  void reset() { ready_ = scheduled_ = based_ = updated_ = false; }
   long pivot_rebuilds() const { return rebuilds_; }
 
  private:
@@ -53,6 +63,11 @@ class NumericLu {
   bool replay(const double* values);
   template <int M>
   void solve_columns(double* B, int m_runtime);
+  void solve_base(double* rhs);
+  bool update(const double* values);
+  void make_y();
+  bool factor_correction();
+  void correct(double* B, int m);
 
   // One multiply-add of the elimination: V[t] −= V[a]·V[b]/V[d].
   struct Op {
@@ -71,6 +86,14 @@ class NumericLu {
   std::vector<Op> ops_;
   // V_ = [L | U·diag(U)⁻¹ | diag(U)] after a factorization (L̂ and U unscaled during it).
   std::vector<double> V_, inv_diag_, work_, work_many_;
+  // The low-rank update, one allowed slot per column: the slots, their rows and columns, the
+  // slots ascending, the values of the last full factorization
+  // (base_), the changes δ, Y_s = K_base⁻¹·e_{r_s} (n × slots, made on the first update after a
+  // full factorization) and W = Y's rows at the slots' columns, S = I + W·diag(δ) (scratch)
+  // and its inverse.
+  std::vector<int> upd_slot_, upd_row_, upd_col_, sorted_slot_;
+  std::vector<double> base_, delta_, Y_, W_, S_, S_inv_, alpha_;
+  bool based_ = false, y_ready_ = false, updated_ = false, last_full_ = true;
 };
 
 }  // namespace kessel::lpn

@@ -53,6 +53,7 @@ Workspace::Workspace(const Model& model) {
       time_slot_flag[static_cast<std::size_t>(k)] = 1;
     }
   }
+  lu.allow_updates(model.pattern(), time_slots);
 }
 
 }  // namespace kessel::lpn

@@ -16,7 +16,8 @@ const char* to_string(SolveStatus status);
 struct SolveCounters {
   long steps = 0;
   long newton_iterations = 0;
-  long factorizations = 0;
+  long factorizations = 0;  // full ones (NumericLu::factor not by a low-rank update)
+  long updates = 0;         // low-rank updates of the last factorization (a chamber's E(t))
   long tangent_steps = 0;  // GeneralizedAlpha::tangent calls
   long halved_steps = 0;   // steps taken as two half steps (Newton did not converge)
 };

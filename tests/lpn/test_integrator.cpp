@@ -601,3 +601,45 @@ TEST_CASE("integrator: a step that does not converge is taken as exactly two hal
   CHECK(a.counters.halved_steps == halved);
   CHECK(a.counters.steps == steps);
 }
+
+// A chamber's E(t) changes the Newton matrix every step. The factorization is then updated by
+// a rank-k correction (NumericLu::allow_updates) instead of refactored: over a cardiac cycle of
+// the two-hill closed loop (four chambers), the states match those of a run that refactors
+// every step to 1e-10, and at most one step in 50 refactors.
+TEST_CASE(
+    "integrator: a chamber's E(t) updates the factorization, with the states of full "
+    "refactorizations") {
+  io::LoadedModel lm =
+      io::load_model_file(std::string(KESSEL_TEST_DATA) + "/svzerod/closed_loop_two_hill.json");
+  const Model& model = *lm.model;
+  const auto& s = lm.settings;
+  const std::vector<double> params = model.default_parameters();
+  const int steps = s.number_of_time_pts_per_cardiac_cycle - 1;
+  const double dt = s.cardiac_period / steps;
+  const EvalContext ctx{0.0, false, s.cardiac_period, nullptr};
+  const GeneralizedAlpha integrator(
+      model, {s.rho_infty, dt, s.absolute_tolerance, s.maximum_nonlinear_iterations});
+  Workspace updated(model), refactored(model);
+  refactored.lu.allow_updates(model.pattern(), {});
+  for (Workspace* ws : {&updated, &refactored}) {
+    REQUIRE(initialize_state(model, s, params.data(), *ws).status == SolveStatus::kOk);
+    integrator.begin(params.data(), ctx, *ws);
+  }
+  double worst = 0.0;
+  for (int i = 0; i < 2 * steps; ++i) {
+    REQUIRE(integrator.step(params.data(), dt * i, ctx, updated) == SolveStatus::kOk);
+    REQUIRE(integrator.step(params.data(), dt * i, ctx, refactored) == SolveStatus::kOk);
+    for (std::size_t k = 0; k < updated.y.size(); ++k)
+      worst = std::max(
+          worst, std::fabs(updated.y[k] - refactored.y[k]) / (1.0 + std::fabs(refactored.y[k])));
+  }
+  MESSAGE("worst relative state difference " << worst << "; " << updated.counters.factorizations
+                                             << " factorizations and " << updated.counters.updates
+                                             << " updates");
+  CHECK(worst < 1e-10);
+  CHECK(refactored.counters.updates == 0);
+  CHECK(refactored.counters.factorizations >= 2 * steps);
+  // Measured: 17 factorizations (where a valve opens or closes) and 1 359 updates in 1 376 steps.
+  CHECK(updated.counters.factorizations + updated.counters.updates >= 2 * steps);
+  CHECK(updated.counters.factorizations * 50 <= 2 * steps);
+}

@@ -1,8 +1,10 @@
 // The frozen-pivot sparse LU: refactorizations replayed on the frozen schedule must solve as
-// accurately as a dense LU, and a pivot that degrades must be re-chosen, not used.
+// accurately as a dense LU, and a pivot that degrades must be re-chosen, not used; a K changed
+// only at its allowed entries is solved through the low-rank update as accurately as a dense LU.
 #include <doctest/doctest.h>
 
 #include <Eigen/Dense>
+#include <cmath>
 #include <random>
 #include <utility>
 #include <vector>
@@ -85,4 +87,95 @@ TEST_CASE("sparse LU: a frozen pivot that becomes zero is re-chosen by KLU") {
   std::vector<double> zero(v.size(), 0.0);
   CHECK_FALSE(lu.factor(A, symbolic, zero.data()));
   CHECK_FALSE(lu.solve(v.data()));
+}
+
+namespace {
+
+// Random diagonally dominant values on A; the slot of (row, col) in A.
+std::vector<double> random_values(const CscPattern& A, std::mt19937_64& gen) {
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  std::vector<double> v(static_cast<std::size_t>(A.nnz()));
+  for (int c = 0; c < A.n(); ++c)
+    for (int k = A.col_ptr()[c]; k < A.col_ptr()[c + 1]; ++k)
+      v[k] = A.row_index()[k] == c ? 4.0 + u(gen) : u(gen);
+  return v;
+}
+
+int slot_of(const CscPattern& A, int row, int col) {
+  for (int k = A.col_ptr()[col]; k < A.col_ptr()[col + 1]; ++k)
+    if (A.row_index()[k] == row) return k;
+  return -1;
+}
+
+}  // namespace
+
+TEST_CASE(
+    "sparse LU: a K changed only at its allowed entries is solved by the low-rank update like a "
+    "dense LU") {
+  const CscPattern A = test_pattern(40);
+  const SymbolicLu symbolic(A);
+  NumericLu lu;
+  // Four entries in four columns, as four chambers' E(t): two diagonal, two off it.
+  const std::vector<int> slots{slot_of(A, 3, 3), slot_of(A, 11, 10), slot_of(A, 20, 21),
+                               slot_of(A, 30, 30)};
+  for (int s : slots) REQUIRE(s >= 0);
+  lu.allow_updates(A, slots);
+  std::mt19937_64 gen(11);
+  std::vector<double> v = random_values(A, gen);
+  REQUIRE(lu.factor(A, symbolic, v.data()));
+  CHECK_FALSE(lu.last_was_update());
+  std::uniform_real_distribution<double> u(-3.0, 3.0);
+  for (int trial = 0; trial < 20; ++trial) {
+    for (int s : slots) v[static_cast<std::size_t>(s)] += u(gen);  // far from the base: up to ±60
+    REQUIRE(lu.factor(A, symbolic, v.data()));
+    CHECK(lu.last_was_update());
+    CHECK(solve_error(lu, A, v) < 1e-12);
+    // Several right-hand sides at once (the shooting tangent's solve), row-major n×3.
+    Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor> B(A.n(), 3);
+    for (int i = 0; i < A.n(); ++i)
+      for (int c = 0; c < 3; ++c) B(i, c) = std::sin(1.0 + i + 7.0 * c);
+    const Eigen::MatrixXd expected = dense(A, v).partialPivLu().solve(Eigen::MatrixXd(B));
+    REQUIRE(lu.solve(B.data(), 3));
+    CHECK((Eigen::MatrixXd(B) - expected).cwiseAbs().maxCoeff() <
+          1e-12 * expected.cwiseAbs().maxCoeff());
+  }
+  CHECK(lu.pivot_rebuilds() == 1);
+  // An entry outside the allowed ones changes: a full factorization, the new base.
+  v[static_cast<std::size_t>(slot_of(A, 5, 5))] += 0.5;
+  REQUIRE(lu.factor(A, symbolic, v.data()));
+  CHECK_FALSE(lu.last_was_update());
+  CHECK(solve_error(lu, A, v) < 1e-13);
+  // An allowed entry that makes the update's small system singular: a full factorization too.
+  // With all else fixed, det K is affine in one entry: the value that zeros it is found from two.
+  const auto s0 = static_cast<std::size_t>(slots[0]);
+  const double d1 = dense(A, v).determinant();
+  v[s0] += 1.0;
+  const double d2 = dense(A, v).determinant();
+  v[s0] += -1.0 - d1 / (d2 - d1);
+  CHECK(std::fabs(dense(A, v).determinant()) < 1e-9 * std::fabs(d1));
+  (void)lu.factor(A, symbolic, v.data());
+  CHECK_FALSE(lu.last_was_update());
+  // reset() forgets the base: the next factorization is full.
+  v = random_values(A, gen);
+  lu.reset();
+  REQUIRE(lu.factor(A, symbolic, v.data()));
+  CHECK_FALSE(lu.last_was_update());
+}
+
+TEST_CASE(
+    "sparse LU: entries sharing a column, or more than the update's bound, are never updated") {
+  const CscPattern A = test_pattern(20);
+  const SymbolicLu symbolic(A);
+  std::mt19937_64 gen(5);
+  std::vector<double> v = random_values(A, gen);
+  for (const std::vector<int>& slots : {std::vector<int>{slot_of(A, 4, 4), slot_of(A, 5, 4)},
+                                        std::vector<int>{0, 3, 6, 9, 12, 15, 18, 21, 24}}) {
+    NumericLu lu;
+    lu.allow_updates(A, slots);
+    REQUIRE(lu.factor(A, symbolic, v.data()));
+    for (int s : slots) v[static_cast<std::size_t>(s)] += 0.25;
+    REQUIRE(lu.factor(A, symbolic, v.data()));
+    CHECK_FALSE(lu.last_was_update());
+    CHECK(solve_error(lu, A, v) < 1e-13);
+  }
 }
