@@ -15,10 +15,11 @@
 
 #include "../support/cli.hpp"
 #include "app/calibration_problem.hpp"
-#include "io/memory_limit.hpp"
 #include "app/windkessel_calibration.hpp"
+#include "calibration_support.hpp"
 #include "io/hash.hpp"
 #include "io/input_error.hpp"
+#include "io/memory_limit.hpp"
 #include "io/svzerod_model.hpp"
 #include "smc/sampler.hpp"
 
@@ -26,7 +27,13 @@ namespace {
 
 using namespace kessel;
 using kessel::test::case_file;
+using kessel::test::check_recovers;
+using kessel::test::config_for;
+using kessel::test::entry;
+using kessel::test::normal;
+using kessel::test::sample;
 using kessel::test::scratch_dir;
+using kessel::test::uniform;
 using nlohmann::json;
 namespace fs = std::filesystem;
 
@@ -45,21 +52,6 @@ fs::path bifurcation_model(const fs::path& dir) {
   return file;
 }
 
-json uniform(double lo, double hi) { return {{"type", "uniform"}, {"lower", lo}, {"upper", hi}}; }
-json normal(double mean, double sd) { return {{"type", "normal"}, {"mean", mean}, {"sd", sd}}; }
-
-json entry(const std::string& block, const std::string& name, const std::string& transform,
-           const json& prior) {
-  return {{"block", block}, {"name", name}, {"transform", transform}, {"prior", prior}};
-}
-
-json config_for(const fs::path& model, const json& parameters, const json& observations) {
-  return {{"model", model.string()},
-          {"parameters", parameters},
-          {"observations", observations},
-          {"smc", {{"particles", 400}, {"seed", 5}, {"threads", 1}}}};
-}
-
 // The InputError's JSON path for a config, or "accepted".
 std::string refusal(const json& cfg, std::string* message = nullptr) {
   try {
@@ -69,42 +61,6 @@ std::string refusal(const json& cfg, std::string* message = nullptr) {
     return e.json_path();
   }
   return "accepted";
-}
-
-struct Posterior {
-  std::vector<double> mean, sd;
-};
-
-Posterior sample(const app::WindkesselCalibration& problem) {
-  const smc::IndependentPrior prior = app::make_prior(problem.config());
-  const smc::SmcResult result = smc::run(prior, problem, problem.config().smc);
-  REQUIRE(result.converged());
-  const auto& cloud = result.particles();
-  const Eigen::VectorXd W = cloud.normalized_weights();
-  Posterior p;
-  for (int k = 0; k < problem.dimension(); ++k) {
-    const double mu = (cloud.theta.row(k).transpose().array() * W.array()).sum();
-    const double var = ((cloud.theta.row(k).transpose().array() - mu).square() * W.array()).sum();
-    p.mean.push_back(mu);
-    p.sd.push_back(std::sqrt(var));
-  }
-  return p;
-}
-
-// The synthetic truth within one posterior sd, and the data informative (sd below half the
-// prior's).
-void check_recovers(const app::WindkesselCalibration& problem,
-                    const std::vector<double>& prior_sd) {
-  const Posterior post = sample(problem);
-  const auto& truth = problem.truth();
-  REQUIRE(truth.size() == post.mean.size());
-  for (std::size_t k = 0; k < truth.size(); ++k) {
-    CAPTURE(problem.parameter_names()[k]);
-    MESSAGE(problem.parameter_names()[k] << ": mean " << post.mean[k] << " sd " << post.sd[k]
-                                         << " truth " << truth[k]);
-    CHECK(std::fabs(post.mean[k] - truth[k]) < post.sd[k]);
-    CHECK(post.sd[k] < 0.5 * prior_sd[k]);
-  }
 }
 
 // θ at the file's values gives the file's parameter vector; a model written for θ reads back to θ.

@@ -1,0 +1,59 @@
+// Calibrating a closed-loop heart (app/calibration_problem.hpp on lpn::simulate_periodic's
+// closed-loop solve): the synthetic truth of the left ventricle's Emax and Emin and the aortic
+// valve's Rmin, from the ventricle's max and min pressure, the aortic max pressure, stroke volume
+// and cardiac output (σ = 0.3 % of each: the valve's resistance shows only in the 2.6 mmHg
+// systolic gradient), is recovered within the posterior sd (measured: sd 0.017, 0.010, 0.12 of
+// priors 0.23, 0.23, 0.58); the posterior is bit-identical on 1 and 2 threads.
+#include <doctest/doctest.h>
+
+#include <cmath>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "../../support/cli.hpp"
+#include "../calibration_support.hpp"
+#include "app/windkessel_calibration.hpp"
+#include "smc/sampler.hpp"
+
+namespace {
+
+using namespace kessel;
+using namespace kessel::test;
+using nlohmann::json;
+
+}  // namespace
+
+TEST_CASE(
+    "calibration problem: a closed-loop heart's LV Emax, Emin and aortic valve Rmin from "
+    "pressures, stroke volume and cardiac output") {
+  // closedLoopHeart_singleVessel in kessel's blocks: four chambers, four tanh valves, a
+  // pulmonary RC and a systemic vessel chain, no boundary condition.
+  const auto model = case_file("closedLoopHeart_singleVessel_decomposed.json");
+  const json parameters = json::array({entry("LV", "Emax", "log_scale", uniform(-0.4, 0.4)),
+                                       entry("LV", "Emin", "log_scale", uniform(-0.4, 0.4)),
+                                       entry("AV", "Rmin", "log_scale", uniform(-1.0, 1.0))});
+  const json observations = {{"quantities",
+                              {{{"variable", "pressure:LV:AV"}, {"stat", "max"}},
+                               {{"variable", "pressure:LV:AV"}, {"stat", "min"}},
+                               {{"variable", "pressure:AV:aortic_cap"}, {"stat", "max"}},
+                               {{"variable", "Vc:LV"}, {"stat", "amplitude"}},
+                               {{"variable", "flow:AV:aortic_cap"}, {"stat", "mean"}}}},
+                             {"from_model", true},
+                             {"snr", 1e5}};  // σ = 0.3 % of each value (SNR is a power ratio)
+  json one = config_for(model, parameters, observations);
+  one["smc"]["particles"] = 200;
+  const app::WindkesselCalibration problem(one, "t.json", 1);
+  CHECK(problem.parameter_names() == std::vector<std::string>{"LV.Emax", "LV.Emin", "AV.Rmin"});
+  check_recovers(problem, {0.8 / std::sqrt(12.0), 0.8 / std::sqrt(12.0), 2.0 / std::sqrt(12.0)});
+  // The same particles and weights, bit for bit, on 2 threads.
+  json two = one;
+  two["smc"]["threads"] = 2;
+  const app::WindkesselCalibration on_two(two, "t.json", 2);
+  const smc::SmcResult a =
+      smc::run(app::make_prior(problem.config()), problem, problem.config().smc);
+  const smc::SmcResult b = smc::run(app::make_prior(on_two.config()), on_two, on_two.config().smc);
+  REQUIRE(a.particles().theta.size() == b.particles().theta.size());
+  CHECK(a.particles().theta == b.particles().theta);
+  CHECK(a.particles().normalized_weights() == b.particles().normalized_weights());
+}
