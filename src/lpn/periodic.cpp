@@ -286,16 +286,33 @@ std::vector<int> capacitor_pressures(const Model& model) {
 
 namespace {
 
-// The volume V_c of every heart chamber of a closed loop (no boundary conditions); none if the
-// model is open.
-std::vector<int> closed_loop_volumes(const Model& model) {
-  std::vector<int> out;
+bool has_boundary_conditions(const Model& model) {
   for (int i = 0; i < model.num_elements(); ++i)
-    if (model.category(i) == Category::kBoundaryCondition) return {};
+    if (model.category(i) == Category::kBoundaryCondition) return true;
+  return false;
+}
+
+std::vector<int> chamber_volumes(const Model& model) {
+  std::vector<int> out;
   for (int i = 0; i < model.num_elements(); ++i)
     if (model.category(i) == Category::kChamber) out.push_back(model.element(i).variables()[ElastanceChamber::kVolume]);
   return out;
 }
+
+// The volume V_c of every heart chamber of a closed loop (no boundary conditions); none if the
+// model is open.
+std::vector<int> closed_loop_volumes(const Model& model) {
+  return has_boundary_conditions(model) ? std::vector<int>{} : chamber_volumes(model);
+}
+
+}  // namespace
+
+std::vector<int> slow_states(const Model& model) {
+  std::vector<int> out = capacitor_pressures(model);
+  return out.empty() && has_boundary_conditions(model) ? chamber_volumes(model) : out;
+}
+
+namespace {
 
 // Newton shooting on the k slow states P_c over the window [t₁, t₁ + T] (header, step 2): the
 // cycle map's Jacobian G and the correction directions M = S·A⁻¹ (rows of y, then of ẏ), from the
@@ -466,7 +483,7 @@ PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
       model, {s.rho_infty, dt, s.absolute_tolerance, s.maximum_nonlinear_iterations});
   const EvalContext unsteady{0.0, false, T, nullptr};
   integrator.begin(params, unsteady, ws);
-  const std::vector<int> slow = capacitor_pressures(model);
+  const std::vector<int> slow = slow_states(model);
   std::vector<int> rcr;
   for (int i = 0; i < model.num_elements(); ++i)
     if (dynamic_cast<const RcrBC*>(&model.element(i)) != nullptr) rcr.push_back(i);
@@ -483,12 +500,17 @@ PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
     first = static_cast<int>(std::lround(from->t_s / dt)) % steps;
     ws.y = from->y_s;
     ws.ydot = from->yd_s;
-  } else if (m > 0) {
+  } else if (m > 0 && !rcr.empty()) {
     first = quietest_phase(model, params, unsteady, steps, dt, ws);
     EvalContext at = unsteady;
     at.t = dt * first;
     if (!quasi_static_start(model, params, at, rcr, s.absolute_tolerance, ws))
       return fail(SolveStatus::kNewtonDidNotConverge);
+  } else if (m > 0) {  // chamber volumes: from the initial state, each volume's unit direction
+    const auto nm = n * static_cast<std::size_t>(m);
+    ws.S_y.assign(nm, 0.0);
+    ws.S_ydot.assign(nm, 0.0);
+    for (int j = 0; j < m; ++j) ws.S_y[static_cast<std::size_t>(slow[j] * m + j)] = 1.0;
   }
   CycleRunner runner{integrator, params, unsteady, dt, steps, first, result, capture};
   Shooting shooting(slow, n, m);
@@ -572,7 +594,7 @@ double transfer_time(const Model& model, const SimulationSettings& s, const doub
 }  // namespace
 
 std::size_t transfer_size(const Model& model) {
-  const std::size_t m = capacitor_pressures(model).size();
+  const std::size_t m = slow_states(model).size();
   return 2 + 2 * static_cast<std::size_t>(model.num_variables()) + m * m;
 }
 
@@ -580,7 +602,7 @@ PeriodicSummary simulate_periodic_coarse(const Model& model, const SimulationSet
                                          const double* params, const PeriodicOptions& options,
                                          const std::vector<Observable>& observables, Workspace& ws,
                                          double* out, double* transfer) {
-  const int m = static_cast<int>(capacitor_pressures(model).size());
+  const int m = static_cast<int>(slow_states(model).size());
   SimulationSettings coarse = s;
   coarse.number_of_time_pts_per_cardiac_cycle = (s.number_of_time_pts_per_cardiac_cycle - 1) / k + 1;
   PeriodicOptions coarse_options = options;
@@ -601,7 +623,7 @@ PeriodicSummary simulate_periodic_from(const Model& model, const SimulationSetti
                                        double* out, const double* transfer) {
   Transfer from;
   const bool usable = from.unpack(transfer, static_cast<std::size_t>(model.num_variables()),
-                                  static_cast<int>(capacitor_pressures(model).size()));
+                                  static_cast<int>(slow_states(model).size()));
   PeriodicOptions fine = options;
   fine.two_grid = 0;
   PeriodicSummary result =
@@ -616,7 +638,7 @@ PeriodicSummary simulate_periodic(const Model& model, const SimulationSettings& 
                                   double* out) {
   const int coarse_steps = (s.number_of_time_pts_per_cardiac_cycle - 1) / std::max(options.two_grid, 1);
   const bool two_grid = options.two_grid >= 2 && options.shooting && coarse_steps >= 10 &&
-                        !capacitor_pressures(model).empty();
+                        !slow_states(model).empty();
   if (!two_grid) return periodic_solve(model, s, params, options, observables, ws, out, nullptr, nullptr);
   std::vector<double> transfer(transfer_size(model));
   const PeriodicSummary c = simulate_periodic_coarse(model, s, options.two_grid, params, options,

@@ -34,8 +34,13 @@
 //     damped; its observed-variable defect is ~5e-3 after one cycle, ~1e-6 after two), so ≈ 2
 //     fine cycles plus the coarse run replace ≈ 3.4 cycle costs. Not converged after
 //     transfer_cycles: cold.
-// Models without RCR outlets cycle until the observables change less than the tolerance, for
-// up to 200 cycles whatever max_cycles says. A closed loop through heart chambers conserves its
+// An open model without RCR outlets but with heart chambers shoots the same way on the chambers'
+// volumes (slow_states; from the initial state, unit directions as the tangents' start): behind
+// valves that leak little a chamber's filling closes ~3e-4 of its distance per cycle, so plain
+// cycling would stop on a small change per cycle long before periodic (the peer's
+// chamber_elastance_inductor: 1.4 % off after 3 cycles; shooting: 4–7 cycles, within 4.4e-6).
+// Other models without RCR outlets cycle until the observables change less than the tolerance,
+// for up to 200 cycles whatever max_cycles says. A closed loop through heart chambers conserves its
 // blood volume, which settles slowly between the compartments (plain cycling: 46–71 cycles to a
 // 1e-11 change on the peer's closed_loop_two_hill over LV Emax·e^θ, θ ∈ [−1, 1]); there the
 // cycle map is Anderson-accelerated (depth 3, on the chambers' volumes and the observed
@@ -100,7 +105,11 @@ PeriodicSummary simulate_periodic_from(const Model& model, const SimulationSetti
                                        const std::vector<Observable>& observables, Workspace& ws,
                                        double* out, const double* transfer);
 
-// The RCR capacitor pressure variables (the slow states), in element order.
+// The RCR capacitor pressure variables, in element order.
 std::vector<int> capacitor_pressures(const Model& model);
+// The slow states the shooting iterates on: the RCR capacitor pressures; in an open model
+// without RCR outlets, its heart chambers' volumes V_c (behind valves that leak little, a
+// chamber's filling settles over thousands of cycles); none on a closed loop.
+std::vector<int> slow_states(const Model& model);
 
 }  // namespace kessel::lpn

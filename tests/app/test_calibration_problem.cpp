@@ -557,7 +557,9 @@ TEST_CASE("calibration problem: a fixed number of MCMC moves beyond 10^4 per sta
   CHECK(refusal(cfg) == "accepted");
 }
 
-TEST_CASE("calibration problem: a chamber's Emax and Emin from stroke volume, pressures and flow") {
+TEST_CASE(
+    "calibration problem: an open chamber's Emax from stroke volume, pressures and flow, with Emin "
+    "bit-identical on 2 threads") {
   const fs::path model = case_file("chamber_elastance_inductor.json");
   const json parameters = json::array({entry("ventricle", "Emax", "log_scale", uniform(-0.5, 0.5)),
                                        entry("ventricle", "Emin", "log_scale", uniform(-0.5, 0.5))});
@@ -572,12 +574,17 @@ TEST_CASE("calibration problem: a chamber's Emax and Emin from stroke volume, pr
   const app::WindkesselCalibration problem(config_for(model, parameters, observations), "t.json", 1);
   CHECK(problem.parameter_names() == std::vector<std::string>{"ventricle.Emax", "ventricle.Emin"});
   check_round_trip(problem, {0.2, -0.3});
-  check_recovers(problem, {1.0 / std::sqrt(12.0), 1.0 / std::sqrt(12.0)});
   // The same particles and weights, bit for bit, on 2 threads.
   json two = config_for(model, parameters, observations);
   two["smc"]["threads"] = 2;
   const app::WindkesselCalibration on_two(two, "t.json", 2);
   const smc::SmcResult a = smc::run(app::make_prior(problem.config()), problem, problem.config().smc);
+  // At the periodic state these data fix mostly the ratio Emax/Emin (the filled volume is set
+  // by Emin, the systolic pressure by Emax times it): the posterior is a ridge. With Emin known,
+  // Emax alone is recovered.
+  const app::WindkesselCalibration emax_only(
+      config_for(model, json::array({parameters[0]}), observations), "t.json", 1);
+  check_recovers(emax_only, {1.0 / std::sqrt(12.0)});
   const smc::SmcResult b = smc::run(app::make_prior(on_two.config()), on_two, on_two.config().smc);
   REQUIRE(a.particles().theta.size() == b.particles().theta.size());
   CHECK(a.particles().theta == b.particles().theta);
