@@ -69,10 +69,14 @@ void NumericLu::allow_updates(const CscPattern& pattern, const std::vector<int>&
   for (int c = 0; c < pattern.n(); ++c)
     for (int k = pattern.col_ptr()[c]; k < pattern.col_ptr()[c + 1]; ++k)
       col_of[static_cast<std::size_t>(k)] = c;
+  based_ = y_ready_ = updated_ = false;  // any base was made for the previous slots
+  last_full_ = true;
   upd_slot_.clear();
   upd_row_.clear();
   upd_col_.clear();
+  sorted_slot_.clear();
   for (int k : slots) {
+    KESSEL_CHECK(k >= 0 && k < pattern.nnz());
     upd_row_.push_back(pattern.row_index()[k]);
     upd_col_.push_back(col_of[static_cast<std::size_t>(k)]);
   }

@@ -40,9 +40,8 @@ struct Posterior {
   std::vector<double> mean, sd;
 };
 
-inline Posterior sample(const app::WindkesselCalibration& problem) {
-  const smc::IndependentPrior prior = app::make_prior(problem.config());
-  const smc::SmcResult result = smc::run(prior, problem, problem.config().smc);
+inline Posterior posterior_of(const app::WindkesselCalibration& problem,
+                              const smc::SmcResult& result) {
   REQUIRE(result.converged());
   const auto& cloud = result.particles();
   const Eigen::VectorXd W = cloud.normalized_weights();
@@ -56,11 +55,15 @@ inline Posterior sample(const app::WindkesselCalibration& problem) {
   return p;
 }
 
+inline Posterior sample(const app::WindkesselCalibration& problem) {
+  return posterior_of(problem,
+                      smc::run(app::make_prior(problem.config()), problem, problem.config().smc));
+}
+
 // The synthetic truth within one posterior sd, and the data informative (sd below half the
 // prior's).
-inline void check_recovers(const app::WindkesselCalibration& problem,
+inline void check_recovers(const app::WindkesselCalibration& problem, const Posterior& post,
                            const std::vector<double>& prior_sd) {
-  const Posterior post = sample(problem);
   const auto& truth = problem.truth();
   REQUIRE(truth.size() == post.mean.size());
   for (std::size_t k = 0; k < truth.size(); ++k) {
@@ -70,6 +73,11 @@ inline void check_recovers(const app::WindkesselCalibration& problem,
     CHECK(std::fabs(post.mean[k] - truth[k]) < post.sd[k]);
     CHECK(post.sd[k] < 0.5 * prior_sd[k]);
   }
+}
+
+inline void check_recovers(const app::WindkesselCalibration& problem,
+                           const std::vector<double>& prior_sd) {
+  check_recovers(problem, sample(problem), prior_sd);
 }
 
 }  // namespace kessel::test

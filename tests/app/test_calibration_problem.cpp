@@ -580,8 +580,9 @@ TEST_CASE(
   const app::WindkesselCalibration on_two(two, "t.json", 2);
   const smc::SmcResult a = smc::run(app::make_prior(problem.config()), problem, problem.config().smc);
   // At the periodic state these data fix mostly the ratio Emax/Emin (the filled volume is set
-  // by Emin, the systolic pressure by Emax times it): the posterior is a ridge. With Emin known,
-  // Emax alone is recovered.
+  // by Emin, the systolic pressure by Emax times it): the posterior is a ridge (measured at SNR
+  // 1e4: sd 0.024 of ln Emax − ln Emin against 0.18 and 0.20 of each). With Emin known, Emax
+  // alone is recovered.
   const app::WindkesselCalibration emax_only(
       config_for(model, json::array({parameters[0]}), observations), "t.json", 1);
   check_recovers(emax_only, {1.0 / std::sqrt(12.0)});

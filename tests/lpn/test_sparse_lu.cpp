@@ -145,21 +145,56 @@ TEST_CASE(
   REQUIRE(lu.factor(A, symbolic, v.data()));
   CHECK_FALSE(lu.last_was_update());
   CHECK(solve_error(lu, A, v) < 1e-13);
-  // An allowed entry that makes the update's small system singular: a full factorization too.
-  // With all else fixed, det K is affine in one entry: the value that zeros it is found from two.
+  // An allowed entry that makes K nearly singular (cond ~1e11, still regular): the update's
+  // small system is then ill-conditioned too, and K is factorized afresh. With all else fixed,
+  // det K is affine in one entry: the value that zeros it is found from two.
   const auto s0 = static_cast<std::size_t>(slots[0]);
+  const std::vector<double> regular = v;
+  REQUIRE(lu.factor(A, symbolic, v.data()));  // the base
   const double d1 = dense(A, v).determinant();
   v[s0] += 1.0;
   const double d2 = dense(A, v).determinant();
-  v[s0] += -1.0 - d1 / (d2 - d1);
-  CHECK(std::fabs(dense(A, v).determinant()) < 1e-9 * std::fabs(d1));
-  (void)lu.factor(A, symbolic, v.data());
-  CHECK_FALSE(lu.last_was_update());
-  // reset() forgets the base: the next factorization is full.
-  v = random_values(A, gen);
-  lu.reset();
+  v[s0] += -1.0 - d1 / (d2 - d1) + 1e-11;
+  const Eigen::FullPivLU<Eigen::MatrixXd> near(dense(A, v));
+  REQUIRE(near.rank() == A.n());
+  CHECK(std::fabs(near.determinant()) < 1e-9 * std::fabs(d1));
   REQUIRE(lu.factor(A, symbolic, v.data()));
   CHECK_FALSE(lu.last_was_update());
+  // reset() forgets the base: after it, a K changed only at an allowed entry is factorized.
+  v = regular;
+  REQUIRE(lu.factor(A, symbolic, v.data()));
+  lu.reset();
+  v[s0] += 0.5;
+  REQUIRE(lu.factor(A, symbolic, v.data()));
+  CHECK_FALSE(lu.last_was_update());
+  CHECK(solve_error(lu, A, v) < 1e-13);
+}
+
+TEST_CASE(
+    "sparse LU: eight allowed entries and ten right-hand sides at once are updated like a dense "
+    "LU") {
+  const CscPattern A = test_pattern(30);
+  const SymbolicLu symbolic(A);
+  std::vector<int> slots;
+  for (int c = 1; c < 30; c += 4) slots.push_back(slot_of(A, c, c));  // 8 diagonal entries
+  REQUIRE(slots.size() == 8);
+  NumericLu lu;
+  lu.allow_updates(A, slots);
+  std::mt19937_64 gen(17);
+  std::vector<double> v = random_values(A, gen);
+  REQUIRE(lu.factor(A, symbolic, v.data()));
+  for (int s : slots) v[static_cast<std::size_t>(s)] *= 2.5;
+  REQUIRE(lu.factor(A, symbolic, v.data()));
+  CHECK(lu.last_was_update());
+  constexpr int m = 10;  // more than the correction's block of 8 columns
+  Eigen::Matrix<double, Eigen::Dynamic, m, Eigen::RowMajor> B(A.n(), m);
+  for (int i = 0; i < A.n(); ++i)
+    for (int c = 0; c < m; ++c) B(i, c) = std::cos(0.3 * i + 1.7 * c);
+  const Eigen::MatrixXd expected = dense(A, v).partialPivLu().solve(Eigen::MatrixXd(B));
+  REQUIRE(lu.solve(B.data(), m));
+  CHECK((Eigen::MatrixXd(B) - expected).cwiseAbs().maxCoeff() <
+        1e-12 * expected.cwiseAbs().maxCoeff());
+  CHECK(solve_error(lu, A, v) < 1e-12);  // one right-hand side: the generic correction (k > 4)
 }
 
 TEST_CASE(
@@ -168,8 +203,10 @@ TEST_CASE(
   const SymbolicLu symbolic(A);
   std::mt19937_64 gen(5);
   std::vector<double> v = random_values(A, gen);
-  for (const std::vector<int>& slots : {std::vector<int>{slot_of(A, 4, 4), slot_of(A, 5, 4)},
-                                        std::vector<int>{0, 3, 6, 9, 12, 15, 18, 21, 24}}) {
+  std::vector<int> nine_diagonal;  // distinct columns, one more than the bound
+  for (int c = 0; c < 18; c += 2) nine_diagonal.push_back(slot_of(A, c, c));
+  for (const std::vector<int>& slots :
+       {std::vector<int>{slot_of(A, 4, 4), slot_of(A, 5, 4)}, nine_diagonal}) {
     NumericLu lu;
     lu.allow_updates(A, slots);
     REQUIRE(lu.factor(A, symbolic, v.data()));

@@ -45,13 +45,14 @@ TEST_CASE(
   one["smc"]["particles"] = 200;
   const app::WindkesselCalibration problem(one, "t.json", 1);
   CHECK(problem.parameter_names() == std::vector<std::string>{"LV.Emax", "LV.Emin", "AV.Rmin"});
-  check_recovers(problem, {0.8 / std::sqrt(12.0), 0.8 / std::sqrt(12.0), 2.0 / std::sqrt(12.0)});
+  const smc::SmcResult a =
+      smc::run(app::make_prior(problem.config()), problem, problem.config().smc);
+  check_recovers(problem, posterior_of(problem, a),
+                 {0.8 / std::sqrt(12.0), 0.8 / std::sqrt(12.0), 2.0 / std::sqrt(12.0)});
   // The same particles and weights, bit for bit, on 2 threads.
   json two = one;
   two["smc"]["threads"] = 2;
   const app::WindkesselCalibration on_two(two, "t.json", 2);
-  const smc::SmcResult a =
-      smc::run(app::make_prior(problem.config()), problem, problem.config().smc);
   const smc::SmcResult b = smc::run(app::make_prior(on_two.config()), on_two, on_two.config().smc);
   REQUIRE(a.particles().theta.size() == b.particles().theta.size());
   CHECK(a.particles().theta == b.particles().theta);

@@ -2,7 +2,8 @@
 // on svZeroDSolver's chamber_elastance_inductor (pressure inlet, valve, chamber, valve, RC
 // vessel, resistance) the chamber's filling settles by about 3e-4 of its distance per cycle, so
 // plain cycling needs 6·10⁴–2·10⁵ cycles to a 1e-11 change. Shooting on the chamber's volume
-// matches those runs within 1e-4 of each observed variable's peak, in a few cycles.
+// matches those runs within 1e-5 of each observed variable's peak (measured: 4.4e-6), in a few
+// cycles.
 #include <doctest/doctest.h>
 
 #include <algorithm>
@@ -59,7 +60,7 @@ TEST_CASE(
       const double err =
           std::fabs(periodic[k] - settled[k]) / std::max(std::fabs(settled[k]), peak);
       worst = std::max(worst, err);
-      CHECK(err <= 1e-4);
+      CHECK(err <= 1e-5);
     }
     MESSAGE("theta " << theta << ": " << a.cycles << " cycles (plain to 1e-11: " << b.cycles
                      << "), worst " << worst);
