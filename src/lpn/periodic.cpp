@@ -483,8 +483,9 @@ PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
       model, {s.rho_infty, dt, s.absolute_tolerance, s.maximum_nonlinear_iterations});
   const EvalContext unsteady{0.0, false, T, nullptr};
   integrator.begin(params, unsteady, ws);
-  // Plain cycling (no shooting) on an open chamber model keeps the rule of models without slow
-  // states: the chamber's filling decays far slower than the λ ≤ 0.95 the RCR rule assumes.
+  // Plain cycling (no shooting: a reference) on an open chamber model keeps the rule of models
+  // without RCR outlets, the change of the observables per cycle; the RCR rule's bound λ ≤ 0.95
+  // per cycle does not hold for a chamber's filling.
   const std::vector<int> slow = options.shooting ? slow_states(model) : capacitor_pressures(model);
   std::vector<int> rcr;
   for (int i = 0; i < model.num_elements(); ++i)

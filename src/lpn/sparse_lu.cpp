@@ -141,8 +141,9 @@ void NumericLu::make_y() {
 }
 
 // X = S⁻¹ for S = I + W·diag(δ), k×k row-major, by Gauss–Jordan elimination with partial
-// pivoting (k a template parameter: the loops unroll); false if S is singular or
-// ill-conditioned (‖S‖∞·‖S⁻¹‖∞ above 1e8: K is then far from its base).
+// pivoting (k a template parameter: the loops unroll); false if S is singular or far from the
+// identity (max(‖S‖∞, 1)·max(‖S⁻¹‖∞, 1) above 1e8: K is then far from its base; against 1, not
+// ‖S‖·‖S⁻¹‖ alone, which is 1 for every 1×1 S, one chamber's).
 template <int k>
 bool invert_correction(const double* W, const double* delta, double* S, double* X) {
   for (int i = 0; i < k; ++i)
@@ -175,7 +176,8 @@ bool invert_correction(const double* W, const double* delta, double* S, double* 
       }
     }
   }
-  return norm * inf_norm(X, k) < 1e8;  // false for NaN and infinity as well
+  return std::max(norm, 1.0) * std::max(inf_norm(X, k), 1.0) <
+         1e8;  // false for NaN and infinity as well
 }
 
 // x (already K_base⁻¹·b) −= Y·diag(δ)·S⁻¹·x[c]: one right-hand side, k unrolled.

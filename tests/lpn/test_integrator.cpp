@@ -641,4 +641,5 @@ TEST_CASE(
   CHECK(refactored.counters.factorizations >= 2 * steps);
   // Measured: 17 factorizations (where a valve opens or closes) and 1 359 updates in 1 376 steps.
   CHECK(updated.counters.factorizations * 50 <= 2 * steps);
+  CHECK(updated.counters.updates * 100 >= 97 * 2 * steps);
 }

@@ -171,6 +171,32 @@ TEST_CASE(
 }
 
 TEST_CASE(
+    "sparse LU: one allowed entry that makes K nearly singular, and back, is factorized afresh "
+    "both times") {
+  const CscPattern A = test_pattern(16);
+  const SymbolicLu symbolic(A);
+  const int slot = slot_of(A, 6, 6);
+  NumericLu lu;
+  lu.allow_updates(A, {slot});
+  std::mt19937_64 gen(23);
+  std::vector<double> v = random_values(A, gen);
+  const std::vector<double> regular = v;
+  REQUIRE(lu.factor(A, symbolic, v.data()));
+  const auto s = static_cast<std::size_t>(slot);
+  const double d1 = dense(A, v).determinant();  // det K is affine in the entry
+  v[s] += 1.0;
+  const double d2 = dense(A, v).determinant();
+  v[s] += -1.0 - d1 / (d2 - d1) + 1e-11;
+  REQUIRE(Eigen::FullPivLU<Eigen::MatrixXd>(dense(A, v)).rank() == A.n());
+  REQUIRE(lu.factor(A, symbolic, v.data()));
+  CHECK_FALSE(lu.last_was_update());  // S = 1 + W·δ ≈ 1e-11: far from 1
+  v = regular;
+  REQUIRE(lu.factor(A, symbolic, v.data()));
+  CHECK_FALSE(lu.last_was_update());  // from the nearly singular base, S ≈ 1e11
+  CHECK(solve_error(lu, A, v) < 1e-13);
+}
+
+TEST_CASE(
     "sparse LU: eight allowed entries and ten right-hand sides at once are updated like a dense "
     "LU") {
   const CscPattern A = test_pattern(30);

@@ -19,7 +19,7 @@ using namespace kessel;
 
 TEST_CASE(
     "periodic: an open chamber without RCR outlets shoots on its volume and matches plain cycling "
-    "to 1e-11") {
+    "within 1e-5") {
   const io::LoadedModel m =
       io::load_model_file(test::case_file("chamber_elastance_inductor.json").string());
   CHECK(lpn::slow_states(*m.model) == std::vector<int>{m.model->variable_index("Vc:ventricle")});
