@@ -640,8 +640,11 @@ PeriodicSummary simulate_periodic(const Model& model, const SimulationSettings& 
                                   const std::vector<Observable>& observables, Workspace& ws,
                                   double* out) {
   const int coarse_steps = (s.number_of_time_pts_per_cardiac_cycle - 1) / std::max(options.two_grid, 1);
+  // The coarse periodic state of an open chamber model does not transfer (the fine solve then
+  // restarts cold; test `periodic: an open chamber's two-grid request is its cold solve`): two
+  // grids only with RCR outlets.
   const bool two_grid = options.two_grid >= 2 && options.shooting && coarse_steps >= 10 &&
-                        !slow_states(model).empty();
+                        !capacitor_pressures(model).empty();
   if (!two_grid) return periodic_solve(model, s, params, options, observables, ws, out, nullptr, nullptr);
   std::vector<double> transfer(transfer_size(model));
   const PeriodicSummary c = simulate_periodic_coarse(model, s, options.two_grid, params, options,

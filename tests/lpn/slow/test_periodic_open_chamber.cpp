@@ -66,3 +66,36 @@ TEST_CASE(
                      << "), worst " << worst);
   }
 }
+
+// A two-grid start (lpn/periodic.hpp step 4) does not transfer on an open chamber: its coarse
+// periodic state, taken up by the fine solve, fell back to the cold solve at each θ below (a
+// cold restart after a wasted coarse run). So a two-grid
+// request there is the cold solve itself, bit for bit, without the wasted coarse run.
+TEST_CASE("periodic: an open chamber's two-grid request is its cold solve") {
+  const io::LoadedModel m =
+      io::load_model_file(test::case_file("chamber_elastance_inductor.json").string());
+  std::vector<lpn::Observable> obs;
+  for (const char* name : {"pressure:ventricle:valve1", "Vc:ventricle", "flow:valve1:vessel"})
+    for (auto s : {lpn::Statistic::kMax, lpn::Statistic::kMin, lpn::Statistic::kMean})
+      obs.push_back({m.model->variable_index(name), s, 0.0});
+  const auto& names = m.model->parameter_names();
+  const auto emax = static_cast<std::size_t>(
+      std::find(names.begin(), names.end(), "ventricle.Emax") - names.begin());
+  lpn::Workspace ws(*m.model);
+  for (double theta : {-0.5, 0.0, 0.5}) {
+    CAPTURE(theta);
+    std::vector<double> p = m.model->default_parameters(), cold(obs.size()), warm(obs.size());
+    p[emax] *= std::exp(theta);
+    const auto a = lpn::simulate_periodic(*m.model, m.settings, p.data(), {}, obs, ws, cold.data());
+    lpn::PeriodicOptions two_grid;
+    two_grid.two_grid = 5;
+    const auto b =
+        lpn::simulate_periodic(*m.model, m.settings, p.data(), two_grid, obs, ws, warm.data());
+    REQUIRE_MESSAGE(a.simulation.status == lpn::SolveStatus::kOk, a.simulation.message());
+    REQUIRE_MESSAGE(b.simulation.status == lpn::SolveStatus::kOk, b.simulation.message());
+    CHECK(b.coarse_cycles == 0);
+    CHECK_FALSE(b.transferred);
+    CHECK(b.cycles == a.cycles);
+    CHECK(warm == cold);
+  }
+}
