@@ -640,9 +640,10 @@ PeriodicSummary simulate_periodic(const Model& model, const SimulationSettings& 
                                   const std::vector<Observable>& observables, Workspace& ws,
                                   double* out) {
   const int coarse_steps = (s.number_of_time_pts_per_cardiac_cycle - 1) / std::max(options.two_grid, 1);
-  // The coarse periodic state of an open chamber model does not transfer (the fine solve then
-  // restarts cold; test `periodic: an open chamber's two-grid request is its cold solve`): two
-  // grids only with RCR outlets.
+  // Two grids only with RCR outlets: the fine half does not shoot, and the coarse state's error
+  // in an open chamber's filling decays by only ~3e-4 per fine cycle, so the fine solve restarts
+  // cold after transfer_cycles (test `periodic: an open chamber's two-grid request is its cold
+  // solve`).
   const bool two_grid = options.two_grid >= 2 && options.shooting && coarse_steps >= 10 &&
                         !capacitor_pressures(model).empty();
   if (!two_grid) return periodic_solve(model, s, params, options, observables, ws, out, nullptr, nullptr);
