@@ -25,9 +25,8 @@
 //     the P_c shooting does not hold, and the plain chord then converges only linearly.
 //  4. Two-grid start (options.two_grid = k; with RCR outlets only): the same solve (steps 1–3,
 //     same tolerance) on a grid of every k-th step, about 1/k of the cost, then its periodic
-//     state at the fine grid's
-//     quietest phase t_s (cubic Hermite between the two coarse steps around t_s) starts the fine
-//     run directly: one unchecked cycle (Newton tolerance transient_tolerance: it only damps the
+//     state at the fine grid's quietest phase t_s (cubic Hermite between the two coarse steps
+//     around t_s) starts the fine run directly: one unchecked cycle (Newton tolerance transient_tolerance: it only damps the
 //     transfer's error), then checked cycles at the file's tolerance, with the coarse G in the
 //     error estimate and Anderson acceleration but no chord step (there is no fine M). The
 //     coarse orbit differs from the fine one by the coarse grid's error; that difference decays
