@@ -23,11 +23,15 @@ using nlohmann::json;
 
 namespace {
 
-// Block types of svZeroDSolver that kessel does not model (heart and closed-loop elements).
-const std::set<std::string> kUnsupported = {
-    "ClosedLoopRCR",           "ClosedLoopCoronaryLeft",
-    "ClosedLoopCoronaryRight", "ClosedLoopHeartAndPulmonary",
-    "ChamberSphere",           "BloodVesselRCR"};
+// Block types of svZeroDSolver that kessel does not model.
+const std::set<std::string> kUnsupported = {"ClosedLoopCoronaryLeft", "ClosedLoopCoronaryRight",
+                                            "ChamberSphere", "BloodVesselRCR"};
+
+// The names svZeroDSolver gives its closed-loop heart and the junctions on either side of it.
+constexpr const char* kHeartName = "CLH";
+constexpr const char* kHeartInlet = "J_heart_inlet";
+constexpr const char* kHeartOutlet = "J_heart_outlet";
+constexpr const char* kHeartType = "ClosedLoopHeartAndPulmonary";
 
 std::string fmt(double v) { return format_number(v); }
 
@@ -325,11 +329,18 @@ struct Connection {
 // "vessel", "junction", "valve", "chamber" or "boundary condition".
 const char* kind_of(const RawBlock& b) {
   using lpn::Category;
-  return b.category == Category::kVessel     ? "vessel"
-         : b.category == Category::kJunction ? "junction"
-         : b.category == Category::kValve    ? "valve"
-         : b.category == Category::kChamber  ? "chamber"
-                                             : "boundary condition";
+  return b.category == Category::kVessel       ? "vessel"
+         : b.category == Category::kJunction   ? "junction"
+         : b.category == Category::kValve      ? "valve"
+         : b.category == Category::kChamber    ? "chamber"
+         : b.category == Category::kClosedLoop ? "closed-loop block"
+                                               : "boundary condition";
+}
+
+// Whether the block is one of the file's boundary_conditions (closed-loop outlets included).
+bool listed_as_bc(const RawBlock& b) {
+  return b.category == lpn::Category::kBoundaryCondition ||
+         lpn::find_element_spec(b.type)->closed_loop_outlet;
 }
 
 // "vessel 'V1'", "junction 'J0'", "boundary condition 'OUT1'".
@@ -364,6 +375,7 @@ struct Builder {
   std::map<std::string, int> by_name;
   std::vector<Connection> connections;              // in the peer's node order
   std::vector<std::vector<std::size_t>> ins, outs;  // per block, indices into connections
+  std::string period_source = "simulation_parameters.cardiac_period";  // where the file sets T
 
   int add_block(RawBlock b) {
     if (by_name.count(b.name)) r.fail(b.path, "duplicate block name '" + b.name + "'");
@@ -376,8 +388,7 @@ struct Builder {
   const lpn::ElementSpec& spec_of(const std::string& type, const std::string& path,
                                   lpn::Category category) const {
     if (kUnsupported.count(type))
-      r.fail(path, "unsupported block type '" + type + "' (heart and closed-loop elements are "
-                   "not part of kessel)");
+      r.fail(path, "unsupported block type '" + type + "' (not part of kessel)");
     const lpn::ElementSpec* spec = lpn::find_element_spec(type);
     if (spec == nullptr || spec->category != category) {
       std::string known;
@@ -455,7 +466,7 @@ void check_heart_period(const Reader& r, const json& doc) {
 
 void reject_heart_sections(const Reader& r, const json& doc) {
   check_heart_period(r, doc);
-  for (const char* key : {"closed_loop_blocks", "external_solver_coupling_blocks"}) {
+  for (const char* key : {"external_solver_coupling_blocks"}) {
     if (!doc.contains(key)) continue;
     const json& v = doc.at(key);
     if (!v.is_array()) r.fail(key, "must be an array");
@@ -465,9 +476,8 @@ void reject_heart_sections(const Reader& r, const json& doc) {
     for (const char* t : {"type", "closed_loop_type"})
       if (first.is_object() && first.contains(t) && first.at(t).is_string())
         type = first.at(t).get<std::string>();
-    r.fail(std::string(key) + "[0]", "unsupported block type '" + type +
-                                         "' (closed-loop heart and coupling blocks are not "
-                                         "part of kessel)");
+    r.fail(std::string(key) + "[0]",
+           "unsupported block type '" + type + "' (coupling blocks are not part of kessel)");
   }
 }
 
@@ -595,12 +605,12 @@ std::string describe_loop(const Builder& b, const std::vector<std::pair<int, std
 
 // Flow runs from the inlet boundary conditions through a directed acyclic network to the
 // outlets, or around a closed circulation driven by a heart chamber. A directed cycle of blocks
-// that passes no chamber (no pump, and no compliance that could hold its volume) is refused at
-// the connection that closes it: the search leaves out the connections into chambers, so every
-// cycle it still finds has none. With every vessel end connected and only FLOW or PRESSURE
-// upstream of a network, a block that no inlet feeds lies on or downstream of such a cycle.
-// Depth-first without recursion: `path` holds each block of the current path and the index of
-// its next outgoing connection.
+// that passes no chamber or closed-loop heart (no pump, and no compliance that could hold its
+// volume) is refused at the connection that closes it: the search leaves out the connections
+// into pumps, so every cycle it still finds has none. With every vessel end connected and only FLOW
+// or PRESSURE upstream of a network, a block that no inlet feeds lies on or downstream of such a
+// cycle. Depth-first without recursion: `path` holds each block of the current path and the index
+// of its next outgoing connection.
 void check_no_loops(const Reader& r, const Builder& b) {
   enum State : char { kUnseen, kOnPath, kDone };
   std::vector<State> state(b.blocks.size(), kUnseen);
@@ -617,7 +627,9 @@ void check_no_loops(const Reader& r, const Builder& b) {
         continue;
       }
       const Connection& c = b.connections[b.outs[u][path.back().second++]];
-      if (b.blocks[c.down].category == lpn::Category::kChamber) continue;
+      const RawBlock& down = b.blocks[c.down];
+      if (down.category == lpn::Category::kChamber || lpn::find_element_spec(down.type)->pump)
+        continue;
       if (state[c.down] == kOnPath)
         r.fail(c.path, "a closed loop without a heart chamber: " + describe_loop(b, path, c.down) +
                            " (only a loop through a chamber can hold and drive its volume)");
@@ -629,15 +641,16 @@ void check_no_loops(const Reader& r, const Builder& b) {
   }
 }
 
-double resolve_period(const Reader& r, const ParameterReader& params, double t_param) {
+// t_param: the period the file gives at `source` (cardiac_period, or a closed-loop heart's), or −1.
+double resolve_period(const Reader& r, const ParameterReader& params, double t_param,
+                      const std::string& source) {
   const bool given = t_param != -1.0;
-  if (given && !(t_param > 0.0))
-    r.fail("simulation_parameters.cardiac_period", "must be > 0");
+  if (given && !(t_param > 0.0)) r.fail(source, "must be > 0");
   if (params.period() > 0.0) {
     if (given && params.period() != t_param)
-      r.fail("simulation_parameters.cardiac_period",
-             "inconsistent cardiac periods: cardiac_period is " + fmt(t_param) + " but " +
-                 params.period_path() + " has period " + fmt(params.period()));
+      r.fail(source, "inconsistent cardiac periods: " + source.substr(source.rfind('.') + 1) +
+                         " is " + fmt(t_param) + " but " + params.period_path() + " has period " +
+                         fmt(params.period()));
     return params.period();
   }
   return given ? t_param : 1.0;
@@ -722,7 +735,7 @@ void build_network(Builder& b, const json& doc) {
   }
   auto& s = out.settings;
   const bool period_given = s.cardiac_period != -1.0 || params.period() > 0.0;
-  s.cardiac_period = resolve_period(r, params, s.cardiac_period);
+  s.cardiac_period = resolve_period(r, params, s.cardiac_period, b.period_source);
   check_chambers(b, net, period_given, s.cardiac_period);
   out.model = std::make_unique<lpn::Model>(net);
   s.initial_y = read_initial(r, doc, "initial_condition", *out.model, true, out.warnings);
@@ -760,10 +773,19 @@ void read_boundary_conditions(Builder& b, const json& bcs) {
     if (!v.is_object()) r.fail(path, "must be an object");
     RawBlock blk{r.string(v, path, "bc_type"), r.string(v, path, "bc_name"), path,
                  lpn::Category::kBoundaryCondition, nullptr, ""};
-    b.spec_of(blk.type, path + ".bc_type", lpn::Category::kBoundaryCondition);
+    const lpn::ElementSpec* returns = lpn::find_element_spec(blk.type);
+    if (returns != nullptr && returns->closed_loop_outlet)
+      blk.category = lpn::Category::kClosedLoop;
+    b.spec_of(blk.type, path + ".bc_type", blk.category);
     check_name(r, blk.name, path + ".bc_name");
     blk.values = &r.object(v, path, "bc_values");
     blk.values_path = path + ".bc_values";
+    if (blk.category == lpn::Category::kClosedLoop &&
+        !r.boolean(*blk.values, blk.values_path, "closed_loop_outlet", false))
+      r.fail(blk.values_path + ".closed_loop_outlet",
+             "must be true: a " + blk.type +
+                 "'s outlet returns to the closed-loop heart (an open "
+                 "outlet takes RCR)");
     b.add_block(std::move(blk));
   }
 }
@@ -782,8 +804,14 @@ void connect_vessel_ends(Builder& b, const json& vessels) {
       if (!bc.contains(end)) continue;
       const std::string name = r.string(bc, path, end);
       auto it = b.by_name.find(name);
-      if (it == b.by_name.end() || b.blocks[it->second].category != lpn::Category::kBoundaryCondition)
+      if (it == b.by_name.end() || !listed_as_bc(b.blocks[it->second]))
         r.fail(path + "." + end, "no boundary condition named '" + name + "'");
+      if (std::string(end) == "inlet" &&
+          b.blocks[it->second].category == lpn::Category::kClosedLoop)
+        r.fail(path + "." + end, describe(b.blocks[it->second]) + " of type " +
+                                     b.blocks[it->second].type +
+                                     " closes an outlet (its own outlet "
+                                     "returns to the closed-loop heart)");
       if (std::string(end) == "inlet")
         b.connect(it->second, self, path + "." + end, self);
       else
@@ -889,6 +917,66 @@ int read_chamber(Builder& b, const json& v, const std::string& path) {
   return b.add_block(std::move(blk));
 }
 
+// closed_loop_blocks[0]: {"closed_loop_type", "outlet_blocks", "cardiac_cycle_period",
+// "parameters"}. As svZeroDSolver does, the heart becomes the block "CLH" between two junctions:
+// J_heart_inlet, which every closed-loop outlet feeds, and J_heart_outlet, which feeds the
+// outlet_blocks; the three follow the file's junctions. Returns the heart's block (the junctions
+// are the next two), or −1 without closed_loop_blocks; `period` is the heart's.
+int read_closed_loop(Builder& b, const json& blocks, double& period) {
+  const Reader& r = b.r;
+  for (std::size_t i = 0; i < b.blocks.size() && blocks.empty(); ++i)
+    if (b.blocks[i].category == lpn::Category::kClosedLoop)
+      r.fail(b.blocks[i].path, describe(b.blocks[i]) + " of type " + b.blocks[i].type +
+                                   " returns its flow to a closed-loop heart, but the model has "
+                                   "no closed_loop_blocks");
+  if (blocks.empty()) return -1;
+  if (blocks.size() > 1)
+    r.fail("closed_loop_blocks[1]", std::string("a model has at most one ") + kHeartType);
+  const std::string path = "closed_loop_blocks[0]";
+  const json& v = blocks[0];
+  if (!v.is_object()) r.fail(path, "must be an object");
+  RawBlock blk{
+      r.string(v, path, "closed_loop_type"), kHeartName,          path, lpn::Category::kClosedLoop,
+      &r.object(v, path, "parameters"),      path + ".parameters"};
+  if (blk.type != kHeartType)
+    r.fail(path + ".closed_loop_type",
+           "unknown closed-loop block type '" + blk.type + "' (known: " + kHeartType + ")");
+  period = r.number(r.member(v, path, "cardiac_cycle_period"), path + ".cardiac_cycle_period");
+  if (!(period > 0.0)) r.fail(path + ".cardiac_cycle_period", "must be > 0");
+  for (const char* name : {kHeartName, kHeartInlet, kHeartOutlet})
+    if (b.by_name.count(name))
+      r.fail(b.blocks[static_cast<std::size_t>(b.by_name.at(name))].path,
+             std::string("the name '") + name + "' is taken by the closed-loop heart (its block " +
+                 kHeartName + " and its junctions " + kHeartInlet + ", " + kHeartOutlet + ")");
+  const int heart = b.add_block(std::move(blk));
+  for (const char* name : {kHeartInlet, kHeartOutlet})
+    b.add_block({"NORMAL_JUNCTION", name, path, lpn::Category::kJunction, nullptr, ""});
+  return heart;
+}
+
+// The heart's connections in svZeroDSolver's order: J_heart_inlet → CLH, each closed-loop outlet
+// → J_heart_inlet (file order), CLH → J_heart_outlet, J_heart_outlet → each outlet block.
+void connect_closed_loop(Builder& b, const json& v, int heart) {
+  const Reader& r = b.r;
+  const std::string path = "closed_loop_blocks[0]";
+  const int inlet = heart + 1, outlet = heart + 2;
+  b.connect(inlet, heart, path, heart);
+  for (std::size_t i = 0; i < b.blocks.size(); ++i)
+    if (b.blocks[i].category == lpn::Category::kClosedLoop && listed_as_bc(b.blocks[i]))
+      b.connect(static_cast<int>(i), inlet, b.blocks[i].path, inlet);
+  b.connect(heart, outlet, path, heart);
+  const json& list = r.member(v, path, "outlet_blocks");
+  const std::string lpath = path + ".outlet_blocks";
+  if (!list.is_array() || list.empty()) r.fail(lpath, "must be a non-empty array");
+  for (std::size_t k = 0; k < list.size(); ++k) {
+    const std::string kpath = lpath + "[" + std::to_string(k) + "]";
+    if (!list[k].is_string()) r.fail(kpath, "must be a block name");
+    const auto it = b.by_name.find(list[k].get<std::string>());
+    if (it == b.by_name.end()) r.fail(kpath, "no block named '" + list[k].get<std::string>() + "'");
+    b.connect(outlet, it->second, kpath, outlet);
+  }
+}
+
 }  // namespace
 
 LoadedModel load_model(const json& doc, const std::string& file) {
@@ -907,6 +995,7 @@ LoadedModel load_model(const json& doc, const std::string& file) {
   const json& junctions = array_field(r, doc, "junctions", false);
   const json& valves = array_field(r, doc, "valves", false);
   const json& chambers = array_field(r, doc, "chambers", false);
+  const json& closed_loop = array_field(r, doc, "closed_loop_blocks", false);
   std::map<long long, int> vessel_by_id;
   read_vessels(b, vessels, vessel_by_id);
   read_boundary_conditions(b, bcs);
@@ -916,12 +1005,21 @@ LoadedModel load_model(const json& doc, const std::string& file) {
   std::vector<int> junction_blocks, valve_blocks;
   for (std::size_t i = 0; i < junctions.size(); ++i)
     junction_blocks.push_back(read_junction(b, junctions[i], at("junctions", i)));
+  double heart_period = -1.0;
+  const int heart = read_closed_loop(b, closed_loop, heart_period);
   for (std::size_t i = 0; i < valves.size(); ++i)
     valve_blocks.push_back(read_valve(b, valves[i], at("valves", i)));
   for (std::size_t i = 0; i < chambers.size(); ++i) read_chamber(b, chambers[i], at("chambers", i));
   connect_vessel_ends(b, vessels);
   for (std::size_t i = 0; i < junctions.size(); ++i)
     connect_junction(b, junctions[i], at("junctions", i), junction_blocks[i], vessel_by_id);
+  if (heart >= 0) {
+    connect_closed_loop(b, closed_loop[0], heart);
+    if (out.settings.cardiac_period == -1.0) {  // else equal (check_heart_period)
+      out.settings.cardiac_period = heart_period;
+      b.period_source = "closed_loop_blocks[0].cardiac_cycle_period";
+    }
+  }
   for (std::size_t i = 0; i < valves.size(); ++i)
     connect_valve(b, valves[i], at("valves", i), valve_blocks[i]);
   build_network(b, doc);
@@ -932,8 +1030,14 @@ LoadedModel load_model(const json& doc, const std::string& file) {
 namespace {
 
 // The block's value object (created if absent) and its place, or null if there is no such block.
-// A chamber's activation parameter lives in its activation_function object.
+// A chamber's activation parameter lives in its activation_function object, the closed-loop
+// heart's parameters in its closed_loop_blocks entry.
 json* block_values(json& doc, const std::string& block, const std::string& parameter) {
+  if (block == kHeartName && doc.contains("closed_loop_blocks") &&
+      doc.at("closed_loop_blocks").is_array())
+    for (json& b : doc.at("closed_loop_blocks"))
+      if (b.is_object() && string_field(b, "closed_loop_type") == kHeartType)
+        return &b["parameters"];
   const std::pair<const char*, const char*> lists[] = {{"boundary_conditions", "bc_name"},
                                                        {"vessels", "vessel_name"},
                                                        {"junctions", "junction_name"},

@@ -109,6 +109,10 @@ const std::vector<ActivationSpec>& activation_specs() {
 
 std::span<const FourierMode> fourier_modes() { return kFourier; }
 
+double fourier_elastance(double t, double T) {
+  return fourier_series(2.0 * std::numbers::pi * std::fmod(t, T) / T);
+}
+
 const ActivationSpec* find_activation(const std::string& type) {
   for (const auto& s : activation_specs())
     if (s.type == type) return &s;

@@ -55,5 +55,8 @@ struct FourierMode {
   double a, b;
 };
 std::span<const FourierMode> fourier_modes();
+// The series itself, Σₖ aₖ·cos(kθ) − bₖ·sin(kθ) at θ = 2π·t/T, before fourier scales it to [0, 1]
+// (ClosedLoopHeartAndPulmonary's ventricular elastance).
+double fourier_elastance(double t, double T);
 
 }  // namespace kessel::lpn

@@ -100,6 +100,13 @@ class Element {
   virtual void compute_state_constants(const double* /*p*/, const double* /*y*/,
                                        const double* /*ydot*/, const EvalContext& /*ctx*/,
                                        double* /*out*/) const {}
+  // Local ids of the element's blood volumes (a chamber's V_c): a closed loop's slow states.
+  virtual std::vector<int> volume_variables() const { return {}; }
+  // Hard valves (ClosedLoopHeartAndPulmonary): after each Newton solve the integrator sets the
+  // flows through the valves closed at the iterate y (local numbering) to zero before adding
+  // the correction. closed_flows writes their local ids to out (at most 8) and returns how many.
+  virtual bool has_hard_valves() const { return false; }
+  virtual int closed_flows(const double* /*y*/, int* /*out*/) const { return 0; }
   // dr/dα at local (y, ẏ) (local numbering); false if the element cannot be optimized.
   virtual bool parameter_jacobian(const double* /*p*/, const double* /*y*/,
                                   const double* /*ydot*/, const ParameterJacobian& /*J*/) const {

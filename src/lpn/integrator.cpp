@@ -49,6 +49,21 @@ void predict(int n, double dt, double am, double af, const double* __restrict y,
   }
 }
 
+// The paper's predictor y⁰ = yₙ, ẏ⁰ = ẏₙ·(γ−1)/γ, for models with hard valves: their
+// converged step depends on the Newton path (closed_loop_heart_pulmonary.hpp), which then
+// follows svZeroDSolver's exactly (this predictor, a fresh Jacobian at every iterate).
+void predict_constant_y(int n, double gamma, double am, const double* __restrict y,
+                        const double* __restrict yd, double* __restrict y1, double* __restrict yd1,
+                        double* __restrict yd_am, double* __restrict y_af) {
+  const double c = (gamma - 1.0) / gamma;
+  for (int i = 0; i < n; ++i) {
+    y1[i] = y[i];
+    yd1[i] = c * yd[i];
+    yd_am[i] = yd[i] + am * (yd1[i] - yd[i]);
+    y_af[i] = y[i];
+  }
+}
+
 // Appendix B.1 update ẏ += Δẏ, y += γΔt·Δẏ, and the α-level iterate with it.
 void correct(int n, double dy_step, double am, double dyaf_step, const double* __restrict d,
              double* __restrict y1, double* __restrict yd1, double* __restrict yd_am,
@@ -73,8 +88,12 @@ SolveStatus GeneralizedAlpha::step_within(const double* params, double t_n, cons
                                           int& budget) const {
   const int n = model_.num_variables();
   const double dt = settings_.dt;
-  predict(n, dt, alpha_m_, alpha_f_, ws.y.data(), ws.ydot.data(), ws.y_next.data(), ws.ydot_next.data(),
-          ws.z.data(), ws.z.data() + n);
+  if (model_.hard_valve_elements().empty())
+    predict(n, dt, alpha_m_, alpha_f_, ws.y.data(), ws.ydot.data(), ws.y_next.data(),
+            ws.ydot_next.data(), ws.z.data(), ws.z.data() + n);
+  else
+    predict_constant_y(n, gamma_, alpha_m_, ws.y.data(), ws.ydot.data(), ws.y_next.data(),
+                       ws.ydot_next.data(), ws.z.data(), ws.z.data() + n);
   EvalContext at = ctx;
   at.t = t_n + alpha_f_ * dt;
   assemble_time(model_, params, at, ws);
@@ -109,6 +128,22 @@ SolveStatus GeneralizedAlpha::two_half_steps(const double* params, double t_n, c
   return status;
 }
 
+void GeneralizedAlpha::close_valves(Workspace& ws) const {
+  const int n = model_.num_variables();
+  double* y_af = ws.z.data() + n;
+  int closed[8];
+  for (const int i : model_.hard_valve_elements()) {
+    const auto& vars = model_.element(i).variables();
+    for (std::size_t k = 0; k < vars.size(); ++k) ws.local_y[k] = y_af[vars[k]];
+    const int count = model_.element(i).closed_flows(ws.local_y.data(), closed);
+    for (int k = 0; k < count; ++k) {
+      const int v = vars[static_cast<std::size_t>(closed[k])];
+      ws.y_next[static_cast<std::size_t>(v)] = 0.0;  // y_af = yₙ + α_f·(y − yₙ) at y = 0
+      y_af[v] = (1.0 - alpha_f_) * ws.y[static_cast<std::size_t>(v)];
+    }
+  }
+}
+
 // Newton on the step's α-level iterate (ws.z, ws.y_next, ws.ydot_next hold the predictor).
 SolveStatus GeneralizedAlpha::newton(const double* params, const EvalContext& at, Workspace& ws) const {
   const int n = model_.num_variables();
@@ -118,6 +153,7 @@ SolveStatus GeneralizedAlpha::newton(const double* params, const EvalContext& at
   double* yd_am = ws.z.data();
   double* y_af = ws.z.data() + n;
   const bool nonlinear = !ws.nonlinear.empty();
+  const bool hard_valves = !model_.hard_valve_elements().empty();  // a fresh Jacobian each iterate
   const double dy_step = gamma_ * dt, dyaf_step = alpha_f_ * gamma_ * dt;
   double d_sum = 0.0;  // of the last correction: not finite if any entry is not
   bool fresh = false;  // refactored in this step: exact Newton from then on
@@ -141,14 +177,15 @@ SolveStatus GeneralizedAlpha::newton(const double* params, const EvalContext& at
     if (k + 1 == settings_.maximum_nonlinear_iterations) break;
     // The first correction reuses the last factorization (K changes little between steps).
     const bool chord = k > 0 && nonlinear && !fresh && ws.factor_current && settings_.chord &&
-                       ws.chord_rate * res < 0.5 * settings_.absolute_tolerance;
+                       !hard_valves && ws.chord_rate * res < 0.5 * settings_.absolute_tolerance;
     res_chord = chord ? res : 0.0;
-    if (!ws.factor_current || (nonlinear && k > 0 && !chord)) {
+    if (!ws.factor_current || hard_valves || (nonlinear && k > 0 && !chord)) {
       if (!refactor(ws)) return SolveStatus::kSingularMatrix;
       fresh = true;
     }
     ++ws.counters.newton_iterations;
     if (!ws.lu.solve(ws.r.data())) return SolveStatus::kSingularMatrix;
+    if (hard_valves) close_valves(ws);
     const double* d = ws.r.data();
     d_sum = 0.0;
     for (int i = 0; i < n; ++i) d_sum += d[i];

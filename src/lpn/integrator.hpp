@@ -60,6 +60,9 @@ class GeneralizedAlpha {
  private:
   bool refactor(Workspace& ws) const;
   SolveStatus newton(const double* params, const EvalContext& at, Workspace& ws) const;
+  // Zeroes the flows through the hard valves closed at the iterate (Element::closed_flows) in
+  // the step's y and its α-level iterate, before the correction is added.
+  void close_valves(Workspace& ws) const;
   static constexpr int kHalfStepBudget = 64;  // half steps one step may take (two_half_steps)
   SolveStatus step_within(const double* params, double t_n, const EvalContext& ctx, Workspace& ws, int& budget) const;
   SolveStatus two_half_steps(const double* params, double t_n, const EvalContext& ctx, Workspace& ws,

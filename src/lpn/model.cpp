@@ -78,6 +78,7 @@ Model::Model(const NetworkDescription& network) : node_names_(network.node_names
     slots_.push_back(std::move(slots));
     if (e.time_dependent()) time_elements_.push_back(i);
     if (e.time_varying_matrix()) time_matrix_ = true;
+    if (e.has_hard_valves()) hard_valves_.push_back(i);
   }
 }
 
@@ -90,6 +91,14 @@ std::vector<int> Model::nonlinear_elements(const double* params) const {
   std::vector<int> out;
   for (int i = 0; i < num_elements(); ++i)
     if (elements_[i]->nonlinear(params + elements_[i]->first_parameter())) out.push_back(i);
+  return out;
+}
+
+std::vector<int> chamber_volumes(const Model& model) {
+  std::vector<int> out;
+  for (int i = 0; i < model.num_elements(); ++i)
+    for (const int v : model.element(i).volume_variables())
+      out.push_back(model.element(i).variables()[v]);
   return out;
 }
 

@@ -51,6 +51,8 @@ class Model {
   const std::vector<int>& time_dependent_elements() const { return time_elements_; }
   // True when some element's E or F depends on time (K must be refactored every step).
   bool time_varying_matrix() const { return time_matrix_; }
+  // Elements with hard valves (Element::has_hard_valves), in element order.
+  const std::vector<int>& hard_valve_elements() const { return hard_valves_; }
   // Nonlinear elements for these parameter values (a model without stenosis has none).
   std::vector<int> nonlinear_elements(const double* params) const;
 
@@ -66,7 +68,7 @@ class Model {
   std::vector<std::pair<int, int>> node_pq_;
   std::vector<std::unique_ptr<Element>> elements_;
   std::vector<std::vector<int>> slots_;  // per element: eq*n_vars + var -> value slot, or -1
-  std::vector<int> time_elements_;
+  std::vector<int> time_elements_, hard_valves_;
   std::vector<Category> categories_;
   std::vector<int> node_up_, node_down_;
   std::vector<double> parameters_;
@@ -74,5 +76,8 @@ class Model {
   CscPattern pattern_;
   std::unique_ptr<SymbolicLu> symbolic_;
 };
+
+// The global ids of every element's blood volumes (Element::volume_variables), in element order.
+std::vector<int> chamber_volumes(const Model& model);
 
 }  // namespace kessel::lpn

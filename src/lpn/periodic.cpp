@@ -4,7 +4,6 @@
 #include <cmath>
 
 #include "lpn/assembly.hpp"
-#include "lpn/elements/elastance_chamber.hpp"
 #include "lpn/elements/rcr_bc.hpp"
 #include "lpn/integrator.hpp"
 
@@ -290,13 +289,6 @@ bool has_boundary_conditions(const Model& model) {
   for (int i = 0; i < model.num_elements(); ++i)
     if (model.category(i) == Category::kBoundaryCondition) return true;
   return false;
-}
-
-std::vector<int> chamber_volumes(const Model& model) {
-  std::vector<int> out;
-  for (int i = 0; i < model.num_elements(); ++i)
-    if (model.category(i) == Category::kChamber) out.push_back(model.element(i).variables()[ElastanceChamber::kVolume]);
-  return out;
 }
 
 // The volume V_c of every heart chamber of a closed loop (no boundary conditions); none if the

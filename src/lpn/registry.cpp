@@ -9,6 +9,8 @@
 #include "lpn/elements/blood_vessel_rc.hpp"
 #include "lpn/elements/chamber_elastance_inductor.hpp"
 #include "lpn/elements/chamber_elastance_inductor_exponential.hpp"
+#include "lpn/elements/closed_loop_heart_pulmonary.hpp"
+#include "lpn/elements/closed_loop_rcr.hpp"
 #include "lpn/elements/coronary_bc.hpp"
 #include "lpn/elements/coronary_var_res_bc.hpp"
 #include "lpn/elements/flow_bc.hpp"
@@ -52,6 +54,18 @@ ElementSpec inlet(ElementSpec s) {
   return s;
 }
 
+// A boundary condition of a closed loop, whose outlet returns to the heart.
+ElementSpec returns_to_heart(ElementSpec s) {
+  s.closed_loop_outlet = true;
+  return s;
+}
+
+// The pump of a closed loop.
+ElementSpec pump(ElementSpec s) {
+  s.pump = true;
+  return s;
+}
+
 // Parameter shorthands: a resistance/capacitance/inductance (≥ 0), a signed value.
 ParameterSpec positive(std::string name) { return {std::move(name)}; }
 ParameterSpec optional(std::string name) { return {std::move(name), false, 0.0}; }
@@ -78,6 +92,20 @@ ParameterSpec per(Multiplicity m, std::string name, bool required) {
 
 std::vector<ParameterSpec> vessel_parameters() {
   return {positive("R_poiseuille"), optional("C"), optional("L"), stenosis()};
+}
+
+// ClosedLoopHeartAndPulmonary's, in its header's order: Tsa, tpwave and Rpd divide.
+std::vector<ParameterSpec> heart_parameters() {
+  std::vector<ParameterSpec> out;
+  for (const char* k : {"Tsa",    "tpwave", "Erv_s",   "Elv_s",   "iml",     "imr",    "Lra_v",
+                        "Rra_v",  "Lrv_a",  "Rrv_a",   "Lla_v",   "Rla_v",   "Llv_a",  "Rlv_ao",
+                        "Vrv_u",  "Vlv_u",  "Rpd",     "Cp",      "Cpa",     "Kxp_ra", "Kxv_ra",
+                        "Kxp_la", "Kxv_la", "Emax_ra", "Emax_la", "Vaso_ra", "Vaso_la"}) {
+    const std::string name = k;
+    out.push_back(name == "Tsa" || name == "tpwave" || name == "Rpd" ? strictly_positive(name)
+                                                                     : positive(name));
+  }
+  return out;
 }
 
 const std::map<std::string, ElementSpec>& registry() {
@@ -123,6 +151,10 @@ const std::map<std::string, ElementSpec>& registry() {
         spec<LinearElastanceChamber>("LinearElastanceChamber", kChamber,
                                      {positive("Emax"), positive("Epass"), positive("Vrest")}))));
     add(spec<BloodVesselRC>("BloodVesselRC", kVessel, {strictly_positive("Rpd"), positive("Cp")}));
+    add(returns_to_heart(spec<ClosedLoopRcr>("ClosedLoopRCR", kClosedLoop,
+                                             {positive("Rp"), positive("C"), positive("Rd")})));
+    add(pump(spec<ClosedLoopHeartPulmonary>("ClosedLoopHeartAndPulmonary", kClosedLoop,
+                                            heart_parameters())));
     return t;
   }();
   return table;

@@ -11,10 +11,13 @@
 
 namespace kessel::lpn {
 
-enum class Category { kVessel, kJunction, kBoundaryCondition, kValve, kChamber };
-// Vessels, valves and chambers have one inlet and one outlet.
+// kClosedLoop: the blocks of svZeroDSolver's closed loops around its heart block (the heart
+// itself and the boundary conditions whose outlets return to it, e.g. ClosedLoopRCR).
+enum class Category { kVessel, kJunction, kBoundaryCondition, kValve, kChamber, kClosedLoop };
+// Vessels, valves, chambers and closed-loop blocks have one inlet and one outlet.
 inline bool two_port(Category c) {
-  return c == Category::kVessel || c == Category::kValve || c == Category::kChamber;
+  return c == Category::kVessel || c == Category::kValve || c == Category::kChamber ||
+         c == Category::kClosedLoop;
 }
 // How many values a parameter has: one, one per junction outlet, or one per junction port.
 enum class Multiplicity { kScalar, kPerOutlet, kPerPort };
@@ -44,6 +47,11 @@ struct ElementSpec {
   // Written in svZeroDSolver's vessel-based CSV (BloodVessel, BloodVesselCRL,
   // LinearElastanceChamber, PiecewiseValve; the format leaves the other two-port blocks out).
   bool vessel_csv = false;
+  // A closed-loop block listed among the boundary_conditions (ClosedLoopRCR): it closes a
+  // vessel's outlet, and its own outlet returns to the heart's inlet junction.
+  bool closed_loop_outlet = false;
+  // A pump that drives a closed loop (the closed-loop heart; chambers are pumps by category).
+  bool pump = false;
 };
 
 struct BlockDescription;

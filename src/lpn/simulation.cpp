@@ -4,7 +4,6 @@
 #include <sstream>
 
 #include "lpn/assembly.hpp"
-#include "lpn/elements/elastance_chamber.hpp"
 #include "lpn/elements/rcr_bc.hpp"
 #include "lpn/integrator.hpp"
 
@@ -51,10 +50,10 @@ std::vector<int> cap_variables(const Model& model) {
   }
   if (!vars.empty()) return vars;
   for (int i = 0; i < model.num_elements(); ++i) {
-    if (model.category(i) != Category::kChamber) continue;
     const Element& e = model.element(i);
-    vars.push_back(e.variables()[ElastanceChamber::kVolume]);
-    vars.push_back(model.node_pressure(e.inlet_nodes()[0]));
+    const std::vector<int> volumes = e.volume_variables();
+    for (const int v : volumes) vars.push_back(e.variables()[v]);
+    if (!volumes.empty()) vars.push_back(model.node_pressure(e.inlet_nodes()[0]));
   }
   return vars;
 }

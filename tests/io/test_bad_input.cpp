@@ -448,17 +448,13 @@ TEST_CASE("bad input: valves and chambers name the section, the block and the fi
                 "rpd_zero", "vessels[1].zero_d_element_values.Rpd", {"> 0"});
 }
 
-TEST_CASE("bad input: closed-loop heart and coupling blocks name the unsupported type") {
-  check_refused(edited([](json& d) {
-                  d["closed_loop_blocks"] = json::array(
-                      {{{"closed_loop_type", "ClosedLoopHeartAndPulmonary"},
-                        {"cardiac_cycle_period", 1.0}}});
-                }),
-                "clh", "closed_loop_blocks[0]",
-                {"unsupported block type 'ClosedLoopHeartAndPulmonary'"});
-  check_refused(edited([](json& d) { d["boundary_conditions"][1]["bc_type"] = "ClosedLoopRCR"; }),
-                "clrcr", "boundary_conditions[1].bc_type",
-                {"unsupported block type 'ClosedLoopRCR'"});
+TEST_CASE(
+    "bad input: closed-loop coronaries, coupling blocks and ChamberSphere name the unsupported "
+    "type") {
+  check_refused(
+      edited([](json& d) { d["boundary_conditions"][1]["bc_type"] = "ClosedLoopCoronaryLeft"; }),
+      "clcor", "boundary_conditions[1].bc_type",
+      {"unsupported block type 'ClosedLoopCoronaryLeft'"});
   check_refused(edited([](json& d) { d["vessels"][1]["zero_d_element_type"] = "ChamberSphere"; }),
                 "sphere", "vessels[1].zero_d_element_type",
                 {"unsupported block type 'ChamberSphere'"});
@@ -475,21 +471,23 @@ TEST_CASE("bad input: closed-loop heart and coupling blocks name the unsupported
                                            "RESISTANCE",
                                            "RCR",
                                            "CORONARY",
-                                           "CORONARY_VAR_RES"};
-  for (const char* name :
-       {"chamber_sphere", "closedLoopHeart_singleVessel", "closedLoopHeart_withCoronaries",
-        "coupledBlock_closedLoopHeart_singleVessel",
-        "coupledBlock_closedLoopHeart_withCoronaries"}) {
+                                           "CORONARY_VAR_RES",
+                                           "ClosedLoopRCR",
+                                           "ClosedLoopHeartAndPulmonary"};
+  for (const char* name : {"chamber_sphere", "closedLoopHeart_withCoronaries",
+                           "coupledBlock_closedLoopHeart_singleVessel",
+                           "coupledBlock_closedLoopHeart_withCoronaries"}) {
     CAPTURE(name);
     const fs::path file = cases_root() / (std::string(name) + ".json");
     const json doc = io::read_json_file(file.string());
     std::set<std::string> heart_types;
-    auto collect = [&](const char* list, const char* key) {
+    auto collect = [&](const char* list, const char* key, bool all = false) {
       if (!doc.contains(list)) return;
       for (const auto& b : doc.at(list))
-        if (b.contains(key) && !supported.count(b.at(key).get<std::string>()))
+        if (b.contains(key) && (all || !supported.count(b.at(key).get<std::string>())))
           heart_types.insert(b.at(key).get<std::string>());
     };
+    collect("external_solver_coupling_blocks", "type", true);  // the section is not read
     collect("closed_loop_blocks", "closed_loop_type");
     collect("boundary_conditions", "bc_type");
     collect("vessels", "zero_d_element_type");
@@ -506,6 +504,70 @@ TEST_CASE("bad input: closed-loop heart and coupling blocks name the unsupported
     CHECK_FALSE(r.output_exists);
     CHECK(std::count(r.err.begin(), r.err.end(), '\n') == 1);
   }
+}
+
+json closed_loop_heart_model() {
+  return io::read_json_file((cases_root() / "closedLoopHeart_singleVessel.json").string());
+}
+
+TEST_CASE("bad input: the closed-loop heart, its parameters and the outlets that return to it") {
+  auto heart = [](const std::function<void(json&)>& edit) {
+    return edited(edit, closed_loop_heart_model());
+  };
+  check_refused(heart([](json& d) {
+                  d["boundary_conditions"][0]["bc_values"]["closed_loop_outlet"] = false;
+                }),
+                "cl_open", "boundary_conditions[0].bc_values.closed_loop_outlet", {"must be true"});
+  check_refused(
+      heart([](json& d) { d["boundary_conditions"][0]["bc_values"].erase("closed_loop_outlet"); }),
+      "cl_open2", "boundary_conditions[0].bc_values.closed_loop_outlet", {"must be true"});
+  check_refused(heart([](json& d) { d.erase("closed_loop_blocks"); }), "cl_noheart",
+                "boundary_conditions[0]", {"ClosedLoopRCR", "no closed_loop_blocks"});
+  check_refused(
+      heart([](json& d) { d["closed_loop_blocks"].push_back(d["closed_loop_blocks"][0]); }),
+      "cl_two", "closed_loop_blocks[1]", {"at most one ClosedLoopHeartAndPulmonary"});
+  check_refused(
+      heart([](json& d) { d["closed_loop_blocks"][0]["closed_loop_type"] = "ClosedLoopRCR"; }),
+      "cl_type", "closed_loop_blocks[0].closed_loop_type",
+      {"unknown closed-loop block type 'ClosedLoopRCR'"});
+  check_refused(heart([](json& d) { d["closed_loop_blocks"][0]["parameters"].erase("Elv_s"); }),
+                "cl_missing", "closed_loop_blocks[0].parameters",
+                {"missing required parameter 'Elv_s'"});
+  check_refused(heart([](json& d) { d["closed_loop_blocks"][0]["parameters"]["Cp"] = -1.0; }),
+                "cl_negative", "closed_loop_blocks[0].parameters.Cp", {"must be >= 0"});
+  check_refused(heart([](json& d) { d["closed_loop_blocks"][0]["parameters"]["Rpd"] = 0.0; }),
+                "cl_zero", "closed_loop_blocks[0].parameters.Rpd", {"must be > 0"});
+  check_refused(heart([](json& d) { d["closed_loop_blocks"][0]["parameters"]["Elv"] = 1.0; }),
+                "cl_unknown", "closed_loop_blocks[0].parameters.Elv",
+                {"unknown parameter for block type ClosedLoopHeartAndPulmonary"});
+  check_refused(heart([](json& d) { d["closed_loop_blocks"][0].erase("cardiac_cycle_period"); }),
+                "cl_noperiod", "closed_loop_blocks[0]",
+                {"missing required field 'cardiac_cycle_period'"});
+  check_refused(heart([](json& d) { d["closed_loop_blocks"][0]["cardiac_cycle_period"] = 0.0; }),
+                "cl_period0", "closed_loop_blocks[0].cardiac_cycle_period", {"must be > 0"});
+  check_refused(heart([](json& d) { d["closed_loop_blocks"][0]["outlet_blocks"] = {"NOPE"}; }),
+                "cl_outlet", "closed_loop_blocks[0].outlet_blocks[0]", {"no block named 'NOPE'"});
+  check_refused(heart([](json& d) { d["closed_loop_blocks"][0]["outlet_blocks"] = json::array(); }),
+                "cl_outlet0", "closed_loop_blocks[0].outlet_blocks", {"must be a non-empty array"});
+  check_refused(heart([](json& d) { d["vessels"][0]["vessel_name"] = "J_heart_inlet"; }), "cl_name",
+                "vessels[0]", {"'J_heart_inlet' is taken by the closed-loop heart"});
+  check_refused(heart([](json& d) {
+                  d["vessels"][0]["boundary_conditions"] = {{"inlet", "RCR_aorta"}};
+                }),
+                "cl_inlet", "vessels[0].boundary_conditions.inlet",
+                {"ClosedLoopRCR closes an outlet"});
+  // The heart's period against a time series of another period (the peer's must_fail case covers
+  // cardiac_period).
+  check_refused(
+      heart([](json& d) {
+        d["vessels"].push_back(vessel_entry(1, "V2", {{"outlet", "P_OUT"}}));
+        d["closed_loop_blocks"][0]["outlet_blocks"].push_back("V2");
+        d["boundary_conditions"].push_back({{"bc_name", "P_OUT"},
+                                            {"bc_type", "PRESSURE"},
+                                            {"bc_values", {{"t", {0.0, 1.0}}, {"P", {1.0, 1.0}}}}});
+      }),
+      "cl_periods", "closed_loop_blocks[0].cardiac_cycle_period",
+      {"inconsistent cardiac periods", "1.0169", "period 1"});
 }
 
 TEST_CASE("bad input: dangling references (BC, vessel id, block name)") {

@@ -3,17 +3,17 @@
 // reference results within |y − y_ref| ≤ 1e-7·(1 + |y_ref|) (the peer's own acceptance rule).
 #include <doctest/doctest.h>
 
-#include "../support/cli.hpp"
-
 #include <cmath>
 #include <filesystem>
 #include <sstream>
 #include <string>
 #include <vector>
 
+#include "../support/cli.hpp"
 #include "io/csv_output.hpp"
 #include "io/input_error.hpp"
 #include "io/svzerod_model.hpp"
+#include "lpn/elements/closed_loop_heart_pulmonary.hpp"
 #include "lpn/periodic.hpp"
 #include "lpn/workspace.hpp"
 
@@ -124,6 +124,7 @@ PEER_CASE(chamber_elastance_inductor)
 PEER_CASE(piecewise_Chamber_and_Valve)
 PEER_CASE(closed_loop_two_hill)
 PEER_CASE(closedLoopHeart_singleVessel_decomposed)
+PEER_CASE(closedLoopHeart_singleVessel)
 
 TEST_CASE("every core case of the manifest has a test") {
   const json manifest = io::read_json_file((cases_root() / "manifest.json").string());
@@ -188,8 +189,10 @@ TEST_CASE("VMR optimized models run as forward models and conserve mass") {
 namespace {
 
 // Blood held in the model at state y: the chambers' V_c plus each vessel's C times its
-// capacitor's pressure (BloodVessel: P_in − R·Q_in without stenosis; BloodVesselCRL: P_in).
-double blood_volume(const io::LoadedModel& m, const double* y) {
+// capacitor's pressure (BloodVessel: P_in − R·Q_in without stenosis; BloodVesselCRL: P_in); of
+// a ClosedLoopHeartAndPulmonary its four volumes and Cpa·P_out, plus Cp·P_pul if `pulmonary`
+// (its header: the peer's equations keep no blood in the pulmonary compliance).
+double blood_volume(const io::LoadedModel& m, const double* y, bool pulmonary = false) {
   const lpn::Model& model = *m.model;
   const double* p = model.default_parameters().data();
   double v = 0.0;
@@ -201,6 +204,12 @@ double blood_volume(const io::LoadedModel& m, const double* y) {
     if (model.category(i) == lpn::Category::kChamber) v += y[vars[4]];
     if (type == "BloodVessel") v += pe[1] * (y[vars[0]] - pe[0] * y[vars[1]]);
     if (type == "BloodVesselCRL") v += pe[1] * y[vars[0]];
+    if (type == "ClosedLoopRCR") v += pe[1] * y[vars[4]];
+    if (type == "ClosedLoopHeartAndPulmonary") {
+      using H = lpn::ClosedLoopHeartPulmonary;
+      v += y[vars[H::kVra]] + y[vars[H::kVrv]] + y[vars[H::kVla]] + y[vars[H::kVlv]];
+      v += pe[H::kCpa] * y[vars[H::kPout]] + (pulmonary ? pe[H::kCp] * y[vars[H::kPpul]] : 0.0);
+    }
   }
   return v;
 }
@@ -208,7 +217,8 @@ double blood_volume(const io::LoadedModel& m, const double* y) {
 }  // namespace
 
 TEST_CASE("closed loops through chambers conserve their blood volume at every output step") {
-  for (const std::string name : {"piecewise_Chamber_and_Valve", "closed_loop_two_hill"}) {
+  for (const std::string name :
+       {"piecewise_Chamber_and_Valve", "closed_loop_two_hill", "closedLoopHeart_singleVessel"}) {
     CAPTURE(name);
     const io::LoadedModel m =
         io::load_model_file((cases_root() / (std::string(name) + ".json")).string());
@@ -225,6 +235,13 @@ TEST_CASE("closed loops through chambers conserve their blood volume at every ou
     MESSAGE(name << ": largest relative volume change " << worst << " over " << summary.cycles
                  << " cycles");
     CHECK(worst < 1e-9);
+    if (name != "closedLoopHeart_singleVessel") continue;
+    double with_cp = 0.0;  // the pulmonary compliance's blood comes and goes
+    const double w0 = blood_volume(m, m.settings.initial_y.data(), true);
+    for (int k = 0; k < states.size(); ++k)
+      with_cp = std::max(with_cp, std::fabs(blood_volume(m, states.y(k), true) - w0) / w0);
+    MESSAGE("with Cp·P_pul: largest relative change " << with_cp);
+    CHECK(with_cp > 1e-3);
   }
 }
 

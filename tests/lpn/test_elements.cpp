@@ -13,7 +13,9 @@
 #include <string>
 #include <vector>
 
+#include "lpn/activation.hpp"
 #include "lpn/assembly.hpp"
+#include "lpn/elements/closed_loop_heart_pulmonary.hpp"
 #include "lpn/model.hpp"
 #include "lpn/workspace.hpp"
 
@@ -835,4 +837,110 @@ TEST_CASE("elastance chambers: E(t), V_rest(t) of their headers at t, with the a
     const Local l = stamp_local(m, 0, m.default_parameters(), kUnsteady, y, y);
     CHECK(l.at(l.F, 0, kInternal) == doctest::Approx(-(Epass + Emax * A)).epsilon(1e-10));
   }
+}
+
+TEST_CASE("ClosedLoopRCR: the Windkessel of its header between its inlet and outlet nodes") {
+  const double Rp = 0.13, C = 0.24, Rd = 1.36;
+  const Model m(two_port_network("ClosedLoopRCR", {Rp, C, Rd}).d);
+  CHECK(m.variable_names()[static_cast<std::size_t>(m.element(0).variables()[kInternal])] ==
+        "P_c:X");
+  Random rnd;
+  const Vec y = rnd.state(m.num_variables()), ydot = rnd.state(m.num_variables());
+  const Vec yl = local_of(m, 0, y), ydl = local_of(m, 0, ydot);
+  const Vec r = stamp_local(m, 0, m.default_parameters(), kUnsteady, y, ydot).residual(yl, ydl);
+  // r = E·ẏ + F·y + c: the header's equations.
+  CHECK(r[0] == doctest::Approx(C * ydl[kInternal] - yl[kQin] + yl[kQout]).epsilon(1e-12));
+  CHECK(r[1] == doctest::Approx(yl[kPin] - Rp * yl[kQin] - yl[kInternal]).epsilon(1e-12));
+  CHECK(r[2] == doctest::Approx(yl[kInternal] - Rd * yl[kQout] - yl[kPout]).epsilon(1e-12));
+}
+
+namespace {
+
+// closedLoopHeart_singleVessel's heart parameters, in the element's order.
+const Vec kHeart = {0.40742,     8.976868,    2.125279,    3.125202,    0.509365,    0.806369,
+                    0.000217032, 0.007887459, 0.000186865, 0.035061704, 0.000351787, 0.005310825,
+                    0.000110776, 0.034320234, 9.424629,    5.606007,    0.098865401, 1.090989,
+                    0.556854,    9.22244,     0.004837,    9.194992,    0.008067,    0.208858,
+                    0.303119,    4.848742,    9.355754};
+
+// The header's 14 equations as residuals E·ẏ + F·y + c, written out, with valves open where
+// `open` says.
+Vec heart_equations(const Vec& p, const Vec& y, const Vec& yd, double A, double e,
+                    const bool open[4]) {
+  using H = ClosedLoopHeartPulmonary;
+  const double vt = open[0], vp = open[1], vm = open[2], va = open[3];
+  auto psi = [&](int Kxp, int Kxv, int Vaso, double V) {
+    return p[Kxp] * (std::exp(p[Kxv] * (V - p[Vaso])) - 1.0);
+  };
+  const double Erv = e * p[H::kErvS], Elv = e * p[H::kElvS];
+  return {y[H::kPin] - A * p[H::kEmaxRa] * (y[H::kVra] - p[H::kVasoRa]) -
+              (1 - A) * psi(H::kKxpRa, H::kKxvRa, H::kVasoRa, y[H::kVra]),
+          p[H::kCpa] * yd[H::kPout] - va * y[H::kQlv] + y[H::kQout],
+          yd[H::kVra] - y[H::kQin] + vt * y[H::kQra],
+          p[H::kLraV] * yd[H::kQra] - y[H::kPin] + y[H::kPrv] + p[H::kRraV] * vt * y[H::kQra],
+          y[H::kPrv] - Erv * (y[H::kVrv] - p[H::kVrvU]),
+          yd[H::kVrv] - vt * y[H::kQra] + vp * y[H::kQrv],
+          p[H::kLrvA] * yd[H::kQrv] - y[H::kPrv] + y[H::kPpul] + p[H::kRrvA] * vp * y[H::kQrv],
+          p[H::kCp] * yd[H::kPpul] - vp * y[H::kQrv] + (y[H::kPpul] - y[H::kPla]) / p[H::kRpd],
+          y[H::kPla] - A * p[H::kEmaxLa] * (y[H::kVla] - p[H::kVasoLa]) -
+              (1 - A) * psi(H::kKxpLa, H::kKxvLa, H::kVasoLa, y[H::kVla]),
+          yd[H::kVla] - vp * y[H::kQrv] + vm * y[H::kQla],
+          p[H::kLlaV] * yd[H::kQla] - y[H::kPla] + y[H::kPlv] + p[H::kRlaV] * vm * y[H::kQla],
+          y[H::kPlv] - Elv * (y[H::kVlv] - p[H::kVlvU]),
+          yd[H::kVlv] - vm * y[H::kQla] + va * y[H::kQlv],
+          p[H::kLlvA] * yd[H::kQlv] - y[H::kPlv] + y[H::kPout] + p[H::kRlvAo] * va * y[H::kQlv]};
+}
+
+}  // namespace
+
+TEST_CASE(
+    "ClosedLoopHeartAndPulmonary: its header's equations for every valve state, dc/dy by "
+    "differences, closed flows") {
+  using H = ClosedLoopHeartPulmonary;
+  const Model m(two_port_network("ClosedLoopHeartAndPulmonary", kHeart).d);
+  const Element& heart = m.element(0);
+  CHECK(m.variable_names()[static_cast<std::size_t>(heart.variables()[H::kVlv])] == "V_LV:X");
+  const struct {
+    int Q, up, down;
+  } valves[4] = {{H::kQra, H::kPin, H::kPrv},
+                 {H::kQrv, H::kPrv, H::kPpul},
+                 {H::kQla, H::kPla, H::kPlv},
+                 {H::kQlv, H::kPlv, H::kPout}};
+  Random rnd;
+  const double T = 1.0169;
+  int closed_seen = 0;
+  for (int trial = 0; trial < 32; ++trial) {
+    CAPTURE(trial);
+    Vec y = rnd.state(m.num_variables()), ydot = rnd.state(m.num_variables());
+    const auto& vars = heart.variables();
+    y[vars[H::kVra]] = 40.0;  // atrial volumes near Vaso: exp terms of order 1
+    y[vars[H::kVla]] = 45.0;
+    // A valve is closed when P_down ≥ P_up and Q ≤ 0 (header); its flow's sign is drawn from the
+    // trial's bits so that every valve is closed in some trials, open by flow in others.
+    bool open[4];
+    for (int k = 0; k < 4; ++k) {
+      const bool negative = ((trial >> k) & 1) != 0;
+      y[vars[valves[k].Q]] = (negative ? -1.0 : 1.0) * rnd.uniform(0.5, 2.0);
+      open[k] = !(y[vars[valves[k].up]] <= y[vars[valves[k].down]] && negative);
+      closed_seen += open[k] ? 0 : 1;
+    }
+    const EvalContext ctx{0.95, false, T, nullptr};  // in the atria's contraction
+    const Local l = stamp_local(m, 0, m.default_parameters(), ctx, y, ydot);
+    const Vec yl = local_of(m, 0, y), ydl = local_of(m, 0, ydot);
+    const Vec r = l.residual(yl, ydl);
+    const double A = activation(ActivationKind::kWrappingCosine, kHeart.data(), 0.95, T, 1.0);
+    REQUIRE(A > 0.1);
+    const Vec want = heart_equations(kHeart, yl, ydl, A, fourier_elastance(0.95, T), open);
+    for (int i = 0; i < 14; ++i)
+      CHECK(r[static_cast<std::size_t>(i)] ==
+            doctest::Approx(want[static_cast<std::size_t>(i)]).epsilon(1e-12));
+    check_solution_derivatives(m, 0, m.default_parameters(), y, ydot, ctx);
+    int closed[8];
+    const int n = heart.closed_flows(yl.data(), closed);
+    int expected = 0;
+    for (int k = 0; k < 4; ++k)
+      if (!open[k]) CHECK(closed[expected++] == valves[k].Q);
+    CHECK(n == expected);
+  }
+  CHECK(closed_seen >= 16);
 }

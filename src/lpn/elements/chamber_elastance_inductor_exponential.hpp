@@ -7,9 +7,21 @@
 // with A(t) at the time of the step.
 // Parameters (svZeroDSolver keys, this order): Emax, Impedance, Kxp, Kxv, Vaso, then the
 // activation function's.
+#include <cmath>
+
 #include "lpn/elements/elastance_chamber.hpp"
 
 namespace kessel::lpn {
+
+// The exponential passive law ψ(V) = K_xp·(e^{K_xv·(V − V_aso)} − 1) and dψ/dV (also the atria
+// of ClosedLoopHeartAndPulmonary).
+struct PassivePressure {
+  double value, slope;
+};
+inline PassivePressure exponential_passive(double Kxp, double Kxv, double Vaso, double V) {
+  const double e = std::exp(Kxv * (V - Vaso));
+  return {Kxp * (e - 1.0), Kxp * Kxv * e};
+}
 
 class ChamberElastanceInductorExponential final : public ElastanceChamber {
  public:

@@ -27,6 +27,7 @@ class ElastanceChamber : public Element {
   ElastanceChamber(Connections connections, std::vector<TimeFunction> parameters, int n_law);
   int num_equations() const override { return 3; }
   std::vector<std::string> internal_variable_names() const override { return {"Vc:" + name()}; }
+  std::vector<int> volume_variables() const override { return {kVolume}; }
   std::vector<std::pair<int, int>> structure() const override;
   std::vector<std::pair<int, int>> time_structure() const override { return {{0, kVolume}}; }
   void stamp_matrices(const double* p, const EvalContext& ctx, const Stamp& s) const override;
