@@ -15,6 +15,7 @@
 #include "io/json_reader.hpp"
 #include "io/memory_limit.hpp"
 #include "lpn/activation.hpp"
+#include "lpn/elements/closed_loop_heart_pulmonary.hpp"
 #include "lpn/registry.hpp"
 
 namespace kessel::io {
@@ -24,11 +25,10 @@ using nlohmann::json;
 namespace {
 
 // Block types of svZeroDSolver that kessel does not model.
-const std::set<std::string> kUnsupported = {"ClosedLoopCoronaryLeft", "ClosedLoopCoronaryRight",
-                                            "ChamberSphere", "BloodVesselRCR"};
+const std::set<std::string> kUnsupported = {"ChamberSphere", "BloodVesselRCR"};
 
 // The names svZeroDSolver gives its closed-loop heart and the junctions on either side of it.
-constexpr const char* kHeartName = "CLH";
+constexpr const char* kHeartName = lpn::kClosedLoopHeartName;
 constexpr const char* kHeartInlet = "J_heart_inlet";
 constexpr const char* kHeartOutlet = "J_heart_outlet";
 constexpr const char* kHeartType = "ClosedLoopHeartAndPulmonary";
@@ -780,9 +780,9 @@ void read_boundary_conditions(Builder& b, const json& bcs) {
     check_name(r, blk.name, path + ".bc_name");
     blk.values = &r.object(v, path, "bc_values");
     blk.values_path = path + ".bc_values";
-    if (blk.category == lpn::Category::kClosedLoop &&
-        !r.boolean(*blk.values, blk.values_path, "closed_loop_outlet", false))
-      r.fail(blk.values_path + ".closed_loop_outlet",
+    const std::string flag = returns != nullptr ? returns->outlet_flag : std::string();
+    if (!flag.empty() && !r.boolean(*blk.values, blk.values_path, flag.c_str(), false))
+      r.fail(blk.values_path + "." + flag,
              "must be true: a " + blk.type +
                  "'s outlet returns to the closed-loop heart (an open "
                  "outlet takes RCR)");

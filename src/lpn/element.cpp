@@ -20,6 +20,12 @@ void Element::bind(int first_equation, std::vector<int> internal_variables, int 
   variables_.insert(variables_.end(), internal_variables.begin(), internal_variables.end());
 }
 
+void Element::bind_coupling(const std::vector<int>& variables, const std::vector<int>& parameters) {
+  variables_.insert(variables_.end(), variables.begin(), variables.end());
+  coupled_offsets_.clear();
+  for (const int k : parameters) coupled_offsets_.push_back(k - first_param_);
+}
+
 void Element::set_node_variables(const std::vector<std::pair<int, int>>& node_pq) {
   variables_.clear();
   for (int node : inlet_nodes_) {

@@ -113,8 +113,16 @@ class Element {
     return false;
   }
 
+  // Variables and parameters of other elements this one reads, by name (a closed-loop coronary:
+  // its ventricle's pressure "P_LV:CLH" and scaling "CLH.iml"). The model appends the variables
+  // to the local ones, after the internal variables; the parameters are read by coupled_param.
+  virtual std::vector<std::string> coupled_variable_names() const { return {}; }
+  virtual std::vector<std::string> coupled_parameter_names() const { return {}; }
+
   // Set by the model builder.
   void bind(int first_equation, std::vector<int> internal_variables, int first_parameter);
+  // The coupled variables' global ids and the coupled parameters' global indices.
+  void bind_coupling(const std::vector<int>& variables, const std::vector<int>& parameters);
   int first_equation() const { return first_eq_; }
   int first_parameter() const { return first_param_; }
   int num_parameters() const { return static_cast<int>(parameters_.size()); }
@@ -134,6 +142,10 @@ class Element {
   static int P(int node) { return 2 * node; }
   static int Q(int node) { return 2 * node + 1; }
   int internal(int k) const { return 2 * (n_inlets() + n_outlets()) + k; }
+  // Coupled parameter k of the solve's parameters, p being this element's (p[0] its first).
+  double coupled_param(const double* p, int k) const {
+    return p[coupled_offsets_[static_cast<std::size_t>(k)]];
+  }
 
  private:
   std::string name_;
@@ -141,6 +153,7 @@ class Element {
   std::vector<TimeFunction> parameters_;
   std::vector<double> parameter_means_;
   std::vector<int> variables_;
+  std::vector<int> coupled_offsets_;  // coupled parameters' indices relative to first_param_
   int first_eq_ = -1, first_param_ = -1;
 };
 

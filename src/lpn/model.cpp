@@ -61,6 +61,7 @@ Model::Model(const NetworkDescription& network) : node_names_(network.node_names
     elements_.push_back(std::move(element));
   }
   KESSEL_CHECK(next_eq == num_variables());
+  bind_couplings();
 
   std::vector<std::pair<int, int>> entries;
   for (const auto& e : elements_)
@@ -79,6 +80,21 @@ Model::Model(const NetworkDescription& network) : node_names_(network.node_names
     if (e.time_dependent()) time_elements_.push_back(i);
     if (e.time_varying_matrix()) time_matrix_ = true;
     if (e.has_hard_valves()) hard_valves_.push_back(i);
+  }
+}
+
+void Model::bind_couplings() {
+  for (auto& e : elements_) {
+    std::vector<int> vars, params;
+    for (const auto& name : e->coupled_variable_names()) vars.push_back(variable_index(name));
+    for (const auto& name : e->coupled_parameter_names()) {
+      const auto it = std::find(parameter_names_.begin(), parameter_names_.end(), name);
+      params.push_back(
+          it == parameter_names_.end() ? -1 : static_cast<int>(it - parameter_names_.begin()));
+    }
+    for (const int k : vars) KESSEL_CHECK(k >= 0);  // the loader checked the coupled element
+    for (const int k : params) KESSEL_CHECK(k >= 0);
+    if (!vars.empty() || !params.empty()) e->bind_coupling(vars, params);
   }
 }
 

@@ -9,6 +9,7 @@
 #include "lpn/elements/blood_vessel_rc.hpp"
 #include "lpn/elements/chamber_elastance_inductor.hpp"
 #include "lpn/elements/chamber_elastance_inductor_exponential.hpp"
+#include "lpn/elements/closed_loop_coronary.hpp"
 #include "lpn/elements/closed_loop_heart_pulmonary.hpp"
 #include "lpn/elements/closed_loop_rcr.hpp"
 #include "lpn/elements/coronary_bc.hpp"
@@ -54,9 +55,11 @@ ElementSpec inlet(ElementSpec s) {
   return s;
 }
 
-// A boundary condition of a closed loop, whose outlet returns to the heart.
-ElementSpec returns_to_heart(ElementSpec s) {
+// A boundary condition of a closed loop, whose outlet returns to the heart (where the file's
+// `flag` says so, if given).
+ElementSpec returns_to_heart(ElementSpec s, std::string flag = {}) {
   s.closed_loop_outlet = true;
+  s.outlet_flag = std::move(flag);
   return s;
 }
 
@@ -152,7 +155,15 @@ const std::map<std::string, ElementSpec>& registry() {
                                      {positive("Emax"), positive("Epass"), positive("Vrest")}))));
     add(spec<BloodVesselRC>("BloodVesselRC", kVessel, {strictly_positive("Rpd"), positive("Cp")}));
     add(returns_to_heart(spec<ClosedLoopRcr>("ClosedLoopRCR", kClosedLoop,
-                                             {positive("Rp"), positive("C"), positive("Rd")})));
+                                             {positive("Rp"), positive("C"), positive("Rd")}),
+                         "closed_loop_outlet"));
+    for (const bool left : {true, false}) {
+      const std::vector<ParameterSpec> bed = {positive("Ra"), positive("Ram"), positive("Rv"),
+                                              positive("Ca"), positive("Cim")};
+      add(returns_to_heart(
+          left ? spec<ClosedLoopCoronaryLeft>("ClosedLoopCoronaryLeft", kClosedLoop, bed)
+               : spec<ClosedLoopCoronaryRight>("ClosedLoopCoronaryRight", kClosedLoop, bed)));
+    }
     add(pump(spec<ClosedLoopHeartPulmonary>("ClosedLoopHeartAndPulmonary", kClosedLoop,
                                             heart_parameters())));
     return t;

@@ -47,9 +47,11 @@ struct ElementSpec {
   // Written in svZeroDSolver's vessel-based CSV (BloodVessel, BloodVesselCRL,
   // LinearElastanceChamber, PiecewiseValve; the format leaves the other two-port blocks out).
   bool vessel_csv = false;
-  // A closed-loop block listed among the boundary_conditions (ClosedLoopRCR): it closes a
-  // vessel's outlet, and its own outlet returns to the heart's inlet junction.
+  // A closed-loop block listed among the boundary_conditions (ClosedLoopRCR, the closed-loop
+  // coronaries): it closes a vessel's outlet, and its own outlet returns to the heart's inlet
+  // junction; `outlet_flag`, if not empty, is the key of its values that must say so (true).
   bool closed_loop_outlet = false;
+  std::string outlet_flag = {};
   // A pump that drives a closed loop (the closed-loop heart; chambers are pumps by category).
   bool pump = false;
 };

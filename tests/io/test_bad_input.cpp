@@ -448,13 +448,7 @@ TEST_CASE("bad input: valves and chambers name the section, the block and the fi
                 "rpd_zero", "vessels[1].zero_d_element_values.Rpd", {"> 0"});
 }
 
-TEST_CASE(
-    "bad input: closed-loop coronaries, coupling blocks and ChamberSphere name the unsupported "
-    "type") {
-  check_refused(
-      edited([](json& d) { d["boundary_conditions"][1]["bc_type"] = "ClosedLoopCoronaryLeft"; }),
-      "clcor", "boundary_conditions[1].bc_type",
-      {"unsupported block type 'ClosedLoopCoronaryLeft'"});
+TEST_CASE("bad input: coupling blocks and ChamberSphere name the unsupported type") {
   check_refused(edited([](json& d) { d["vessels"][1]["zero_d_element_type"] = "ChamberSphere"; }),
                 "sphere", "vessels[1].zero_d_element_type",
                 {"unsupported block type 'ChamberSphere'"});
@@ -473,9 +467,10 @@ TEST_CASE(
                                            "CORONARY",
                                            "CORONARY_VAR_RES",
                                            "ClosedLoopRCR",
-                                           "ClosedLoopHeartAndPulmonary"};
-  for (const char* name : {"chamber_sphere", "closedLoopHeart_withCoronaries",
-                           "coupledBlock_closedLoopHeart_singleVessel",
+                                           "ClosedLoopHeartAndPulmonary",
+                                           "ClosedLoopCoronaryLeft",
+                                           "ClosedLoopCoronaryRight"};
+  for (const char* name : {"chamber_sphere", "coupledBlock_closedLoopHeart_singleVessel",
                            "coupledBlock_closedLoopHeart_withCoronaries"}) {
     CAPTURE(name);
     const fs::path file = cases_root() / (std::string(name) + ".json");
@@ -523,6 +518,12 @@ TEST_CASE("bad input: the closed-loop heart, its parameters and the outlets that
       "cl_open2", "boundary_conditions[0].bc_values.closed_loop_outlet", {"must be true"});
   check_refused(heart([](json& d) { d.erase("closed_loop_blocks"); }), "cl_noheart",
                 "boundary_conditions[0]", {"ClosedLoopRCR", "no closed_loop_blocks"});
+  // A coronary bed reads the heart's ventricular pressure: without the heart it is refused too.
+  json coronaries =
+      io::read_json_file((cases_root() / "closedLoopHeart_withCoronaries.json").string());
+  coronaries.erase("closed_loop_blocks");
+  check_refused(coronaries, "cl_noheart_cor", "boundary_conditions[0]",
+                {"ClosedLoopCoronaryLeft", "no closed_loop_blocks"});
   check_refused(
       heart([](json& d) { d["closed_loop_blocks"].push_back(d["closed_loop_blocks"][0]); }),
       "cl_two", "closed_loop_blocks[1]", {"at most one ClosedLoopHeartAndPulmonary"});

@@ -125,6 +125,7 @@ PEER_CASE(piecewise_Chamber_and_Valve)
 PEER_CASE(closed_loop_two_hill)
 PEER_CASE(closedLoopHeart_singleVessel_decomposed)
 PEER_CASE(closedLoopHeart_singleVessel)
+PEER_CASE(closedLoopHeart_withCoronaries)
 
 TEST_CASE("every core case of the manifest has a test") {
   const json manifest = io::read_json_file((cases_root() / "manifest.json").string());
@@ -190,7 +191,8 @@ namespace {
 
 // Blood held in the model at state y: the chambers' V_c plus each vessel's C times its
 // capacitor's pressure (BloodVessel: P_in − R·Q_in without stenosis; BloodVesselCRL: P_in); of
-// a ClosedLoopHeartAndPulmonary its four volumes and Cpa·P_out, plus Cp·P_pul if `pulmonary`
+// a closed-loop coronary Ca·P_a + V_im; of a ClosedLoopHeartAndPulmonary its four volumes and
+// Cpa·P_out, plus Cp·P_pul if `pulmonary`
 // (its header: the peer's equations keep no blood in the pulmonary compliance).
 double blood_volume(const io::LoadedModel& m, const double* y, bool pulmonary = false) {
   const lpn::Model& model = *m.model;
@@ -205,6 +207,8 @@ double blood_volume(const io::LoadedModel& m, const double* y, bool pulmonary = 
     if (type == "BloodVessel") v += pe[1] * (y[vars[0]] - pe[0] * y[vars[1]]);
     if (type == "BloodVesselCRL") v += pe[1] * y[vars[0]];
     if (type == "ClosedLoopRCR") v += pe[1] * y[vars[4]];
+    if (type.starts_with("ClosedLoopCoronary"))  // Ca·(P_in − Ra·Q_in) + V_im
+      v += pe[3] * (y[vars[0]] - pe[0] * y[vars[1]]) + y[vars[4]];
     if (type == "ClosedLoopHeartAndPulmonary") {
       using H = lpn::ClosedLoopHeartPulmonary;
       v += y[vars[H::kVra]] + y[vars[H::kVrv]] + y[vars[H::kVla]] + y[vars[H::kVlv]];
@@ -218,7 +222,8 @@ double blood_volume(const io::LoadedModel& m, const double* y, bool pulmonary = 
 
 TEST_CASE("closed loops through chambers conserve their blood volume at every output step") {
   for (const std::string name :
-       {"piecewise_Chamber_and_Valve", "closed_loop_two_hill", "closedLoopHeart_singleVessel"}) {
+       {"piecewise_Chamber_and_Valve", "closed_loop_two_hill", "closedLoopHeart_singleVessel",
+        "closedLoopHeart_withCoronaries"}) {
     CAPTURE(name);
     const io::LoadedModel m =
         io::load_model_file((cases_root() / (std::string(name) + ".json")).string());
@@ -235,7 +240,7 @@ TEST_CASE("closed loops through chambers conserve their blood volume at every ou
     MESSAGE(name << ": largest relative volume change " << worst << " over " << summary.cycles
                  << " cycles");
     CHECK(worst < 1e-9);
-    if (name != "closedLoopHeart_singleVessel") continue;
+    if (!name.starts_with("closedLoopHeart")) continue;
     double with_cp = 0.0;  // the pulmonary compliance's blood comes and goes
     const double w0 = blood_volume(m, m.settings.initial_y.data(), true);
     for (int k = 0; k < states.size(); ++k)

@@ -15,6 +15,7 @@
 
 #include "lpn/activation.hpp"
 #include "lpn/assembly.hpp"
+#include "lpn/elements/closed_loop_coronary.hpp"
 #include "lpn/elements/closed_loop_heart_pulmonary.hpp"
 #include "lpn/model.hpp"
 #include "lpn/workspace.hpp"
@@ -943,4 +944,45 @@ TEST_CASE(
     CHECK(n == expected);
   }
   CHECK(closed_seen >= 16);
+}
+
+TEST_CASE(
+    "ClosedLoopCoronaryLeft and Right: the bed of their header, P_im from the heart's ventricle") {
+  using H = ClosedLoopHeartPulmonary;
+  for (const bool left : {true, false}) {
+    CAPTURE(left);
+    // PRESSURE → coronary → CLH → RESISTANCE: the coupled P_V and im are the heart's.
+    Net n;
+    const int a = n.node("IN:X"), b = n.node("X:CLH"), c = n.node("CLH:OUT");
+    const double Ra = 9.3, Ram = 15.1, Rv = 33.3, Ca = 5.5e-4, Cim = 3.7e-3;
+    std::vector<TimeFunction> bed;
+    for (const double x : {Ra, Ram, Rv, Ca, Cim}) bed.emplace_back(x);
+    n.d.blocks.push_back(
+        {left ? "ClosedLoopCoronaryLeft" : "ClosedLoopCoronaryRight", "X", {a}, {b}, bed, ""});
+    std::vector<TimeFunction> heart;
+    for (const double x : kHeart) heart.emplace_back(x);
+    n.d.blocks.push_back({"ClosedLoopHeartAndPulmonary", "CLH", {b}, {c}, heart, ""});
+    n.block("PRESSURE", "IN", {}, {a}, constants(1));
+    n.block("RESISTANCE", "OUT", {c}, {}, constants(2));
+    const Model m(n.d);
+    const Element& cor = m.element(0);
+    const int P_V = m.element(1).variables()[left ? H::kPlv : H::kPrv];
+    CHECK(cor.variables()[ClosedLoopCoronary::kPv] == P_V);
+    CHECK(m.variable_names()[static_cast<std::size_t>(cor.variables()[kInternal])] ==
+          "volume_im:X");
+    Random rnd;
+    const Vec y = rnd.state(m.num_variables()), ydot = rnd.state(m.num_variables());
+    const Vec yl = local_of(m, 0, y), ydl = local_of(m, 0, ydot);
+    const Vec r = stamp_local(m, 0, m.default_parameters(), kUnsteady, y, ydot).residual(yl, ydl);
+    const double im = kHeart[left ? H::kIml : H::kImr];
+    const double Pa = yl[kPin] - Ra * yl[kQin], Pb = yl[kPout] + Rv * yl[kQout];
+    const double dPa = ydl[kPin] - Ra * ydl[kQin];
+    // The circuit: Pa − Pb = Ram·(Q_in − Ca·Ṗa); Q_in − Q_out = Ca·Ṗa + V̇_im; V_im = Cim·(Pb −
+    // P_im).
+    CHECK(r[0] == doctest::Approx(-(Pa - Pb - Ram * (yl[kQin] - Ca * dPa))).epsilon(1e-12));
+    CHECK(r[1] == doctest::Approx(yl[kQin] - yl[kQout] - Ca * dPa - ydl[kInternal]).epsilon(1e-12));
+    CHECK(r[2] ==
+          doctest::Approx(Cim * (Pb - im * y[static_cast<std::size_t>(P_V)]) - yl[kInternal])
+              .epsilon(1e-12));
+  }
 }

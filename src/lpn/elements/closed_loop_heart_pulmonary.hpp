@@ -49,6 +49,9 @@
 
 namespace kessel::lpn {
 
+// svZeroDSolver's name for the one closed-loop heart of a model.
+inline constexpr const char* kClosedLoopHeartName = "CLH";
+
 class ClosedLoopHeartPulmonary final : public Element {
  public:
   using Element::Element;
