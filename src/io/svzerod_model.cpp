@@ -464,23 +464,6 @@ void check_heart_period(const Reader& r, const json& doc) {
   }
 }
 
-void reject_heart_sections(const Reader& r, const json& doc) {
-  check_heart_period(r, doc);
-  for (const char* key : {"external_solver_coupling_blocks"}) {
-    if (!doc.contains(key)) continue;
-    const json& v = doc.at(key);
-    if (!v.is_array()) r.fail(key, "must be an array");
-    if (v.empty()) continue;
-    const json& first = v[0];
-    std::string type = "?";
-    for (const char* t : {"type", "closed_loop_type"})
-      if (first.is_object() && first.contains(t) && first.at(t).is_string())
-        type = first.at(t).get<std::string>();
-    r.fail(std::string(key) + "[0]",
-           "unsupported block type '" + type + "' (coupling blocks are not part of kessel)");
-  }
-}
-
 const json& array_field(const Reader& r, const json& doc, const char* key, bool required) {
   static const json kEmpty = json::array();
   if (!doc.contains(key)) {
@@ -820,6 +803,75 @@ void connect_vessel_ends(Builder& b, const json& vessels) {
   }
 }
 
+// external_solver_coupling_blocks[i]: {"name", "type", "location", "connected_block", "values",
+// "periodic"}, the blocks through which svZeroDSolver couples to a 3D solver. Run alone, as here,
+// each is the boundary condition of its type (FLOW, PRESSURE) with its values over one period.
+void read_coupling_blocks(Builder& b, const json& list) {
+  const Reader& r = b.r;
+  for (std::size_t i = 0; i < list.size(); ++i) {
+    const std::string path = "external_solver_coupling_blocks[" + std::to_string(i) + "]";
+    const json& v = list[i];
+    if (!v.is_object()) r.fail(path, "must be an object");
+    RawBlock blk{r.string(v, path, "type"),
+                 r.string(v, path, "name"),
+                 path,
+                 lpn::Category::kBoundaryCondition,
+                 nullptr,
+                 ""};
+    const lpn::ElementSpec& spec =
+        b.spec_of(blk.type, path + ".type", lpn::Category::kBoundaryCondition);
+    if (!spec.inlet)
+      r.fail(path + ".type",
+             "a coupling block is a FLOW or PRESSURE condition (got " + blk.type + ")");
+    check_name(r, blk.name, path + ".name");
+    if (!r.boolean(v, path, "periodic", true))
+      r.fail(path + ".periodic",
+             "must be true: run without the 3D solver, kessel repeats the "
+             "values over each cardiac cycle");
+    blk.values = &r.object(v, path, "values");
+    blk.values_path = path + ".values";
+    b.add_block(std::move(blk));
+  }
+}
+
+// Each coupling block at its place: "inlet" upstream of its connected block (a boundary
+// condition that closes outlets, or a vessel), "outlet" downstream of it (a ClosedLoopRCR or a
+// vessel; at "ClosedLoopHeartAndPulmonary" the heart's outlet_blocks list it instead).
+void connect_coupling_blocks(Builder& b, const json& list) {
+  const Reader& r = b.r;
+  for (std::size_t i = 0; i < list.size(); ++i) {
+    const std::string path = "external_solver_coupling_blocks[" + std::to_string(i) + "]";
+    const int self = b.by_name.at(list[i].at("name").get<std::string>());
+    const std::string location = r.string(list[i], path, "location");
+    const std::string target = r.string(list[i], path, "connected_block");
+    const std::string cpath = path + ".connected_block";
+    if (location != "inlet" && location != "outlet")
+      r.fail(path + ".location", "must be \"inlet\" or \"outlet\" (got \"" + location + "\")");
+    const bool inlet = location == "inlet";
+    if (target == kHeartType) {
+      if (inlet)
+        r.fail(cpath, std::string("an inlet coupling block cannot feed the ") + kHeartType);
+      continue;
+    }
+    const auto it = b.by_name.find(target);
+    if (it == b.by_name.end()) r.fail(cpath, "no block named '" + target + "'");
+    const RawBlock& other = b.blocks[static_cast<std::size_t>(it->second)];
+    const bool vessel = other.category == lpn::Category::kVessel;
+    const bool fits =
+        vessel || (inlet ? listed_as_bc(other) && !lpn::find_element_spec(other.type)->inlet
+                         : other.type == "ClosedLoopRCR");
+    if (!fits)
+      r.fail(cpath, describe(other) + " cannot take an " + location +
+                        " coupling block (an inlet "
+                        "one feeds a vessel or an outlet condition, an outlet one follows a vessel "
+                        "or a ClosedLoopRCR)");
+    if (inlet)
+      b.connect(self, it->second, cpath, self);
+    else
+      b.connect(it->second, self, cpath, self);
+  }
+}
+
 // The block that one entry (at kpath) of a junction's port list names by vessel_id or by name.
 int listed_block(const Builder& b, const json& entry, const std::string& kpath, bool by_id,
                  const std::map<long long, int>& vessel_by_id) {
@@ -984,7 +1036,7 @@ LoadedModel load_model(const json& doc, const std::string& file) {
   LoadedModel out;
   out.file = file;
   if (!doc.is_object()) r.fail("", "the top level must be a JSON object");
-  reject_heart_sections(r, doc);
+  check_heart_period(r, doc);
   read_simulation_parameters(r, doc, out);
   Builder b{r, out, {}, {}, {}, {}, {}};
 
@@ -996,8 +1048,10 @@ LoadedModel load_model(const json& doc, const std::string& file) {
   const json& valves = array_field(r, doc, "valves", false);
   const json& chambers = array_field(r, doc, "chambers", false);
   const json& closed_loop = array_field(r, doc, "closed_loop_blocks", false);
+  const json& coupling = array_field(r, doc, "external_solver_coupling_blocks", false);
   std::map<long long, int> vessel_by_id;
   read_vessels(b, vessels, vessel_by_id);
+  read_coupling_blocks(b, coupling);
   read_boundary_conditions(b, bcs);
   auto at = [](const char* list, std::size_t i) {
     return std::string(list) + "[" + std::to_string(i) + "]";
@@ -1011,6 +1065,7 @@ LoadedModel load_model(const json& doc, const std::string& file) {
     valve_blocks.push_back(read_valve(b, valves[i], at("valves", i)));
   for (std::size_t i = 0; i < chambers.size(); ++i) read_chamber(b, chambers[i], at("chambers", i));
   connect_vessel_ends(b, vessels);
+  connect_coupling_blocks(b, coupling);
   for (std::size_t i = 0; i < junctions.size(); ++i)
     connect_junction(b, junctions[i], at("junctions", i), junction_blocks[i], vessel_by_id);
   if (heart >= 0) {

@@ -448,7 +448,7 @@ TEST_CASE("bad input: valves and chambers name the section, the block and the fi
                 "rpd_zero", "vessels[1].zero_d_element_values.Rpd", {"> 0"});
 }
 
-TEST_CASE("bad input: coupling blocks and ChamberSphere name the unsupported type") {
+TEST_CASE("bad input: ChamberSphere names the unsupported type") {
   check_refused(edited([](json& d) { d["vessels"][1]["zero_d_element_type"] = "ChamberSphere"; }),
                 "sphere", "vessels[1].zero_d_element_type",
                 {"unsupported block type 'ChamberSphere'"});
@@ -470,19 +470,17 @@ TEST_CASE("bad input: coupling blocks and ChamberSphere name the unsupported typ
                                            "ClosedLoopHeartAndPulmonary",
                                            "ClosedLoopCoronaryLeft",
                                            "ClosedLoopCoronaryRight"};
-  for (const char* name : {"chamber_sphere", "coupledBlock_closedLoopHeart_singleVessel",
-                           "coupledBlock_closedLoopHeart_withCoronaries"}) {
+  for (const char* name : {"chamber_sphere"}) {
     CAPTURE(name);
     const fs::path file = cases_root() / (std::string(name) + ".json");
     const json doc = io::read_json_file(file.string());
     std::set<std::string> heart_types;
-    auto collect = [&](const char* list, const char* key, bool all = false) {
+    auto collect = [&](const char* list, const char* key) {
       if (!doc.contains(list)) return;
       for (const auto& b : doc.at(list))
-        if (b.contains(key) && (all || !supported.count(b.at(key).get<std::string>())))
+        if (b.contains(key) && !supported.count(b.at(key).get<std::string>()))
           heart_types.insert(b.at(key).get<std::string>());
     };
-    collect("external_solver_coupling_blocks", "type", true);  // the section is not read
     collect("closed_loop_blocks", "closed_loop_type");
     collect("boundary_conditions", "bc_type");
     collect("vessels", "zero_d_element_type");
@@ -557,6 +555,34 @@ TEST_CASE("bad input: the closed-loop heart, its parameters and the outlets that
                 }),
                 "cl_inlet", "vessels[0].boundary_conditions.inlet",
                 {"ClosedLoopRCR closes an outlet"});
+  // external_solver_coupling_blocks, read as the boundary conditions they are when run alone.
+  auto coupled = [](const std::function<void(json&)>& edit) {
+    return edited(edit,
+                  io::read_json_file(
+                      (cases_root() / "coupledBlock_closedLoopHeart_singleVessel.json").string()));
+  };
+  const char* cb = "external_solver_coupling_blocks";
+  check_refused(coupled([&](json& d) { d[cb][0]["location"] = "middle"; }), "cb_location",
+                "external_solver_coupling_blocks[0].location", {"must be \"inlet\" or \"outlet\""});
+  check_refused(coupled([&](json& d) { d[cb][0]["connected_block"] = "NOPE"; }), "cb_target",
+                "external_solver_coupling_blocks[0].connected_block", {"no block named 'NOPE'"});
+  check_refused(
+      coupled([&](json& d) { d[cb][0]["connected_block"] = "ClosedLoopHeartAndPulmonary"; }),
+      "cb_heart", "external_solver_coupling_blocks[0].connected_block",
+      {"cannot feed the ClosedLoopHeartAndPulmonary"});
+  check_refused(coupled([&](json& d) { d[cb][0]["periodic"] = false; }), "cb_periodic",
+                "external_solver_coupling_blocks[0].periodic", {"must be true"});
+  check_refused(coupled([&](json& d) { d[cb][0]["type"] = "RCR"; }), "cb_type",
+                "external_solver_coupling_blocks[0].type", {"a FLOW or PRESSURE condition"});
+  check_refused(coupled([&](json& d) { d[cb][0]["values"].erase("Q"); }), "cb_values",
+                "external_solver_coupling_blocks[0].values", {"missing required parameter 'Q'"});
+  check_refused(coupled([&](json& d) {
+                  d[cb][1]["location"] = "inlet";
+                  d[cb][1]["connected_block"] = "external_inlet";
+                }),
+                "cb_flow_into_flow", "external_solver_coupling_blocks[1].connected_block",
+                {"cannot take an inlet coupling block"});
+
   // The heart's period against a time series of another period (the peer's must_fail case covers
   // cardiac_period).
   check_refused(

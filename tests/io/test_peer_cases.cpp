@@ -52,7 +52,7 @@ std::string run_case(const fs::path& input) {
 }
 
 // Compares kessel's CSV for one case with the pandas table of the peer's result.
-void check_case(const std::string& name) {
+void check_case(const std::string& name, double tolerance = 1e-7) {
   const fs::path root = cases_root();
   const std::string text = run_case(root / (name + ".json"));
   const json ref = io::read_json_file((root / "results" / ("result_" + name + ".json")).string());
@@ -78,7 +78,8 @@ void check_case(const std::string& name) {
       const double y = std::stod(row[c]), y_ref = ref[header[c]][key].get<double>();
       const double err = std::fabs(y - y_ref) / (1.0 + std::fabs(y_ref));
       worst = std::max(worst, err);
-      if (err > 1e-7) FAIL_CHECK(name << " row " << i << " " << header[c] << ": " << y << " vs " << y_ref);
+      if (err > tolerance)
+        FAIL_CHECK(name << " row " << i << " " << header[c] << ": " << y << " vs " << y_ref);
     }
   }
   MESSAGE(name << ": worst scaled error " << worst);
@@ -126,6 +127,14 @@ PEER_CASE(closed_loop_two_hill)
 PEER_CASE(closedLoopHeart_singleVessel_decomposed)
 PEER_CASE(closedLoopHeart_singleVessel)
 PEER_CASE(closedLoopHeart_withCoronaries)
+PEER_CASE(coupledBlock_closedLoopHeart_singleVessel)
+// With four FLOW conditions driving the hard-valved heart for 100 beats, the valves' opening
+// steps, and with them the states, depend on the round-off of each Newton solve: the peer's own
+// build here differs from its reference by 0.037·(1 + |y|) (Q_LA), kessel by 0.086 (Q_LV). The
+// peer's test suite compares this case at 0.2; so does this test.
+TEST_CASE("peer case coupledBlock_closedLoopHeart_withCoronaries (at the peer's tolerance 0.2)") {
+  check_case("coupledBlock_closedLoopHeart_withCoronaries", 0.2);
+}
 
 TEST_CASE("every core case of the manifest has a test") {
   const json manifest = io::read_json_file((cases_root() / "manifest.json").string());
