@@ -275,17 +275,23 @@ TEST_CASE("periodic: waveform samples match a 60-cycle run at the same phases") 
 
 // No RCR to shoot on: the loop cycles to its periodic state, Anderson-accelerated; the
 // reference is plain cycling (no acceleration) to a 1e-11 change per cycle.
-static void check_closed_loop(const char* file, const char* lv_pressure, const char* aortic_flow,
-                       const std::vector<double>& thetas, int plain_cycles_at_least) {
+// The LV's pressure, volume, the aortic flow and the parameter scaled by e^θ, by name.
+struct LoopNames {
+  const char *lv_pressure, *lv_volume, *aortic_flow, *elastance;
+};
+static void check_closed_loop(const char* file, const LoopNames& v,
+                              const std::vector<double>& thetas, int plain_cycles_at_least,
+                              int cycles_at_most = 12) {
   const io::LoadedModel m = io::load_model_file(case_file(file).string());
   std::vector<lpn::Observable> obs;
-  for (const char* name : {lv_pressure, "Vc:LV", aortic_flow}) {
+  for (const char* name : {v.lv_pressure, v.lv_volume, v.aortic_flow}) {
     REQUIRE(m.model->variable_index(name) >= 0);
     for (auto s : {lpn::Statistic::kMax, lpn::Statistic::kMean, lpn::Statistic::kAmplitude})
       obs.push_back({m.model->variable_index(name), s, 0.0});
   }
   const auto& names = m.model->parameter_names();
-  const auto emax = static_cast<std::size_t>(std::find(names.begin(), names.end(), "LV.Emax") - names.begin());
+  const auto emax =
+      static_cast<std::size_t>(std::find(names.begin(), names.end(), v.elastance) - names.begin());
   REQUIRE(emax < names.size());
   lpn::Workspace ws(*m.model);
   int most = 0, fewest_plain = 1 << 30;
@@ -312,12 +318,18 @@ static void check_closed_loop(const char* file, const char* lv_pressure, const c
     MESSAGE(std::string(file) << " theta " << theta << ": " << a.cycles << " cycles (plain to 1e-11: " << b.cycles
                  << "), worst relative error " << worst);
   }
-  CHECK(most <= 12);
+  CHECK(most <= cycles_at_most);
   CHECK(fewest_plain >= plain_cycles_at_least);  // the loop is slow: acceleration is what makes it cheap
 }
 
 TEST_CASE("periodic: closed loops through heart chambers match plain cycling to 1e-11 within 1e-4 over LV Emax") {
-  check_closed_loop("closed_loop_two_hill.json", "pressure:LV:AV", "flow:AV:AR_SYS", {-1.0, -0.5, 0.0, 0.5, 1.0}, 40);
-  check_closed_loop("closedLoopHeart_singleVessel_decomposed.json", "pressure:MV:LV", "flow:AV:aortic_cap",
+  check_closed_loop("closed_loop_two_hill.json",
+                    {"pressure:LV:AV", "Vc:LV", "flow:AV:AR_SYS", "LV.Emax"},
+                    {-1.0, -0.5, 0.0, 0.5, 1.0}, 40);
+  check_closed_loop("closedLoopHeart_singleVessel_decomposed.json",
+                    {"pressure:MV:LV", "Vc:LV", "flow:AV:aortic_cap", "LV.Emax"},
                     {-1.0, -0.75, -0.5, 0.0, 0.5, 1.0}, 15);
+  check_closed_loop("closedLoopHeart_singleVessel.json",
+                    {"P_LV:CLH", "V_LV:CLH", "flow:CLH:J_heart_outlet", "CLH.Elv_s"},
+                    {-0.5, 0.0, 0.5}, 15, 14);  // the hard valves: 9–13 cycles
 }

@@ -58,3 +58,41 @@ TEST_CASE(
   CHECK(a.particles().theta == b.particles().theta);
   CHECK(a.particles().normalized_weights() == b.particles().normalized_weights());
 }
+
+// The same on the peer's own closedLoopHeart_singleVessel (the monolithic heart with its hard
+// valves): the LV's elastance scaling Elv_s, the RV's Erv_s and the aortic valve's resistance
+// Rlv_ao, from the LV's max and min pressure, the aortic max pressure, the LV's stroke volume
+// and the cardiac output at σ = 1 % of each: recovered within the posterior sd (measured: sd
+// 0.036, 0.095, 0.10 of priors 0.23, 0.23, 0.58), bit-identical on 1 and 2 threads.
+TEST_CASE(
+    "calibration problem: the monolithic closed-loop heart's Elv_s, Erv_s and Rlv_ao from "
+    "pressures, stroke volume and cardiac output") {
+  const auto model = case_file("closedLoopHeart_singleVessel.json");
+  const json parameters = json::array({entry("CLH", "Elv_s", "log_scale", uniform(-0.4, 0.4)),
+                                       entry("CLH", "Erv_s", "log_scale", uniform(-0.4, 0.4)),
+                                       entry("CLH", "Rlv_ao", "log_scale", uniform(-1.0, 1.0))});
+  const json observations = {{"quantities",
+                              {{{"variable", "P_LV:CLH"}, {"stat", "max"}},
+                               {{"variable", "P_LV:CLH"}, {"stat", "min"}},
+                               {{"variable", "pressure:CLH:J_heart_outlet"}, {"stat", "max"}},
+                               {{"variable", "V_LV:CLH"}, {"stat", "amplitude"}},
+                               {{"variable", "flow:CLH:J_heart_outlet"}, {"stat", "mean"}}}},
+                             {"from_model", true},
+                             {"snr", 1e4}};
+  json one = config_for(model, parameters, observations);
+  one["smc"]["particles"] = 200;
+  const app::WindkesselCalibration problem(one, "t.json", 1);
+  CHECK(problem.parameter_names() ==
+        std::vector<std::string>{"CLH.Elv_s", "CLH.Erv_s", "CLH.Rlv_ao"});
+  const smc::SmcResult a =
+      smc::run(app::make_prior(problem.config()), problem, problem.config().smc);
+  check_recovers(problem, posterior_of(problem, a),
+                 {0.8 / std::sqrt(12.0), 0.8 / std::sqrt(12.0), 2.0 / std::sqrt(12.0)});
+  json two = one;
+  two["smc"]["threads"] = 2;
+  const app::WindkesselCalibration on_two(two, "t.json", 2);
+  const smc::SmcResult b = smc::run(app::make_prior(on_two.config()), on_two, on_two.config().smc);
+  REQUIRE(a.particles().theta.size() == b.particles().theta.size());
+  CHECK(a.particles().theta == b.particles().theta);
+  CHECK(a.particles().normalized_weights() == b.particles().normalized_weights());
+}
