@@ -529,8 +529,10 @@ Prepared prepare(const json& input, const std::string& file) {
     dys = &input.at("dy");
     if (!dys->is_object()) in.fail("dy", "must be an object (variable name -> samples)");
   }
-  // Valves and chambers have no parameter Jacobian (and the fit's junction form cannot take them).
-  for (const char* key : {"valves", "chambers"})
+  // Valves, chambers and the closed-loop heart have no parameter Jacobian (and the fit's junction
+  // form cannot take them, nor the coupling blocks that sit between vessels and conditions).
+  for (const char* key :
+       {"valves", "chambers", "closed_loop_blocks", "external_solver_coupling_blocks"})
     if (input.contains(key) && input.at(key).is_array() && !input.at(key).empty())
       in.fail(std::string(key) + "[0]", std::string("a model with ") + key +
                                             " cannot be optimized (their blocks have no parameter "

@@ -393,6 +393,10 @@ struct Builder {
     if (spec == nullptr || spec->category != category) {
       std::string known;
       for (const auto& t : lpn::registered_types(category)) known += (known.empty() ? "" : ", ") + t;
+      if (category ==
+          lpn::Category::kBoundaryCondition)  // closed-loop outlets are listed there too
+        for (const auto& t : lpn::registered_types(lpn::Category::kClosedLoop))
+          if (lpn::find_element_spec(t)->closed_loop_outlet) known += ", " + t;
       r.fail(path, "unknown block type '" + type + "' (known: " + known + ")");
     }
     return *spec;
@@ -664,7 +668,8 @@ std::vector<double> read_initial(const Reader& r, const json& doc, const char* k
   for (int k = 0; k < model.num_variables(); ++k) {
     const std::string& name = model.variable_names()[k];
     if (ic.contains(name)) continue;
-    const bool pressure = name.rfind("pressure:", 0) == 0;
+    const bool pressure =
+        name.rfind("pressure:", 0) == 0 || name.rfind("P_c:", 0) == 0;  // P_c: ClosedLoopRCR's
     if (pressure && ic.contains("pressure_all")) y[k] = ic.at("pressure_all").get<double>();
     else if (!pressure && name.rfind("flow:", 0) == 0 && ic.contains("flow_all"))
       y[k] = ic.at("flow_all").get<double>();
@@ -835,8 +840,10 @@ void read_coupling_blocks(Builder& b, const json& list) {
 }
 
 // Each coupling block at its place: "inlet" upstream of its connected block (a boundary
-// condition that closes outlets, or a vessel), "outlet" downstream of it (a ClosedLoopRCR or a
-// vessel; at "ClosedLoopHeartAndPulmonary" the heart's outlet_blocks list it instead).
+// condition that closes outlets, or a vessel), "outlet" downstream of it (a vessel; at
+// "ClosedLoopHeartAndPulmonary" the heart's outlet_blocks list it instead). The peer also takes
+// an outlet one after a ClosedLoopRCR whose closed_loop_outlet is false; kessel has no such
+// open ClosedLoopRCR (an RCR is that).
 void connect_coupling_blocks(Builder& b, const json& list) {
   const Reader& r = b.r;
   for (std::size_t i = 0; i < list.size(); ++i) {
@@ -858,13 +865,11 @@ void connect_coupling_blocks(Builder& b, const json& list) {
     const RawBlock& other = b.blocks[static_cast<std::size_t>(it->second)];
     const bool vessel = other.category == lpn::Category::kVessel;
     const bool fits =
-        vessel || (inlet ? listed_as_bc(other) && !lpn::find_element_spec(other.type)->inlet
-                         : other.type == "ClosedLoopRCR");
+        vessel || (inlet && listed_as_bc(other) && !lpn::find_element_spec(other.type)->inlet);
     if (!fits)
       r.fail(cpath, describe(other) + " cannot take an " + location +
-                        " coupling block (an inlet "
-                        "one feeds a vessel or an outlet condition, an outlet one follows a vessel "
-                        "or a ClosedLoopRCR)");
+                        " coupling block (an inlet one feeds a vessel or an outlet condition, an "
+                        "outlet one follows a vessel)");
     if (inlet)
       b.connect(self, it->second, cpath, self);
     else
@@ -1097,10 +1102,11 @@ json* block_values(json& doc, const std::string& block, const std::string& param
                                                        {"vessels", "vessel_name"},
                                                        {"junctions", "junction_name"},
                                                        {"valves", "name"},
-                                                       {"chambers", "name"}};
-  const char* values[] = {"bc_values", "zero_d_element_values", "junction_values", "params",
-                          "values"};
-  for (std::size_t k = 0; k < 5; ++k) {
+                                                       {"chambers", "name"},
+                                                       {"external_solver_coupling_blocks", "name"}};
+  const char* values[] = {
+      "bc_values", "zero_d_element_values", "junction_values", "params", "values", "values"};
+  for (std::size_t k = 0; k < 6; ++k) {
     if (!doc.contains(lists[k].first) || !doc.at(lists[k].first).is_array()) continue;
     for (json& b : doc.at(lists[k].first)) {
       if (string_field(b, lists[k].second) != block) continue;

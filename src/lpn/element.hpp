@@ -142,7 +142,9 @@ class Element {
   static int P(int node) { return 2 * node; }
   static int Q(int node) { return 2 * node + 1; }
   int internal(int k) const { return 2 * (n_inlets() + n_outlets()) + k; }
-  // Coupled parameter k of the solve's parameters, p being this element's (p[0] its first).
+  // Coupled parameter k of the solve's parameters, p being this element's (p[0] its first) in the
+  // model's whole parameter vector, as every stamp but the optimizer's row scaling (which stamps
+  // alone, and fits only elements with a parameter Jacobian: never a coupled one) receives it.
   double coupled_param(const double* p, int k) const {
     return p[coupled_offsets_[static_cast<std::size_t>(k)]];
   }

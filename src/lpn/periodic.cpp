@@ -300,6 +300,9 @@ std::vector<int> closed_loop_volumes(const Model& model) {
 }  // namespace
 
 std::vector<int> slow_states(const Model& model) {
+  // Hard valves zero their closed flows after each Newton solve, which the tangent steps do not
+  // follow: such models are not shot on (a closed one is Anderson-accelerated, an open one cycles).
+  if (!model.hard_valve_elements().empty()) return {};
   std::vector<int> out = capacitor_pressures(model);
   return out.empty() && has_boundary_conditions(model) ? chamber_volumes(model) : out;
 }

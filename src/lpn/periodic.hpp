@@ -109,7 +109,8 @@ PeriodicSummary simulate_periodic_from(const Model& model, const SimulationSetti
 std::vector<int> capacitor_pressures(const Model& model);
 // The slow states the shooting iterates on: the RCR capacitor pressures; in an open model
 // without RCR outlets, its heart chambers' volumes V_c (behind valves that leak little, a
-// chamber's filling settles over thousands of cycles); none on a closed loop.
+// chamber's filling settles over thousands of cycles); none on a closed loop, and none in a
+// model with hard valves (Element::has_hard_valves: the tangents do not follow their zeroing).
 std::vector<int> slow_states(const Model& model);
 
 }  // namespace kessel::lpn

@@ -33,11 +33,15 @@ bool has_rcr(const Model& model) {
 
 // The (flow, pressure) variables of each vessel cap: a vessel with a BC at its inlet only is
 // checked at its inlet node, one with a BC at its outlet (or at both ends) at its outlet node.
-// A closed loop has no caps (the peer's check then passes at once, whatever the state): there
-// each chamber's volume and inlet pressure are checked.
+// A closed-loop outlet (ClosedLoopRCR, a coronary) caps its vessel as the peer counts it. A loop
+// through chambers has no caps (the peer's check then passes at once, whatever the state): there
+// each chamber's volumes and inlet pressure are checked.
 std::vector<int> cap_variables(const Model& model) {
   std::vector<int> vars;
-  auto is_bc = [&](int e) { return e >= 0 && model.category(e) == Category::kBoundaryCondition; };
+  auto is_bc = [&](int e) {
+    return e >= 0 && (model.category(e) == Category::kBoundaryCondition ||
+                      model.category(e) == Category::kClosedLoop);
+  };
   for (int i = 0; i < model.num_elements(); ++i) {
     if (model.category(i) != Category::kVessel) continue;
     const Element& e = model.element(i);

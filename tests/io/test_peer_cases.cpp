@@ -129,8 +129,9 @@ PEER_CASE(closedLoopHeart_singleVessel)
 PEER_CASE(closedLoopHeart_withCoronaries)
 PEER_CASE(coupledBlock_closedLoopHeart_singleVessel)
 // With four FLOW conditions driving the hard-valved heart for 100 beats, the valves' opening
-// steps, and with them the states, depend on the round-off of each Newton solve: the peer's own
-// build here differs from its reference by 0.037·(1 + |y|) (Q_LA), kessel by 0.086 (Q_LV). The
+// steps, and with them the states, depend on the round-off of each Newton solve: the peer built
+// with Debian 12's compiler (scripts/build_peer.sh) misses its own reference by 0.037·(1 + |y|)
+// (Q_LA), kessel by 0.086 (Q_LV). The
 // peer's test suite compares this case at 0.2; so does this test.
 TEST_CASE("peer case coupledBlock_closedLoopHeart_withCoronaries (at the peer's tolerance 0.2)") {
   check_case("coupledBlock_closedLoopHeart_withCoronaries", 0.2);
@@ -228,6 +229,55 @@ double blood_volume(const io::LoadedModel& m, const double* y, bool pulmonary = 
 }
 
 }  // namespace
+
+// svZeroDSolver's pressure_all also sets ClosedLoopRCR's P_c, and its cycle-to-cycle rule checks
+// the vessel capped by a closed-loop outlet (the peer, run on this file, takes 8 cycles).
+TEST_CASE(
+    "the monolithic heart: pressure_all sets P_c, and the cycle-to-cycle rule runs the peer's 8 "
+    "cycles") {
+  json doc = io::read_json_file((cases_root() / "closedLoopHeart_singleVessel.json").string());
+  doc["initial_condition"]["pressure_all"] = 7.5;
+  const io::LoadedModel a = io::load_model(doc, "heart.json");
+  CHECK(a.settings.initial_y[static_cast<std::size_t>(a.model->variable_index("P_c:RCR_aorta"))] ==
+        7.5);
+  CHECK(a.settings.initial_y[static_cast<std::size_t>(a.model->variable_index("P_pul:CLH"))] ==
+        8.0);  // its own key
+  doc = io::read_json_file((cases_root() / "closedLoopHeart_singleVessel.json").string());
+  doc["simulation_parameters"]["use_cycle_to_cycle_error"] = true;
+  doc["simulation_parameters"]["sim_cycle_to_cycle_percent_error"] = 0.01;
+  doc["simulation_parameters"]["number_of_cardiac_cycles"] = 2;
+  const io::LoadedModel m = io::load_model(doc, "heart.json");
+  lpn::Workspace ws(*m.model);
+  io::StateRecorder states(m.model->num_variables());
+  const auto summary =
+      lpn::simulate(*m.model, m.settings, m.model->default_parameters().data(), ws, states);
+  REQUIRE(summary.status == lpn::SolveStatus::kOk);
+  CHECK(summary.cycles == 8);
+}
+
+// A calibration writes its answer where the file keeps each block's values: the heart's in its
+// closed_loop_blocks entry, a coupling block's in its own values. The model read back has them.
+TEST_CASE("set_block_value writes the closed-loop heart's and a coupling block's parameters") {
+  json doc = io::read_json_file(
+      (cases_root() / "coupledBlock_closedLoopHeart_singleVessel.json").string());
+  io::set_block_value(doc, "CLH", "Elv_s", 2.5, "c.json");
+  io::set_block_value(doc, "RCR_aorta", "Rd", 1.25, "c.json");
+  CHECK(doc["closed_loop_blocks"][0]["parameters"]["Elv_s"] == 2.5);
+  const io::LoadedModel m = io::load_model(doc, "c.json");
+  const auto& names = m.model->parameter_names();
+  auto value = [&](const char* name) {
+    const auto k =
+        static_cast<std::size_t>(std::find(names.begin(), names.end(), name) - names.begin());
+    REQUIRE(k < names.size());
+    return m.model->default_parameters()[k];
+  };
+  CHECK(value("CLH.Elv_s") == 2.5);
+  CHECK(value("RCR_aorta.Rd") == 1.25);
+  json flow = doc;
+  flow["external_solver_coupling_blocks"][0]["values"] = {{"Q", 3.0}};
+  io::set_block_value(flow, "external_inlet", "Q", 4.0, "c.json");
+  CHECK(flow["external_solver_coupling_blocks"][0]["values"]["Q"] == 4.0);
+}
 
 TEST_CASE("closed loops through chambers conserve their blood volume at every output step") {
   for (const std::string name :

@@ -929,9 +929,18 @@ TEST_CASE(
     const Local l = stamp_local(m, 0, m.default_parameters(), ctx, y, ydot);
     const Vec yl = local_of(m, 0, y), ydl = local_of(m, 0, ydot);
     const Vec r = l.residual(yl, ydl);
-    const double A = activation(ActivationKind::kWrappingCosine, kHeart.data(), 0.95, T, 1.0);
-    REQUIRE(A > 0.1);
-    const Vec want = heart_equations(kHeart, yl, ydl, A, fourier_elastance(0.95, T), open);
+    // A(t) and e(t) as the header defines them, written out: at t = 0.95 the atrial cosine that
+    // began at T − Tsa·T + T/tpwave = 0.716 is on; e(t) summed mode by mode with cos and sin.
+    const double Tsa = T * kHeart[H::kTsa], tp = T / kHeart[H::kTpwave], t = 0.95;
+    REQUIRE(t >= T - Tsa + tp);
+    const double A = 0.5 * (1.0 - std::cos(2.0 * std::numbers::pi * (t - tp - (T - Tsa)) / Tsa));
+    double e = 0.0;
+    int mode_k = 0;
+    for (const auto& mode : fourier_modes()) {
+      const double w = 2.0 * std::numbers::pi * mode_k++ * t / T;
+      e += mode.a * std::cos(w) - mode.b * std::sin(w);
+    }
+    const Vec want = heart_equations(kHeart, yl, ydl, A, e, open);
     for (int i = 0; i < 14; ++i)
       CHECK(r[static_cast<std::size_t>(i)] ==
             doctest::Approx(want[static_cast<std::size_t>(i)]).epsilon(1e-12));

@@ -164,6 +164,15 @@ TEST_CASE("optimize command: a block type that cannot be optimized is named") {
   doc["valves"] = json::array({{{"type", "PiecewiseValve"}, {"name", "v"}, {"params", json::object()}}});
   m = bad("valves", doc.dump());
   CHECK(contains(m, "valves[0]: a model with valves cannot be optimized"));
+  // The closed-loop heart and the coupling blocks, refused the same way (not an abort on the
+  // junctions' places in the file, which the coupling blocks would shift).
+  for (const char* key : {"closed_loop_blocks", "external_solver_coupling_blocks"}) {
+    CAPTURE(key);
+    doc = steady();
+    doc[key] = json::array({json::object()});
+    m = bad(key, doc.dump());
+    CHECK(contains(m, std::string(key) + "[0]: a model with " + key + " cannot be optimized"));
+  }
 }
 
 TEST_CASE("optimize command: bad calibration_parameters name the field") {
