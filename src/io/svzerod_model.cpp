@@ -25,7 +25,7 @@ using nlohmann::json;
 namespace {
 
 // Block types of svZeroDSolver that kessel does not model.
-const std::set<std::string> kUnsupported = {"ChamberSphere", "BloodVesselRCR"};
+const std::set<std::string> kUnsupported = {"BloodVesselRCR"};
 
 // The names svZeroDSolver gives its closed-loop heart and the junctions on either side of it.
 constexpr const char* kHeartName = lpn::kClosedLoopHeartName;
@@ -614,9 +614,7 @@ void check_no_loops(const Reader& r, const Builder& b) {
         continue;
       }
       const Connection& c = b.connections[b.outs[u][path.back().second++]];
-      const RawBlock& down = b.blocks[c.down];
-      if (down.category == lpn::Category::kChamber || lpn::find_element_spec(down.type)->pump)
-        continue;
+      if (lpn::find_element_spec(b.blocks[c.down].type)->heart_beat) continue;
       if (state[c.down] == kOnPath)
         r.fail(c.path, "a closed loop without a heart chamber: " + describe_loop(b, path, c.down) +
                            " (only a loop through a chamber can hold and drive its volume)");
@@ -677,12 +675,12 @@ std::vector<double> read_initial(const Reader& r, const json& doc, const char* k
   return y;
 }
 
-// A chamber's activation runs on the heart beat: the period must be the file's (cardiac_period
-// or a time series), not a default; a two_hill activation must have a finite peak.
+// A chamber runs on the heart beat: the period must be the file's (cardiac_period or a time
+// series), not a default; a two_hill activation must have a finite peak.
 void check_chambers(const Builder& b, const lpn::NetworkDescription& net, bool period_given, double T) {
   for (std::size_t i = 0; i < b.blocks.size(); ++i) {
     const RawBlock& blk = b.blocks[i];
-    if (blk.category != lpn::Category::kChamber) continue;
+    if (!lpn::find_element_spec(blk.type)->heart_beat) continue;
     if (!period_given)
       b.r.fail("simulation_parameters", "chamber '" + blk.name + "' needs the heart beat's period: give "
                                         "cardiac_period (no time series of the model sets it)");

@@ -106,6 +106,10 @@ class Element {
   // flows through the valves closed at the iterate y (local numbering) to zero before adding
   // the correction. closed_flows writes their local ids to out (at most 8) and returns how many.
   virtual bool has_hard_valves() const { return false; }
+  // Whether a model with this element must follow svZeroDSolver's Newton path (its predictor, a
+  // fresh Jacobian at every iterate) to reproduce its results: where the converged step depends
+  // on the path (hard valves) or the peer's tolerance does not determine it (ChamberSphere).
+  virtual bool peer_newton_path() const { return has_hard_valves(); }
   virtual int closed_flows(const double* /*y*/, int* /*out*/) const { return 0; }
   // dr/dα at local (y, ẏ) (local numbering); false if the element cannot be optimized.
   virtual bool parameter_jacobian(const double* /*p*/, const double* /*y*/,

@@ -49,9 +49,10 @@ void predict(int n, double dt, double am, double af, const double* __restrict y,
   }
 }
 
-// The paper's predictor y⁰ = yₙ, ẏ⁰ = ẏₙ·(γ−1)/γ, for models with hard valves: their
-// converged step depends on the Newton path (closed_loop_heart_pulmonary.hpp), which then
-// follows svZeroDSolver's exactly (this predictor, a fresh Jacobian at every iterate).
+// The paper's predictor y⁰ = yₙ, ẏ⁰ = ẏₙ·(γ−1)/γ, for models on the peer's Newton path
+// (Model::peer_newton_path: hard valves, whose converged step depends on the path, and
+// ChamberSphere's case, which the tolerance leaves to the predictor): Newton then follows
+// svZeroDSolver's exactly (this predictor, a fresh Jacobian at every iterate).
 void predict_constant_y(int n, double gamma, double am, const double* __restrict y,
                         const double* __restrict yd, double* __restrict y1, double* __restrict yd1,
                         double* __restrict yd_am, double* __restrict y_af) {
@@ -88,7 +89,7 @@ SolveStatus GeneralizedAlpha::step_within(const double* params, double t_n, cons
                                           int& budget) const {
   const int n = model_.num_variables();
   const double dt = settings_.dt;
-  if (model_.hard_valve_elements().empty())
+  if (!model_.peer_newton_path())
     predict(n, dt, alpha_m_, alpha_f_, ws.y.data(), ws.ydot.data(), ws.y_next.data(),
             ws.ydot_next.data(), ws.z.data(), ws.z.data() + n);
   else
@@ -153,7 +154,8 @@ SolveStatus GeneralizedAlpha::newton(const double* params, const EvalContext& at
   double* yd_am = ws.z.data();
   double* y_af = ws.z.data() + n;
   const bool nonlinear = !ws.nonlinear.empty();
-  const bool hard_valves = !model_.hard_valve_elements().empty();  // a fresh Jacobian each iterate
+  const bool peer_path = model_.peer_newton_path();  // a fresh Jacobian at each iterate
+  const bool hard_valves = !model_.hard_valve_elements().empty();
   const double dy_step = gamma_ * dt, dyaf_step = alpha_f_ * gamma_ * dt;
   double d_sum = 0.0;  // of the last correction: not finite if any entry is not
   bool fresh = false;  // refactored in this step: exact Newton from then on
@@ -177,9 +179,9 @@ SolveStatus GeneralizedAlpha::newton(const double* params, const EvalContext& at
     if (k + 1 == settings_.maximum_nonlinear_iterations) break;
     // The first correction reuses the last factorization (K changes little between steps).
     const bool chord = k > 0 && nonlinear && !fresh && ws.factor_current && settings_.chord &&
-                       !hard_valves && ws.chord_rate * res < 0.5 * settings_.absolute_tolerance;
+                       !peer_path && ws.chord_rate * res < 0.5 * settings_.absolute_tolerance;
     res_chord = chord ? res : 0.0;
-    if (!ws.factor_current || hard_valves || (nonlinear && k > 0 && !chord)) {
+    if (!ws.factor_current || peer_path || (nonlinear && k > 0 && !chord)) {
       if (!refactor(ws)) return SolveStatus::kSingularMatrix;
       fresh = true;
     }

@@ -80,6 +80,7 @@ Model::Model(const NetworkDescription& network) : node_names_(network.node_names
     if (e.time_dependent()) time_elements_.push_back(i);
     if (e.time_varying_matrix()) time_matrix_ = true;
     if (e.has_hard_valves()) hard_valves_.push_back(i);
+    peer_path_ = peer_path_ || e.peer_newton_path();
   }
 }
 

@@ -53,6 +53,8 @@ class Model {
   bool time_varying_matrix() const { return time_matrix_; }
   // Elements with hard valves (Element::has_hard_valves), in element order.
   const std::vector<int>& hard_valve_elements() const { return hard_valves_; }
+  // Some element needs the peer's Newton path (Element::peer_newton_path).
+  bool peer_newton_path() const { return peer_path_; }
   // Nonlinear elements for these parameter values (a model without stenosis has none).
   std::vector<int> nonlinear_elements(const double* params) const;
 
@@ -73,7 +75,7 @@ class Model {
   std::vector<Category> categories_;
   std::vector<int> node_up_, node_down_;
   std::vector<double> parameters_;
-  bool time_matrix_ = false;
+  bool time_matrix_ = false, peer_path_ = false;
   CscPattern pattern_;
   std::unique_ptr<SymbolicLu> symbolic_;
 };

@@ -9,6 +9,7 @@
 #include "lpn/elements/blood_vessel_rc.hpp"
 #include "lpn/elements/chamber_elastance_inductor.hpp"
 #include "lpn/elements/chamber_elastance_inductor_exponential.hpp"
+#include "lpn/elements/chamber_sphere.hpp"
 #include "lpn/elements/closed_loop_coronary.hpp"
 #include "lpn/elements/closed_loop_heart_pulmonary.hpp"
 #include "lpn/elements/closed_loop_rcr.hpp"
@@ -46,6 +47,13 @@ ElementSpec in_vessel_csv(ElementSpec s) {
 // A chamber with an activation function.
 ElementSpec activated(ElementSpec s) {
   s.activated = true;
+  s.heart_beat = true;
+  return s;
+}
+
+// A block driven by the heart beat without an activation function object (ChamberSphere).
+ElementSpec beating(ElementSpec s) {
+  s.heart_beat = true;
   return s;
 }
 
@@ -60,12 +68,6 @@ ElementSpec inlet(ElementSpec s) {
 ElementSpec returns_to_heart(ElementSpec s, std::string flag = {}) {
   s.closed_loop_outlet = true;
   s.outlet_flag = std::move(flag);
-  return s;
-}
-
-// The pump of a closed loop.
-ElementSpec pump(ElementSpec s) {
-  s.pump = true;
   return s;
 }
 
@@ -87,6 +89,11 @@ ParameterSpec stenosis(Multiplicity m = Multiplicity::kScalar) {
   ParameterSpec p{"stenosis_coefficient", false, 0.0, m};
   p.nonnegative = false;
   p.warn_if_negative = true;
+  return p;
+}
+ParameterSpec real(std::string name) {  // any sign, constant in time
+  ParameterSpec p{std::move(name)};
+  p.nonnegative = false;
   return p;
 }
 ParameterSpec per(Multiplicity m, std::string name, bool required) {
@@ -164,8 +171,13 @@ const std::map<std::string, ElementSpec>& registry() {
           left ? spec<ClosedLoopCoronaryLeft>("ClosedLoopCoronaryLeft", kClosedLoop, bed)
                : spec<ClosedLoopCoronaryRight>("ClosedLoopCoronaryRight", kClosedLoop, bed)));
     }
-    add(pump(spec<ClosedLoopHeartPulmonary>("ClosedLoopHeartAndPulmonary", kClosedLoop,
+    add(beating(spec<ClosedLoopHeartPulmonary>("ClosedLoopHeartAndPulmonary", kClosedLoop,
                                             heart_parameters())));
+    add(beating(spec<ChamberSphere>(
+        "ChamberSphere", kVessel,
+        {strictly_positive("rho"), strictly_positive("thick0"), strictly_positive("radius0"),
+         positive("W1"), positive("W2"), positive("eta"), positive("sigma_max"), real("alpha_max"),
+         real("alpha_min"), real("tsys"), real("tdias"), strictly_positive("steepness")})));
     return t;
   }();
   return table;

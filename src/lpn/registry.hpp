@@ -44,6 +44,9 @@ struct ElementSpec {
   bool inlet = false;
   // A chamber driven by an activation function, whose parameters follow the spec's own.
   bool activated = false;
+  // Driven by the heart beat (the activated chambers, ChamberSphere): it needs the file's period,
+  // and a closed loop through it can hold and drive its volume.
+  bool heart_beat = false;
   // Written in svZeroDSolver's vessel-based CSV (BloodVessel, BloodVesselCRL,
   // LinearElastanceChamber, PiecewiseValve; the format leaves the other two-port blocks out).
   bool vessel_csv = false;
@@ -52,8 +55,6 @@ struct ElementSpec {
   // junction; `outlet_flag`, if not empty, is the key of its values that must say so (true).
   bool closed_loop_outlet = false;
   std::string outlet_flag = {};
-  // A pump that drives a closed loop (the closed-loop heart; chambers are pumps by category).
-  bool pump = false;
 };
 
 struct BlockDescription;

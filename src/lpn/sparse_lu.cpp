@@ -56,8 +56,8 @@ bool NumericLu::factor(const CscPattern& pattern, const SymbolicLu& symbolic,
   last_full_ = !(ready_ && based_ && update(values));
   if (!last_full_) return true;
   updated_ = false;
-  ready_ = scheduled_ && replay(values);
-  if (!ready_) ready_ = pivot_with_klu(pattern, symbolic, values) && replay(values);
+  ready_ = scheduled_ && replay(values, true);
+  if (!ready_) ready_ = pivot_with_klu(pattern, symbolic, values) && replay(values, false);
   based_ = ready_ && !upd_slot_.empty();
   y_ready_ = false;
   if (based_) std::copy(values, values + base_.size(), base_.begin());
@@ -355,8 +355,12 @@ bool NumericLu::freeze(const CscPattern& pattern, const std::vector<int>& lp,
 }
 
 // Flat loops only: per-column inner loops have short, varying trip counts whose mispredicted
-// exits cost more than the multiply-adds. Pivots are checked once all columns are done.
-bool NumericLu::replay(const double* values) {
+// exits cost more than the multiply-adds. Pivots are checked once all columns are done:
+// finite always, and the multipliers (check_multipliers) on a replay of an earlier matrix's
+// pivots. KLU's own choice is not checked: it pivots on the row-scaled matrix, whose unscaled
+// multipliers can exceed the bound where rows differ by many orders of magnitude (a
+// ChamberSphere beside valves of R_max 1e9: 3e9).
+bool NumericLu::replay(const double* values, bool check_multipliers) {
   double* V = V_.data();
   for (int k : fill_slot_) V[k] = 0.0;  // every other slot is written from values
   const auto nnz = static_cast<int>(a_slot_.size());
@@ -372,9 +376,10 @@ bool NumericLu::replay(const double* values) {
     inv_diag_[j] = 1.0 / d[j];
     ok &= std::fabs(d[j]) < kInf && std::fabs(inv_diag_[j]) < kInf;
   }
+  const double bound = check_multipliers ? kMaxMultiplier : kInf;
   for (int m = 0; m < n_l_; ++m) {
     V[m] *= inv_diag_[l_col_[m]];
-    ok &= std::fabs(V[m]) <= kMaxMultiplier;  // false for NaN as well
+    ok &= std::fabs(V[m]) < bound || std::fabs(V[m]) <= kMaxMultiplier;  // false for NaN as well
   }
   if (!ok) return false;
   double* U = V + n_l_;

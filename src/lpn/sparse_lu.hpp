@@ -60,7 +60,7 @@ class NumericLu {
   bool pivot_with_klu(const CscPattern& pattern, const SymbolicLu& symbolic, const double* values);
   bool freeze(const CscPattern& pattern, const std::vector<int>& lp, const std::vector<int>& li,
               const std::vector<int>& up, const std::vector<int>& ui);
-  bool replay(const double* values);
+  bool replay(const double* values, bool check_multipliers);
   template <int M>
   void solve_columns(double* B, int m_runtime);
   void solve_base(double* rhs);

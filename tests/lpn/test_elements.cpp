@@ -995,3 +995,47 @@ TEST_CASE(
               .epsilon(1e-12));
   }
 }
+
+TEST_CASE(
+    "ChamberSphere: the equations of its header at random states, dc/dy and dc/dydot by central "
+    "differences") {
+  const Vec p{1e3, 0.01, 0.05, 1e4, 40.0, 10.0, 1.85e5, 30.0, -30.0, 0.17, 0.484, 0.005};
+  const double rho = p[0], d0 = p[1], r0 = p[2], W1 = p[3], W2 = p[4], eta = p[5], smax = p[6];
+  const Model m(two_port_network("ChamberSphere", p).d);
+  const Vec all = with_element_params(m, 0, p);  // with the network's PRESSURE and RESISTANCE
+  const auto& vars = m.element(0).variables();
+  const std::vector<std::string> internal{"radius:X", "velo:X", "stress:X", "tau:X", "volume:X"};
+  for (std::size_t k = 0; k < internal.size(); ++k)
+    CHECK(m.variable_names()[static_cast<std::size_t>(vars[kInternal + k])] == internal[k]);
+  Random rnd;
+  for (const double t : {0.37, 0.6, 1.37}) {
+    CAPTURE(t);
+    const EvalContext ctx{t, false, 1.0, nullptr};
+    // a(t) from the header: α_max inside [t_sys, t_dias] of the beat, α_min outside.
+    const double tc = std::fmod(t, 1.0), f = 0.25 * (1.0 + std::tanh((tc - 0.17) / 0.005)) *
+                                             (1.0 - std::tanh((tc - 0.484) / 0.005));
+    const double a = 30.0 * f - 30.0 * (1.0 - f);
+    for (int trial = 0; trial < 4; ++trial) {
+      Vec y = rnd.state(m.num_variables()), ydot = rnd.state(m.num_variables());
+      y[static_cast<std::size_t>(vars[4])] =
+          rnd.uniform(-0.2, 0.3) * r0;  // the radius change: |r| < r₀
+      const Vec yl = local_of(m, 0, y), ydl = local_of(m, 0, ydot);
+      const Local l = stamp_local(m, 0, all, ctx, y, ydot);
+      const Vec r = l.residual(yl, ydl);
+      const double R = r0 + yl[4], v = yl[5], S = yl[6], tau = yl[7];
+      const double C = R * R / (r0 * r0), Cdot = 2.0 * R * ydl[4] / (r0 * r0);
+      CHECK(r[0] == doctest::Approx(rho * d0 * ydl[5] + d0 / r0 * (R / r0) * S - yl[kPout] * C)
+                        .epsilon(1e-12));
+      CHECK(r[1] == doctest::Approx(-S + tau + 4.0 * (1.0 - std::pow(C, -3)) * (W1 + C * W2) +
+                                    eta * Cdot * (1.0 + 2.0 * std::pow(C, -6)))
+                        .epsilon(1e-11));
+      CHECK(r[2] == doctest::Approx(4.0 * M_PI * r0 * r0 * C * v - ydl[8]).epsilon(1e-12));
+      CHECK(r[3] ==
+            doctest::Approx(ydl[7] + std::fabs(a) * tau - smax * std::max(a, 0.0)).epsilon(1e-12));
+      CHECK(r[4] == doctest::Approx(ydl[4] - v).epsilon(1e-12));
+      CHECK(r[5] == doctest::Approx(yl[kQin] - yl[kQout] - ydl[8]).epsilon(1e-12));
+      CHECK(r[6] == doctest::Approx(yl[kPin] - yl[kPout]).epsilon(1e-12));
+      check_solution_derivatives(m, 0, all, y, ydot, ctx);
+    }
+  }
+}
