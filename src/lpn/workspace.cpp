@@ -53,7 +53,10 @@ Workspace::Workspace(const Model& model) {
       time_slot_flag[static_cast<std::size_t>(k)] = 1;
     }
   }
-  lu.allow_updates(model.pattern(), time_slots);
+  // On the peer's Newton path K is refactored at every iterate and the hard valves' entries move
+  // between iterates: a base rarely serves two updates, and each new base costs one solve per
+  // slot (closedLoopHeart_singleVessel: 35 % of the run in those solves).
+  if (!model.peer_newton_path()) lu.allow_updates(model.pattern(), time_slots);
 }
 
 }  // namespace kessel::lpn
