@@ -80,4 +80,16 @@ inline void check_recovers(const app::WindkesselCalibration& problem,
   check_recovers(problem, sample(problem), prior_sd);
 }
 
+// The same particles and weights, bit for bit, when the run of `config` (result `a`, 1 thread)
+// is repeated on 2 threads.
+inline void check_same_on_two_threads(const json& config, const smc::SmcResult& a) {
+  json two = config;
+  two["smc"]["threads"] = 2;
+  const app::WindkesselCalibration on_two(two, "t.json", 2);
+  const smc::SmcResult b = smc::run(app::make_prior(on_two.config()), on_two, on_two.config().smc);
+  REQUIRE(a.particles().theta.size() == b.particles().theta.size());
+  CHECK(a.particles().theta == b.particles().theta);
+  CHECK(a.particles().normalized_weights() == b.particles().normalized_weights());
+}
+
 }  // namespace kessel::test

@@ -49,14 +49,7 @@ TEST_CASE(
       smc::run(app::make_prior(problem.config()), problem, problem.config().smc);
   check_recovers(problem, posterior_of(problem, a),
                  {0.8 / std::sqrt(12.0), 0.8 / std::sqrt(12.0), 2.0 / std::sqrt(12.0)});
-  // The same particles and weights, bit for bit, on 2 threads.
-  json two = one;
-  two["smc"]["threads"] = 2;
-  const app::WindkesselCalibration on_two(two, "t.json", 2);
-  const smc::SmcResult b = smc::run(app::make_prior(on_two.config()), on_two, on_two.config().smc);
-  REQUIRE(a.particles().theta.size() == b.particles().theta.size());
-  CHECK(a.particles().theta == b.particles().theta);
-  CHECK(a.particles().normalized_weights() == b.particles().normalized_weights());
+  check_same_on_two_threads(one, a);
 }
 
 // The same on the peer's own closedLoopHeart_singleVessel (the monolithic heart with its hard
@@ -88,11 +81,5 @@ TEST_CASE(
       smc::run(app::make_prior(problem.config()), problem, problem.config().smc);
   check_recovers(problem, posterior_of(problem, a),
                  {0.8 / std::sqrt(12.0), 0.8 / std::sqrt(12.0), 2.0 / std::sqrt(12.0)});
-  json two = one;
-  two["smc"]["threads"] = 2;
-  const app::WindkesselCalibration on_two(two, "t.json", 2);
-  const smc::SmcResult b = smc::run(app::make_prior(on_two.config()), on_two, on_two.config().smc);
-  REQUIRE(a.particles().theta.size() == b.particles().theta.size());
-  CHECK(a.particles().theta == b.particles().theta);
-  CHECK(a.particles().normalized_weights() == b.particles().normalized_weights());
+  check_same_on_two_threads(one, a);
 }
