@@ -5,19 +5,21 @@
 #include <numbers>
 #include <utility>
 
+#include "lpn/time_wrap.hpp"
+
 namespace kessel::lpn {
 
 namespace {
 
 // t mod T in [0, T).
 double wrap(double t, double T) {
-  const double u = std::fmod(t, T);
+  const double u = fmod_period(t, T);
   return u < 0.0 ? u + T : u;
 }
 
 double half_cosine(const double* a, double t, double T) {
   const double t_active = a[0], t_twitch = a[1];
-  const double tau = std::fmod(t, T);
+  const double tau = fmod_period(t, T);
   const double tc = tau >= t_active ? tau - t_active : 0.0;
   return tc <= t_twitch ? 0.5 * (1.0 - std::cos(2.0 * std::numbers::pi * tc / t_twitch)) : 0.0;
 }
@@ -37,7 +39,7 @@ double two_hill_raw(const double* a, double s) {
 }
 
 double wrapping_cosine(const double* a, double t, double T) {
-  const double Tsa = T * a[0], tp = T / a[1], tau = std::fmod(t, T);
+  const double Tsa = T * a[0], tp = T / a[1], tau = fmod_period(t, T);
   const double two_pi = 2.0 * std::numbers::pi;
   if (tau <= tp) return 0.5 * (1.0 - std::cos(two_pi * (tau - tp + Tsa) / Tsa));
   if (tau >= T - Tsa + tp && tau < T)
@@ -84,7 +86,7 @@ std::pair<double, double> fourier_range() {
 
 double fourier(double t, double T) {
   static const std::pair<double, double> range = fourier_range();
-  const double theta = 2.0 * std::numbers::pi * std::fmod(t, T) / T;
+  const double theta = 2.0 * std::numbers::pi * fmod_period(t, T) / T;
   return (fourier_series(theta) - range.first) / range.second;
 }
 
@@ -110,7 +112,7 @@ const std::vector<ActivationSpec>& activation_specs() {
 std::span<const FourierMode> fourier_modes() { return kFourier; }
 
 double fourier_elastance(double t, double T) {
-  return fourier_series(2.0 * std::numbers::pi * std::fmod(t, T) / T);
+  return fourier_series(2.0 * std::numbers::pi * fmod_period(t, T) / T);
 }
 
 const ActivationSpec* find_activation(const std::string& type) {

@@ -15,9 +15,10 @@ Stamp stamp_of(const Model& model, int i, Workspace& ws, double* c) {
                ws.dc_dydot.data(), c);
 }
 
-EvalContext element_context(const EvalContext& ctx, const Workspace& ws, int i) {
+EvalContext element_context(const EvalContext& ctx, Workspace& ws, int i) {
   EvalContext local = ctx;
   local.state_constants = ws.state_constants.data() + ws.state_offset[i];
+  local.time_values = ws.time_values.data() + ws.time_offset[i];
   return local;
 }
 

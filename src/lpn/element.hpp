@@ -51,6 +51,9 @@ struct EvalContext {
   bool steady = false;   // steady_initial pre-run: time functions at their mean, see elements
   double period = 1.0;   // the model's cardiac period T
   const double* state_constants = nullptr;  // this element's initial-state constants, if any
+  // This element's time values (Element::num_time_values) in the workspace: written by
+  // stamp_time, read by stamp_solution at the same t; nullptr outside a workspace's assembly.
+  double* time_values = nullptr;
 };
 
 // Row-major dense dr/dα of one element: rows = its equations, cols = its parameters.
@@ -95,6 +98,11 @@ class Element {
   // normalization), or from the initial state of the unsteady run, after the steady pre-run
   // (compute_state_constants, ctx.t = 0: the coronary BCs' P_im,0 and P_cim,0).
   virtual int num_state_constants() const { return 0; }
+  // Values of t alone that stamp_solution needs at every Newton iterate (an activation A(t)):
+  // stamp_time computes them once per step into ctx.time_values, stamp_solution reads them
+  // there (and computes them itself where ctx.time_values is nullptr). Only for
+  // time_dependent() elements.
+  virtual int num_time_values() const { return 0; }
   virtual void compute_parameter_constants(const double* /*p*/, const EvalContext& /*ctx*/,
                                            double* /*out*/) const {}
   virtual void compute_state_constants(const double* /*p*/, const double* /*y*/,

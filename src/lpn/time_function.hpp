@@ -27,8 +27,10 @@ class TimeFunction {
   const std::vector<double>& values() const { return v_; }
 
  private:
+  std::size_t first_at_or_after(double tau) const;
   double value_ = 0.0;
   std::vector<double> t_, v_;
+  double inv_spacing_ = 0.0;  // 1/h where the samples lie within h/4 of a uniform grid, else 0
 };
 
 }  // namespace kessel::lpn

@@ -25,14 +25,17 @@ Workspace::Workspace(const Model& model) {
   M_rows.ptr.assign(n + 1, 0);
   M_rows.col.reserve(2 * nnz);
   M_rows.val.reserve(2 * nnz);
-  int offset = 0;
+  int offset = 0, time_offset_end = 0;
   std::size_t max_local = 0;
   for (int i = 0; i < model.num_elements(); ++i) {
     state_offset.push_back(offset);
     offset += model.element(i).num_state_constants();
+    time_offset.push_back(time_offset_end);
+    time_offset_end += model.element(i).num_time_values();
     max_local = std::max(max_local, model.element(i).variables().size());
   }
   state_constants.assign(static_cast<std::size_t>(offset), 0.0);
+  time_values.assign(static_cast<std::size_t>(time_offset_end), 0.0);
   local_y.assign(max_local, 0.0);
   local_ydot.assign(max_local, 0.0);
   nonlinear.reserve(static_cast<std::size_t>(model.num_elements()));

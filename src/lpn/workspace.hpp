@@ -50,6 +50,8 @@ class Workspace {
   std::vector<unsigned char> time_slot_flag;
   std::vector<double> state_constants;  // per element, at state_offset[i]
   std::vector<int> state_offset;
+  std::vector<double> time_values;  // per element, at time_offset[i] (Element::num_time_values)
+  std::vector<int> time_offset;
   std::vector<int> nonlinear;  // elements with a solution-dependent part for the current α
   // Of those, the stenotic BloodVessels as flat terms and the others (stamped through Element).
   std::vector<StenosisTerm> stenosis;

@@ -4,6 +4,8 @@
 #include <cmath>
 #include <numbers>
 
+#include "lpn/time_wrap.hpp"
+
 namespace kessel::lpn {
 
 std::vector<std::string> ChamberSphere::internal_variable_names() const {
@@ -34,7 +36,7 @@ void ChamberSphere::stamp_matrices(const double* p, const EvalContext& /*ctx*/,
 }
 
 double ChamberSphere::activation_rate(const double* p, const EvalContext& ctx) {
-  const double t = std::fmod(ctx.t, ctx.period);
+  const double t = fmod_period(ctx.t, ctx.period);
   const double s_plus = 0.5 * (1.0 + std::tanh((t - p[kTsys]) / p[kSteepness]));
   const double s_minus = 0.5 * (1.0 - std::tanh((t - p[kTdias]) / p[kSteepness]));
   const double f = s_plus * s_minus;

@@ -85,6 +85,7 @@ double H::ventricular_elastance(double t, double T) { return fourier_elastance(t
 
 void H::stamp_time(const double* p, const EvalContext& ctx, const Stamp& s) const {
   const double A = atrial_activation(p, ctx.t, ctx.period);
+  if (ctx.time_values != nullptr) ctx.time_values[0] = A;
   const double e = ventricular_elastance(ctx.t, ctx.period);
   const double E_rv = e * p[kErvS], E_lv = e * p[kElvS];
   s.F(0, kVra, -A * p[kEmaxRa]);
@@ -97,7 +98,8 @@ void H::stamp_time(const double* p, const EvalContext& ctx, const Stamp& s) cons
 
 void H::stamp_solution(const double* p, const double* y, const double* /*ydot*/,
                        const EvalContext& ctx, const Stamp& s) const {
-  const double A = atrial_activation(p, ctx.t, ctx.period);
+  const double A =
+      ctx.time_values != nullptr ? ctx.time_values[0] : atrial_activation(p, ctx.t, ctx.period);
   const PassivePressure ra = exponential_passive(p[kKxpRa], p[kKxvRa], p[kVasoRa], y[kVra]);
   const PassivePressure la = exponential_passive(p[kKxpLa], p[kKxvLa], p[kVasoLa], y[kVla]);
   s.c(0, A * p[kEmaxRa] * p[kVasoRa] + ra.value * (A - 1.0));

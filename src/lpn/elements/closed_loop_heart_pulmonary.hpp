@@ -65,6 +65,7 @@ class ClosedLoopHeartPulmonary final : public Element {
   void stamp_solution(const double* p, const double* y, const double* ydot, const EvalContext& ctx,
                       const Stamp& s) const override;
   bool time_dependent() const override { return true; }
+  int num_time_values() const override { return 1; }  // the atrial activation A(t)
   bool time_varying_matrix() const override { return true; }
   bool nonlinear(const double* /*p*/) const override { return true; }
   bool has_hard_valves() const override { return true; }

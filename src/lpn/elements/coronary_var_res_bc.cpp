@@ -3,12 +3,14 @@
 #include <cmath>
 #include <numbers>
 
+#include "lpn/time_wrap.hpp"
+
 namespace kessel::lpn {
 
 OpenLoopCoronary::Values CoronaryVarResBC::values(const double* p, const EvalContext& ctx) const {
   const double Rmin = param(kRamMin, p, ctx), Rmax = param(kRamMax, p, ctx);
   const double Tvc = param(kTvc, p, ctx), Tvr = param(kTvr, p, ctx);
-  const double tau = std::fmod(ctx.t, ctx.period);
+  const double tau = fmod_period(ctx.t, ctx.period);
   double e = 0.0;
   if (tau <= Tvc) {
     e = 0.5 * (1.0 - std::cos(std::numbers::pi * tau / Tvc));

@@ -36,12 +36,19 @@ void ElastanceChamber::stamp_matrices(const double* p, const EvalContext& /*ctx*
 }
 
 double ElastanceChamber::activation_at(const double* p, const EvalContext& ctx) const {
+  if (ctx.time_values != nullptr) return ctx.time_values[0];  // stamp_time's, at this t
+  return activation_now(p, ctx);
+}
+
+double ElastanceChamber::activation_now(const double* p, const EvalContext& ctx) const {
   const double N = kind_ == ActivationKind::kTwoHill ? ctx.state_constants[0] : 1.0;
   return activation(kind_, p + n_law_, ctx.t, ctx.period, N);
 }
 
 void ElastanceChamber::stamp_time(const double* p, const EvalContext& ctx, const Stamp& s) const {
-  const Law l = law(p, activation_at(p, ctx));
+  const double A = activation_now(p, ctx);
+  if (ctx.time_values != nullptr) ctx.time_values[0] = A;
+  const Law l = law(p, A);
   s.F(0, Vc, -l.E);
   s.c(0, l.E * l.V_rest);
 }

@@ -35,6 +35,7 @@ class ElastanceChamber : public Element {
   bool time_dependent() const override { return true; }
   bool time_varying_matrix() const override { return true; }
   int num_state_constants() const override { return kind_ == ActivationKind::kTwoHill ? 1 : 0; }
+  int num_time_values() const override { return 1; }  // A(t)
   void compute_parameter_constants(const double* p, const EvalContext& ctx,
                                    double* out) const override;
   ActivationKind activation_kind() const { return kind_; }
@@ -45,13 +46,14 @@ class ElastanceChamber : public Element {
   static constexpr int kVolume = 4;  // local index of V_c
 
  protected:
-  // A(t) at ctx.t for these parameters.
+  // A(t) at ctx.t for these parameters: stamp_time's (ctx.time_values) where there is one.
   double activation_at(const double* p, const EvalContext& ctx) const;
   virtual double inductance(const double* p) const = 0;
   // E(t) and V_rest(t) at activation A.
   virtual Law law(const double* p, double A) const = 0;
 
  private:
+  double activation_now(const double* p, const EvalContext& ctx) const;  // computed
   ActivationKind kind_;
   int n_law_;
 };
