@@ -58,6 +58,8 @@ bool NumericLu::factor(const CscPattern& pattern, const SymbolicLu& symbolic,
   updated_ = false;
   ready_ = scheduled_ && replay(values, true);
   if (!ready_) ready_ = pivot_with_klu(pattern, symbolic, values) && replay(values, false);
+  inverse_ready_ = false;
+  base_solves_ = 0;
   based_ = ready_ && !upd_slot_.empty();
   y_ready_ = false;
   if (based_) std::copy(values, values + base_.size(), base_.begin());
@@ -393,7 +395,11 @@ bool NumericLu::replay(const double* values, bool check_multipliers) {
 // w_i −= Ũ_ij·w_j with w_j not yet divided equals w_i −= U_ij·x_j.
 bool NumericLu::solve(double* rhs) {
   if (!ready_) return false;
-  solve_base(rhs);
+  if (n_ <= kMaxDenseInverse && !inverse_ready_ && ++base_solves_ == 2) make_inverse();
+  if (inverse_ready_)
+    apply_inverse(rhs);
+  else
+    solve_base(rhs);
   if (!updated_) return true;
   const int* c = upd_col_.data();
   const double *X = S_inv_.data(), *d = delta_.data(), *Y = Y_.data();
@@ -415,6 +421,54 @@ bool NumericLu::solve(double* rhs) {
       break;
   }
   return true;
+}
+
+// K⁻¹ from the factors, column-major, for a factorization that serves a second solve: on the
+// smallest systems the triangular sweeps are a chain of dependent loads and stores (each entry
+// of w waits for the one before), where K⁻¹·b is n independent axpys.
+void NumericLu::make_inverse() {
+  const auto n = static_cast<std::size_t>(n_);
+  const std::size_t stride = (n + 3) / 4 * 4;  // columns padded with zeros to whole blocks of 4
+  std::vector<double>& B = work_inverse_;
+  B.assign(n * n, 0.0);
+  for (std::size_t i = 0; i < n; ++i) B[i * n + i] = 1.0;
+  if (work_many_.size() < n * n) work_many_.assign(n * n, 0.0);
+  solve_columns<0>(B.data(), n_);  // B = K⁻¹, row-major
+  inverse_.assign(n * stride, 0.0);
+  inverse_x_.assign(stride, 0.0);
+  for (std::size_t i = 0; i < n; ++i)
+    for (std::size_t c = 0; c < n; ++c) inverse_[c * stride + i] = B[i * n + c];
+  inverse_ready_ = true;
+}
+
+namespace {
+// Rows [i0, i0 + B) of x = A·b, A column-major with `stride` rows, the B sums in registers.
+template <int B>
+void multiply_rows(int n, int stride, int i0, const double* A, const double* b, double* x) {
+  double acc[B] = {};
+  for (int c = 0; c < n; ++c) {
+    const double v = b[c];
+    const double* col = A + c * stride + i0;
+    for (int k = 0; k < B; ++k) acc[k] += col[k] * v;
+  }
+  for (int k = 0; k < B; ++k) x[i0 + k] = acc[k];
+}
+
+// x = A·b, all rows at once up to 12 (12 sums still fit the registers), else 8 at a time:
+// independent multiply-add chains instead of the triangular sweeps' one chain through memory.
+void multiply_inverse(int n, int stride, const double* A, const double* b, double* x) {
+  if (stride == 12) return multiply_rows<12>(n, stride, 0, A, b, x);
+  int i0 = 0;
+  for (; i0 + 8 <= stride; i0 += 8) multiply_rows<8>(n, stride, i0, A, b, x);
+  if (i0 < stride) multiply_rows<4>(n, stride, i0, A, b, x);
+}
+}  // namespace
+
+void NumericLu::apply_inverse(double* rhs) {
+  const int stride = (n_ + 3) / 4 * 4;
+  double* x = inverse_x_.data();
+  multiply_inverse(n_, stride, inverse_.data(), rhs, x);
+  std::copy(x, x + n_, rhs);
 }
 
 void NumericLu::solve_base(double* rhs) {

@@ -11,7 +11,9 @@
 // afresh and the schedule is rebuilt. Triangular solves are flat sweeps over the same arrays.
 // Where K changes from one factorization to the next only at a few given entries (a chamber's
 // E(t), every step), the last full factorization is kept and updated by the
-// Sherman–Morrison–Woodbury identity instead: one small dense system per solve.
+// Sherman–Morrison–Woodbury identity instead: one small dense system per solve. On systems of
+// at most kMaxDenseInverse unknowns, a factorization that serves a second solve is turned into
+// K⁻¹ and solves become one dense product (valve_tanh, 9 unknowns: 13 % faster per cycle).
 #include <memory>
 #include <vector>
 
@@ -53,7 +55,9 @@ class NumericLu {
   // Forgets the frozen pivot order: the next factor() pivots afresh with KLU. Called at the
   // start of every solve phase, so a result never depends on what a Workspace solved before
   // (which thread ran which particle), only on its own inputs.
-  void reset() { ready_ = scheduled_ = based_ = updated_ = false; }
+  void reset() { ready_ = scheduled_ = based_ = updated_ = inverse_ready_ = false; }
+  // Systems up to this size solve with K⁻¹ once a factorization serves a second solve.
+  static constexpr int kMaxDenseInverse = 16;
   long pivot_rebuilds() const { return rebuilds_; }
 
  private:
@@ -64,6 +68,8 @@ class NumericLu {
   template <int M>
   void solve_columns(double* B, int m_runtime);
   void solve_base(double* rhs);
+  void make_inverse();
+  void apply_inverse(double* rhs);
   bool update(const double* values);
   void make_y();
   bool factor_correction();
@@ -94,6 +100,11 @@ class NumericLu {
   std::vector<int> upd_slot_, upd_row_, upd_col_, sorted_slot_;
   std::vector<double> base_, delta_, Y_, W_, S_, S_inv_, alpha_;
   bool based_ = false, y_ready_ = false, updated_ = false, last_full_ = true;
+  // K⁻¹ (column-major, columns padded to a multiple of 4) of the last full factorization, and
+  // the solves that factorization has served.
+  std::vector<double> inverse_, inverse_x_, work_inverse_;
+  bool inverse_ready_ = false;
+  int base_solves_ = 0;
 };
 
 }  // namespace kessel::lpn

@@ -516,8 +516,8 @@ TEST_CASE("calibration problem: the object form writes pinned bytes") {
   json grouped = base;
   grouped["parameters"] = {
       {"kind", "log_scale"}, {"groups", {{"OUT2"}}}, {"prior", {{"lower", -0.7}, {"upper", 0.8}}}};
-  const std::pair<json, const char*> runs[] = {{base, "6ee51373354537e6"},
-                                               {grouped, "de764e5e38fbb016"}};
+  const std::pair<json, const char*> runs[] = {{base, "076f2c72737e85cb"},
+                                               {grouped, "51b675e8f88eff58"}};
   for (const auto& [cfg, expected] : runs) {
     std::ofstream(dir / "calibrate.json") << cfg.dump(2);
     const std::string cmd = std::string(KESSEL_BINARY) + " calibrate " +

@@ -242,3 +242,52 @@ TEST_CASE(
     CHECK(solve_error(lu, A, v) < 1e-13);
   }
 }
+
+TEST_CASE("sparse LU: small systems solved again with one factorization (K⁻¹) match a dense LU") {
+  std::mt19937_64 gen(5);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (const int n : {2, 3, 4, 5, 8, 9, 12, 13, 16, 17}) {  // 17: above the dense-inverse size
+    CAPTURE(n);
+    const CscPattern A = test_pattern(n);
+    const SymbolicLu symbolic(A);
+    NumericLu lu;
+    std::vector<double> v = random_values(A, gen);
+    // Rows scaled over 10 orders of magnitude, as an LPN's (1 for a junction, R ~ 1e5, C ~ 1e-5).
+    for (int c = 0; c < n; ++c)
+      for (int k = A.col_ptr()[c]; k < A.col_ptr()[c + 1]; ++k)
+        v[k] *= std::pow(10.0, (A.row_index()[k] % 5) * 2.5 - 5.0);
+    REQUIRE(lu.factor(A, symbolic, v.data()));
+    const Eigen::MatrixXd K = dense(A, v);
+    for (int solve = 0; solve < 4; ++solve) {  // the 2nd and later use K⁻¹ where n ≤ 16
+      Eigen::VectorXd b(n);
+      for (int i = 0; i < n; ++i) b[i] = u(gen) * std::pow(10.0, (i % 5) * 2.5 - 5.0);
+      Eigen::VectorXd x = b;
+      REQUIRE(lu.solve(x.data()));
+      const Eigen::VectorXd expected = K.fullPivLu().solve(b);
+      CHECK((x - expected).cwiseAbs().maxCoeff() <= 1e-11 * expected.cwiseAbs().maxCoeff());
+    }
+    // A new factorization forgets the old K⁻¹.
+    for (double& x : v) x *= 1.0 + 0.1 * u(gen);
+    REQUIRE(lu.factor(A, symbolic, v.data()));
+    for (int solve = 0; solve < 3; ++solve) CHECK(solve_error(lu, A, v) < 1e-11);
+  }
+}
+
+TEST_CASE("sparse LU: the low-rank update on a small system's K⁻¹ matches a dense LU") {
+  const CscPattern A = test_pattern(13);  // chamber_elastance_inductor's size
+  const SymbolicLu symbolic(A);
+  NumericLu lu;
+  const std::vector<int> slots{slot_of(A, 4, 4), slot_of(A, 7, 8)};
+  for (int s : slots) REQUIRE(s >= 0);
+  lu.allow_updates(A, slots);
+  std::mt19937_64 gen(17);
+  std::vector<double> v = random_values(A, gen);
+  REQUIRE(lu.factor(A, symbolic, v.data()));
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (int trial = 0; trial < 10; ++trial) {
+    for (int s : slots) v[static_cast<std::size_t>(s)] += u(gen);
+    REQUIRE(lu.factor(A, symbolic, v.data()));
+    CHECK(lu.last_was_update());
+    for (int solve = 0; solve < 2; ++solve) CHECK(solve_error(lu, A, v) < 1e-12);
+  }
+}
