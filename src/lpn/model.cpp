@@ -68,7 +68,7 @@ Model::Model(const NetworkDescription& network) : node_names_(network.node_names
     for (auto [eq, var] : e->structure())
       entries.emplace_back(e->first_equation() + eq, e->variables()[var]);
   pattern_ = CscPattern(num_variables(), entries);
-  symbolic_ = std::make_unique<SymbolicLu>(pattern_);
+  symbolic_ = std::make_unique<SymbolicLu>(pattern_, column_levels());
 
   for (int i = 0; i < num_elements(); ++i) {
     const Element& e = *elements_[i];
@@ -78,10 +78,34 @@ Model::Model(const NetworkDescription& network) : node_names_(network.node_names
       slots[eq * n_vars + var] = pattern_.slot(e.first_equation() + eq, e.variables()[var]);
     slots_.push_back(std::move(slots));
     if (e.time_dependent()) time_elements_.push_back(i);
+    KESSEL_CHECK(e.num_time_values() == 0 || e.time_dependent());  // stamp_time writes them
     if (e.time_varying_matrix()) time_matrix_ = true;
     if (e.has_hard_valves()) hard_valves_.push_back(i);
     peer_path_ = peer_path_ || e.peer_newton_path();
   }
+}
+
+// On the peer's Newton path K is refactored at every iterate: its columns are ordered by how
+// often they change (SymbolicLu), 2 where a nonlinear element's derivatives move at every
+// iterate (Element::solution_structure), 1 where K changes once per step (time-varying
+// entries) or where a hard valve opens or closes, 0 elsewhere. Other models keep COLAMD's order.
+std::vector<int> Model::column_levels() const {
+  bool hard_valves = false;
+  for (const auto& e : elements_) hard_valves = hard_valves || e->has_hard_valves();
+  if (!hard_valves) return {};
+  std::vector<int> level(static_cast<std::size_t>(num_variables()), 0);
+  for (const auto& e : elements_) {
+    auto raise = [&](const std::vector<std::pair<int, int>>& entries, int to) {
+      for (const auto& [eq, var] : entries) {
+        int& l = level[static_cast<std::size_t>(e->variables()[var])];
+        l = std::max(l, to);
+      }
+    };
+    if (e->time_varying_matrix()) raise(e->time_structure(), 1);
+    if (e->has_hard_valves()) raise(e->structure(), 1);
+    if (e->nonlinear(parameters_.data() + e->first_parameter())) raise(e->solution_structure(), 2);
+  }
+  return level;
 }
 
 void Model::bind_couplings() {

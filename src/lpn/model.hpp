@@ -67,6 +67,7 @@ class Model {
 
  private:
   void bind_couplings();  // Element::coupled_variable_names, coupled_parameter_names
+  std::vector<int> column_levels() const;  // SymbolicLu's ordering constraint
   std::vector<std::string> node_names_, variable_names_, parameter_names_;
   std::vector<std::pair<int, int>> node_pq_;
   std::vector<std::unique_ptr<Element>> elements_;

@@ -1,5 +1,6 @@
 #include "lpn/sparse_lu.hpp"
 
+#include <ccolamd.h>
 #include <klu.h>
 
 #include <algorithm>
@@ -37,10 +38,36 @@ klu_common defaults() {
 }
 }  // namespace
 
-SymbolicLu::SymbolicLu(const CscPattern& pattern) {
+namespace {
+// KLU's user ordering: CCOLAMD with the constraint sets in common->user_data (KLU then takes
+// P = Q). Returns nonzero on success.
+int constrained_order(int n, int* Ap, int* Ai, int* perm, klu_common* common) {
+  auto* cmember = static_cast<int*>(common->user_data);
+  const int nnz = Ap[n];
+  const auto alen = static_cast<std::size_t>(ccolamd_recommended(nnz, n, n));
+  if (alen == 0) return 0;
+  std::vector<int> A(alen), p(Ap, Ap + n + 1);
+  std::copy(Ai, Ai + nnz, A.begin());
+  int stats[CCOLAMD_STATS];
+  if (ccolamd(n, n, static_cast<int>(alen), A.data(), p.data(), nullptr, stats, cmember) == 0)
+    return 0;
+  std::copy(p.begin(), p.begin() + n, perm);
+  return 1;
+}
+}  // namespace
+
+SymbolicLu::SymbolicLu(const CscPattern& pattern, const std::vector<int>& column_levels) {
   klu_common common = defaults();
   auto* ap = const_cast<int*>(pattern.col_ptr().data());
   auto* ai = const_cast<int*>(pattern.row_index().data());
+  std::vector<int> cmember = column_levels;
+  KESSEL_CHECK(cmember.empty() || static_cast<int>(cmember.size()) == pattern.n());
+  if (!cmember.empty()) {
+    common.ordering = 3;
+    common.user_order = constrained_order;
+    common.user_data = cmember.data();
+    partial_ = true;
+  }
   symbolic_ = klu_analyze(pattern.n(), ap, ai, &common);
 }
 
@@ -56,10 +83,16 @@ bool NumericLu::factor(const CscPattern& pattern, const SymbolicLu& symbolic,
   last_full_ = !(ready_ && based_ && update(values));
   if (!last_full_) return true;
   updated_ = false;
-  ready_ = scheduled_ && replay(values, true);
-  if (!ready_) ready_ = pivot_with_klu(pattern, symbolic, values) && replay(values, false);
-  inverse_ready_ = false;
-  base_solves_ = 0;
+  const bool partial = symbolic.partial_replay();
+  const int j0 = valid_ && partial ? first_changed_column(values) : 0;
+  if (j0 < n_) {  // j0 == n: the same K, the same K⁻¹
+    inverse_ready_ = false;
+    base_solves_ = 0;
+  }
+  ready_ = scheduled_ && (j0 == n_ || replay(values, true, j0));
+  if (!ready_) ready_ = pivot_with_klu(pattern, symbolic, values) && replay(values, false, 0);
+  valid_ = ready_ && partial;
+  if (valid_) std::copy(values, values + last_values_.size(), last_values_.begin());
   based_ = ready_ && !upd_slot_.empty();
   y_ready_ = false;
   if (based_) std::copy(values, values + base_.size(), base_.begin());
@@ -285,7 +318,9 @@ bool NumericLu::pivot_with_klu(const CscPattern& pattern, const SymbolicLu& symb
 // The flat schedule of the left-looking LU (Gilbert & Peierls 1988) for the pivots KLU chose:
 // every multiply-add of column j, V(i,j) −= L̂(i,r)·U(r,j)/u_rr over r ∈ U(:,j) ascending and
 // i ∈ L(:,r), becomes one op (t, a, b, d) on the slot array V = [L̂ | U | diag]. L̂ is L
-// before its division by the pivot, so no op waits on a per-column scaling step.
+// before its division by the pivot, so no op waits on a per-column scaling step. Everything a
+// replay touches is ordered by column, with each column's start, so a replay can begin at any
+// column: a column's L and U depend only on its own entries of K and on the columns before it.
 bool NumericLu::freeze(const CscPattern& pattern, const std::vector<int>& lp,
                        const std::vector<int>& li, const std::vector<int>& up,
                        const std::vector<int>& ui) {
@@ -295,19 +330,19 @@ bool NumericLu::freeze(const CscPattern& pattern, const std::vector<int>& lp,
     pinv[P_[k]] = k;
     qinv[Q_[k]] = k;
   }
+  l_ptr_.assign(1, 0);
   l_row_.clear();
   l_col_.clear();
   u_ptr_.assign(1, 0);
   u_row_.clear();
   u_col_.clear();
-  std::vector<int> l_ptr(1, 0);
   for (int j = 0; j < n_; ++j) {
     for (int k = lp[j]; k < lp[j + 1]; ++k)
       if (li[k] != j) {
         l_row_.push_back(li[k]);
         l_col_.push_back(j);
       }
-    l_ptr.push_back(static_cast<int>(l_row_.size()));
+    l_ptr_.push_back(static_cast<int>(l_row_.size()));
     std::vector<int> rows;
     for (int k = up[j]; k < up[j + 1]; ++k)
       if (ui[k] != j) rows.push_back(ui[k]);
@@ -318,74 +353,108 @@ bool NumericLu::freeze(const CscPattern& pattern, const std::vector<int>& lp,
   }
   n_l_ = static_cast<int>(l_row_.size());
   n_u_ = static_cast<int>(u_row_.size());
+  return schedule(pattern, pinv, qinv);
+}
+
+// The ops, the input entries and the fill-in slots of each column (see freeze).
+bool NumericLu::schedule(const CscPattern& pattern, const std::vector<int>& pinv,
+                         const std::vector<int>& qinv) {
+  const auto n = static_cast<std::size_t>(n_);
   const int diag = n_l_ + n_u_;
   // slot[i] while column j is built: where V(i, j) lives, −1 outside the column's pattern.
   std::vector<int> slot(n, -1);
-  a_slot_.assign(static_cast<std::size_t>(pattern.nnz()), -1);
+  std::vector<char> from_values(static_cast<std::size_t>(diag + n_), 0);
+  const auto nnz = static_cast<std::size_t>(pattern.nnz());
+  entry_column_.assign(nnz, 0);
+  for (auto* v : {&ops_begin_, &in_begin_, &fill_begin_}) v->assign(1, 0);
   ops_.clear();
+  in_entry_.clear();
+  in_slot_.clear();
+  fill_slot_.clear();
   for (int j = 0; j < n_; ++j) {
-    for (int m = l_ptr[j]; m < l_ptr[j + 1]; ++m) slot[l_row_[m]] = m;
+    for (int m = l_ptr_[j]; m < l_ptr_[j + 1]; ++m) slot[l_row_[m]] = m;
     for (int k = u_ptr_[j]; k < u_ptr_[j + 1]; ++k) slot[u_row_[k]] = n_l_ + k;
     slot[j] = diag + j;
     const int col = Q_[j];
     for (int k = pattern.col_ptr()[col]; k < pattern.col_ptr()[col + 1]; ++k) {
-      a_slot_[k] = slot[pinv[pattern.row_index()[k]]];
-      if (a_slot_[k] < 0) return false;  // not in KLU's pattern: no valid schedule
+      const int s = slot[pinv[pattern.row_index()[k]]];
+      if (s < 0) return false;  // not in KLU's pattern: no valid schedule
+      in_entry_.push_back(k);
+      in_slot_.push_back(s);
+      from_values[static_cast<std::size_t>(s)] = 1;
+      entry_column_[static_cast<std::size_t>(k)] = qinv[col];
     }
     for (int k = u_ptr_[j]; k < u_ptr_[j + 1]; ++k) {
       const int r = u_row_[k];
-      for (int m = l_ptr[r]; m < l_ptr[r + 1]; ++m) {
+      for (int m = l_ptr_[r]; m < l_ptr_[r + 1]; ++m) {
         const int t = slot[l_row_[m]];
         if (t < 0) return false;
         ops_.push_back({t, m, n_l_ + k, diag + r});
       }
     }
-    for (int m = l_ptr[j]; m < l_ptr[j + 1]; ++m) slot[l_row_[m]] = -1;
+    for (int m = l_ptr_[j]; m < l_ptr_[j + 1]; ++m)
+      if (from_values[static_cast<std::size_t>(m)] == 0) fill_slot_.push_back(m);
+    for (int k = u_ptr_[j]; k < u_ptr_[j + 1]; ++k)
+      if (from_values[static_cast<std::size_t>(n_l_ + k)] == 0) fill_slot_.push_back(n_l_ + k);
+    if (from_values[static_cast<std::size_t>(diag + j)] == 0) fill_slot_.push_back(diag + j);
+    for (int m = l_ptr_[j]; m < l_ptr_[j + 1]; ++m) slot[l_row_[m]] = -1;
     for (int k = u_ptr_[j]; k < u_ptr_[j + 1]; ++k) slot[u_row_[k]] = -1;
     slot[j] = -1;
+    ops_begin_.push_back(static_cast<int>(ops_.size()));
+    in_begin_.push_back(static_cast<int>(in_entry_.size()));
+    fill_begin_.push_back(static_cast<int>(fill_slot_.size()));
   }
   V_.assign(static_cast<std::size_t>(diag + n_), 0.0);
-  std::vector<char> from_values(V_.size(), 0);
-  for (int k : a_slot_) from_values[static_cast<std::size_t>(k)] = 1;
-  fill_slot_.clear();
-  for (std::size_t k = 0; k < V_.size(); ++k)
-    if (from_values[k] == 0) fill_slot_.push_back(static_cast<int>(k));
+  L_.assign(static_cast<std::size_t>(n_l_), 0.0);
+  last_values_.assign(nnz, 0.0);
   inv_diag_.assign(n, 0.0);
   work_.assign(n, 0.0);
   scheduled_ = true;
   return true;
 }
 
+// The first column (in pivot order) whose entries of K differ from the last factorization's;
+// n if none does.
+int NumericLu::first_changed_column(const double* values) const {
+  int first = n_;
+  const auto nnz = last_values_.size();
+  for (std::size_t k = 0; k < nnz; ++k)
+    first = std::min(first, values[k] != last_values_[k] ? entry_column_[k] : n_);
+  return first;
+}
+
 // Flat loops only: per-column inner loops have short, varying trip counts whose mispredicted
-// exits cost more than the multiply-adds. Pivots are checked once all columns are done:
-// finite always, and the multipliers (check_multipliers) on a replay of an earlier matrix's
-// pivots. KLU's own choice is not checked: it pivots on the row-scaled matrix, whose unscaled
-// multipliers can exceed the bound where rows differ by many orders of magnitude (a
-// ChamberSphere beside valves of R_max 1e9: 3e9).
-bool NumericLu::replay(const double* values, bool check_multipliers) {
+// exits cost more than the multiply-adds. Columns before j0 are kept from the last
+// factorization (their entries of K are unchanged, so they are the same to the bit). Pivots
+// are checked once all columns are done: finite always, and the multipliers
+// (check_multipliers) on a replay of an earlier matrix's pivots. KLU's own choice is not
+// checked: it pivots on the row-scaled matrix, whose unscaled multipliers can exceed the bound
+// where rows differ by many orders of magnitude (a ChamberSphere beside valves of R_max 1e9:
+// 3e9).
+bool NumericLu::replay(const double* values, bool check_multipliers, int j0) {
   double* V = V_.data();
-  for (int k : fill_slot_) V[k] = 0.0;  // every other slot is written from values
-  const auto nnz = static_cast<int>(a_slot_.size());
-  for (int k = 0; k < nnz; ++k) V[a_slot_[k]] = values[k];
+  for (int q = fill_begin_[j0]; q < fill_begin_[n_]; ++q) V[fill_slot_[q]] = 0.0;
+  for (int q = in_begin_[j0]; q < in_begin_[n_]; ++q) V[in_slot_[q]] = values[in_entry_[q]];
   // The division depends only on finished columns: off the chain of updates through V[b].
-  for (const Op& op : ops_) {
+  for (int q = ops_begin_[j0]; q < ops_begin_[n_]; ++q) {
+    const Op& op = ops_[q];
     const double l = V[op.a] / V[op.d];
     V[op.t] -= l * V[op.b];
   }
   const double* d = V + n_l_ + n_u_;
   bool ok = true;
-  for (int j = 0; j < n_; ++j) {
+  for (int j = j0; j < n_; ++j) {
     inv_diag_[j] = 1.0 / d[j];
     ok &= std::fabs(d[j]) < kInf && std::fabs(inv_diag_[j]) < kInf;
   }
   const double bound = check_multipliers ? kMaxMultiplier : kInf;
-  for (int m = 0; m < n_l_; ++m) {
-    V[m] *= inv_diag_[l_col_[m]];
-    ok &= std::fabs(V[m]) < bound || std::fabs(V[m]) <= kMaxMultiplier;  // false for NaN as well
+  for (int m = l_ptr_[j0]; m < n_l_; ++m) {
+    L_[m] = V[m] * inv_diag_[l_col_[m]];
+    ok &= std::fabs(L_[m]) < bound || std::fabs(L_[m]) <= kMaxMultiplier;  // false for NaN too
   }
   if (!ok) return false;
   double* U = V + n_l_;
-  for (int k = 0; k < n_u_; ++k) U[k] *= inv_diag_[u_col_[k]];  // Ũ = U·diag(U)⁻¹, see solve
+  for (int k = u_ptr_[j0]; k < n_u_; ++k) U[k] *= inv_diag_[u_col_[k]];  // Ũ = U·diag(U)⁻¹
   return true;
 }
 
@@ -474,8 +543,8 @@ void NumericLu::apply_inverse(double* rhs) {
 void NumericLu::solve_base(double* rhs) {
   double* w = work_.data();
   for (int k = 0; k < n_; ++k) w[k] = rhs[P_[k]];
-  const double* L = V_.data();
-  const double* U = L + n_l_;
+  const double* L = L_.data();
+  const double* U = V_.data() + n_l_;
   const int* l_row = l_row_.data();
   const int* l_col = l_col_.data();
   const int* u_row = u_row_.data();
@@ -500,8 +569,8 @@ void NumericLu::solve_columns(double* B, int m_runtime) {
     const double* from = B + P_[k] * m;
     for (int c = 0; c < m; ++c) W[k * m + c] = from[c];
   }
-  const double* L = V_.data();
-  const double* U = L + n_l_;
+  const double* L = L_.data();
+  const double* U = V_.data() + n_l_;
   for (int e = 0; e < n_l_; ++e) {
     double* to = W + l_row_[e] * m;
     const double* from = W + l_col_[e] * m;

@@ -6,12 +6,14 @@
 // and column permutations and the structure of L and U are then frozen into a flat elimination
 // schedule, so every later refactorization replays only the multiply-adds of a left-looking
 // (Gilbert–Peierls) LU on that structure, as one list of slot operations: no symbolic work,
-// no allocation, no per-column loops. If a replayed pivot degrades (an L multiplier above 1e8,
-// i.e. threshold partial pivoting's acceptance rule, or a pivot 0 or not finite), KLU pivots
-// afresh and the schedule is rebuilt. Triangular solves are flat sweeps over the same arrays.
-// Where K changes from one factorization to the next only at a few given entries (a chamber's
-// E(t), every step), the last full factorization is kept and updated by the
-// Sherman–Morrison–Woodbury identity instead: one small dense system per solve. On systems of
+// no allocation, no per-column loops. Where the symbolic analysis was given column levels (the
+// columns where K changes ordered last), a refactorization replays only from the first column
+// whose entries changed: the columns before it are the same to the bit. If a replayed pivot
+// degrades (an L multiplier above 1e8, i.e. threshold partial pivoting's acceptance rule, or a
+// pivot 0 or not finite), KLU pivots afresh and the schedule is rebuilt. Triangular solves are flat
+// sweeps over the same arrays. Where K changes from one factorization to the next only at a few
+// given entries (a chamber's E(t), every step), the last full factorization is kept and updated by
+// the Sherman–Morrison–Woodbury identity instead: one small dense system per solve. On systems of
 // at most kMaxDenseInverse unknowns, a factorization that serves a second solve is turned into
 // K⁻¹ and solves become one dense product (valve_tanh, 9 unknowns: 13 % faster per cycle).
 #include <memory>
@@ -24,15 +26,22 @@ namespace kessel::lpn {
 class SymbolicLu {
  public:
   SymbolicLu() = default;
-  explicit SymbolicLu(const CscPattern& pattern);
+  // column_levels: per column, 0 where K is constant, higher where it changes more often (K
+  // once per step, at every Newton iterate): CCOLAMD orders the levels one after the other, so
+  // that a refactorization replays only from the first column that changed
+  // (NumericLu::factor); empty: COLAMD alone.
+  explicit SymbolicLu(const CscPattern& pattern, const std::vector<int>& column_levels = {});
   ~SymbolicLu();
   SymbolicLu(const SymbolicLu&) = delete;
   SymbolicLu& operator=(const SymbolicLu&) = delete;
   void* handle() const { return symbolic_; }
   bool ok() const { return symbolic_ != nullptr; }
+  // Whether refactorizations replay from the first changed column (given column levels).
+  bool partial_replay() const { return partial_; }
 
  private:
   void* symbolic_ = nullptr;
+  bool partial_ = false;
 };
 
 class NumericLu {
@@ -55,7 +64,7 @@ class NumericLu {
   // Forgets the frozen pivot order: the next factor() pivots afresh with KLU. Called at the
   // start of every solve phase, so a result never depends on what a Workspace solved before
   // (which thread ran which particle), only on its own inputs.
-  void reset() { ready_ = scheduled_ = based_ = updated_ = inverse_ready_ = false; }
+  void reset() { ready_ = scheduled_ = based_ = updated_ = inverse_ready_ = valid_ = false; }
   // Systems up to this size solve with K⁻¹ once a factorization serves a second solve.
   static constexpr int kMaxDenseInverse = 16;
   long pivot_rebuilds() const { return rebuilds_; }
@@ -64,7 +73,10 @@ class NumericLu {
   bool pivot_with_klu(const CscPattern& pattern, const SymbolicLu& symbolic, const double* values);
   bool freeze(const CscPattern& pattern, const std::vector<int>& lp, const std::vector<int>& li,
               const std::vector<int>& up, const std::vector<int>& ui);
-  bool replay(const double* values, bool check_multipliers);
+  bool schedule(const CscPattern& pattern, const std::vector<int>& pinv,
+                const std::vector<int>& qinv);
+  int first_changed_column(const double* values) const;
+  bool replay(const double* values, bool check_multipliers, int j0);
   template <int M>
   void solve_columns(double* B, int m_runtime);
   void solve_base(double* rhs);
@@ -84,14 +96,21 @@ class NumericLu {
   bool ready_ = false, scheduled_ = false;
   long rebuilds_ = 0;
   std::vector<int> P_, Q_;  // permuted row k is row P_[k]; permuted column k is column Q_[k]
-  std::vector<int> a_slot_;  // entry k of the input values lands in slot a_slot_[k] of V_
-  std::vector<int> fill_slot_;  // the slots of V_ no input value lands in (fill-in)
+  // Column j (pivot order) of the factorization: input entries in_entry_[q] land in slots
+  // in_slot_[q] of V_, q ∈ [in_begin_[j], in_begin_[j + 1]); its fill-in slots (no input value
+  // lands there) are fill_slot_[fill_begin_[j] …]; its ops ops_[ops_begin_[j] …]. Input entry
+  // k belongs to column entry_column_[k].
+  std::vector<int> in_entry_, in_slot_, in_begin_, fill_slot_, fill_begin_, ops_begin_;
+  std::vector<int> entry_column_;
   // Off-diagonal L (unit lower) and U, column by column (U rows ascending in each column);
   // *_col_ holds each entry's column, for the flat sweeps.
-  std::vector<int> l_row_, l_col_, u_ptr_, u_row_, u_col_;
+  std::vector<int> l_ptr_, l_row_, l_col_, u_ptr_, u_row_, u_col_;
   std::vector<Op> ops_;
-  // V_ = [L | U·diag(U)⁻¹ | diag(U)] after a factorization (L̂ and U unscaled during it).
-  std::vector<double> V_, inv_diag_, work_, work_many_;
+  // V_ = [L̂ | U·diag(U)⁻¹ | diag(U)] after a factorization (U unscaled during it), L_ = L =
+  // L̂·diag(U)⁻¹ (L̂ is kept for a replay from a later column), last_values_ the entries of K it
+  // factorized, valid_ whether V_ holds that factorization.
+  std::vector<double> V_, L_, last_values_, inv_diag_, work_, work_many_;
+  bool valid_ = false;
   // The low-rank update, one allowed slot per column: the slots, their rows and columns, the
   // slots ascending, the values of the last full factorization
   // (base_), the changes δ, Y_s = K_base⁻¹·e_{r_s} (n × slots, made on the first update after a

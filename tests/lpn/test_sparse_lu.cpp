@@ -291,3 +291,41 @@ TEST_CASE("sparse LU: the low-rank update on a small system's K⁻¹ matches a d
     for (int solve = 0; solve < 2; ++solve) CHECK(solve_error(lu, A, v) < 1e-12);
   }
 }
+
+TEST_CASE(
+    "sparse LU: with column levels, a refactorization from the first changed column equals a full "
+    "one") {
+  const CscPattern A = test_pattern(30);
+  std::vector<int> levels(30, 0);
+  for (const int c : {3, 9, 17, 25}) levels[c] = 1;  // once per step
+  for (const int c : {6, 21}) levels[c] = 2;         // every iterate
+  const SymbolicLu symbolic(A, levels);
+  REQUIRE(symbolic.partial_replay());
+  NumericLu lu;
+  std::mt19937_64 gen(23);
+  std::uniform_real_distribution<double> u(-0.5, 0.5);
+  std::vector<double> v = random_values(A, gen);
+  const std::vector<double> v0 = v;
+  REQUIRE(lu.factor(A, symbolic, v.data()));
+  auto change_columns = [&](int at_least_level) {
+    for (int c = 0; c < A.n(); ++c)
+      if (levels[static_cast<std::size_t>(c)] >= at_least_level)
+        for (int k = A.col_ptr()[c]; k < A.col_ptr()[c + 1]; ++k) v[k] += u(gen);
+  };
+  for (int trial = 0; trial < 12; ++trial) {
+    change_columns(trial % 3 == 0 ? 0 : trial % 3);  // all, the level ≥ 1, the level-2 columns
+    REQUIRE(lu.factor(A, symbolic, v.data()));
+    // The same pivots (KLU's for v0), then every column replayed: column 0 differs from v0.
+    NumericLu full;
+    REQUIRE(full.factor(A, symbolic, v0.data()));
+    REQUIRE(v[0] != v0[0]);
+    REQUIRE(full.factor(A, symbolic, v.data()));
+    REQUIRE(full.pivot_rebuilds() == 1);
+    Eigen::VectorXd b = Eigen::VectorXd::LinSpaced(A.n(), -1.0, 2.0), x = b, y = b;
+    REQUIRE(lu.solve(x.data()));
+    REQUIRE(full.solve(y.data()));
+    CHECK((x - y).cwiseAbs().maxCoeff() == 0.0);  // to the bit
+    CHECK(solve_error(lu, A, v) < 1e-12);
+  }
+  CHECK(lu.pivot_rebuilds() == 1);
+}

@@ -55,6 +55,7 @@ class ClosedLoopCoronary : public Element {
     s.c(2, -param(kCim, p, ctx) * coupled_param(p, 0) * y[kPv]);  // no ∂/∂P_V (header)
   }
   bool nonlinear(const double* /*p*/) const override { return true; }
+  std::vector<std::pair<int, int>> solution_structure() const override { return {}; }  // no ∂c
   std::vector<std::string> coupled_variable_names() const override {
     return {std::string(left_ ? "P_LV:" : "P_RV:") + kClosedLoopHeartName};
   }

@@ -66,6 +66,10 @@ class ClosedLoopHeartPulmonary final : public Element {
                       const Stamp& s) const override;
   bool time_dependent() const override { return true; }
   int num_time_values() const override { return 1; }  // the atrial activation A(t)
+  // The atria's passive slopes; the valves' terms change only where a valve switches.
+  std::vector<std::pair<int, int>> solution_structure() const override {
+    return {{0, kVra}, {8, kVla}};
+  }
   bool time_varying_matrix() const override { return true; }
   bool nonlinear(const double* /*p*/) const override { return true; }
   bool has_hard_valves() const override { return true; }
