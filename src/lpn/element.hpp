@@ -92,8 +92,8 @@ class Element {
   // The local (eq, var) pairs whose E or F stamp_time changes (time_varying_matrix elements).
   virtual std::vector<std::pair<int, int>> time_structure() const { return structure(); }
   // The local (eq, var) pairs whose dc/dy or dc/dẏ may change from one Newton iterate to the
-  // next (all of structure() unless an element says less; a hard valve's switched terms are
-  // not counted): the columns of K ordered last on the peer's Newton path (Model).
+  // next (all of structure() unless an element says less): the columns of K ordered last on a
+  // hard-valve model (Model::column_levels).
   virtual std::vector<std::pair<int, int>> solution_structure() const { return structure(); }
   // Whether stamp_solution contributes for these parameter values (e.g. stenosis S != 0).
   virtual bool nonlinear(const double* /*p*/) const { return false; }

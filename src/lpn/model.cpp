@@ -85,10 +85,11 @@ Model::Model(const NetworkDescription& network) : node_names_(network.node_names
   }
 }
 
-// On the peer's Newton path K is refactored at every iterate: its columns are ordered by how
-// often they change (SymbolicLu), 2 where a nonlinear element's derivatives move at every
-// iterate (Element::solution_structure), 1 where K changes once per step (time-varying
-// entries) or where a hard valve opens or closes, 0 elsewhere. Other models keep COLAMD's order.
+// A hard-valve model refactorizes K at every Newton iterate (the peer's path): its columns are
+// ordered by how often they change (SymbolicLu), 2 where a nonlinear element's derivatives
+// move between iterates (Element::solution_structure), 1 where K changes once per step
+// (time-varying entries) or within a hard-valve element, 0 elsewhere. Other models keep
+// COLAMD's order (ChamberSphere's, on the same path, was 8 % slower with the levels).
 std::vector<int> Model::column_levels() const {
   bool hard_valves = false;
   for (const auto& e : elements_) hard_valves = hard_valves || e->has_hard_valves();

@@ -66,9 +66,9 @@ class ClosedLoopHeartPulmonary final : public Element {
                       const Stamp& s) const override;
   bool time_dependent() const override { return true; }
   int num_time_values() const override { return 1; }  // the atrial activation A(t)
-  // The atria's passive slopes; the valves' terms change only where a valve switches.
+  // The atria's passive slopes and the valves' terms (valves switch between iterates too).
   std::vector<std::pair<int, int>> solution_structure() const override {
-    return {{0, kVra}, {8, kVla}};
+    return {{0, kVra}, {8, kVla}, {2, kQra}, {6, kQrv}, {10, kQla}, {13, kQlv}};
   }
   bool time_varying_matrix() const override { return true; }
   bool nonlinear(const double* /*p*/) const override { return true; }
