@@ -143,6 +143,19 @@ double activation(ActivationKind kind, const double* a, double t, double T, doub
   return 0.0;
 }
 
+void two_hill_constants(const double* a, double T, double* c) {
+  c[0] = two_hill_normalization(a, T);
+  c[1] = std::log(a[1]);
+  c[2] = std::log(a[2]);
+}
+
+// (τ₁/s)^m₁ = e^{m₁(ln τ₁ − ln s)}, (s/τ₂)^m₂ = e^{m₂(ln s − ln τ₂)}; s = 0 gives ln s = −∞,
+// hence A = 0 as with the powers.
+double two_hill_activation(const double* a, const double* c, double t, double T) {
+  const double ln_s = std::log(wrap(wrap(t, T) - a[0], T));
+  return c[0] / (1.0 + std::exp(a[3] * (c[1] - ln_s))) / (1.0 + std::exp(a[4] * (ln_s - c[2])));
+}
+
 // d ln(product)/ds · s = m₁/(1 + g₁) − m₂·g₂/(1 + g₂) decreases from m₁ > 0 as s grows: its
 // root is the product's only maximum (or the maximum is at T if the root lies beyond it).
 double two_hill_normalization(const double* a, double T) {

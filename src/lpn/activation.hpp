@@ -50,6 +50,12 @@ std::string activation_types();  // "half_cosine, piecewise_cosine, two_hill"
 double activation(ActivationKind kind, const double* a, double t, double T, double normalization);
 // two_hill's N from its parameters a (t_shift, tau_1, tau_2, m1, m2) and T.
 double two_hill_normalization(const double* a, double T);
+// two_hill's A(t) from constants fixed once per solve, c = {N, ln tau_1, ln tau_2}: the two
+// powers as exponentials of one logarithm (activation's value within a few ulps, a third of
+// its cost, at every step of a four-chamber heart).
+constexpr int kTwoHillConstants = 3;
+void two_hill_constants(const double* a, double T, double* c);
+double two_hill_activation(const double* a, const double* c, double t, double T);
 // fourier's coefficients (aₖ, bₖ), k = 0 … 24.
 struct FourierMode {
   double a, b;

@@ -69,6 +69,29 @@ TEST_CASE("activation: two_hill normalized to a peak of 1 (exact maximum against
         doctest::Approx(A(ActivationKind::kTwoHill, a, a[0] - 0.05 + T, T, N)).epsilon(1e-12));
 }
 
+TEST_CASE("activation: two_hill from its per-solve constants equals the defining powers") {
+  const double T = 0.689655;
+  for (const std::vector<double>& a : {std::vector<double>{0.207, 0.1855, 0.3117, 1.32, 27.4},
+                                       std::vector<double>{0.025, 0.0759, 0.1241, 1.32, 13.1}}) {
+    double c[kTwoHillConstants];
+    two_hill_constants(a.data(), T, c);
+    const double N = two_hill_normalization(a.data(), T);
+    CHECK(c[0] == N);
+    double worst = 0.0;
+    for (int i = 0; i <= 100000; ++i) {
+      const double t = 3.0 * T * i / 1e5;  // three beats, both sides of t_shift
+      const double s = std::fmod(std::fmod(t, T) - a[0] + T, T);
+      const double g1 = std::pow(s / a[1], a[3]), g2 = std::pow(s / a[2], a[4]);
+      const double expected = s == 0.0 ? 0.0 : N * g1 / (1.0 + g1) / (1.0 + g2);
+      const double got = two_hill_activation(a.data(), c, t, T);
+      REQUIRE(std::isfinite(got));
+      worst = std::max(worst, std::fabs(got - expected));
+    }
+    CHECK(worst <= 1e-13);                                    // A ∈ [0, 1]
+    CHECK(two_hill_activation(a.data(), c, a[0], T) == 0.0);  // s = 0
+  }
+}
+
 TEST_CASE("activation: wrapping_cosine is one raised cosine of T_sa ending at T/tpwave, across 0") {
   const auto k = ActivationKind::kWrappingCosine;
   const std::vector<double> a = {0.4, 8.0};  // T_sa = 0.4 T, t_p = T/8

@@ -41,8 +41,9 @@ double ElastanceChamber::activation_at(const double* p, const EvalContext& ctx) 
 }
 
 double ElastanceChamber::activation_now(const double* p, const EvalContext& ctx) const {
-  const double N = kind_ == ActivationKind::kTwoHill ? ctx.state_constants[0] : 1.0;
-  return activation(kind_, p + n_law_, ctx.t, ctx.period, N);
+  if (kind_ == ActivationKind::kTwoHill)
+    return two_hill_activation(p + n_law_, ctx.state_constants, ctx.t, ctx.period);
+  return activation(kind_, p + n_law_, ctx.t, ctx.period, 1.0);
 }
 
 void ElastanceChamber::stamp_time(const double* p, const EvalContext& ctx, const Stamp& s) const {
@@ -55,7 +56,7 @@ void ElastanceChamber::stamp_time(const double* p, const EvalContext& ctx, const
 
 void ElastanceChamber::compute_parameter_constants(const double* p, const EvalContext& ctx,
                                                    double* out) const {
-  if (kind_ == ActivationKind::kTwoHill) out[0] = two_hill_normalization(p + n_law_, ctx.period);
+  if (kind_ == ActivationKind::kTwoHill) two_hill_constants(p + n_law_, ctx.period, out);
 }
 
 }  // namespace kessel::lpn

@@ -34,7 +34,9 @@ class ElastanceChamber : public Element {
   void stamp_time(const double* p, const EvalContext& ctx, const Stamp& s) const override;
   bool time_dependent() const override { return true; }
   bool time_varying_matrix() const override { return true; }
-  int num_state_constants() const override { return kind_ == ActivationKind::kTwoHill ? 1 : 0; }
+  int num_state_constants() const override {
+    return kind_ == ActivationKind::kTwoHill ? kTwoHillConstants : 0;
+  }
   int num_time_values() const override { return 1; }  // A(t)
   void compute_parameter_constants(const double* p, const EvalContext& ctx,
                                    double* out) const override;
