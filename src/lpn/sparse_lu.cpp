@@ -89,10 +89,15 @@ bool NumericLu::factor(const CscPattern& pattern, const SymbolicLu& symbolic,
     inverse_ready_ = false;
     base_solves_ = 0;
   }
+  int from = j0;  // the first column factorized anew
   ready_ = scheduled_ && (j0 == n_ || replay(values, true, j0));
-  if (!ready_) ready_ = pivot_with_klu(pattern, symbolic, values) && replay(values, false, 0);
+  if (!ready_) {
+    ready_ = pivot_with_klu(pattern, symbolic, values) && replay(values, false, 0);
+    from = 0;
+  }
   valid_ = ready_ && partial;
-  if (valid_) std::copy(values, values + last_values_.size(), last_values_.begin());
+  if (valid_)  // the entries of the columns factorized anew, in pivot order
+    for (int q = in_begin_[from]; q < in_begin_[n_]; ++q) last_values_[q] = values[in_entry_[q]];
   based_ = ready_ && !upd_slot_.empty();
   y_ready_ = false;
   if (based_) std::copy(values, values + base_.size(), base_.begin());
@@ -325,11 +330,8 @@ bool NumericLu::freeze(const CscPattern& pattern, const std::vector<int>& lp,
                        const std::vector<int>& li, const std::vector<int>& up,
                        const std::vector<int>& ui) {
   const auto n = static_cast<std::size_t>(n_);
-  std::vector<int> pinv(n), qinv(n);
-  for (int k = 0; k < n_; ++k) {
-    pinv[P_[k]] = k;
-    qinv[Q_[k]] = k;
-  }
+  std::vector<int> pinv(n);
+  for (int k = 0; k < n_; ++k) pinv[P_[k]] = k;
   l_ptr_.assign(1, 0);
   l_row_.clear();
   l_col_.clear();
@@ -353,19 +355,18 @@ bool NumericLu::freeze(const CscPattern& pattern, const std::vector<int>& lp,
   }
   n_l_ = static_cast<int>(l_row_.size());
   n_u_ = static_cast<int>(u_row_.size());
-  return schedule(pattern, pinv, qinv);
+  return schedule(pattern, pinv);
 }
 
 // The ops, the input entries and the fill-in slots of each column (see freeze).
-bool NumericLu::schedule(const CscPattern& pattern, const std::vector<int>& pinv,
-                         const std::vector<int>& qinv) {
+bool NumericLu::schedule(const CscPattern& pattern, const std::vector<int>& pinv) {
   const auto n = static_cast<std::size_t>(n_);
   const int diag = n_l_ + n_u_;
   // slot[i] while column j is built: where V(i, j) lives, −1 outside the column's pattern.
   std::vector<int> slot(n, -1);
   std::vector<char> from_values(static_cast<std::size_t>(diag + n_), 0);
   const auto nnz = static_cast<std::size_t>(pattern.nnz());
-  entry_column_.assign(nnz, 0);
+  in_column_.clear();
   for (auto* v : {&ops_begin_, &in_begin_, &fill_begin_}) v->assign(1, 0);
   ops_.clear();
   in_entry_.clear();
@@ -382,7 +383,7 @@ bool NumericLu::schedule(const CscPattern& pattern, const std::vector<int>& pinv
       in_entry_.push_back(k);
       in_slot_.push_back(s);
       from_values[static_cast<std::size_t>(s)] = 1;
-      entry_column_[static_cast<std::size_t>(k)] = qinv[col];
+      in_column_.push_back(j);
     }
     for (int k = u_ptr_[j]; k < u_ptr_[j + 1]; ++k) {
       const int r = u_row_[k];
@@ -416,11 +417,10 @@ bool NumericLu::schedule(const CscPattern& pattern, const std::vector<int>& pinv
 // The first column (in pivot order) whose entries of K differ from the last factorization's;
 // n if none does.
 int NumericLu::first_changed_column(const double* values) const {
-  int first = n_;
-  const auto nnz = last_values_.size();
-  for (std::size_t k = 0; k < nnz; ++k)
-    first = std::min(first, values[k] != last_values_[k] ? entry_column_[k] : n_);
-  return first;
+  const int n_in = in_begin_[n_];
+  for (int q = 0; q < n_in; ++q)
+    if (values[in_entry_[q]] != last_values_[q]) return in_column_[q];
+  return n_;
 }
 
 // Flat loops only: per-column inner loops have short, varying trip counts whose mispredicted

@@ -73,8 +73,7 @@ class NumericLu {
   bool pivot_with_klu(const CscPattern& pattern, const SymbolicLu& symbolic, const double* values);
   bool freeze(const CscPattern& pattern, const std::vector<int>& lp, const std::vector<int>& li,
               const std::vector<int>& up, const std::vector<int>& ui);
-  bool schedule(const CscPattern& pattern, const std::vector<int>& pinv,
-                const std::vector<int>& qinv);
+  bool schedule(const CscPattern& pattern, const std::vector<int>& pinv);
   int first_changed_column(const double* values) const;
   bool replay(const double* values, bool check_multipliers, int j0);
   template <int M>
@@ -98,17 +97,16 @@ class NumericLu {
   std::vector<int> P_, Q_;  // permuted row k is row P_[k]; permuted column k is column Q_[k]
   // Column j (pivot order) of the factorization: input entries in_entry_[q] land in slots
   // in_slot_[q] of V_, q ∈ [in_begin_[j], in_begin_[j + 1]); its fill-in slots (no input value
-  // lands there) are fill_slot_[fill_begin_[j] …]; its ops ops_[ops_begin_[j] …]. Input entry
-  // k belongs to column entry_column_[k].
-  std::vector<int> in_entry_, in_slot_, in_begin_, fill_slot_, fill_begin_, ops_begin_;
-  std::vector<int> entry_column_;
+  // lands there) are fill_slot_[fill_begin_[j] …]; its ops ops_[ops_begin_[j] …]; in_column_[q]
+  // is j.
+  std::vector<int> in_entry_, in_slot_, in_begin_, in_column_, fill_slot_, fill_begin_, ops_begin_;
   // Off-diagonal L (unit lower) and U, column by column (U rows ascending in each column);
   // *_col_ holds each entry's column, for the flat sweeps.
   std::vector<int> l_ptr_, l_row_, l_col_, u_ptr_, u_row_, u_col_;
   std::vector<Op> ops_;
   // V_ = [L̂ | U·diag(U)⁻¹ | diag(U)] after a factorization (U unscaled during it), L_ = L =
   // L̂·diag(U)⁻¹ (L̂ is kept for a replay from a later column), last_values_ the entries of K it
-  // factorized, valid_ whether V_ holds that factorization.
+  // factorized (last_values_[q]: entry in_entry_[q]), valid_ whether V_ holds that factorization.
   std::vector<double> V_, L_, last_values_, inv_diag_, work_, work_many_;
   bool valid_ = false;
   // The low-rank update, one allowed slot per column: the slots, their rows and columns, the
