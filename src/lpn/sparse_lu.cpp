@@ -40,7 +40,7 @@ klu_common defaults() {
 
 namespace {
 // KLU's user ordering: CCOLAMD with the constraint sets in common->user_data (KLU then takes
-// P = Q). Returns nonzero on success.
+// P = Q). Returns 0 on failure, else KLU's "unknown" for its estimate of nnz(L).
 int constrained_order(int n, int* Ap, int* Ai, int* perm, klu_common* common) {
   auto* cmember = static_cast<int*>(common->user_data);
   const int nnz = Ap[n];
@@ -52,7 +52,7 @@ int constrained_order(int n, int* Ap, int* Ai, int* perm, klu_common* common) {
   if (ccolamd(n, n, static_cast<int>(alen), A.data(), p.data(), nullptr, stats, cmember) == 0)
     return 0;
   std::copy(p.begin(), p.begin() + n, perm);
-  return 1;
+  return -1;  // success, no estimate of nnz(L): KLU sizes L and U itself
 }
 }  // namespace
 

@@ -10,6 +10,7 @@ namespace kessel::lpn {
 inline double fmod_period(double t, double T) {
   if (!(t >= 0.0) || !(T > 0.0) || !std::isfinite(t)) return std::fmod(t, T);  // the rare cases
   if (t < T) return t;
+  if (!(t / T < 0x1p52)) return std::fmod(t, T);  // a quotient beyond exact integers
   double q = std::trunc(t / T);  // n, or n ± 1 where t/T rounds across an integer
   double r = std::fma(-q, T, t);
   if (r < 0.0) {

@@ -53,6 +53,9 @@ TEST_CASE("fmod_period: std::fmod's value to the bit, at multiples, near multipl
   for (const double t : {-0.3, -7.25, 0.0, -0.0, inf, -inf, std::nan("")})
     CHECK(same_bits(fmod_period(t, 0.8), std::fmod(t, 0.8)));
   CHECK(std::isnan(fmod_period(1.0, 0.0)));
+  for (const double t : {9e15, 4.5e15 + 0.3, 1e300})  // quotients beyond 2^52
+    CHECK(same_bits(fmod_period(t, 0.8), std::fmod(t, 0.8)));
+  CHECK(same_bits(fmod_period(1.0, 5e-324), std::fmod(1.0, 5e-324)));
   CHECK(checked == 6 * 6 * 20000);
 }
 
