@@ -37,7 +37,6 @@ double by_scan(const std::vector<double>& ts, const std::vector<double>& vs, dou
 TEST_CASE("fmod_period: std::fmod's value to the bit, at multiples, near multiples and far out") {
   std::mt19937_64 rng(7);
   std::uniform_real_distribution<double> u(0.0, 1.0);
-  long checked = 0;
   for (const double T : {1.0, 0.8567, 0.1, 1.0 / 3.0, 0.7003, 2.5e-3}) {
     for (int i = 0; i < 20000; ++i) {
       const double t = u(rng) * 1e4 * T;
@@ -46,7 +45,6 @@ TEST_CASE("fmod_period: std::fmod's value to the bit, at multiples, near multipl
       for (const double s : {m, std::nextafter(m, 0.0), std::nextafter(m, 1e300), n * T + 0.5 * T,
                              static_cast<double>(i) * (T / 100.0)})
         CHECK(same_bits(fmod_period(s, T), std::fmod(s, T)));
-      checked += 6;
     }
   }
   const double inf = std::numeric_limits<double>::infinity();
@@ -56,7 +54,6 @@ TEST_CASE("fmod_period: std::fmod's value to the bit, at multiples, near multipl
   for (const double t : {9e15, 4.5e15 + 0.3, 1e300})  // quotients beyond 2^52
     CHECK(same_bits(fmod_period(t, 0.8), std::fmod(t, 0.8)));
   CHECK(same_bits(fmod_period(1.0, 5e-324), std::fmod(1.0, 5e-324)));
-  CHECK(checked == 6 * 6 * 20000);
 }
 
 TEST_CASE("TimeFunction: sample lookup on uniform, perturbed and irregular grids equals a scan") {
