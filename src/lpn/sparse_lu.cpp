@@ -355,7 +355,55 @@ bool NumericLu::freeze(const CscPattern& pattern, const std::vector<int>& lp,
   }
   n_l_ = static_cast<int>(l_row_.size());
   n_u_ = static_cast<int>(u_row_.size());
+  solve_order();
   return schedule(pattern, pinv);
+}
+
+namespace {
+// A sweep's entries w[row[e]] −= v_e·w[col[e]] (e in sweep order) sorted stably by level: an
+// entry's level is one more than those of the entries that wrote w[col] and of the last one
+// that wrote w[row] before it, so entries that follow one another in the new order seldom
+// depend on one another (the out-of-order core overlaps them), and every w[row] still takes
+// its updates in the same order: the same result to the bit. Returns each entry's position.
+std::vector<int> level_order(const std::vector<int>& row, const std::vector<int>& col, int n) {
+  const std::size_t count = row.size();
+  std::vector<int> written(static_cast<std::size_t>(n), 0), level(count);
+  for (std::size_t e = 0; e < count; ++e) {
+    const auto r = static_cast<std::size_t>(row[e]), c = static_cast<std::size_t>(col[e]);
+    level[e] = std::max(written[c], written[r]) + 1;
+    written[r] = level[e];
+  }
+  std::vector<int> order(count), pos(count);
+  for (std::size_t e = 0; e < count; ++e) order[e] = static_cast<int>(e);
+  std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return level[a] < level[b]; });
+  for (std::size_t p = 0; p < count; ++p)
+    pos[static_cast<std::size_t>(order[p])] = static_cast<int>(p);
+  return pos;
+}
+}  // namespace
+
+// The forward sweep's order over L (columns ascending) and the backward one's over U (columns
+// descending, rows descending in each), each by level (level_order).
+void NumericLu::solve_order() {
+  l_pos_ = level_order(l_row_, l_col_, n_);
+  sl_row_.assign(l_row_.size(), 0);
+  sl_col_.assign(l_col_.size(), 0);
+  for (int m = 0; m < n_l_; ++m) {
+    sl_row_[l_pos_[m]] = l_row_[m];
+    sl_col_[l_pos_[m]] = l_col_[m];
+  }
+  const std::vector<int> back_row(u_row_.rbegin(), u_row_.rend()),
+      back_col(u_col_.rbegin(), u_col_.rend());
+  const std::vector<int> back_pos = level_order(back_row, back_col, n_);
+  u_pos_.assign(u_row_.size(), 0);
+  su_row_.assign(u_row_.size(), 0);
+  su_col_.assign(u_col_.size(), 0);
+  for (int k = 0; k < n_u_; ++k) {
+    const int p = back_pos[static_cast<std::size_t>(n_u_ - 1 - k)];
+    u_pos_[k] = p;
+    su_row_[p] = u_row_[k];
+    su_col_[p] = u_col_[k];
+  }
 }
 
 // The ops, the input entries and the fill-in slots of each column (see freeze).
@@ -407,6 +455,7 @@ bool NumericLu::schedule(const CscPattern& pattern, const std::vector<int>& pinv
   }
   V_.assign(static_cast<std::size_t>(diag + n_), 0.0);
   L_.assign(static_cast<std::size_t>(n_l_), 0.0);
+  Us_.assign(static_cast<std::size_t>(n_u_), 0.0);
   last_values_.assign(nnz, 0.0);
   inv_diag_.assign(n, 0.0);
   work_.assign(n, 0.0);
@@ -449,12 +498,16 @@ bool NumericLu::replay(const double* values, bool check_multipliers, int j0) {
   }
   const double bound = check_multipliers ? kMaxMultiplier : kInf;
   for (int m = l_ptr_[j0]; m < n_l_; ++m) {
-    L_[m] = V[m] * inv_diag_[l_col_[m]];
-    ok &= std::fabs(L_[m]) < bound || std::fabs(L_[m]) <= kMaxMultiplier;  // false for NaN too
+    const double l = V[m] * inv_diag_[l_col_[m]];
+    L_[l_pos_[m]] = l;
+    ok &= std::fabs(l) < bound || std::fabs(l) <= kMaxMultiplier;  // false for NaN too
   }
   if (!ok) return false;
   double* U = V + n_l_;
-  for (int k = u_ptr_[j0]; k < n_u_; ++k) U[k] *= inv_diag_[u_col_[k]];  // Ũ = U·diag(U)⁻¹
+  for (int k = u_ptr_[j0]; k < n_u_; ++k) {
+    U[k] *= inv_diag_[u_col_[k]];  // Ũ = U·diag(U)⁻¹
+    Us_[u_pos_[k]] = U[k];
+  }
   return true;
 }
 
@@ -544,19 +597,16 @@ void NumericLu::solve_base(double* rhs) {
   double* w = work_.data();
   for (int k = 0; k < n_; ++k) w[k] = rhs[P_[k]];
   const double* L = L_.data();
-  const double* U = V_.data() + n_l_;
-  const int* l_row = l_row_.data();
-  const int* l_col = l_col_.data();
-  const int* u_row = u_row_.data();
-  const int* u_col = u_col_.data();
+  const double* U = Us_.data();
+  const int* l_row = sl_row_.data();
+  const int* l_col = sl_col_.data();
+  const int* u_row = su_row_.data();
+  const int* u_col = su_col_.data();
 #pragma GCC unroll 4
   for (int m = 0; m < n_l_; ++m) w[l_row[m]] -= L[m] * w[l_col[m]];
 #pragma GCC unroll 4
-  for (int k = n_u_ - 1; k >= 0; --k) w[u_row[k]] -= U[k] * w[u_col[k]];
-  for (int k = 0; k < n_; ++k) {
-    rhs[Q_[k]] = w[k] * inv_diag_[k];
-    w[k] = 0.0;
-  }
+  for (int k = 0; k < n_u_; ++k) w[u_row[k]] -= U[k] * w[u_col[k]];
+  for (int k = 0; k < n_; ++k) rhs[Q_[k]] = w[k] * inv_diag_[k];
 }
 
 // The column count is a template parameter for the counts shooting uses (one column per RCR
@@ -570,16 +620,16 @@ void NumericLu::solve_columns(double* B, int m_runtime) {
     for (int c = 0; c < m; ++c) W[k * m + c] = from[c];
   }
   const double* L = L_.data();
-  const double* U = V_.data() + n_l_;
+  const double* U = Us_.data();
   for (int e = 0; e < n_l_; ++e) {
-    double* to = W + l_row_[e] * m;
-    const double* from = W + l_col_[e] * m;
+    double* to = W + sl_row_[e] * m;
+    const double* from = W + sl_col_[e] * m;
     const double l = L[e];
     for (int c = 0; c < m; ++c) to[c] -= l * from[c];
   }
-  for (int e = n_u_ - 1; e >= 0; --e) {
-    double* to = W + u_row_[e] * m;
-    const double* from = W + u_col_[e] * m;
+  for (int e = 0; e < n_u_; ++e) {
+    double* to = W + su_row_[e] * m;
+    const double* from = W + su_col_[e] * m;
     const double u = U[e];
     for (int c = 0; c < m; ++c) to[c] -= u * from[c];
   }

@@ -74,6 +74,7 @@ class NumericLu {
   bool freeze(const CscPattern& pattern, const std::vector<int>& lp, const std::vector<int>& li,
               const std::vector<int>& up, const std::vector<int>& ui);
   bool schedule(const CscPattern& pattern, const std::vector<int>& pinv);
+  void solve_order();
   int first_changed_column(const double* values) const;
   bool replay(const double* values, bool check_multipliers, int j0);
   template <int M>
@@ -101,13 +102,17 @@ class NumericLu {
   // is j.
   std::vector<int> in_entry_, in_slot_, in_begin_, in_column_, fill_slot_, fill_begin_, ops_begin_;
   // Off-diagonal L (unit lower) and U, column by column (U rows ascending in each column);
-  // *_col_ holds each entry's column, for the flat sweeps.
+  // *_col_ holds each entry's column.
   std::vector<int> l_ptr_, l_row_, l_col_, u_ptr_, u_row_, u_col_;
+  // The sweeps' order (solve_order): entry p of the forward sweep is L's entry at l_pos_⁻¹(p),
+  // w[sl_row_[p]] −= L_[p]·w[sl_col_[p]]; the backward sweep likewise with Us_ = Ũ.
+  std::vector<int> l_pos_, sl_row_, sl_col_, u_pos_, su_row_, su_col_;
   std::vector<Op> ops_;
   // V_ = [L̂ | U·diag(U)⁻¹ | diag(U)] after a factorization (U unscaled during it), L_ = L =
-  // L̂·diag(U)⁻¹ (L̂ is kept for a replay from a later column), last_values_ the entries of K it
-  // factorized (last_values_[q]: entry in_entry_[q]), valid_ whether V_ holds that factorization.
-  std::vector<double> V_, L_, last_values_, inv_diag_, work_, work_many_;
+  // L̂·diag(U)⁻¹ and Us_ = Ũ in the sweeps' order (L̂ is kept for a replay from a later column),
+  // last_values_ the entries of K it factorized (last_values_[q]: entry in_entry_[q]), valid_
+  // whether V_ holds that factorization.
+  std::vector<double> V_, L_, Us_, last_values_, inv_diag_, work_, work_many_;
   bool valid_ = false;
   // The low-rank update, one allowed slot per column: the slots, their rows and columns, the
   // slots ascending, the values of the last full factorization
