@@ -1,6 +1,7 @@
 #include "lpn/periodic.hpp"
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
 
 #include "lpn/assembly.hpp"
@@ -174,16 +175,23 @@ struct CycleRunner {
 // off almost no L–C ringing in the vessels.
 int quietest_phase(const Model& model, const double* params, const EvalContext& unsteady,
                    int steps, double dt, Workspace& ws) {
-  const std::size_t n = ws.c_time.size();
-  std::vector<double> previous(n), change(static_cast<std::size_t>(steps));
+  std::vector<int> rows;  // the entries of c(t) that can change: the time-dependent elements'
+  for (const int e : model.time_dependent_elements())
+    for (int q = 0; q < model.element(e).num_equations(); ++q)
+      rows.push_back(model.element(e).first_equation() + q);
+  std::sort(rows.begin(), rows.end());  // ascending, as the sum over all entries ran
+  std::vector<double> previous(rows.size()), change(static_cast<std::size_t>(steps));
   EvalContext at = unsteady;
   for (int i = 0; i <= steps; ++i) {
     at.t = dt * (i % steps);
     assemble_time(model, params, at, ws);
     double d = 0.0;
-    for (std::size_t k = 0; k < n; ++k) d += std::fabs(ws.c_time[k] - previous[k]);
+    for (std::size_t k = 0; k < rows.size(); ++k) {
+      const double c = ws.c_time[static_cast<std::size_t>(rows[k])];
+      d += std::fabs(c - previous[k]);
+      previous[k] = c;
+    }
     if (i > 0) change[static_cast<std::size_t>(i - 1)] = d;
-    previous = ws.c_time;
   }
   const int w = std::max(1, steps / 8);
   double window = 0.0;

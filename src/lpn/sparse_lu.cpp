@@ -309,15 +309,29 @@ bool NumericLu::pivot_with_klu(const CscPattern& pattern, const SymbolicLu& symb
   std::vector<int> lp(n + 1), li(static_cast<std::size_t>(num->lnz)), up(n + 1),
       ui(static_cast<std::size_t>(num->unz)), rb(n + 1);
   std::vector<double> lx(li.size()), ux(ui.size()), rs(n);
-  P_.resize(n);
-  Q_.resize(n);
+  std::vector<int> p(n), q(n);
   const bool ok = klu_extract(num, sym, lp.data(), li.data(), lx.data(), up.data(), ui.data(),
-                              ux.data(), nullptr, nullptr, nullptr, P_.data(), Q_.data(),
-                              rs.data(), rb.data(), &common) == 1;
+                              ux.data(), nullptr, nullptr, nullptr, p.data(), q.data(), rs.data(),
+                              rb.data(), &common) == 1;
   klu_free_numeric(&num, &common);
   if (!ok) return false;
-
-  return freeze(pattern, lp, li, up, ui);
+  // The pivots of the schedule already frozen (a new solve phase of the same model, pivoted
+  // afresh after reset()): the same schedule.
+  if (frozen_ && p == P_ && q == Q_ && lp == frozen_lp_ && li == frozen_li_ && up == frozen_up_ &&
+      ui == frozen_ui_ && pattern.col_ptr() == frozen_ap_ && pattern.row_index() == frozen_ai_)
+    return scheduled_ = true;
+  P_ = std::move(p);
+  Q_ = std::move(q);
+  frozen_ = freeze(pattern, lp, li, up, ui);
+  if (frozen_) {
+    frozen_lp_ = std::move(lp);
+    frozen_li_ = std::move(li);
+    frozen_up_ = std::move(up);
+    frozen_ui_ = std::move(ui);
+    frozen_ap_ = pattern.col_ptr();
+    frozen_ai_ = pattern.row_index();
+  }
+  return frozen_;
 }
 
 // The flat schedule of the left-looking LU (Gilbert & Peierls 1988) for the pivots KLU chose:

@@ -96,6 +96,10 @@ class NumericLu {
   bool ready_ = false, scheduled_ = false;
   long rebuilds_ = 0;
   std::vector<int> P_, Q_;  // permuted row k is row P_[k]; permuted column k is column Q_[k]
+  // The schedule below is that of P_, Q_, KLU's structure of L and U (frozen_l*_, frozen_u*_)
+  // and the pattern (frozen_a*_).
+  bool frozen_ = false;
+  std::vector<int> frozen_lp_, frozen_li_, frozen_up_, frozen_ui_, frozen_ap_, frozen_ai_;
   // Column j (pivot order) of the factorization: input entries in_entry_[q] land in slots
   // in_slot_[q] of V_, q ∈ [in_begin_[j], in_begin_[j + 1]); its fill-in slots (no input value
   // lands there) are fill_slot_[fill_begin_[j] …]; its ops ops_[ops_begin_[j] …]; in_column_[q]

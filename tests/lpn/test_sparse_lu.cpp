@@ -89,6 +89,40 @@ TEST_CASE("sparse LU: a frozen pivot that becomes zero is re-chosen by KLU") {
   CHECK_FALSE(lu.solve(v.data()));
 }
 
+TEST_CASE(
+    "sparse LU: after reset() the same pivots reuse their schedule and other pivots rebuild it, "
+    "each solving to the bit like a fresh factorization") {
+  const CscPattern A = test_pattern(30);
+  const SymbolicLu symbolic(A);
+  auto values = [&](double diagonal) {
+    std::vector<double> v(static_cast<std::size_t>(A.nnz()));
+    for (int c = 0; c < A.n(); ++c)
+      for (int k = A.col_ptr()[c]; k < A.col_ptr()[c + 1]; ++k)
+        v[k] = A.row_index()[k] == c ? diagonal * (1.0 + 0.01 * c) : 0.5 + 0.01 * k;
+    return v;
+  };
+  auto solution = [&](NumericLu& lu) {
+    std::vector<double> x(static_cast<std::size_t>(A.n()));
+    for (int i = 0; i < A.n(); ++i) x[static_cast<std::size_t>(i)] = 1.0 + 0.1 * i;
+    REQUIRE(lu.solve(x.data()));
+    return x;
+  };
+  NumericLu lu;
+  REQUIRE(lu.factor(A, symbolic, values(4.0).data()));
+  // Other values with KLU's same pivots (diagonally dominant), and then values whose diagonal
+  // is too small to pivot on: each after reset(), against a NumericLu that never saw another K.
+  for (const double diagonal : {5.0, 1e-9}) {
+    const std::vector<double> v = values(diagonal);
+    REQUIRE(dense(A, v).fullPivLu().rank() == A.n());
+    lu.reset();
+    REQUIRE(lu.factor(A, symbolic, v.data()));
+    NumericLu fresh;
+    REQUIRE(fresh.factor(A, symbolic, v.data()));
+    CHECK(solution(lu) == solution(fresh));
+    CHECK(solve_error(lu, A, v) < 1e-10);
+  }
+}
+
 namespace {
 
 // Random diagonally dominant values on A; the slot of (row, col) in A.
