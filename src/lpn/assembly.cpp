@@ -143,13 +143,15 @@ double assemble_residual(const Model& model, const double* z, Workspace& ws) {
   const int* col = ws.M_rows.col.data();
   const double* val = ws.M_rows.val.data();
   double max_abs = 0.0;
+  bool nan = false;  // std::max drops a NaN
   for (int i = 0; i < n; ++i) {
     double s = ws.c_time[i] + ws.c_solution[i];
     for (int k = ptr[i]; k < ptr[i + 1]; ++k) s += val[k] * z[col[k]];
     ws.r[i] = -s;
+    nan |= std::isnan(s);
     max_abs = std::max(max_abs, std::fabs(s));
   }
-  return std::isfinite(max_abs) ? max_abs : std::numeric_limits<double>::quiet_NaN();
+  return std::isfinite(max_abs) && !nan ? max_abs : std::numeric_limits<double>::quiet_NaN();
 }
 
 double assemble_nonlinear_residual(const double* z, Workspace& ws) {
@@ -158,13 +160,15 @@ double assemble_nonlinear_residual(const double* z, Workspace& ws) {
   const double* val = ws.M_rows.val.data();
   std::fill(ws.r.begin(), ws.r.end(), 0.0);
   double max_abs = 0.0;
+  bool nan = false;
   for (int i : ws.nonlinear_rows) {
     double s = ws.c_time[i] + ws.c_solution[i];
     for (int k = ptr[i]; k < ptr[i + 1]; ++k) s += val[k] * z[col[k]];
     ws.r[i] = -s;
+    nan |= std::isnan(s);
     max_abs = std::max(max_abs, std::fabs(s));
   }
-  return std::isfinite(max_abs) ? max_abs : std::numeric_limits<double>::quiet_NaN();
+  return std::isfinite(max_abs) && !nan ? max_abs : std::numeric_limits<double>::quiet_NaN();
 }
 
 double assemble_residual(const Model& model, const double* y, const double* ydot, Workspace& ws) {

@@ -8,6 +8,7 @@
 #include <doctest/doctest.h>
 
 #include <cmath>
+#include <limits>
 #include <numbers>
 #include <random>
 #include <string>
@@ -637,6 +638,16 @@ TEST_CASE("assemble_residual is -(E·ydot + F·y + c) of the stamped rows") {
     }
   }
   CHECK(max_abs == doctest::Approx(want_max).epsilon(1e-13));
+  // A NaN in one row (not the first) is reported as NaN, also on the nonlinear rows alone, not
+  // dropped by the maximum.
+  for (const int row : {1, m.num_variables() - 1}) {
+    ws.c_time[static_cast<std::size_t>(row)] = std::numeric_limits<double>::quiet_NaN();
+    CHECK(std::isnan(assemble_residual(m, y.data(), ydot.data(), ws)));
+    ws.c_time[static_cast<std::size_t>(row)] = 0.0;
+  }
+  ws.c_time[static_cast<std::size_t>(ws.nonlinear_rows.back())] =
+      std::numeric_limits<double>::quiet_NaN();
+  CHECK(std::isnan(assemble_nonlinear_residual(ws.z.data(), ws)));
 }
 
 TEST_CASE("TimeFunction: periodic piecewise-linear interpolation as svZeroDSolver evaluates it") {
