@@ -2,7 +2,7 @@
 // 100, synthetic data from the file's own values, 2 threads; and the speed-up from 1 to 2 threads.
 //
 //   calibrate_vmr [--particles N] [--scaling-particles M] [--model FILE] [--skip-scaling]
-//                 [--problem paper|rcr15] [--waste-free P] [--sweep K]
+//                 [--problem paper|rcr15] [--waste-free P] [--sweep K] [--process [--peer PATH]]
 //
 // --sweep K: instead, for seeds 1..K, one run of N particles with standard stages and one
 // waste-free with chains of P states (default 10), alternating, 2 threads; reports per sampler
@@ -16,25 +16,32 @@
 // "rcr15": Rp, C and Rd of every RCR outlet on log transforms (15 parameters on 0104_0001,
 // uniform priors ln(file value) ± 1), observed through min/max inlet pressure, the inlet
 // pressure waveform at 10 phases and the mean flow into every outlet.
+// --process [--peer PATH]: instead, `kessel calibrate` itself as a process at its default
+// settings (N particles, default 10⁴ in 4 runs, synthetic data at SNR 100, seed 1, 2 threads),
+// against the peer's run of the same model file (svZeroDSolver from scripts/build_peer.sh,
+// default build/peer/svzerodsolver; its cycles as the file gives them, median wall time of 5
+// runs) timed in the same benchmark run: the calibration's wall time in peer evaluations.
 // Reports wall time, process CPU time, evaluations (of the full model; the delayed-acceptance
 // surrogate's apart), CPU ms per full evaluation (surrogates included in the CPU), CPU ms per
 // likelihood call of either kind, and stages; last line one JSON object.
 #include <sys/resource.h>
 
+#include <Eigen/Core>
 #include <chrono>
-#include <cstdio>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <utility>
 #include <vector>
 
-#include <Eigen/Core>
-
-#include <nlohmann/json.hpp>
-
 #include "app/windkessel_calibration.hpp"
 #include "io/svzerod_model.hpp"
+#include "peer_process.hpp"
 #include "smc/prior.hpp"
 #include "smc/sampler.hpp"
 
@@ -192,8 +199,53 @@ int sweep(const std::string& model, const std::string& problem, int particles, i
 
 }  // namespace
 
+// `kessel calibrate` at its defaults as a process, in peer evaluations of the same model file.
+int process_run(const std::string& model, int particles, const std::string& peer) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / ("calibrate_vmr_" + std::to_string(getpid()));
+  fs::create_directories(dir);
+  const json config = {{"model", fs::absolute(model).string()},
+                       {"observations", {{"from_model", true}}},
+                       {"smc", {{"particles", particles}, {"seed", 1}}},
+                       {"output", (dir / "posterior.h5").string()}};
+  std::ofstream(dir / "calibrate.json") << config.dump();
+  std::vector<double> peer_wall;
+  for (int r = 0; r < 5 && !peer.empty(); ++r)
+    peer_wall.push_back(
+        bench::child_times({peer, fs::absolute(model).string(), (dir / "peer.csv").string()}).wall);
+  const double peer_s =
+      peer.empty() ? std::numeric_limits<double>::quiet_NaN() : bench::median(peer_wall);
+  const bench::ChildTimes k = bench::child_times(
+      {KESSEL_BINARY, "calibrate", (dir / "calibrate.json").string(), "--threads", "2"},
+      (dir / "calibrate.log").string());
+  std::ifstream log(dir / "calibrate.log");
+  std::string line, summary;
+  while (std::getline(log, line))
+    if (line.find("likelihood evaluations") != std::string::npos) summary = line;
+  fs::remove_all(dir);
+  std::printf("calibrate_vmr --process: %s, %d particles, default settings, 2 threads\n\n",
+              model.c_str(), particles);
+  std::printf(
+      "| kessel calibrate wall s | CPU s | peer evaluation wall s | calibration in peer "
+      "evaluations |\n|---|---|---|---|\n");
+  std::printf("| %.1f | %.1f | %.3f | %.0f |\n\n%s\n", k.wall, k.cpu, peer_s, k.wall / peer_s,
+              summary.c_str());
+  const json out = {{"benchmark", "calibrate_vmr"},
+                    {"mode", "process"},
+                    {"particles", particles},
+                    {"wall_s", k.wall},
+                    {"cpu_s", k.cpu},
+                    {"peer_evaluation_s", peer_s},
+                    {"peer_evaluations", k.wall / peer_s}};
+  std::printf("%s\n", out.dump().c_str());
+  return std::isfinite(k.wall) ? 0 : 1;
+}
+
 int main(int argc, char** argv) {
   int particles = 10000, scaling = 2000;
+  bool process = false;
+  std::string peer =
+      std::filesystem::exists("build/peer/svzerodsolver") ? "build/peer/svzerodsolver" : "";
   bool skip_scaling = false;
   int seeds = 0, waste_free = 10;
   std::string problem = "paper";
@@ -204,15 +256,24 @@ int main(int argc, char** argv) {
     else if (a == "--scaling-particles" && i + 1 < argc) scaling = std::atoi(argv[++i]);
     else if (a == "--model" && i + 1 < argc) model = argv[++i];
     else if (a == "--skip-scaling") skip_scaling = true;
+    else if (a == "--process")
+      process = true;
+    else if (a == "--peer" && i + 1 < argc)
+      peer = argv[++i];
     else if (a == "--sweep" && i + 1 < argc) seeds = std::atoi(argv[++i]);
     else if (a == "--waste-free" && i + 1 < argc) waste_free = std::atoi(argv[++i]);
     else if (a == "--problem" && i + 1 < argc && (std::string(argv[i + 1]) == "paper" || std::string(argv[i + 1]) == "rcr15"))
       problem = argv[++i];
     else {
-      std::fprintf(stderr, "usage: calibrate_vmr [--particles N] [--scaling-particles M] [--model FILE] [--skip-scaling] [--problem paper|rcr15] [--waste-free P] [--sweep K]\n");
+      std::fprintf(stderr,
+                   "usage: calibrate_vmr [--particles N] [--scaling-particles M] [--model FILE] "
+                   "[--skip-scaling] [--problem paper|rcr15] [--waste-free P] [--sweep K] "
+                   "[--process [--peer PATH]]\n");
       return 2;
     }
   }
+  if (!peer.empty()) peer = std::filesystem::absolute(peer).string();
+  if (process) return process_run(model, particles, peer);
   if (seeds >= 2) {
     std::printf("calibrate_vmr sweep: %s, problem %s, SNR 100, synthetic data, %d particles, seeds 1..%d, "
                 "standard vs waste-free P = %d\n\n", model.c_str(), problem.c_str(), particles, seeds, waste_free);

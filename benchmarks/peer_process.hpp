@@ -2,12 +2,13 @@
 // Timing a solver as a process (kessel or the peer, svZeroDSolver's command-line solver from
 // scripts/build_peer.sh) on a model file: the marginal CPU time of a cardiac cycle, so that
 // start-up, reading and writing cancel out.
+#include <fcntl.h>
 #include <sys/resource.h>
 #include <sys/wait.h>
-#include <fcntl.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -34,26 +35,38 @@ inline double median(std::vector<double> v) {
   return v.empty() ? 0.0 : v[v.size() / 2];
 }
 
-// CPU seconds (user + sys) of `argv` run as a child process, stdout and stderr to /dev/null;
-// NaN if it did not exit 0.
-inline double child_cpu_seconds(const std::vector<std::string>& argv) {
+// Wall and CPU seconds (user + sys) of `argv` run as a child process, stdout and stderr to
+// /dev/null (or stdout to `out`); NaN both if it did not exit 0.
+struct ChildTimes {
+  double wall, cpu;
+};
+inline ChildTimes child_times(const std::vector<std::string>& argv,
+                              const std::string& out = "/dev/null") {
   std::vector<char*> args;
   for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
   args.push_back(nullptr);
+  const auto t0 = std::chrono::steady_clock::now();
   const pid_t pid = fork();
   if (pid == 0) {  // only async-signal-safe calls here
     const int null = open("/dev/null", O_WRONLY);
-    if (null < 0 || dup2(null, 1) < 0 || dup2(null, 2) < 0) _exit(127);
+    const int to = open(out.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    if (null < 0 || to < 0 || dup2(to, 1) < 0 || dup2(null, 2) < 0) _exit(127);
     execv(args[0], args.data());
     _exit(127);
   }
   int status = 0;
   rusage usage{};
-  const double failed = std::numeric_limits<double>::quiet_NaN();
-  if (pid < 0 || wait4(pid, &status, 0, &usage) != pid) return failed;
-  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) return failed;
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  if (pid < 0 || wait4(pid, &status, 0, &usage) != pid) return {nan, nan};
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) return {nan, nan};
   auto seconds = [](const timeval& t) { return static_cast<double>(t.tv_sec) + 1e-6 * static_cast<double>(t.tv_usec); };
-  return seconds(usage.ru_utime) + seconds(usage.ru_stime);
+  return {wall, seconds(usage.ru_utime) + seconds(usage.ru_stime)};
+}
+
+// CPU seconds (user + sys) of `argv` run as a child process; NaN if it did not exit 0.
+inline double child_cpu_seconds(const std::vector<std::string>& argv) {
+  return child_times(argv).cpu;
 }
 
 // The file's model run for `cycles` cycles, only the last one written.
