@@ -11,7 +11,8 @@
 // whose entries changed: the columns before it are the same to the bit. If a replayed pivot
 // degrades (an L multiplier above 1e8, i.e. threshold partial pivoting's acceptance rule, or a
 // pivot 0 or not finite), KLU pivots afresh and the schedule is rebuilt. Triangular solves are flat
-// sweeps over the same arrays. Where K changes from one factorization to the next only at a few
+// sweeps, their entries in level order (solve_order): the same result to the bit, with fewer
+// consecutive entries waiting on one another. Where K changes from one factorization to the next only at a few
 // given entries (a chamber's E(t), every step), the last full factorization is kept and updated by
 // the Sherman–Morrison–Woodbury identity instead: one small dense system per solve. On systems of
 // at most kMaxDenseInverse unknowns, a factorization that serves a second solve is turned into
