@@ -2,7 +2,8 @@
 // 100, synthetic data from the file's own values, 2 threads; and the speed-up from 1 to 2 threads.
 //
 //   calibrate_vmr [--particles N] [--scaling-particles M] [--model FILE] [--skip-scaling]
-//                 [--problem paper|rcr15] [--waste-free P] [--sweep K] [--process [--peer PATH]]
+//                 [--problem paper|rcr15|branches] [--waste-free P] [--sweep K] [--process [--peer
+//                 PATH]]
 //
 // --sweep K: instead, for seeds 1..K, one run of N particles with standard stages and one
 // waste-free with chains of P states (default 10), alternating, 2 threads; reports per sampler
@@ -21,12 +22,18 @@
 // against the peer's run of the same model file (svZeroDSolver from scripts/build_peer.sh,
 // default build/peer/svzerodsolver; its cycles as the file gives them, median wall time of 5
 // runs) timed in the same benchmark run: the calibration's wall time in peer evaluations.
+// "branches": a model's RESISTANCE outlets (0080_0001's 94) in four log-scale groups of R by
+// branch: the vessels' names give each outlet's chain of branches from the inlet
+// ("branch12_seg3" is branch 12); of each of the two branches the inlet splits into, the
+// largest sub-branch's outlets are one group and the others another; priors U(−1, 1), the
+// default observables (min and max inlet pressure, the mean flow into every outlet).
 // Reports wall time, process CPU time, evaluations (of the full model; the delayed-acceptance
 // surrogate's apart), CPU ms per full evaluation (surrogates included in the CPU), CPU ms per
 // likelihood call of either kind, and stages; last line one JSON object.
 #include <sys/resource.h>
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -34,6 +41,7 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <utility>
@@ -66,6 +74,51 @@ struct Run {
   double log_evidence = 0.0;
 };
 
+// The chain of branches from the inlet down to element e (vessel names "branchK_segS" give K).
+std::vector<std::string> branch_chain(const lpn::Model& model, int e) {
+  std::vector<std::string> chain;
+  for (; e >= 0; e = model.node_upstream(model.element(e).inlet_nodes()[0])) {
+    if (model.category(e) == lpn::Category::kVessel) {
+      const std::string& name = model.element(e).name();
+      const std::string branch = name.substr(0, name.find("_seg"));
+      if (chain.empty() || chain.back() != branch) chain.push_back(branch);
+    }
+    if (model.element(e).inlet_nodes().empty()) break;
+  }
+  return {chain.rbegin(), chain.rend()};
+}
+
+// The branches problem's parameters (see the header) for a model file.
+void make_branches(const std::string& model, json& config) {
+  const io::LoadedModel m = io::load_model_file(model);
+  std::map<std::vector<std::string>, std::vector<std::string>> by_sub_branch;  // first 3 branches
+  for (int e = 0; e < m.model->num_elements(); ++e) {
+    if (std::string(m.model->element(e).type()) != "RESISTANCE") continue;
+    std::vector<std::string> chain = branch_chain(*m.model, e);
+    chain.resize(std::min<std::size_t>(chain.size(), 3));
+    by_sub_branch[chain].push_back(m.model->element(e).name());
+  }
+  std::map<std::pair<std::vector<std::string>, bool>, std::vector<std::string>> groups;
+  for (const auto& [key, outlets] : by_sub_branch) {
+    const std::vector<std::string> branch(
+        key.begin(), key.begin() + static_cast<long>(std::min<std::size_t>(key.size(), 2)));
+    std::size_t largest = 0;
+    for (const auto& [other, members] : by_sub_branch)
+      if (std::equal(branch.begin(), branch.end(), other.begin(),
+                     other.begin() + static_cast<long>(std::min(other.size(), branch.size()))))
+        largest = std::max(largest, members.size());
+    auto& g = groups[{branch, outlets.size() == largest}];
+    g.insert(g.end(), outlets.begin(), outlets.end());
+  }
+  json parameters = json::array();
+  for (const auto& [key, outlets] : groups)
+    parameters.push_back({{"blocks", outlets},
+                          {"name", "R"},
+                          {"transform", "log_scale"},
+                          {"prior", {{"type", "uniform"}, {"lower", -1.0}, {"upper", 1.0}}}});
+  config["parameters"] = parameters;
+}
+
 // The rcr15 problem's parameters and observations for a model file.
 void make_rcr15(const std::string& model, json& config) {
   const io::LoadedModel m = io::load_model_file(model);
@@ -97,6 +150,7 @@ Run calibrate(const std::string& model, const std::string& problem_kind, int par
                  {"smc", {{"particles", particles}, {"seed", seed}}}};
   if (waste_free >= 0) config["smc"]["waste_free"] = waste_free;
   if (problem_kind == "rcr15") make_rcr15(model, config);
+  if (problem_kind == "branches") make_branches(model, config);
   const app::WindkesselCalibration problem(config, "calibrate_vmr", threads);
   const auto& cfg = problem.config();
   const smc::IndependentPrior prior = app::make_prior(cfg);
@@ -200,14 +254,21 @@ int sweep(const std::string& model, const std::string& problem, int particles, i
 }  // namespace
 
 // `kessel calibrate` at its defaults as a process, in peer evaluations of the same model file.
-int process_run(const std::string& model, int particles, const std::string& peer) {
+int process_run(const std::string& model, const std::string& problem, int particles,
+                const std::string& peer) {
   namespace fs = std::filesystem;
   const fs::path dir = fs::temp_directory_path() / ("calibrate_vmr_" + std::to_string(getpid()));
   fs::create_directories(dir);
-  const json config = {{"model", fs::absolute(model).string()},
-                       {"observations", {{"from_model", true}}},
-                       {"smc", {{"particles", particles}, {"seed", 1}}},
-                       {"output", (dir / "posterior.h5").string()}};
+  json config = {{"model", fs::absolute(model).string()},
+                 {"observations", {{"from_model", true}}},
+                 {"smc", {{"particles", particles}, {"seed", 1}}},
+                 {"output", (dir / "posterior.h5").string()}};
+  if (problem == "rcr15") make_rcr15(model, config);
+  if (problem == "branches") make_branches(model, config);
+  for (const auto& p : config.value("parameters", json::array()))
+    if (p.contains("blocks"))
+      std::printf("group of %zu outlets: %s ...\n", p["blocks"].size(),
+                  p["blocks"][0].get<std::string>().c_str());
   std::ofstream(dir / "calibrate.json") << config.dump();
   std::vector<double> peer_wall;
   for (int r = 0; r < 5 && !peer.empty(); ++r)
@@ -262,18 +323,20 @@ int main(int argc, char** argv) {
       peer = argv[++i];
     else if (a == "--sweep" && i + 1 < argc) seeds = std::atoi(argv[++i]);
     else if (a == "--waste-free" && i + 1 < argc) waste_free = std::atoi(argv[++i]);
-    else if (a == "--problem" && i + 1 < argc && (std::string(argv[i + 1]) == "paper" || std::string(argv[i + 1]) == "rcr15"))
+    else if (a == "--problem" && i + 1 < argc &&
+             (std::string(argv[i + 1]) == "paper" || std::string(argv[i + 1]) == "rcr15" ||
+              std::string(argv[i + 1]) == "branches"))
       problem = argv[++i];
     else {
       std::fprintf(stderr,
                    "usage: calibrate_vmr [--particles N] [--scaling-particles M] [--model FILE] "
-                   "[--skip-scaling] [--problem paper|rcr15] [--waste-free P] [--sweep K] "
+                   "[--skip-scaling] [--problem paper|rcr15|branches] [--waste-free P] [--sweep K] "
                    "[--process [--peer PATH]]\n");
       return 2;
     }
   }
   if (!peer.empty()) peer = std::filesystem::absolute(peer).string();
-  if (process) return process_run(model, particles, peer);
+  if (process) return process_run(model, problem, particles, peer);
   if (seeds >= 2) {
     std::printf("calibrate_vmr sweep: %s, problem %s, SNR 100, synthetic data, %d particles, seeds 1..%d, "
                 "standard vs waste-free P = %d\n\n", model.c_str(), problem.c_str(), particles, seeds, waste_free);
