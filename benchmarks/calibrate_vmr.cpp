@@ -284,8 +284,9 @@ int process_run(const std::string& model, const std::string& problem, int partic
   while (std::getline(log, line))
     if (line.find("likelihood evaluations") != std::string::npos) summary = line;
   fs::remove_all(dir);
-  std::printf("calibrate_vmr --process: %s, %d particles, default settings, 2 threads\n\n",
-              model.c_str(), particles);
+  std::printf(
+      "calibrate_vmr --process: %s, problem %s, %d particles, default settings, 2 threads\n\n",
+      model.c_str(), problem.c_str(), particles);
   std::printf(
       "| kessel calibrate wall s | CPU s | peer evaluation wall s | calibration in peer "
       "evaluations |\n|---|---|---|---|\n");
