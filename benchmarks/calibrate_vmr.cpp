@@ -143,14 +143,22 @@ void make_rcr15(const std::string& model, json& config) {
   config["observations"]["quantities"] = quantities;
 }
 
-Run calibrate(const std::string& model, const std::string& problem_kind, int particles, int threads,
-              int seed = 1, int waste_free = -1) {
+// The calibration's config: synthetic data from the model at SNR 100, the problem's parameters
+// and observations, N particles, the seed; every other setting at its default.
+json problem_config(const std::string& model, const std::string& problem_kind, int particles,
+                    int seed) {
   json config = {{"model", model},
                  {"observations", {{"from_model", true}, {"snr", 100}}},
                  {"smc", {{"particles", particles}, {"seed", seed}}}};
-  if (waste_free >= 0) config["smc"]["waste_free"] = waste_free;
   if (problem_kind == "rcr15") make_rcr15(model, config);
   if (problem_kind == "branches") make_branches(model, config);
+  return config;
+}
+
+Run calibrate(const std::string& model, const std::string& problem_kind, int particles, int threads,
+              int seed = 1, int waste_free = -1) {
+  json config = problem_config(model, problem_kind, particles, seed);
+  if (waste_free >= 0) config["smc"]["waste_free"] = waste_free;
   const app::WindkesselCalibration problem(config, "calibrate_vmr", threads);
   const auto& cfg = problem.config();
   const smc::IndependentPrior prior = app::make_prior(cfg);
@@ -251,20 +259,14 @@ int sweep(const std::string& model, const std::string& problem, int particles, i
   return 0;
 }
 
-}  // namespace
-
 // `kessel calibrate` at its defaults as a process, in peer evaluations of the same model file.
 int process_run(const std::string& model, const std::string& problem, int particles,
                 const std::string& peer) {
   namespace fs = std::filesystem;
   const fs::path dir = fs::temp_directory_path() / ("calibrate_vmr_" + std::to_string(getpid()));
   fs::create_directories(dir);
-  json config = {{"model", fs::absolute(model).string()},
-                 {"observations", {{"from_model", true}}},
-                 {"smc", {{"particles", particles}, {"seed", 1}}},
-                 {"output", (dir / "posterior.h5").string()}};
-  if (problem == "rcr15") make_rcr15(model, config);
-  if (problem == "branches") make_branches(model, config);
+  json config = problem_config(fs::absolute(model).string(), problem, particles, 1);
+  config["output"] = (dir / "posterior.h5").string();
   for (const auto& p : config.value("parameters", json::array()))
     if (p.contains("blocks"))
       std::printf("group of %zu outlets: %s ...\n", p["blocks"].size(),
@@ -274,8 +276,10 @@ int process_run(const std::string& model, const std::string& problem, int partic
   for (int r = 0; r < 5 && !peer.empty(); ++r)
     peer_wall.push_back(
         bench::child_times({peer, fs::absolute(model).string(), (dir / "peer.csv").string()}).wall);
+  const bool peer_ok = !peer.empty() && std::none_of(peer_wall.begin(), peer_wall.end(),
+                                                     [](double t) { return std::isnan(t); });
   const double peer_s =
-      peer.empty() ? std::numeric_limits<double>::quiet_NaN() : bench::median(peer_wall);
+      peer_ok ? bench::median(peer_wall) : std::numeric_limits<double>::quiet_NaN();
   const bench::ChildTimes k = bench::child_times(
       {KESSEL_BINARY, "calibrate", (dir / "calibrate.json").string(), "--threads", "2"},
       (dir / "calibrate.log").string());
@@ -294,6 +298,8 @@ int process_run(const std::string& model, const std::string& problem, int partic
               summary.c_str());
   const json out = {{"benchmark", "calibrate_vmr"},
                     {"mode", "process"},
+                    {"model", model},
+                    {"problem", problem},
                     {"particles", particles},
                     {"wall_s", k.wall},
                     {"cpu_s", k.cpu},
@@ -302,6 +308,8 @@ int process_run(const std::string& model, const std::string& problem, int partic
   std::printf("%s\n", out.dump().c_str());
   return std::isfinite(k.wall) ? 0 : 1;
 }
+
+}  // namespace
 
 int main(int argc, char** argv) {
   int particles = 10000, scaling = 2000;

@@ -3,6 +3,7 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "lpn/assembly.hpp"
 #include "lpn/elements/rcr_bc.hpp"
@@ -238,7 +239,7 @@ bool quasi_static_start(const Model& model, const double* params, const EvalCont
   bool converged = false;
   for (int it = 0; it < kQuasiStaticIterations && !converged; ++it) {
     assemble_solution(model, params, ws.y.data(), ws.ydot.data(), ctx, ws);
-    assemble_residual(model, ws.y.data(), ws.ydot.data(), ws);
+    if (std::isnan(assemble_residual(model, ws.y.data(), ws.ydot.data(), ws))) return false;
     double worst = 0.0;
     for (int i = 0; i < n; ++i)
       if (which[static_cast<std::size_t>(i)] < 0) worst = std::max(worst, std::fabs(ws.r[i]));
@@ -360,6 +361,7 @@ struct Shooting {
   double shoot(bool apply, Workspace& ws) {
     for (int j = 0; j < m; ++j) delta(j) = ws.y[slow[j]] - p_start[j];
     delta = lu_G.solve(delta);
+    if (!delta.allFinite()) return std::numeric_limits<double>::quiet_NaN();  // std::max drops NaN
     double worst = 0.0;
     for (int j = 0; j < m; ++j)
       worst = std::max(worst, std::fabs(delta(j)) / std::max(std::fabs(ws.y[slow[j]]), 1e-300));
@@ -557,9 +559,11 @@ PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
       if (!std::isfinite(predicted)) return fail(SolveStatus::kNonFinite);
     } else if (!slow.empty()) {  // plain cycling, assuming the slow decay λ ≤ 0.95 per cycle
       predicted = 0.0;
-      for (int v : slow)
+      for (int v : slow) {
+        if (!std::isfinite(ws.y[v])) return fail(SolveStatus::kNonFinite);
         predicted = std::max(predicted, std::fabs(ws.y[v] - y0[v]) /
                                             std::max(std::fabs(ws.y[v]), 1e-300) / (1.0 - 0.95));
+      }
     } else {
       // On a closed loop the cycles start from mixed states: their change between cycles is
       // the step of the iteration, not its residual, so the periodicity defect is checked too.

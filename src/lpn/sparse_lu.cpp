@@ -322,6 +322,7 @@ bool NumericLu::pivot_with_klu(const CscPattern& pattern, const SymbolicLu& symb
     return scheduled_ = true;
   P_ = std::move(p);
   Q_ = std::move(q);
+  ++schedule_builds_;
   frozen_ = freeze(pattern, lp, li, up, ui);
   if (frozen_) {
     frozen_lp_ = std::move(lp);
@@ -374,11 +375,13 @@ bool NumericLu::freeze(const CscPattern& pattern, const std::vector<int>& lp,
 }
 
 namespace {
-// A sweep's entries w[row[e]] −= v_e·w[col[e]] (e in sweep order) sorted stably by level: an
-// entry's level is one more than those of the entries that wrote w[col] and of the last one
-// that wrote w[row] before it, so entries that follow one another in the new order seldom
-// depend on one another (the out-of-order core overlaps them), and every w[row] still takes
-// its updates in the same order: the same result to the bit. Returns each entry's position.
+// A triangular sweep's entries w[row[e]] −= v_e·w[col[e]] (e in sweep order; each w[col] read
+// only after all its updates, as in a column-order sweep, so no entry writes a value an earlier
+// one has still to read) sorted stably by level: an entry's level is one more than those of the
+// entries that wrote w[col] and of the last one that wrote w[row] before it, so entries that
+// follow one another in the new order seldom depend on one another (the out-of-order core
+// overlaps them), and every w[row] still takes its updates in the same order: the same result
+// to the bit. Returns each entry's position.
 std::vector<int> level_order(const std::vector<int>& row, const std::vector<int>& col, int n) {
   const std::size_t count = row.size();
   std::vector<int> written(static_cast<std::size_t>(n), 0), level(count);
@@ -517,11 +520,9 @@ bool NumericLu::replay(const double* values, bool check_multipliers, int j0) {
     ok &= std::fabs(l) < bound || std::fabs(l) <= kMaxMultiplier;  // false for NaN too
   }
   if (!ok) return false;
-  double* U = V + n_l_;
-  for (int k = u_ptr_[j0]; k < n_u_; ++k) {
-    U[k] *= inv_diag_[u_col_[k]];  // Ũ = U·diag(U)⁻¹
-    Us_[u_pos_[k]] = U[k];
-  }
+  const double* U = V + n_l_;
+  for (int k = u_ptr_[j0]; k < n_u_; ++k)
+    Us_[u_pos_[k]] = U[k] * inv_diag_[u_col_[k]];  // Ũ = U·diag(U)⁻¹
   return true;
 }
 

@@ -10,11 +10,12 @@
 // columns where K changes ordered last), a refactorization replays only from the first column
 // whose entries changed: the columns before it are the same to the bit. If a replayed pivot
 // degrades (an L multiplier above 1e8, i.e. threshold partial pivoting's acceptance rule, or a
-// pivot 0 or not finite), KLU pivots afresh and the schedule is rebuilt. Triangular solves are flat
-// sweeps, their entries in level order (solve_order): the same result to the bit, with fewer
-// consecutive entries waiting on one another. Where K changes from one factorization to the next only at a few
-// given entries (a chamber's E(t), every step), the last full factorization is kept and updated by
-// the Sherman–Morrison–Woodbury identity instead: one small dense system per solve. On systems of
+// pivot 0 or not finite), KLU pivots afresh and the schedule is rebuilt. Triangular solves are
+// flat sweeps, their entries in level order (solve_order): the same result to the bit, with
+// fewer consecutive entries waiting on one another. Where K changes from one factorization to
+// the next only at a few given entries (a chamber's E(t), every step), the last full
+// factorization is kept and updated by the Sherman–Morrison–Woodbury identity instead: one
+// small dense system per solve. On systems of
 // at most kMaxDenseInverse unknowns, a factorization that serves a second solve is turned into
 // K⁻¹ and solves become one dense product (valve_tanh, 9 unknowns: 13 % faster per cycle).
 #include <memory>
@@ -68,7 +69,8 @@ class NumericLu {
   void reset() { ready_ = scheduled_ = based_ = updated_ = inverse_ready_ = valid_ = false; }
   // Systems up to this size solve with K⁻¹ once a factorization serves a second solve.
   static constexpr int kMaxDenseInverse = 16;
-  long pivot_rebuilds() const { return rebuilds_; }
+  long pivot_rebuilds() const { return rebuilds_; }          // pivots chosen by KLU
+  long schedule_builds() const { return schedule_builds_; }  // of those, schedules frozen anew
 
  private:
   bool pivot_with_klu(const CscPattern& pattern, const SymbolicLu& symbolic, const double* values);
@@ -95,7 +97,7 @@ class NumericLu {
 
   int n_ = 0, n_l_ = 0, n_u_ = 0;
   bool ready_ = false, scheduled_ = false;
-  long rebuilds_ = 0;
+  long rebuilds_ = 0, schedule_builds_ = 0;
   std::vector<int> P_, Q_;  // permuted row k is row P_[k]; permuted column k is column Q_[k]
   // The schedule below is that of P_, Q_, KLU's structure of L and U (frozen_l*_, frozen_u*_)
   // and the pattern (frozen_a*_).
@@ -113,8 +115,8 @@ class NumericLu {
   // w[sl_row_[p]] −= L_[p]·w[sl_col_[p]]; the backward sweep likewise with Us_ = Ũ.
   std::vector<int> l_pos_, sl_row_, sl_col_, u_pos_, su_row_, su_col_;
   std::vector<Op> ops_;
-  // V_ = [L̂ | U·diag(U)⁻¹ | diag(U)] after a factorization (U unscaled during it), L_ = L =
-  // L̂·diag(U)⁻¹ and Us_ = Ũ in the sweeps' order (L̂ is kept for a replay from a later column),
+  // V_ = [L̂ | U | diag(U)] after a factorization, L_ = L = L̂·diag(U)⁻¹ and Us_ = Ũ =
+  // U·diag(U)⁻¹ in the sweeps' order (L̂ is kept for a replay from a later column),
   // last_values_ the entries of K it factorized (last_values_[q]: entry in_entry_[q]), valid_
   // whether V_ holds that factorization.
   std::vector<double> V_, L_, Us_, last_values_, inv_diag_, work_, work_many_;

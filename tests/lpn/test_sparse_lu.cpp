@@ -93,33 +93,51 @@ TEST_CASE(
     "sparse LU: after reset() the same pivots reuse their schedule and other pivots rebuild it, "
     "each solving to the bit like a fresh factorization") {
   const CscPattern A = test_pattern(30);
-  const SymbolicLu symbolic(A);
-  auto values = [&](double diagonal) {
-    std::vector<double> v(static_cast<std::size_t>(A.nnz()));
-    for (int c = 0; c < A.n(); ++c)
+  std::vector<int> levels(30, 0);  // also with column levels: a partial replay afterwards
+  for (const int c : {4, 11, 23}) levels[static_cast<std::size_t>(c)] = 1;
+  for (const bool with_levels : {false, true}) {
+    const SymbolicLu symbolic = with_levels ? SymbolicLu(A, levels) : SymbolicLu(A);
+    auto values = [&](double diagonal) {
+      std::vector<double> v(static_cast<std::size_t>(A.nnz()));
+      for (int c = 0; c < A.n(); ++c)
+        for (int k = A.col_ptr()[c]; k < A.col_ptr()[c + 1]; ++k)
+          v[k] = A.row_index()[k] == c ? diagonal * (1.0 + 0.01 * c) : 0.5 + 0.01 * k;
+      return v;
+    };
+    auto solution = [&](NumericLu& lu) {
+      std::vector<double> x(static_cast<std::size_t>(A.n()));
+      for (int i = 0; i < A.n(); ++i) x[static_cast<std::size_t>(i)] = 1.0 + 0.1 * i;
+      REQUIRE(lu.solve(x.data()));
+      return x;
+    };
+    NumericLu lu;
+    REQUIRE(lu.factor(A, symbolic, values(4.0).data()));
+    // Other values with KLU's same pivots (diagonally dominant), and then values whose diagonal
+    // is too small to pivot on: each after reset(), against a NumericLu that never saw another K.
+    for (const double diagonal : {5.0, 1e-9}) {
+      const std::vector<double> v = values(diagonal);
+      REQUIRE(dense(A, v).fullPivLu().rank() == A.n());
+      lu.reset();
+      REQUIRE(lu.factor(A, symbolic, v.data()));
+      NumericLu fresh;
+      REQUIRE(fresh.factor(A, symbolic, v.data()));
+      CHECK(solution(lu) == solution(fresh));
+      CHECK(solve_error(lu, A, v) < 1e-10);
+      // KLU pivots after every reset(); the schedule is frozen anew only for other pivots.
+      CHECK(lu.schedule_builds() == (diagonal == 5.0 ? 1 : 2));
+    }
+    CHECK(lu.pivot_rebuilds() == 3);
+    // A refactorization after the kept schedule (from the first changed column with levels).
+    std::vector<double> v = values(5.0);
+    for (const int c : {11, 23})
       for (int k = A.col_ptr()[c]; k < A.col_ptr()[c + 1]; ++k)
-        v[k] = A.row_index()[k] == c ? diagonal * (1.0 + 0.01 * c) : 0.5 + 0.01 * k;
-    return v;
-  };
-  auto solution = [&](NumericLu& lu) {
-    std::vector<double> x(static_cast<std::size_t>(A.n()));
-    for (int i = 0; i < A.n(); ++i) x[static_cast<std::size_t>(i)] = 1.0 + 0.1 * i;
-    REQUIRE(lu.solve(x.data()));
-    return x;
-  };
-  NumericLu lu;
-  REQUIRE(lu.factor(A, symbolic, values(4.0).data()));
-  // Other values with KLU's same pivots (diagonally dominant), and then values whose diagonal
-  // is too small to pivot on: each after reset(), against a NumericLu that never saw another K.
-  for (const double diagonal : {5.0, 1e-9}) {
-    const std::vector<double> v = values(diagonal);
-    REQUIRE(dense(A, v).fullPivLu().rank() == A.n());
+        v[static_cast<std::size_t>(k)] *= 1.01;
     lu.reset();
+    REQUIRE(lu.factor(A, symbolic, values(5.0).data()));
     REQUIRE(lu.factor(A, symbolic, v.data()));
     NumericLu fresh;
     REQUIRE(fresh.factor(A, symbolic, v.data()));
     CHECK(solution(lu) == solution(fresh));
-    CHECK(solve_error(lu, A, v) < 1e-10);
   }
 }
 
