@@ -200,6 +200,18 @@ TEST_CASE("periodic: a non-finite Windkessel parameter is a failed status") {
   lpn::PeriodicSummary summary;
   CHECK_NOTHROW(summary = lpn::simulate_periodic(*m.model, m.settings, params.data(), {}, obs, ws, out.data()));
   CHECK(summary.simulation.status != lpn::SolveStatus::kOk);
+  // A vessel's resistance: NaN rows outside the Windkessels' (the quasi-static start's), cold
+  // and two-grid.
+  params = fm.defaults();
+  REQUIRE(std::string(m.model->element(0).type()) == "BloodVessel");
+  params[static_cast<std::size_t>(m.model->element(0).first_parameter())] = NAN;
+  for (const int two_grid : {0, 16}) {
+    lpn::PeriodicOptions options;
+    options.two_grid = two_grid;
+    CHECK_NOTHROW(summary = lpn::simulate_periodic(*m.model, m.settings, params.data(), options,
+                                                   obs, ws, out.data()));
+    CHECK(summary.simulation.status != lpn::SolveStatus::kOk);
+  }
 }
 
 // The two halves of step 4 (delayed acceptance keeps the coarse one): coarse, then from its
