@@ -284,9 +284,12 @@ int process_run(const std::string& model, const std::string& problem, int partic
       {KESSEL_BINARY, "calibrate", (dir / "calibrate.json").string(), "--threads", "2"},
       (dir / "calibrate.log").string());
   std::ifstream log(dir / "calibrate.log");
-  std::string line, summary;
-  while (std::getline(log, line))
-    if (line.find("likelihood evaluations") != std::string::npos) summary = line;
+  std::string line, summary;  // the calibration's closing table and counts
+  bool table = false;
+  while (std::getline(log, line)) {
+    table = table || line.rfind("parameter ", 0) == 0;
+    if (table) summary += line + "\n";
+  }
   fs::remove_all(dir);
   std::printf(
       "calibrate_vmr --process: %s, problem %s, %d particles, default settings, 2 threads\n\n",
@@ -294,7 +297,7 @@ int process_run(const std::string& model, const std::string& problem, int partic
   std::printf(
       "| kessel calibrate wall s | CPU s | peer evaluation wall s | calibration in peer "
       "evaluations |\n|---|---|---|---|\n");
-  std::printf("| %.1f | %.1f | %.3f | %.0f |\n\n%s\n", k.wall, k.cpu, peer_s, k.wall / peer_s,
+  std::printf("| %.1f | %.1f | %.3f | %.0f |\n\n%s", k.wall, k.cpu, peer_s, k.wall / peer_s,
               summary.c_str());
   const json out = {{"benchmark", "calibrate_vmr"},
                     {"mode", "process"},
