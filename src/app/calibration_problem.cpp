@@ -484,8 +484,7 @@ void default_quantities(const Reader& r, CalibrationProblem& problem, std::vecto
     if (up >= 0 && model.category(up) == lpn::Category::kBoundaryCondition) inlet = node;
   }
   if (inlet < 0) r.fail("observations", "the model has no inlet boundary condition");
-  const std::string p_in =
-      model.variable_names()[static_cast<std::size_t>(model.node_pressure(inlet))];
+  const std::string p_in = model.pressure_name(inlet);
   std::vector<std::string> flows;
   const bool rcr_only = problem.config.kind != "list";
   for (int i = 0; i < model.num_elements(); ++i) {
@@ -493,8 +492,7 @@ void default_quantities(const Reader& r, CalibrationProblem& problem, std::vecto
     if (model.category(i) != lpn::Category::kBoundaryCondition || e.inlet_nodes().empty()) continue;
     if (rcr_only && problem.loaded.network.blocks[static_cast<std::size_t>(i)].type != "RCR")
       continue;
-    flows.push_back(
-        model.variable_names()[static_cast<std::size_t>(model.node_flow(e.inlet_nodes()[0]))]);
+    flows.push_back(model.flow_name(e.inlet_nodes()[0]));
   }
   std::vector<ObservationSpec> qs = {{p_in, "min", {}, false, 0}, {p_in, "max", {}, false, 0}};
   for (const auto& f : flows) qs.push_back({f, "mean", {}, false, 0});

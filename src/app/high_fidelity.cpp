@@ -32,8 +32,8 @@ bool is_observable(const std::string& name) {
 }
 
 struct Caps {
-  std::vector<int> pressures;  // inlet and outlet node pressures
-  std::vector<int> flows;      // outlet node flows
+  std::vector<std::string> pressures;  // inlet and outlet node pressures
+  std::vector<std::string> flows;      // outlet node flows
 };
 
 // The caps of the network: the nodes where a boundary condition joins a vessel or junction.
@@ -43,8 +43,8 @@ Caps cap_variables(const lpn::Model& model) {
     const int up = model.node_upstream(node), down = model.node_downstream(node);
     const bool inlet = up >= 0 && model.category(up) == lpn::Category::kBoundaryCondition;
     const bool outlet = down >= 0 && model.category(down) == lpn::Category::kBoundaryCondition;
-    if (inlet || outlet) caps.pressures.push_back(model.node_pressure(node));
-    if (outlet) caps.flows.push_back(model.node_flow(node));
+    if (inlet || outlet) caps.pressures.push_back(model.pressure_name(node));
+    if (outlet) caps.flows.push_back(model.flow_name(node));
   }
   return caps;
 }
@@ -141,8 +141,7 @@ json periodic_trajectories(const io::LoadedModel& loaded, const std::string& fil
     defect = periodicity_defect(model, states);
   }
   json y = json::object(), dy = json::object();
-  for (int v = 0; v < model.num_variables(); ++v) {
-    const std::string& name = model.variable_names()[v];
+  for (const auto& [name, v] : model.named_variables()) {
     if (!is_observable(name)) continue;
     std::vector<double> a(static_cast<std::size_t>(states.size())), b(a.size());
     for (int k = 0; k < states.size(); ++k) {
@@ -182,8 +181,7 @@ void validate_results(const json& results, const std::string& file) {
 void require_cap_variables(const io::LoadedModel& loaded, const json& results, const std::string& file) {
   const Caps caps = cap_variables(*loaded.model);
   for (const auto* list : {&caps.pressures, &caps.flows})
-    for (int v : *list) {
-      const std::string& name = loaded.model->variable_names()[v];
+    for (const std::string& name : *list) {
       if (!results.at("y").contains(name))
         throw io::InputError(file, "y", "missing samples for variable '" + name + "' (a cap of the error metrics)");
     }
@@ -193,8 +191,7 @@ ErrorMetrics error_metrics(const io::LoadedModel& loaded, const json& zero_d, co
                            bool closed_layout, const std::string& results_file) {
   const lpn::Model& model = *loaded.model;
   const Caps caps = cap_variables(model);
-  auto series = [&](const json& doc, int v, const std::string& file) {
-    const std::string& name = model.variable_names()[v];
+  auto series = [&](const json& doc, const std::string& name, const std::string& file) {
     if (!doc.at("y").contains(name))
       throw io::InputError(file, "y." + name, "missing: the error metrics need every cap's pressure and flow");
     return doc.at("y").at(name).get<std::vector<double>>();
@@ -210,16 +207,16 @@ ErrorMetrics error_metrics(const io::LoadedModel& loaded, const json& zero_d, co
     return worst;
   };
   ErrorMetrics e;
-  for (int v : caps.pressures) {  // ε_P,max: normalized by the time mean of P3D
+  for (const std::string& v : caps.pressures) {  // ε_P,max: normalized by the time mean of P3D
     const auto h = series(hf, v, results_file);
     const std::size_t n = closed_layout ? h.size() - 1 : h.size();  // t = T repeats t = 0
     double mean = 0.0;
     for (std::size_t j = 0; j < n; ++j) mean += h[j] / static_cast<double>(n);
     if (!(std::fabs(mean) > 0.0))
-      throw io::InputError(results_file, "y." + model.variable_names()[v], "has a zero time mean: eps_P,max is undefined");
+      throw io::InputError(results_file, "y." + v, "has a zero time mean: eps_P,max is undefined");
     e.pressure += max_difference(series(zero_d, v, "0D"), h) / std::fabs(mean);
   }
-  for (int v : caps.flows) {  // ε_Q,max: normalized by the range of Q3D
+  for (const std::string& v : caps.flows) {  // ε_Q,max: normalized by the range of Q3D
     const auto h = series(hf, v, results_file);
     const auto [lo, hi] = std::minmax_element(h.begin(), h.end());
     const double range = *hi - *lo;  // a constant flow: normalize by its magnitude instead

@@ -537,7 +537,8 @@ Prepared prepare(const json& input, const std::string& file) {
       in.fail(std::string(key) + "[0]", std::string("a model with ") + key +
                                             " cannot be optimized (their blocks have no parameter "
                                             "Jacobian); calibrate it with kessel calibrate");
-  p.loaded = io::load_model(fit_document(in, input), file);
+  p.loaded = io::load_model(fit_document(in, input), file,
+                            {.merge_connections = false});  // every equation fitted
   p.outcome.warnings = p.loaded.warnings;
   find_elements(in, input, p);
   find_free(p);

@@ -67,9 +67,9 @@ std::string format_csv(const LoadedModel& m, const StateRecorder& st) {
   std::string out;
   if (m.output.variable_based) {
     out += d ? "name,time,y,ydot\n" : "name,time,y\n";
-    for (int v = 0; v < model.num_variables(); ++v)
-      append_series(out, model.variable_names()[v], st, m.output.mean_only, d ? 2 : 1,
-                    [&](int k, std::vector<double>& x) {
+    for (const auto& [name, v] : model.named_variables())
+      append_series(out, name, st, m.output.mean_only, d ? 2 : 1,
+                    [&, v = v](int k, std::vector<double>& x) {
                       x[0] = st.y(k)[v];
                       if (d) x[1] = st.ydot(k)[v];
                     });

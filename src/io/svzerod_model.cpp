@@ -315,7 +315,9 @@ json read_json_file(const std::string& path) {
   return parse_json_text(text.str(), path);
 }
 
-LoadedModel load_model_file(const std::string& path) { return load_model(read_json_file(path), path); }
+LoadedModel load_model_file(const std::string& path, lpn::ModelOptions options) {
+  return load_model(read_json_file(path), path, options);
+}
 
 namespace {
 
@@ -651,6 +653,7 @@ std::vector<double> read_initial(const Reader& r, const json& doc, const char* k
   const json& ic = doc.at(key);
   if (!ic.is_object()) r.fail(key, "must be an object");
   y.assign(static_cast<std::size_t>(model.num_variables()), 0.0);
+  std::vector<char> given(y.size(), 0);  // a merged node's unknown, given under either name
   for (const auto& [name, v] : ic.items()) {
     const double x = r.number(v, std::string(key) + "." + name);
     if (all_keys && (name == "pressure_all" || name == "flow_all")) continue;
@@ -661,11 +664,11 @@ std::vector<double> read_initial(const Reader& r, const json& doc, const char* k
       continue;
     }
     y[k] = x;
+    given[static_cast<std::size_t>(k)] = 1;
   }
   if (!all_keys) return y;
-  for (int k = 0; k < model.num_variables(); ++k) {
-    const std::string& name = model.variable_names()[k];
-    if (ic.contains(name)) continue;
+  for (const auto& [name, k] : model.named_variables()) {
+    if (given[static_cast<std::size_t>(k)]) continue;
     const bool pressure =
         name.rfind("pressure:", 0) == 0 || name.rfind("P_c:", 0) == 0;  // P_c: ClosedLoopRCR's
     if (pressure && ic.contains("pressure_all")) y[k] = ic.at("pressure_all").get<double>();
@@ -695,7 +698,34 @@ void check_chambers(const Builder& b, const lpn::NetworkDescription& net, bool p
   }
 }
 
-void build_network(Builder& b, const json& doc) {
+// The two nodes of a NORMAL_JUNCTION of one inlet and one outlet, where the initial conditions
+// name them differently (the peer's piecewise_Chamber_and_Valve gives one of them a pressure):
+// merged (lpn::ModelOptions) they could not start apart.
+std::vector<int> distinct_nodes(const json& doc, const lpn::NetworkDescription& net) {
+  std::vector<int> out;
+  for (const auto& block : net.blocks) {
+    if (block.type != "NORMAL_JUNCTION" || block.inlet_nodes.size() != 1 ||
+        block.outlet_nodes.size() != 1)
+      continue;
+    const std::string& a = net.node_names[static_cast<std::size_t>(block.inlet_nodes[0])];
+    const std::string& z = net.node_names[static_cast<std::size_t>(block.outlet_nodes[0])];
+    bool apart = false;
+    for (const char* key : {"initial_condition", "initial_condition_d"}) {
+      if (!doc.contains(key) || !doc.at(key).is_object()) continue;
+      const json& ic = doc.at(key);
+      for (const char* kind : {"pressure:", "flow:"}) {
+        const auto i = ic.find(kind + a), j = ic.find(kind + z);
+        apart = apart || (i == ic.end()) != (j == ic.end()) || (i != ic.end() && *i != *j);
+      }
+    }
+    if (!apart) continue;
+    out.push_back(block.inlet_nodes[0]);
+    out.push_back(block.outlet_nodes[0]);
+  }
+  return out;
+}
+
+void build_network(Builder& b, const json& doc, lpn::ModelOptions options) {
   const Reader& r = b.r;
   LoadedModel& out = b.out;
   auto& net = out.network;
@@ -723,7 +753,8 @@ void build_network(Builder& b, const json& doc) {
   const bool period_given = s.cardiac_period != -1.0 || params.period() > 0.0;
   s.cardiac_period = resolve_period(r, params, s.cardiac_period, b.period_source);
   check_chambers(b, net, period_given, s.cardiac_period);
-  out.model = std::make_unique<lpn::Model>(net);
+  options.distinct_nodes = distinct_nodes(doc, net);
+  out.model = std::make_unique<lpn::Model>(net, options);
   s.initial_y = read_initial(r, doc, "initial_condition", *out.model, true, out.warnings);
   s.initial_ydot = read_initial(r, doc, "initial_condition_d", *out.model, false, out.warnings);
 }
@@ -1034,7 +1065,7 @@ void connect_closed_loop(Builder& b, const json& v, int heart) {
 
 }  // namespace
 
-LoadedModel load_model(const json& doc, const std::string& file) {
+LoadedModel load_model(const json& doc, const std::string& file, lpn::ModelOptions options) {
   Reader r(file);
   LoadedModel out;
   out.file = file;
@@ -1080,7 +1111,7 @@ LoadedModel load_model(const json& doc, const std::string& file) {
   }
   for (std::size_t i = 0; i < valves.size(); ++i)
     connect_valve(b, valves[i], at("valves", i), valve_blocks[i]);
-  build_network(b, doc);
+  build_network(b, doc, options);
   out.json = doc;
   return out;
 }

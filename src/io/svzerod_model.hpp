@@ -32,9 +32,10 @@ struct LoadedModel {
 };
 
 // Parses a file; throws InputError naming file, JSON path and problem.
-LoadedModel load_model_file(const std::string& path);
+LoadedModel load_model_file(const std::string& path, lpn::ModelOptions options = {});
 // Same from an already parsed document; `file` is used in messages.
-LoadedModel load_model(const nlohmann::json& doc, const std::string& file);
+LoadedModel load_model(const nlohmann::json& doc, const std::string& file,
+                       lpn::ModelOptions options = {});
 // Parses JSON text from a file with a clear error (shared by every config reader). Refuses, as
 // InputError naming the file and JSON path, a file over kMaxJsonBytes (before reading it) and
 // arrays or objects nested deeper than kMaxJsonDepth anywhere in the document (while parsing:

@@ -3,6 +3,7 @@
 #include <algorithm>
 
 #include "lpn/check.hpp"
+#include "lpn/elements/junction.hpp"
 #include "lpn/registry.hpp"
 
 namespace kessel::lpn {
@@ -24,42 +25,84 @@ std::vector<std::string> flattened_parameter_names(const ElementSpec& spec,
   return names;
 }
 
-Model::Model(const NetworkDescription& network) : node_names_(network.node_names) {
-  // Node variables first (pressure, flow per node), then each element's internal variables.
-  for (const auto& node : node_names_) {
-    node_pq_.emplace_back(num_variables() + 1, num_variables());  // (P, Q): flow first
-    variable_names_.push_back("flow:" + node);
-    variable_names_.push_back("pressure:" + node);
+// Two nodes joined by a NORMAL_JUNCTION of one inlet and one outlet share the inlet node's
+// (P, Q) when merging (ModelOptions).
+std::vector<char> Model::assign_node_variables(const NetworkDescription& network,
+                                               ModelOptions options) {
+  std::vector<int> rep(node_names_.size());
+  for (std::size_t i = 0; i < rep.size(); ++i) rep[i] = static_cast<int>(i);
+  std::vector<char> merged(network.blocks.size(), 0);
+  for (std::size_t b = 0; b < network.blocks.size() && options.merge_connections; ++b) {
+    const BlockDescription& block = network.blocks[b];
+    if (block.type != "NORMAL_JUNCTION" || block.inlet_nodes.size() != 1 ||
+        block.outlet_nodes.size() != 1)
+      continue;
+    const auto& keep = options.distinct_nodes;
+    if (std::find(keep.begin(), keep.end(), block.inlet_nodes[0]) != keep.end() ||
+        std::find(keep.begin(), keep.end(), block.outlet_nodes[0]) != keep.end())
+      continue;
+    rep[static_cast<std::size_t>(block.outlet_nodes[0])] = block.inlet_nodes[0];
+    merged[b] = 1;
   }
+  node_pq_.assign(node_names_.size(), {-1, -1});
+  for (std::size_t i = 0; i < rep.size(); ++i) {
+    if (rep[i] != static_cast<int>(i)) continue;
+    node_pq_[i] = {num_variables() + 1, num_variables()};  // (P, Q): flow first
+    variable_names_.push_back(flow_name(static_cast<int>(i)));
+    variable_names_.push_back(pressure_name(static_cast<int>(i)));
+  }
+  for (std::size_t i = 0; i < rep.size(); ++i) {
+    int r = rep[i];
+    while (rep[static_cast<std::size_t>(r)] != r) r = rep[static_cast<std::size_t>(r)];
+    node_pq_[i] = node_pq_[static_cast<std::size_t>(r)];
+    named_.push_back({flow_name(static_cast<int>(i)), node_pq_[i].second});
+    named_.push_back({pressure_name(static_cast<int>(i)), node_pq_[i].first});
+  }
+  return merged;
+}
+
+void Model::add_element(const BlockDescription& block, bool merged, int& next_eq) {
+  const ElementSpec* spec = find_element_spec(block.type);
+  KESSEL_CHECK(spec != nullptr);
+  const int index = num_elements();
+  for (int node : block.inlet_nodes) node_down_[node] = index;
+  for (int node : block.outlet_nodes) node_up_[node] = index;
+  categories_.push_back(spec->category);
+  Element::Connections connections{block.name, block.inlet_nodes, block.outlet_nodes,
+                                   block.activation};
+  std::unique_ptr<Element> element;
+  if (merged)
+    element = std::make_unique<MergedConnection>(std::move(connections));
+  else
+    element = spec->make(std::move(connections), block.parameters);
+  element->set_node_variables(node_pq_);
+  std::vector<int> internals;
+  for (const auto& var : element->internal_variable_names()) {
+    internals.push_back(num_variables());
+    named_.push_back({var, num_variables()});
+    variable_names_.push_back(var);
+  }
+  element->bind(next_eq, std::move(internals), static_cast<int>(parameters_.size()));
+  next_eq += element->num_equations();
+  const auto names = flattened_parameter_names(*spec, block);
+  KESSEL_CHECK(static_cast<int>(names.size()) == element->num_parameters());
+  for (int k = 0; k < element->num_parameters(); ++k) {
+    const TimeFunction& f = element->parameter_function(k);
+    parameters_.push_back(f.is_constant() ? f.constant_value() : f.mean());
+    parameter_names_.push_back(block.name + "." + names[k]);
+  }
+  elements_.push_back(std::move(element));
+}
+
+Model::Model(const NetworkDescription& network, ModelOptions options)
+    : node_names_(network.node_names) {
+  // Node variables first (pressure, flow per node), then each element's internal variables.
+  const std::vector<char> merged = assign_node_variables(network, options);
   int next_eq = 0;
   node_up_.assign(node_names_.size(), -1);
   node_down_.assign(node_names_.size(), -1);
-  for (const auto& block : network.blocks) {
-    const ElementSpec* spec = find_element_spec(block.type);
-    KESSEL_CHECK(spec != nullptr);
-    const int index = num_elements();
-    for (int node : block.inlet_nodes) node_down_[node] = index;
-    for (int node : block.outlet_nodes) node_up_[node] = index;
-    categories_.push_back(spec->category);
-    auto element = spec->make({block.name, block.inlet_nodes, block.outlet_nodes, block.activation},
-                              block.parameters);
-    element->set_node_variables(node_pq_);
-    std::vector<int> internals;
-    for (const auto& var : element->internal_variable_names()) {
-      internals.push_back(num_variables());
-      variable_names_.push_back(var);
-    }
-    element->bind(next_eq, std::move(internals), static_cast<int>(parameters_.size()));
-    next_eq += element->num_equations();
-    const auto names = flattened_parameter_names(*spec, block);
-    KESSEL_CHECK(static_cast<int>(names.size()) == element->num_parameters());
-    for (int k = 0; k < element->num_parameters(); ++k) {
-      const TimeFunction& f = element->parameter_function(k);
-      parameters_.push_back(f.is_constant() ? f.constant_value() : f.mean());
-      parameter_names_.push_back(block.name + "." + names[k]);
-    }
-    elements_.push_back(std::move(element));
-  }
+  for (std::size_t b = 0; b < network.blocks.size(); ++b)
+    add_element(network.blocks[b], merged[b] != 0, next_eq);
   KESSEL_CHECK(next_eq == num_variables());
   bind_couplings();
 
@@ -125,8 +168,9 @@ void Model::bind_couplings() {
 }
 
 int Model::variable_index(const std::string& name) const {
-  auto it = std::find(variable_names_.begin(), variable_names_.end(), name);
-  return it == variable_names_.end() ? -1 : static_cast<int>(it - variable_names_.begin());
+  auto it = std::find_if(named_.begin(), named_.end(),
+                         [&](const NamedVariable& v) { return v.name == name; });
+  return it == named_.end() ? -1 : it->index;
 }
 
 std::vector<int> Model::nonlinear_elements(const double* params) const {

@@ -27,15 +27,38 @@ struct NetworkDescription {
   std::vector<BlockDescription> blocks; // in DOF-assignment order
 };
 
+// How the Model forms the system. A NORMAL_JUNCTION of one inlet and one outlet only equates
+// its two nodes' P and Q: merged, the two nodes share one (P, Q) pair and the junction has no
+// equations (2 unknowns fewer for each; a fifth of 0104_0001's), the solution being the same.
+// The optimizer keeps them: it fits each element's equations to the high-fidelity data, on
+// which the two nodes may differ.
+struct ModelOptions {
+  bool merge_connections = true;
+  std::vector<int> distinct_nodes = {};  // never merged (an initial condition tells them apart)
+};
+
+// A variable of the network by name: a merged node's P and Q answer to both nodes' names.
+struct NamedVariable {
+  std::string name;
+  int index;  // the unknown
+};
+
 class Model {
  public:
-  explicit Model(const NetworkDescription& network);
+  explicit Model(const NetworkDescription& network, ModelOptions options = {});
   Model(const Model&) = delete;
   Model& operator=(const Model&) = delete;
 
+  // The unknowns and a name of each (of a merged node's P and Q, the first node's).
   int num_variables() const { return static_cast<int>(variable_names_.size()); }
   const std::vector<std::string>& variable_names() const { return variable_names_; }
-  int variable_index(const std::string& name) const;  // -1 if absent
+  // Every variable name of the network, in the order of the unmerged unknowns (per node flow
+  // then pressure, then the elements' internal variables): svZeroDSolver's output order.
+  const std::vector<NamedVariable>& named_variables() const { return named_; }
+  int variable_index(const std::string& name) const;  // any name of named_variables; -1 if absent
+  // The names of a node's pressure and flow ("pressure:" / "flow:" and the node's name).
+  std::string pressure_name(int node) const { return "pressure:" + node_names_[node]; }
+  std::string flow_name(int node) const { return "flow:" + node_names_[node]; }
   const std::vector<std::string>& node_names() const { return node_names_; }
   int node_pressure(int node) const { return node_pq_[node].first; }
   int node_flow(int node) const { return node_pq_[node].second; }
@@ -66,9 +89,13 @@ class Model {
   const SymbolicLu& symbolic_lu() const { return *symbolic_; }
 
  private:
+  // The nodes' (P, Q) unknowns; true for each block whose nodes were merged into one.
+  std::vector<char> assign_node_variables(const NetworkDescription& network, ModelOptions options);
+  void add_element(const BlockDescription& block, bool merged, int& next_eq);
   void bind_couplings();  // Element::coupled_variable_names, coupled_parameter_names
   std::vector<int> column_levels() const;  // SymbolicLu's ordering constraint
   std::vector<std::string> node_names_, variable_names_, parameter_names_;
+  std::vector<NamedVariable> named_;
   std::vector<std::pair<int, int>> node_pq_;
   std::vector<std::unique_ptr<Element>> elements_;
   std::vector<std::vector<int>> slots_;  // per element: eq*n_vars + var -> value slot, or -1

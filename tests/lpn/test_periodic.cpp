@@ -228,7 +228,7 @@ TEST_CASE("periodic: the two-grid halves compose to the one-call solve, no trans
   std::vector<double> one(obs.size()), coarse(obs.size()), two(obs.size()), cold(obs.size());
   lpn::simulate_periodic(*m.model, m.settings, params.data(), options, obs, ws, one.data());
   std::vector<double> transfer(lpn::transfer_size(*m.model), -1.0);
-  CHECK(transfer.size() == 2 + 2 * 77 + 25);
+  CHECK(transfer.size() == 2 + 2 * 57 + 25);  // 77 unknowns less 10 merged junctions' 2 each
   const auto c = lpn::simulate_periodic_coarse(*m.model, m.settings, 8, params.data(), options, obs,
                                                other, coarse.data(), transfer.data());
   REQUIRE(c.converged);

@@ -25,20 +25,20 @@ void check_identifiable(const std::string& name, const json& options = json::obj
   const json ref = test::read_case("vmr/reference/" + name + "_optimal_from_0d.json");
   const io::LoadedModel truth = io::load_model(ref, name);
   const io::StateRecorder states = test::simulate(truth);
-  const int n_stored = states.size(), n_vars = truth.model->num_variables();
+  const int n_stored = states.size();
   REQUIRE(n_stored >= 100);
   const double rho = truth.settings.rho_infty;
   const double alpha_m = (3.0 - rho) / (2.0 * (1.0 + rho)), alpha_f = 1.0 / (1.0 + rho);
   json y = json::object(), dy = json::object();
-  for (int v = 0; v < n_vars; ++v) {
+  for (const auto& [var, v] : truth.model->named_variables()) {  // a merged node's under both names
     json a = json::array(), b = json::array();
     for (int k = 0; k < 100; ++k) {
       const int s = static_cast<int>(std::lround(k * (n_stored - 2) / 99.0));
       a.push_back(states.y(s)[v] + alpha_f * (states.y(s + 1)[v] - states.y(s)[v]));
       b.push_back(states.ydot(s)[v] + alpha_m * (states.ydot(s + 1)[v] - states.ydot(s)[v]));
     }
-    y[truth.model->variable_names()[v]] = a;
-    dy[truth.model->variable_names()[v]] = b;
+    y[var] = a;
+    dy[var] = b;
   }
   json input = ref;
   for (auto& v : input["vessels"])

@@ -153,7 +153,8 @@ TEST_CASE("parameter jacobian: the assembled LPN residual and Jacobian match fin
        "junction_values": {"R_poiseuille": [0.3, 0.6], "L": [0.2, 0.1], "stenosis_coefficient": [0.4, 0.7]}},
       {"junction_name": "J1", "junction_type": "NORMAL_JUNCTION", "inlet_vessels": [2],
        "outlet_vessels": [3]}]})");
-  const io::LoadedModel m = io::load_model(doc, "network.json");
+  const io::LoadedModel m =
+      io::load_model(doc, "network.json", {.merge_connections = false});  // J1's equations too
   const lpn::Model& model = *m.model;
   std::vector<int> elements;
   for (int i = 0; i < model.num_elements(); ++i)

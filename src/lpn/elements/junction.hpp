@@ -22,4 +22,19 @@ class Junction final : public Element {
   }
 };
 
+// A NORMAL_JUNCTION of one inlet and one outlet whose two nodes the Model merged
+// (ModelOptions): both nodes are one (P, Q), so the junction has no equation left.
+class MergedConnection final : public Element {
+ public:
+  explicit MergedConnection(Connections connections) : Element(std::move(connections), {}) {}
+  const char* type() const override { return "NORMAL_JUNCTION"; }
+  int num_equations() const override { return 0; }
+  std::vector<std::pair<int, int>> structure() const override { return {}; }
+  void stamp_matrices(const double*, const EvalContext&, const Stamp&) const override {}
+  bool parameter_jacobian(const double*, const double*, const double*,
+                          const ParameterJacobian&) const override {
+    return true;
+  }
+};
+
 }  // namespace kessel::lpn
