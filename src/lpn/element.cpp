@@ -38,6 +38,12 @@ void Element::set_node_variables(const std::vector<std::pair<int, int>>& node_pq
   }
 }
 
+std::vector<int> Element::time_parameters() const {
+  std::vector<int> all(parameters_.size());
+  for (std::size_t k = 0; k < all.size(); ++k) all[k] = static_cast<int>(k);
+  return all;
+}
+
 bool has_parameter_jacobian(const Element& e) {
   std::vector<double> p(static_cast<std::size_t>(e.num_parameters()) + 1), y(e.variables().size() + 1),
       J(static_cast<std::size_t>(e.num_equations()) * static_cast<std::size_t>(e.num_parameters()) + 1);

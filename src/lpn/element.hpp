@@ -88,6 +88,9 @@ class Element {
   virtual void stamp_solution(const double* /*p*/, const double* /*y*/, const double* /*ydot*/,
                               const EvalContext& /*ctx*/, const Stamp& /*s*/) const {}
   virtual bool time_dependent() const { return false; }
+  // The local parameters stamp_time reads (all unless an element says less): with t and the
+  // state constants, all that its c(t) depends on.
+  virtual std::vector<int> time_parameters() const;
   virtual bool time_varying_matrix() const { return false; }
   // The local (eq, var) pairs whose E or F stamp_time changes (time_varying_matrix elements).
   virtual std::vector<std::pair<int, int>> time_structure() const { return structure(); }

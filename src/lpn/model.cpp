@@ -121,6 +121,8 @@ Model::Model(const NetworkDescription& network, ModelOptions options)
       slots[eq * n_vars + var] = pattern_.slot(e.first_equation() + eq, e.variables()[var]);
     slots_.push_back(std::move(slots));
     if (e.time_dependent()) time_elements_.push_back(i);
+    if (e.time_dependent())
+      for (const int k : e.time_parameters()) time_params_.push_back(e.first_parameter() + k);
     KESSEL_CHECK(e.num_time_values() == 0 || e.time_dependent());  // stamp_time writes them
     if (e.time_varying_matrix()) time_matrix_ = true;
     if (e.has_hard_valves()) hard_valves_.push_back(i);

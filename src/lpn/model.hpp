@@ -72,6 +72,8 @@ class Model {
   int element_index(const std::string& name) const;  // -1 if absent
   const int* element_slots(int i) const { return slots_[i].data(); }
   const std::vector<int>& time_dependent_elements() const { return time_elements_; }
+  // The global indices of the parameters their stamp_time reads (Element::time_parameters).
+  const std::vector<int>& time_parameters() const { return time_params_; }
   // True when some element's E or F depends on time (K must be refactored every step).
   bool time_varying_matrix() const { return time_matrix_; }
   // Elements with hard valves (Element::has_hard_valves), in element order.
@@ -99,7 +101,7 @@ class Model {
   std::vector<std::pair<int, int>> node_pq_;
   std::vector<std::unique_ptr<Element>> elements_;
   std::vector<std::vector<int>> slots_;  // per element: eq*n_vars + var -> value slot, or -1
-  std::vector<int> time_elements_, hard_valves_;
+  std::vector<int> time_elements_, time_params_, hard_valves_;
   std::vector<Category> categories_;
   std::vector<int> node_up_, node_down_;
   std::vector<double> parameters_;

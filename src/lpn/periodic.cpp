@@ -170,30 +170,23 @@ struct CycleRunner {
   }
 };
 
-// The phase step at which the inputs have been quietest: the end of the window of steps/8
-// steps over which the time-dependent part of the residual, c(t), changes least (late
-// diastole for an inflow waveform). A state started there in quasi-static equilibrium sets
-// off almost no L–C ringing in the vessels.
-int quietest_phase(const Model& model, const double* params, const EvalContext& unsteady,
-                   int steps, double dt, Workspace& ws) {
-  std::vector<int> rows;  // the entries of c(t) that can change: the time-dependent elements'
-  for (const int e : model.time_dependent_elements())
-    for (int q = 0; q < model.element(e).num_equations(); ++q)
-      rows.push_back(model.element(e).first_equation() + q);
-  std::sort(rows.begin(), rows.end());  // ascending, as the sum over all entries ran
-  std::vector<double> previous(rows.size()), change(static_cast<std::size_t>(steps));
-  EvalContext at = unsteady;
-  for (int i = 0; i <= steps; ++i) {
-    at.t = dt * (i % steps);
-    assemble_time(model, params, at, ws);
-    double d = 0.0;
-    for (std::size_t k = 0; k < rows.size(); ++k) {
-      const double c = ws.c_time[static_cast<std::size_t>(rows[k])];
-      d += std::fabs(c - previous[k]);
-      previous[k] = c;
-    }
-    if (i > 0) change[static_cast<std::size_t>(i - 1)] = d;
+// What quietest_phase's answer depends on: the grid, the period, and what the time-dependent
+// elements' stamp_time reads (Model::time_parameters, their state constants). A calibration of
+// resistances and capacitances leaves it the same for every θ.
+std::vector<double> quietest_inputs(const Model& model, const double* params,
+                                    const EvalContext& unsteady, int steps, double dt,
+                                    const Workspace& ws) {
+  std::vector<double> key = {static_cast<double>(steps), dt, unsteady.period,
+                             unsteady.steady ? 1.0 : 0.0};
+  for (const int k : model.time_parameters()) key.push_back(params[k]);
+  for (const int e : model.time_dependent_elements()) {
+    const auto c = ws.state_constants.begin() + ws.state_offset[static_cast<std::size_t>(e)];
+    key.insert(key.end(), c, c + model.element(e).num_state_constants());
   }
+  return key;
+}
+
+int quietest_phase_of_changes(const std::vector<double>& change, int steps) {
   const int w = std::max(1, steps / 8);
   double window = 0.0;
   for (int i = 0; i < w; ++i) window += change[static_cast<std::size_t>(steps - w + i)];
@@ -208,6 +201,44 @@ int quietest_phase(const Model& model, const double* params, const EvalContext& 
     }
   }
   return best;
+}
+
+// The phase step at which the inputs have been quietest: the end of the window of steps/8
+// steps over which the time-dependent part of the residual, c(t), changes least (late
+// diastole for an inflow waveform). A state started there in quasi-static equilibrium sets
+// off almost no L–C ringing in the vessels. The workspace keeps the last answers with their
+// inputs (quietest_inputs): a calibration's every evaluation asks the same of two grids.
+int quietest_phase(const Model& model, const double* params, const EvalContext& unsteady,
+                   int steps, double dt, Workspace& ws) {
+  EvalContext at = unsteady;
+  std::vector<double> key = quietest_inputs(model, params, unsteady, steps, dt, ws);
+  for (const Workspace::QuietestPhase& q : ws.quietest) {
+    if (q.model != &model || q.inputs != key) continue;
+    at.t = 0.0;  // the same answer; c(t) left at t = 0 as the sweep leaves it
+    assemble_time(model, params, at, ws);
+    return q.phase;
+  }
+  std::vector<int> rows;  // the entries of c(t) that can change: the time-dependent elements'
+  for (const int e : model.time_dependent_elements())
+    for (int q = 0; q < model.element(e).num_equations(); ++q)
+      rows.push_back(model.element(e).first_equation() + q);
+  std::sort(rows.begin(), rows.end());  // ascending, as the sum over all entries ran
+  std::vector<double> previous(rows.size()), change(static_cast<std::size_t>(steps));
+  for (int i = 0; i <= steps; ++i) {
+    at.t = dt * (i % steps);
+    assemble_time(model, params, at, ws);
+    double d = 0.0;
+    for (std::size_t k = 0; k < rows.size(); ++k) {
+      const double c = ws.c_time[static_cast<std::size_t>(rows[k])];
+      d += std::fabs(c - previous[k]);
+      previous[k] = c;
+    }
+    if (i > 0) change[static_cast<std::size_t>(i - 1)] = d;
+  }
+  const int phase = quietest_phase_of_changes(change, steps);
+  if (ws.quietest.size() == Workspace::kQuietestKept) ws.quietest.erase(ws.quietest.begin());
+  ws.quietest.push_back({&model, std::move(key), phase});
+  return phase;
 }
 
 // Quasi-static state at ctx.t: the DC equations F·y + c(t) + c_s(y, 0) = 0 (ẏ = 0) with each
@@ -615,6 +646,7 @@ PeriodicSummary simulate_periodic_coarse(const Model& model, const SimulationSet
   const int m = static_cast<int>(slow_states(model).size());
   SimulationSettings coarse = s;
   coarse.number_of_time_pts_per_cardiac_cycle = (s.number_of_time_pts_per_cardiac_cycle - 1) / k + 1;
+  coarse.absolute_tolerance *= kCoarseNewtonFactor;
   PeriodicOptions coarse_options = options;
   coarse_options.two_grid = 0;
   Transfer capture;

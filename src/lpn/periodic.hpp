@@ -24,7 +24,10 @@
 //     resistances (the edges of the SMC's prior box) vessel capacitors become slow modes that
 //     the P_c shooting does not hold, and the plain chord then converges only linearly.
 //  4. Two-grid start (options.two_grid = k; with RCR outlets only): the same solve (steps 1–3, same
-//     tolerance) on a grid of every k-th step, about 1/k of the cost, then its periodic state at
+//     tolerance) on a grid of every k-th step, its steps solved to kCoarseNewtonFactor times the
+//     file's Newton tolerance (10 % of the coarse solve's cost; its observables move by ~3e-11
+//     relative, the grid's own error being 4e-3 or more on 0104_0001), about 1/k of the cost,
+//     then its periodic state at
 //     the fine grid's quietest phase t_s (cubic Hermite between the two coarse steps around t_s)
 //     starts the fine run directly: one unchecked cycle (Newton tolerance transient_tolerance: it
 //     only damps the transfer's error), then checked cycles at the file's tolerance, with the
@@ -57,6 +60,8 @@
 #include "lpn/workspace.hpp"
 
 namespace kessel::lpn {
+
+inline constexpr double kCoarseNewtonFactor = 1e3;  // step 4's Newton tolerance, per the file's
 
 struct PeriodicOptions {
   double tolerance = 3e-5;  // error estimate (see above) of the last cycle's starting state

@@ -68,6 +68,16 @@ class Workspace {
   // Sensitivities for periodic shooting (lpn/periodic.hpp): δy, δẏ row-major n×m, and the
   // tangent's right-hand sides; sized on first use.
   std::vector<double> S_y, S_ydot, tangent_rhs, tangent_w;
+  // The last answers of the periodic solve's quietest phase with their inputs
+  // (lpn/periodic.cpp): the same inputs give it again without sweeping the cycle. Two grids ask
+  // for two (the fine grid's transfer time, the coarse start).
+  struct QuietestPhase {
+    const Model* model;
+    std::vector<double> inputs;
+    int phase;
+  };
+  static constexpr std::size_t kQuietestKept = 4;
+  std::vector<QuietestPhase> quietest;
   NumericLu lu;
   bool factor_current = false;  // lu holds a factorization of the current K
   bool factor_fresh = false;  // made during the last accepted step (not only chord corrections)

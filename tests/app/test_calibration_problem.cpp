@@ -499,8 +499,8 @@ TEST_CASE(
 // The paper's object form is pinned: the posterior file, MAP and mean models of two small runs
 // (per-outlet ln(Rp + Rd), and a log-scale group of one outlet) hash to fixed values, those of
 // the object form's own code path before the list form shared it. Only a deliberate change of
-// the file's layout or of the sampler's draws may change them (the last: the mixture kernel's
-// Student-t independent proposal).
+// the file's layout, of the sampler's draws or of the surrogate may change them (the last two:
+// the mixture kernel's Student-t independent proposal; the coarse grid's Newton tolerance).
 TEST_CASE("calibration problem: the object form writes pinned bytes") {
   const fs::path dir = scratch_dir("problem_golden");
   json m = json::parse(
@@ -516,8 +516,8 @@ TEST_CASE("calibration problem: the object form writes pinned bytes") {
   json grouped = base;
   grouped["parameters"] = {
       {"kind", "log_scale"}, {"groups", {{"OUT2"}}}, {"prior", {{"lower", -0.7}, {"upper", 0.8}}}};
-  const std::pair<json, const char*> runs[] = {{base, "076f2c72737e85cb"},
-                                               {grouped, "51b675e8f88eff58"}};
+  const std::pair<json, const char*> runs[] = {{base, "0c82d20eb3e49065"},
+                                               {grouped, "58cc4cff57d34e76"}};
   for (const auto& [cfg, expected] : runs) {
     std::ofstream(dir / "calibrate.json") << cfg.dump(2);
     const std::string cmd = std::string(KESSEL_BINARY) + " calibrate " +

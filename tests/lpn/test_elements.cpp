@@ -7,6 +7,7 @@
 // boundary conditions that close the system), so the DOF map and the pattern are exercised too.
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <numbers>
@@ -14,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include "io/svzerod_model.hpp"
 #include "lpn/activation.hpp"
 #include "lpn/assembly.hpp"
 #include "lpn/elements/closed_loop_coronary.hpp"
@@ -1048,5 +1050,41 @@ TEST_CASE(
       CHECK(r[6] == doctest::Approx(yl[kPin] - yl[kPout]).epsilon(1e-12));
       check_solution_derivatives(m, 0, all, y, ydot, ctx);
     }
+  }
+}
+
+// Element::time_parameters is a promise the quietest phase's memory relies on: changing any
+// other parameter of an RCR or RESISTANCE outlet leaves its c(t) and time entries the same
+// bits, at any t.
+TEST_CASE("RCR and RESISTANCE: stamp_time reads no parameter but those time_parameters names") {
+  for (const char* file : {"/svzerod/vmr/reference/0104_0001_optimal_from_0d.json",
+                           "/svzerod/vmr/reference/0080_0001_optimal_from_0d.json"}) {
+    const kessel::io::LoadedModel lm =
+        kessel::io::load_model_file(std::string(KESSEL_TEST_DATA) + file);
+    const Model& model = *lm.model;
+    const double T = lm.settings.cardiac_period;
+    Workspace base(model), other(model);
+    const Vec p = model.default_parameters();
+    assemble_matrices(model, p.data(), {0.0, false, T, nullptr}, base);
+    assemble_matrices(model, p.data(), {0.0, false, T, nullptr}, other);
+    int checked = 0;
+    for (const int e : model.time_dependent_elements()) {
+      const Element& el = model.element(e);
+      const auto kept = el.time_parameters();
+      for (int k = 0; k < el.num_parameters(); ++k) {
+        if (std::find(kept.begin(), kept.end(), k) != kept.end()) continue;
+        Vec q = p;
+        q[static_cast<std::size_t>(el.first_parameter() + k)] =
+            3.7 * q[static_cast<std::size_t>(el.first_parameter() + k)] + 0.9;
+        for (const double t : {0.0, 0.31 * T, 0.77 * T}) {
+          assemble_time(model, p.data(), {t, false, T, nullptr}, base);
+          assemble_time(model, q.data(), {t, false, T, nullptr}, other);
+          CHECK(base.c_time == other.c_time);
+          CHECK(base.M_rows.val == other.M_rows.val);
+        }
+        ++checked;
+      }
+    }
+    CHECK(checked > 0);  // RCR: Rp, C, Rd; RESISTANCE: R
   }
 }

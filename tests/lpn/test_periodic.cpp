@@ -7,6 +7,7 @@
 #include <filesystem>
 
 #include "io/svzerod_model.hpp"
+#include "lpn/elements/rcr_bc.hpp"
 #include "lpn/periodic.hpp"
 
 namespace {
@@ -344,4 +345,76 @@ TEST_CASE("periodic: closed loops through heart chambers match plain cycling to 
   check_closed_loop("closedLoopHeart_singleVessel.json",
                     {"P_LV:CLH", "V_LV:CLH", "flow:CLH:J_heart_outlet", "CLH.Elv_s"},
                     {-0.5, 0.0, 0.5}, 15, 14);  // the hard valves: 9–13 cycles
+}
+
+// The workspace remembers the quietest phase of each grid (Workspace::quietest): a workspace
+// that solved another θ first gives a fresh workspace's bits, without a new sweep; a changed
+// input of c(t) (an outlet's P_d) sweeps again.
+TEST_CASE("periodic: a remembered quietest phase gives a fresh workspace's bits") {
+  const io::LoadedModel m =
+      io::load_model_file(case_file("vmr/reference/0104_0001_optimal_from_0d.json").string());
+  const lpn::ForwardModel fm(*m.model, m.settings);
+  const auto obs = observables_of(*m.model, fm);
+  lpn::PeriodicOptions options;
+  options.two_grid = 16;
+  auto solve = [&](const std::vector<double>& params, lpn::Workspace& ws) {
+    std::vector<double> out(obs.size());
+    REQUIRE(
+        lpn::simulate_periodic(*m.model, m.settings, params.data(), options, obs, ws, out.data())
+            .converged);
+    return out;
+  };
+  lpn::Workspace used(*m.model);
+  solve(scaled_params(fm, {0.5, -0.4, 0.3, 0.1, -0.7}), used);
+  REQUIRE(used.quietest.size() == 2);  // the fine grid's transfer time, the coarse start
+  const auto params = scaled_params(fm, {-0.6, 0.4, 0.2, -0.3, 0.8});
+  lpn::Workspace fresh(*m.model);
+  CHECK(solve(params, used) == solve(params, fresh));
+  CHECK(used.quietest.size() == 2);  // remembered, not swept again
+  auto pd = params;
+  pd[static_cast<std::size_t>(m.model->element(fm.windkessels()[0].element).first_parameter() +
+                              lpn::RcrBC::kPd)] += 1333.0;
+  lpn::Workspace fresh_pd(*m.model);
+  CHECK(solve(pd, used) == solve(pd, fresh_pd));
+  CHECK(used.quietest.size() == 4);
+}
+
+// Step 4's coarse grid solves its steps to kCoarseNewtonFactor × the file's Newton tolerance:
+// its observables stay within 1e-4 of the coarse grid's own error (the same coarse solve at the
+// file's tolerance against the fine solve), so the surrogate keeps its accuracy.
+TEST_CASE(
+    "periodic: the coarse grid's looser Newton tolerance moves its observables far less than the "
+    "grid does") {
+  const io::LoadedModel m =
+      io::load_model_file(case_file("vmr/reference/0104_0001_optimal_from_0d.json").string());
+  const lpn::ForwardModel fm(*m.model, m.settings);
+  const auto obs = observables_of(*m.model, fm);
+  const int k = 16;
+  lpn::SimulationSettings grid = m.settings;  // the coarse grid at the file's tolerance
+  grid.number_of_time_pts_per_cardiac_cycle =
+      (m.settings.number_of_time_pts_per_cardiac_cycle - 1) / k + 1;
+  lpn::Workspace ws(*m.model);
+  for (const std::vector<double>& theta : {std::vector<double>{0.0},
+                                           {-0.46, -0.80, 0.77, -0.21, -0.49},
+                                           {2.5, -2.0, 1.5, 2.8, -1.2}}) {
+    const auto params = scaled_params(fm, theta);
+    std::vector<double> fine(obs.size()), tight(obs.size()), loose(obs.size());
+    std::vector<double> transfer(lpn::transfer_size(*m.model));
+    REQUIRE(lpn::simulate_periodic(*m.model, m.settings, params.data(), {}, obs, ws, fine.data())
+                .converged);
+    REQUIRE(
+        lpn::simulate_periodic(*m.model, grid, params.data(), {}, obs, ws, tight.data()).converged);
+    REQUIRE(lpn::simulate_periodic_coarse(*m.model, m.settings, k, params.data(), {}, obs, ws,
+                                          loose.data(), transfer.data())
+                .converged);
+    double grid_error = 0.0, tolerance_error = 0.0;
+    for (std::size_t i = 0; i < obs.size(); ++i) {
+      grid_error = std::max(grid_error, std::fabs(tight[i] - fine[i]) / std::fabs(fine[i]));
+      tolerance_error =
+          std::max(tolerance_error, std::fabs(loose[i] - tight[i]) / std::fabs(fine[i]));
+    }
+    MESSAGE("coarse grid error " << grid_error << ", of its Newton tolerance " << tolerance_error);
+    CHECK(grid_error > 1e-4);
+    CHECK(tolerance_error < 1e-4 * grid_error);
+  }
 }

@@ -39,6 +39,7 @@ class RcrBC final : public Element {
     s.c(1, param(kPd, p, ctx));
   }
   bool time_dependent() const override { return true; }
+  std::vector<int> time_parameters() const override { return {kPd}; }
 
   enum : int { kRp = 0, kC = 1, kRd = 2, kPd = 3 };
 };

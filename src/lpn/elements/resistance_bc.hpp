@@ -20,6 +20,7 @@ class ResistanceBC final : public Element {
     s.c(0, -param(kPd, p, ctx));
   }
   bool time_dependent() const override { return true; }
+  std::vector<int> time_parameters() const override { return {kPd}; }
 
   enum : int { kR = 0, kPd = 1 };
 };
