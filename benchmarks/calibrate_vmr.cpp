@@ -124,7 +124,7 @@ void make_rcr15(const std::string& model, json& config) {
   const io::LoadedModel m = io::load_model_file(model);
   const lpn::ForwardModel fm(*m.model, m.settings);
   json parameters = json::array(), quantities = json::array();
-  const std::string p_in = m.model->variable_names()[static_cast<std::size_t>(m.model->node_pressure(0))];
+  const std::string p_in = m.model->pressure_name(0);
   quantities.push_back({{"variable", p_in}, {"stat", "min"}});
   quantities.push_back({{"variable", p_in}, {"stat", "max"}});
   std::vector<double> times;
@@ -137,7 +137,7 @@ void make_rcr15(const std::string& model, json& config) {
                             {"prior", {{"type", "uniform"}, {"lower", c - 1.0}, {"upper", c + 1.0}}}});
     }
     const int node = m.model->element(o.element).inlet_nodes()[0];
-    quantities.push_back({{"variable", m.model->variable_names()[static_cast<std::size_t>(m.model->node_flow(node))]}, {"stat", "mean"}});
+    quantities.push_back({{"variable", m.model->flow_name(node)}, {"stat", "mean"}});
   }
   config["parameters"] = parameters;
   config["observations"]["quantities"] = quantities;

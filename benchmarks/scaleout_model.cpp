@@ -117,7 +117,7 @@ json grouped_0080() {
   const io::LoadedModel m = io::load_model_file(file);
   std::vector<std::vector<std::string>> groups(4);
   json quantities = json::array();
-  const std::string p_in = m.model->variable_names()[static_cast<std::size_t>(m.model->node_pressure(0))];
+  const std::string p_in = m.model->pressure_name(0);
   quantities.push_back({{"variable", p_in}, {"stat", "min"}});
   quantities.push_back({{"variable", p_in}, {"stat", "max"}});
   int k = 0;
@@ -130,8 +130,7 @@ json grouped_0080() {
     for (int e = 0; e < m.model->num_elements(); ++e)
       if (m.model->element(e).name() == g.front()) {
         const int node = m.model->element(e).inlet_nodes()[0];
-        quantities.push_back(
-            {{"variable", m.model->variable_names()[static_cast<std::size_t>(m.model->node_flow(node))]}, {"stat", "mean"}});
+        quantities.push_back({{"variable", m.model->flow_name(node)}, {"stat", "mean"}});
       }
   }
   return {{"model", file}, {"parameters", parameters},

@@ -165,7 +165,8 @@ void check_run(const PipelineConfig& c, const json& doc, int run, int threads) {
 // Stage 3 fits every vessel and junction: each needs a parameter Jacobian, known before the
 // first SMC starts.
 void refuse_unfittable_model(const PipelineConfig& c) {
-  const io::LoadedModel model = io::load_model_file(c.model_path);
+  const io::LoadedModel model =
+      io::load_model_file(c.model_path, {.merge_connections = false});  // as optimize loads it
   for (int i = 0; i < model.model->num_elements(); ++i) {
     const lpn::Element& e = model.model->element(i);
     if (model.model->category(i) != lpn::Category::kBoundaryCondition && !lpn::has_parameter_jacobian(e))

@@ -89,19 +89,19 @@ class WindkesselCalibration::Coarse final : public smc::LogLikelihood {
     return evaluate_with_payload(theta, d, workspace, nullptr, nullptr);
   }
   std::unique_ptr<smc::Workspace> make_workspace() const override { return full_.make_workspace(); }
-  // With a handoff, the coarse solve at the full solve's tolerance leaves its transfer in payload.
+  // The coarse solve leaves its transfer in payload (the handoff to the full solve of this θ).
   double evaluate_with_payload(const double* theta, int /*d*/, smc::Workspace* workspace, double* payload,
                                const double* /*handoff*/) const override {
     std::unique_ptr<smc::Workspace> local;
     Scratch& s = full_.scratch(workspace, local);
-    // With a handoff ℓ̃ is always the full-tolerance coarse solve (one function of θ, also where
-    // nothing is handed on, e.g. the refill on resume); the transfer then goes to scratch.
+    // ℓ̃ is the same function of θ where nothing is handed on (e.g. the refill on resume): the
+    // transfer then goes to scratch.
     double* transfer = payload;
-    if (handoff_size() > 0 && transfer == nullptr) {
+    if (transfer == nullptr) {
       s.transfer.resize(static_cast<std::size_t>(handoff_size()));
       transfer = s.transfer.data();
     }
-    if (!full_.observe_coarse(theta, s, s.out.data(), handoff_size() > 0 ? transfer : nullptr)) return -INFINITY;
+    if (!full_.observe_coarse(theta, s, s.out.data(), transfer)) return -INFINITY;
     return full_.log_likelihood_of(s.out.data());
   }
   int handoff_size() const override { return full_.handoff_size_; }
@@ -114,16 +114,8 @@ class WindkesselCalibration::Coarse final : public smc::LogLikelihood {
 // periodic state on every k-th step (lpn/periodic.hpp, step 4), the surrogate's when it has one.
 void WindkesselCalibration::set_coarse_grids() {
   periodic_.two_grid = config_.coarse_grid;
-  const int steps = loaded_.settings.number_of_time_pts_per_cardiac_cycle - 1;
   if (config_.coarse_grid == 0) return;
-  coarse_settings_ = loaded_.settings;
-  coarse_settings_.number_of_time_pts_per_cardiac_cycle = steps / config_.coarse_grid + 1;
-  // The coarse grid's own error is ~1e-3 on the observables: a tighter periodic state buys nothing.
-  coarse_periodic_ = periodic_;
-  coarse_periodic_.tolerance = 1e-3;
-  coarse_periodic_.two_grid = 0;
-  // The surrogate's solve (then at the full tolerance) hands its periodic state to the full solve
-  // of the same θ.
+  // The surrogate's solve hands its periodic state to the full solve of the same θ.
   handoff_size_ = static_cast<int>(lpn::transfer_size(*loaded_.model));
   coarse_ = std::make_unique<Coarse>(*this);
 }
@@ -145,10 +137,11 @@ void WindkesselCalibration::synthesize_from() {
     fail(config_.data_model_path + " has cardiac period " + io::format_number(source.settings.cardiac_period) +
          " s, the model " + io::format_number(T) + " s: waveform times would mean other phases");
   std::vector<lpn::Observable> observables = observables_;
-  for (auto& o : observables) {
-    const std::string& name = loaded_.model->variable_names()[static_cast<std::size_t>(o.variable)];
-    o.variable = source.model->variable_index(name);
-    if (o.variable < 0) fail("no variable '" + name + "' in " + config_.data_model_path);
+  for (const auto& q : config_.quantities) {  // by the configured name: a merged node has two
+    const int v = source.model->variable_index(q.variable);
+    if (v < 0) fail("no variable '" + q.variable + "' in " + config_.data_model_path);
+    for (int k = q.first; k < q.first + q.size(); ++k)
+      observables[static_cast<std::size_t>(k)].variable = v;
   }
   lpn::Workspace ws(*source.model);
   const auto summary =
@@ -201,12 +194,9 @@ bool WindkesselCalibration::observe_coarse(const double* theta, smc::Workspace& 
                                            double* transfer) const {
   Scratch& s = static_cast<Scratch&>(workspace);
   apply(theta, s.params);
-  if (transfer != nullptr)
-    return lpn::simulate_periodic_coarse(*loaded_.model, loaded_.settings, config_.coarse_grid,
-                                         s.params.data(), periodic_, observables_, *s.ws, out, transfer)
-               .simulation.status == lpn::SolveStatus::kOk;
-  return lpn::simulate_periodic(*loaded_.model, coarse_settings_, s.params.data(), coarse_periodic_,
-                                observables_, *s.ws, out)
+  return lpn::simulate_periodic_coarse(*loaded_.model, loaded_.settings, config_.coarse_grid,
+                                       s.params.data(), periodic_, observables_, *s.ws, out,
+                                       transfer)
              .simulation.status == lpn::SolveStatus::kOk;
 }
 

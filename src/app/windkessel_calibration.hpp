@@ -55,10 +55,10 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   // false if the solve failed.
   bool observe(const double* theta, smc::Workspace& workspace, double* out,
                lpn::PeriodicSummary* summary = nullptr) const;
-  // The same on the delayed-acceptance surrogate's grid and periodic tolerance, cold; with
-  // transfer (lpn::transfer_size doubles) at the full tolerance, leaving its periodic state there.
+  // The same on the delayed-acceptance surrogate's grid (lpn::simulate_periodic_coarse), cold,
+  // leaving its periodic state in transfer (lpn::transfer_size doubles).
   bool observe_coarse(const double* theta, smc::Workspace& workspace, double* out,
-                      double* transfer = nullptr) const;
+                      double* transfer) const;
   // ℓ of the observables out (Gaussian, normalizing constant included).
   double log_likelihood_of(const double* out) const;
   double evaluate(const double* theta, int d, smc::Workspace* workspace) const override;
@@ -109,8 +109,6 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   int handoff_size_ = 0;  // lpn::transfer_size when the surrogate hands its coarse state on, else 0
   mutable std::atomic<long> transfer_fallbacks_{0};
   std::unique_ptr<smc::LogLikelihood> coarse_;  // the delayed-acceptance surrogate, or null
-  lpn::SimulationSettings coarse_settings_;
-  lpn::PeriodicOptions coarse_periodic_;  // periodic_ with the tolerance 1e-3
   nlohmann::json resolved_;
   void synthesize();
   void synthesize_from();

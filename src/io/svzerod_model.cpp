@@ -704,9 +704,7 @@ void check_chambers(const Builder& b, const lpn::NetworkDescription& net, bool p
 std::vector<int> distinct_nodes(const json& doc, const lpn::NetworkDescription& net) {
   std::vector<int> out;
   for (const auto& block : net.blocks) {
-    if (block.type != "NORMAL_JUNCTION" || block.inlet_nodes.size() != 1 ||
-        block.outlet_nodes.size() != 1)
-      continue;
+    if (!lpn::is_one_to_one_junction(block)) continue;
     const std::string& a = net.node_names[static_cast<std::size_t>(block.inlet_nodes[0])];
     const std::string& z = net.node_names[static_cast<std::size_t>(block.outlet_nodes[0])];
     bool apart = false;
@@ -753,7 +751,7 @@ void build_network(Builder& b, const json& doc, lpn::ModelOptions options) {
   const bool period_given = s.cardiac_period != -1.0 || params.period() > 0.0;
   s.cardiac_period = resolve_period(r, params, s.cardiac_period, b.period_source);
   check_chambers(b, net, period_given, s.cardiac_period);
-  options.distinct_nodes = distinct_nodes(doc, net);
+  for (const int node : distinct_nodes(doc, net)) options.distinct_nodes.push_back(node);
   out.model = std::make_unique<lpn::Model>(net, options);
   s.initial_y = read_initial(r, doc, "initial_condition", *out.model, true, out.warnings);
   s.initial_ydot = read_initial(r, doc, "initial_condition_d", *out.model, false, out.warnings);

@@ -89,7 +89,8 @@ class Element {
                               const EvalContext& /*ctx*/, const Stamp& /*s*/) const {}
   virtual bool time_dependent() const { return false; }
   // The local parameters stamp_time reads (all unless an element says less): with t and the
-  // state constants, all that its c(t) depends on.
+  // state constants, all that its c(t) depends on (a stamp_time that read a coupled parameter
+  // would have to be listed here too; none does).
   virtual std::vector<int> time_parameters() const;
   virtual bool time_varying_matrix() const { return false; }
   // The local (eq, var) pairs whose E or F stamp_time changes (time_varying_matrix elements).

@@ -34,9 +34,7 @@ std::vector<char> Model::assign_node_variables(const NetworkDescription& network
   std::vector<char> merged(network.blocks.size(), 0);
   for (std::size_t b = 0; b < network.blocks.size() && options.merge_connections; ++b) {
     const BlockDescription& block = network.blocks[b];
-    if (block.type != "NORMAL_JUNCTION" || block.inlet_nodes.size() != 1 ||
-        block.outlet_nodes.size() != 1)
-      continue;
+    if (!is_one_to_one_junction(block)) continue;
     const auto& keep = options.distinct_nodes;
     if (std::find(keep.begin(), keep.end(), block.inlet_nodes[0]) != keep.end() ||
         std::find(keep.begin(), keep.end(), block.outlet_nodes[0]) != keep.end())
@@ -96,7 +94,8 @@ void Model::add_element(const BlockDescription& block, bool merged, int& next_eq
 
 Model::Model(const NetworkDescription& network, ModelOptions options)
     : node_names_(network.node_names) {
-  // Node variables first (pressure, flow per node), then each element's internal variables.
+  // Node variables first (flow, pressure of each node with its own), then the elements' internal
+  // ones.
   const std::vector<char> merged = assign_node_variables(network, options);
   int next_eq = 0;
   node_up_.assign(node_names_.size(), -1);

@@ -29,13 +29,19 @@ struct NetworkDescription {
 
 // How the Model forms the system. A NORMAL_JUNCTION of one inlet and one outlet only equates
 // its two nodes' P and Q: merged, the two nodes share one (P, Q) pair and the junction has no
-// equations (2 unknowns fewer for each; a fifth of 0104_0001's), the solution being the same.
+// equations (2 unknowns fewer for each; 20 of 0104_0001's 77), the solution being the same.
 // The optimizer keeps them: it fits each element's equations to the high-fidelity data, on
 // which the two nodes may differ.
 struct ModelOptions {
   bool merge_connections = true;
   std::vector<int> distinct_nodes = {};  // never merged (an initial condition tells them apart)
 };
+
+// A NORMAL_JUNCTION of one inlet and one outlet: the two nodes the Model merges.
+inline bool is_one_to_one_junction(const BlockDescription& block) {
+  return block.type == "NORMAL_JUNCTION" && block.inlet_nodes.size() == 1 &&
+         block.outlet_nodes.size() == 1;
+}
 
 // A variable of the network by name: a merged node's P and Q answer to both nodes' names.
 struct NamedVariable {
@@ -49,7 +55,7 @@ class Model {
   Model(const Model&) = delete;
   Model& operator=(const Model&) = delete;
 
-  // The unknowns and a name of each (of a merged node's P and Q, the first node's).
+  // The unknowns and a name of each (of a merged node's P and Q, the junction's inlet node's).
   int num_variables() const { return static_cast<int>(variable_names_.size()); }
   const std::vector<std::string>& variable_names() const { return variable_names_; }
   // Every variable name of the network, in the order of the unmerged unknowns (per node flow

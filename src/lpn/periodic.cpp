@@ -75,7 +75,8 @@ bool finite_values(const ObservableAccumulator& acc, std::size_t n, double* out)
 // cubic Hermite interpolation (y from both ends' y and ẏ, ẏ as its derivative), and the coarse
 // cycle-map Jacobian G. Packed as [valid, t_s, y (n), ẏ (n), G (m×m, column-major)].
 struct Transfer {
-  double t_s = 0.0;  // on [0, T)
+  double t_s = 0.0;    // on [0, T)
+  int fine_steps = 0;  // the fine grid's steps per cycle: the coarse run sets t_s from them
   std::vector<double> y_a, yd_a, y_b, yd_b, y_s, yd_s;
   double t_a = 0.0, h = 0.0;  // (y_a, ẏ_a) at t_a, (y_b, ẏ_b) at t_a + h
   bool have = false;
@@ -519,6 +520,13 @@ PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
       model, {s.rho_infty, dt, s.absolute_tolerance, s.maximum_nonlinear_iterations});
   const EvalContext unsteady{0.0, false, T, nullptr};
   integrator.begin(params, unsteady, ws);
+  // t_s: the fine grid's quietest phase (a state taken there carries the least L–C ringing into
+  // the fine run), with this θ's state constants.
+  if (capture != nullptr) {
+    const double fine_dt = T / capture->fine_steps;
+    capture->t_s =
+        fine_dt * quietest_phase(model, params, unsteady, capture->fine_steps, fine_dt, ws);
+  }
   // Plain cycling (no shooting: a reference) on an open chamber model keeps the rule of models
   // without RCR outlets, the change of the observables per cycle; the RCR rule's bound λ ≤ 0.95
   // per cycle does not hold for a chamber's filling.
@@ -623,15 +631,6 @@ PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
   return fail(SolveStatus::kNoPeriodicState);
 }
 
-// The fine grid's transfer time: its quietest phase (a state taken there carries the least
-// L–C ringing into the fine run).
-double transfer_time(const Model& model, const SimulationSettings& s, const double* params,
-                     Workspace& ws) {
-  const int steps = s.number_of_time_pts_per_cardiac_cycle - 1;
-  const double dt = s.cardiac_period / steps;
-  return dt * quietest_phase(model, params, {0.0, false, s.cardiac_period, nullptr}, steps, dt, ws);
-}
-
 }  // namespace
 
 std::size_t transfer_size(const Model& model) {
@@ -646,11 +645,13 @@ PeriodicSummary simulate_periodic_coarse(const Model& model, const SimulationSet
   const int m = static_cast<int>(slow_states(model).size());
   SimulationSettings coarse = s;
   coarse.number_of_time_pts_per_cardiac_cycle = (s.number_of_time_pts_per_cardiac_cycle - 1) / k + 1;
-  coarse.absolute_tolerance *= kCoarseNewtonFactor;
+  coarse.absolute_tolerance =
+      std::max(s.absolute_tolerance,  // never looser than the transient cycle's
+               std::min(s.absolute_tolerance * kCoarseNewtonFactor, options.transient_tolerance));
   PeriodicOptions coarse_options = options;
   coarse_options.two_grid = 0;
   Transfer capture;
-  capture.t_s = transfer_time(model, s, params, ws);
+  capture.fine_steps = s.number_of_time_pts_per_cardiac_cycle - 1;
   const bool shooting = options.shooting && m > 0 && coarse.number_of_time_pts_per_cardiac_cycle > 10;
   const PeriodicSummary c = periodic_solve(model, coarse, params, coarse_options, observables, ws,
                                            out, shooting ? &capture : nullptr, nullptr);

@@ -24,19 +24,18 @@
 //     resistances (the edges of the SMC's prior box) vessel capacitors become slow modes that
 //     the P_c shooting does not hold, and the plain chord then converges only linearly.
 //  4. Two-grid start (options.two_grid = k; with RCR outlets only): the same solve (steps 1–3, same
-//     tolerance) on a grid of every k-th step, its steps solved to kCoarseNewtonFactor times the
-//     file's Newton tolerance (10 % of the coarse solve's cost; its observables move by ~3e-11
-//     relative, the grid's own error being 4e-3 or more on 0104_0001), about 1/k of the cost,
-//     then its periodic state at
-//     the fine grid's quietest phase t_s (cubic Hermite between the two coarse steps around t_s)
-//     starts the fine run directly: one unchecked cycle (Newton tolerance transient_tolerance: it
-//     only damps the transfer's error), then checked cycles at the file's tolerance, with the
-//     coarse G in the error estimate and Anderson acceleration but no chord step (there is no fine
-//     M). The coarse orbit differs from the fine one by the coarse grid's error; that difference
-//     decays within a fine cycle or two (the slow P_c are accurate to ~1e-5: what remains is fast
-//     and damped; its observed-variable defect is ~5e-3 after one cycle, ~1e-6 after two), so ≈ 2
-//     fine cycles plus the coarse run replace ≈ 3.4 cycle costs. Not converged after
-//     transfer_cycles: cold.
+//     periodic tolerance) on a grid of every k-th step, about 1/k of the cost, its steps solved to
+//     kCoarseNewtonFactor times the file's Newton tolerance, at most transient_tolerance (saves
+//     10 % of the coarse solve; its observables move by ~3e-11 relative, the grid's own error being
+//     4e-3 or more on 0104_0001), then its periodic state at the fine grid's quietest phase t_s
+//     (cubic Hermite between the two coarse steps around t_s) starts the fine run directly: one
+//     unchecked cycle (Newton tolerance transient_tolerance: it only damps the transfer's error),
+//     then checked cycles at the file's tolerance, with the coarse G in the error estimate and
+//     Anderson acceleration but no chord step (there is no fine M). The coarse orbit differs from
+//     the fine one by the coarse grid's error; that difference decays within a fine cycle or two
+//     (the slow P_c are accurate to ~1e-5: what remains is fast and damped; its observed-variable
+//     defect is ~5e-3 after one cycle, ~1e-6 after two), so ≈ 2 fine cycles plus the coarse run
+//     replace ≈ 3.4 cycle costs. Not converged after transfer_cycles: cold.
 // An open model without RCR outlets but with heart chambers shoots the same way on the chambers'
 // volumes (slow_states; from the initial state, unit directions as the tangents' start): behind
 // valves that leak little a chamber's filling closes ~3e-4 of its distance per cycle, so plain

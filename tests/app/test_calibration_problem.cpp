@@ -21,6 +21,7 @@
 #include "io/input_error.hpp"
 #include "io/memory_limit.hpp"
 #include "io/svzerod_model.hpp"
+#include "lpn/periodic.hpp"
 #include "smc/sampler.hpp"
 
 namespace {
@@ -598,4 +599,40 @@ TEST_CASE(
   check_round_trip(timing, {0.1});
   CHECK(timing.model_json(std::vector<double>{0.1}.data())["chambers"][0]["activation_function"]["t_twitch"] ==
         doctest::Approx(0.3 * std::exp(0.1)).epsilon(1e-14));
+}
+
+// Data from another model file are looked up there by the name the config observes. In 0104_0001
+// the one-to-one junction J3's two nodes are one unknown; in a data model where J3 is a
+// BloodVesselJunction with a resistance they differ, and the value synthesized for
+// pressure:J3:branch2_seg1 is that node's, not its upstream neighbour pressure:branch2_seg0:J3.
+TEST_CASE("calibration problem: data from another model are read under the observed name") {
+  const fs::path dir = scratch_dir("problem_alias");
+  const fs::path model = case_file("vmr/reference/0104_0001_optimal_from_0d.json");
+  json data = json::parse(kessel::test::slurp(model));
+  for (auto& j : data["junctions"])
+    if (j["junction_name"] == "J3") {
+      j["junction_type"] = "BloodVesselJunction";
+      j["junction_values"] = {{"R_poiseuille", {400.0}}};
+    }
+  std::ofstream(dir / "data.json") << data.dump();
+  const json observations = {
+      {"quantities", {{{"variable", "pressure:J3:branch2_seg1"}, {"stat", "mean"}}}},
+      {"from_model", (dir / "data.json").string()}};
+  const app::WindkesselCalibration problem(
+      config_for(model, json::array({entry("RCR_0", "Rd", "log_scale", uniform(-1, 1))}),
+                 observations),
+      "t.json", 1);
+  // The reference: the data model's own mean pressures at the two nodes, by a periodic solve.
+  const io::LoadedModel d = io::load_model_file((dir / "data.json").string());
+  const std::vector<lpn::Observable> obs = {
+      {d.model->variable_index("pressure:J3:branch2_seg1"), lpn::Statistic::kMean, 0.0},
+      {d.model->variable_index("pressure:branch2_seg0:J3"), lpn::Statistic::kMean, 0.0}};
+  std::vector<double> means(2);
+  lpn::Workspace ws(*d.model);
+  REQUIRE(lpn::simulate_periodic(*d.model, d.settings, d.model->default_parameters().data(), {},
+                                 obs, ws, means.data())
+              .converged);
+  CHECK(std::fabs(means[1] - means[0]) > 1e-2 * means[0]);  // the two nodes differ by R·Q
+  CHECK(problem.config().values[0] ==
+        doctest::Approx(means[0]).epsilon(1e-4));  // periodic tolerances
 }

@@ -113,13 +113,12 @@ TEST_CASE("pipeline: a parameter list and waveform data run through every stage"
        {{"block", "RCR_1"}, {"name", "C"}, {"transform", "log"}, {"prior", {{"type", "normal"}, {"mean", -7.2}, {"sd", 0.5}}}}});
   const json loaded = json::parse(slurp(test_data("pipeline/geometric.json")));
   const auto model = kessel::io::load_model(loaded, "geometric");
-  const std::string p_in = model.model->variable_names()[static_cast<std::size_t>(model.model->node_pressure(0))];
+  const std::string p_in = model.model->pressure_name(0);
   json quantities = json::array(
       {{{"variable", p_in}, {"stat", "waveform"}, {"times", {0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7}}, {"sigma", 150.0}}});
   for (const char* outlet : {"RCR_0", "RCR_1"}) {  // the split between the outlets
     const int node = model.model->element(model.model->element_index(outlet)).inlet_nodes()[0];
-    quantities.push_back({{"variable", model.model->variable_names()[static_cast<std::size_t>(model.model->node_flow(node))]},
-                          {"stat", "mean"}});
+    quantities.push_back({{"variable", model.model->flow_name(node)}, {"stat", "mean"}});
   }
   const fs::path config = write_config(dir, {{"parameters", parameters}, {"observations", {{"quantities", quantities}}}});
   const CommandResult r = pipeline(config, work, "run");

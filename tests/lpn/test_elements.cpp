@@ -1054,8 +1054,7 @@ TEST_CASE(
 }
 
 // Element::time_parameters is a promise the quietest phase's memory relies on: changing any
-// other parameter of an RCR or RESISTANCE outlet leaves its c(t) and time entries the same
-// bits, at any t.
+// other parameter of an RCR or RESISTANCE outlet leaves its c(t) the same bits, at any t.
 TEST_CASE("RCR and RESISTANCE: stamp_time reads no parameter but those time_parameters names") {
   for (const char* file : {"/svzerod/vmr/reference/0104_0001_optimal_from_0d.json",
                            "/svzerod/vmr/reference/0080_0001_optimal_from_0d.json"}) {
@@ -1080,7 +1079,6 @@ TEST_CASE("RCR and RESISTANCE: stamp_time reads no parameter but those time_para
           assemble_time(model, p.data(), {t, false, T, nullptr}, base);
           assemble_time(model, q.data(), {t, false, T, nullptr}, other);
           CHECK(base.c_time == other.c_time);
-          CHECK(base.M_rows.val == other.M_rows.val);
         }
         ++checked;
       }

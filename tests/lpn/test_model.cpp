@@ -48,9 +48,14 @@ TEST_CASE(
   CHECK(merged.model->num_variables() == kept.model->num_variables() - 2 * junctions);
   const auto& named = merged.model->named_variables();
   REQUIRE(named.size() == kept.model->variable_names().size());
-  for (std::size_t i = 0; i < named.size(); ++i) {
+  for (std::size_t i = 0; i < named.size(); ++i)
     CHECK(named[i].name == kept.model->variable_names()[i]);
-    CHECK(merged.model->variable_index(named[i].name) == named[i].index);
+  for (int node = 0; node < static_cast<int>(merged.model->node_names().size());
+       ++node) {  // names, nodes agree
+    CHECK(merged.model->variable_index(merged.model->pressure_name(node)) ==
+          merged.model->node_pressure(node));
+    CHECK(merged.model->variable_index(merged.model->flow_name(node)) ==
+          merged.model->node_flow(node));
   }
   int shared = 0;  // names whose unknown another name has too
   for (const auto& a : named)

@@ -55,7 +55,7 @@ bool identical(const Run& a, const Run& b) {
          std::memcmp(a.states.data(), b.states.data(), a.states.size() * sizeof(double)) == 0;
 }
 
-// 0104_0001 (77 unknowns, 5 RCR outlets, stenosed vessels) and parameter vectors that scale
+// 0104_0001 (57 unknowns, 5 RCR outlets, stenosed vessels) and parameter vectors that scale
 // every outlet's Rp, C and Rd by random factors in [0.5, 2].
 struct Fixture {
   io::LoadedModel loaded = io::load_model_file(
