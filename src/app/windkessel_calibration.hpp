@@ -106,7 +106,8 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   double log_normalizer_ = 0.0;  // −Σ ln(σ_i √(2π))
   lpn::PeriodicOptions periodic_;
   std::vector<double> truth_;
-  int handoff_size_ = 0;  // lpn::transfer_size when the surrogate hands its coarse state on, else 0
+  int handoff_size_ =
+      0;  // lpn::transfer_size with a surrogate (it always hands its coarse state on)
   mutable std::atomic<long> transfer_fallbacks_{0};
   std::unique_ptr<smc::LogLikelihood> coarse_;  // the delayed-acceptance surrogate, or null
   nlohmann::json resolved_;

@@ -645,8 +645,9 @@ PeriodicSummary simulate_periodic_coarse(const Model& model, const SimulationSet
   const int m = static_cast<int>(slow_states(model).size());
   SimulationSettings coarse = s;
   coarse.number_of_time_pts_per_cardiac_cycle = (s.number_of_time_pts_per_cardiac_cycle - 1) / k + 1;
+  // At least the file's Newton tolerance, at most the transient cycle's.
   coarse.absolute_tolerance =
-      std::max(s.absolute_tolerance,  // never looser than the transient cycle's
+      std::max(s.absolute_tolerance,
                std::min(s.absolute_tolerance * kCoarseNewtonFactor, options.transient_tolerance));
   PeriodicOptions coarse_options = options;
   coarse_options.two_grid = 0;
@@ -655,7 +656,9 @@ PeriodicSummary simulate_periodic_coarse(const Model& model, const SimulationSet
   const bool shooting = options.shooting && m > 0 && coarse.number_of_time_pts_per_cardiac_cycle > 10;
   const PeriodicSummary c = periodic_solve(model, coarse, params, coarse_options, observables, ws,
                                            out, shooting ? &capture : nullptr, nullptr);
-  const bool valid = shooting && c.converged && !capture.y_s.empty();
+  // An open chamber's filling does not transfer (header, step 4): its fine solve starts cold.
+  const bool valid =
+      shooting && c.converged && !capture.y_s.empty() && !capacitor_pressures(model).empty();
   if (transfer != nullptr) capture.pack(valid, ws.y.size(), m, transfer);
   return c;
 }

@@ -97,5 +97,17 @@ TEST_CASE("periodic: an open chamber's two-grid request is its cold solve") {
     CHECK_FALSE(b.transferred);
     CHECK(b.cycles == a.cycles);
     CHECK(warm == cold);
+    // The halves (delayed acceptance's surrogate, then the full solve): no transfer is handed on,
+    // so the full solve is the cold one at once, not after transfer_cycles of trying.
+    std::vector<double> transfer(lpn::transfer_size(*m.model), -1.0), coarse(obs.size()),
+        fine(obs.size());
+    lpn::simulate_periodic_coarse(*m.model, m.settings, 5, p.data(), {}, obs, ws, coarse.data(),
+                                  transfer.data());
+    CHECK(transfer[0] == 0.0);  // invalid
+    const auto f = lpn::simulate_periodic_from(*m.model, m.settings, p.data(), {}, obs, ws,
+                                               fine.data(), transfer.data());
+    CHECK(f.transfer_failed);
+    CHECK(f.cycles == a.cycles);
+    CHECK(fine == cold);
   }
 }
