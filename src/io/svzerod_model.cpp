@@ -711,8 +711,8 @@ std::vector<int> distinct_nodes(const json& doc, const lpn::NetworkDescription& 
     for (const char* key : {"initial_condition", "initial_condition_d"}) {
       if (!doc.contains(key) || !doc.at(key).is_object()) continue;
       const json& ic = doc.at(key);
-      for (const char* kind : {"pressure:", "flow:"}) {
-        const auto i = ic.find(kind + a), j = ic.find(kind + z);
+      for (const auto name : {&lpn::Model::pressure_name_of, &lpn::Model::flow_name_of}) {
+        const auto i = ic.find(name(a)), j = ic.find(name(z));
         apart = apart || (i == ic.end()) != (j == ic.end()) || (i != ic.end() && *i != *j);
       }
     }

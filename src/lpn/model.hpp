@@ -63,8 +63,10 @@ class Model {
   const std::vector<NamedVariable>& named_variables() const { return named_; }
   int variable_index(const std::string& name) const;  // any name of named_variables; -1 if absent
   // The names of a node's pressure and flow ("pressure:" / "flow:" and the node's name).
-  std::string pressure_name(int node) const { return "pressure:" + node_names_[node]; }
-  std::string flow_name(int node) const { return "flow:" + node_names_[node]; }
+  std::string pressure_name(int node) const { return pressure_name_of(node_names_[node]); }
+  std::string flow_name(int node) const { return flow_name_of(node_names_[node]); }
+  static std::string pressure_name_of(const std::string& node) { return "pressure:" + node; }
+  static std::string flow_name_of(const std::string& node) { return "flow:" + node; }
   const std::vector<std::string>& node_names() const { return node_names_; }
   int node_pressure(int node) const { return node_pq_[node].first; }
   int node_flow(int node) const { return node_pq_[node].second; }
