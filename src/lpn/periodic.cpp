@@ -528,8 +528,8 @@ PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
         fine_dt * quietest_phase(model, params, unsteady, capture->fine_steps, fine_dt, ws);
   }
   // Plain cycling (no shooting: a reference) on an open chamber model keeps the rule of models
-  // without RCR outlets, the change of the observables per cycle; the RCR rule's bound λ ≤ 0.95
-  // per cycle does not hold for a chamber's filling.
+  // without RCR outlets, the periodicity defect per cycle; the RCR rule's bound λ ≤ 0.95 per
+  // cycle does not hold for a chamber's filling.
   const std::vector<int> slow = options.shooting ? slow_states(model) : capacitor_pressures(model);
   std::vector<int> rcr;
   for (int i = 0; i < model.num_elements(); ++i)
@@ -603,11 +603,16 @@ PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
         predicted = std::max(predicted, std::fabs(ws.y[v] - y0[v]) /
                                             std::max(std::fabs(ws.y[v]), 1e-300) / (1.0 - 0.95));
       }
+    } else if (volumes.empty()) {
+      // An open model with nothing to shoot on: the cycle's periodicity defect, from the first
+      // cycle on (the change between two cycles' observables needs two cycles after the
+      // transient one from the steady pre-run).
+      predicted = observed_defect(observables, y0, ws.y, scale);
     } else {
       // On a closed loop the cycles start from mixed states: their change between cycles is
       // the step of the iteration, not its residual, so the periodicity defect is checked too.
       if (result.cycles > 1) predicted = observable_change(previous, out, scale);
-      if (!volumes.empty()) predicted = std::max(predicted, observed_defect(observables, y0, ws.y, scale));
+      predicted = std::max(predicted, observed_defect(observables, y0, ws.y, scale));
       previous.assign(out, out + n_obs);
     }
     result.predicted_error = predicted;

@@ -418,3 +418,66 @@ TEST_CASE(
     CHECK(tolerance_error < 1e-4 * grid_error);
   }
 }
+
+namespace {
+// Min/max/mean pressure and mean flow at every boundary condition's node.
+std::vector<lpn::Observable> boundary_observables(const lpn::Model& model) {
+  std::vector<lpn::Observable> obs;
+  for (int i = 0; i < model.num_elements(); ++i) {
+    if (model.category(i) != lpn::Category::kBoundaryCondition) continue;
+    const lpn::Element& e = model.element(i);
+    for (const auto* nodes : {&e.inlet_nodes(), &e.outlet_nodes()})
+      for (const int node : *nodes)
+        for (const auto s : {lpn::Statistic::kMin, lpn::Statistic::kMax, lpn::Statistic::kMean})
+          obs.push_back({model.node_pressure(node), s});
+    for (const auto* nodes : {&e.inlet_nodes(), &e.outlet_nodes()})
+      for (const int node : *nodes) obs.push_back({model.node_flow(node), lpn::Statistic::kMean});
+  }
+  return obs;
+}
+}  // namespace
+
+// Nothing to shoot on (resistance, coronary and pressure outlets): the solve stops on the
+// cycle's periodicity defect, and must still agree with a long plain run.
+TEST_CASE("periodic: open models without RCR outlets match a long run to 1e-4 in few cycles") {
+  struct Case {
+    const char* file;
+    int reference_cycles, max_cycles;
+  };
+  // 2 cycles: the first from the steady pre-run, the second periodic (the change between two
+  // cycles' observables took a third).
+  for (const Case& c : {Case{"vmr/reference/0080_0001_optimal_from_0d.json", 30, 2},
+                        Case{"pulsatileFlow_R_coronary.json", 200, 2},
+                        Case{"pulsatileFlow_CStenosis_steadyPressure.json", 60, 2},
+                        Case{"pulsatileFlow_CRL.json", 60, 2}}) {
+    const std::string file = c.file;
+    CAPTURE(file);
+    const io::LoadedModel m = io::load_model_file(case_file(c.file).string());
+    const lpn::Model& model = *m.model;
+    REQUIRE(lpn::capacitor_pressures(model).empty());
+    const auto obs = boundary_observables(model);
+    lpn::SimulationSettings long_run = m.settings;
+    long_run.number_of_cardiac_cycles = c.reference_cycles;
+    const lpn::ForwardModel fm(model, long_run);
+    lpn::Workspace ws(model);
+    const auto params = fm.defaults();
+    std::vector<double> reference(obs.size()), fast(obs.size());
+    REQUIRE(fm.evaluate(params.data(), obs, ws, reference.data()).status == lpn::SolveStatus::kOk);
+    const auto summary =
+        lpn::simulate_periodic(model, m.settings, params.data(), {}, obs, ws, fast.data());
+    REQUIRE(summary.simulation.status == lpn::SolveStatus::kOk);
+    CHECK(summary.converged);
+    MESSAGE(file << ": " << summary.cycles << " cycles, estimate " << summary.predicted_error);
+    CHECK(summary.cycles <= c.max_cycles);
+    double scale = 0.0;  // a pressure's or flow's size: errors of a mean near 0 against it
+    for (std::size_t k = 0; k < obs.size(); ++k) scale = std::max(scale, std::fabs(reference[k]));
+    double worst = 0.0;  // relative to each observable, or to the scale for a mean near 0
+    for (std::size_t k = 0; k < obs.size(); ++k) {
+      CAPTURE(k);
+      const double error = std::fabs(fast[k] - reference[k]);
+      CHECK(error <= 1e-4 * std::fabs(reference[k]) + 1e-12 * scale);
+      worst = std::max(worst, error / std::max(std::fabs(reference[k]), 1e-8 * scale));
+    }
+    MESSAGE(file << ": worst relative error " << worst);
+  }
+}
