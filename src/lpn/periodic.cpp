@@ -527,9 +527,9 @@ PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
     capture->t_s =
         fine_dt * quietest_phase(model, params, unsteady, capture->fine_steps, fine_dt, ws);
   }
-  // Plain cycling (no shooting: a reference) on an open chamber model keeps the rule of models
-  // without RCR outlets, the periodicity defect per cycle; the RCR rule's bound λ ≤ 0.95 per
-  // cycle does not hold for a chamber's filling.
+  // Plain cycling (no shooting: a reference) on an open chamber model keeps the rule of chamber
+  // models without RCR outlets, the change of the observables per cycle; the RCR rule's bound
+  // λ ≤ 0.95 per cycle does not hold for a chamber's filling.
   const std::vector<int> slow = options.shooting ? slow_states(model) : capacitor_pressures(model);
   std::vector<int> rcr;
   for (int i = 0; i < model.num_elements(); ++i)
@@ -581,6 +581,12 @@ PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
 
   std::vector<double> previous(n_obs), y0(n), scale(n_obs), largest;
   const std::vector<int> volumes = closed_loop_volumes(model);
+  // Nothing slow to shoot on or to wait for: an open model of vessels and boundary conditions
+  // alone (no RCR outlet, heart chamber or hard valve), whose every mode decays within a cycle or
+  // two, stops on one cycle's periodicity defect. A chamber's filling changes only ~3e-4 of its
+  // distance per cycle; there the change between cycles' observables stays the rule.
+  const bool defect_rule =
+      volumes.empty() && chamber_volumes(model).empty() && model.hard_valve_elements().empty();
   Anderson anderson(m > 0 ? slow : volumes, observables, m > 0 ? 1 : kClosedLoopDepth);
   const int restart_after = from != nullptr ? options.transfer_cycles : -1;
   // Nothing to shoot on (no RCR outlets; a closed loop through heart chambers): cycling, on a
@@ -603,16 +609,16 @@ PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
         predicted = std::max(predicted, std::fabs(ws.y[v] - y0[v]) /
                                             std::max(std::fabs(ws.y[v]), 1e-300) / (1.0 - 0.95));
       }
-    } else if (volumes.empty()) {
-      // An open model with nothing to shoot on: the cycle's periodicity defect, from the first
-      // cycle on (the change between two cycles' observables needs two cycles after the
-      // transient one from the steady pre-run).
-      predicted = observed_defect(observables, y0, ws.y, scale);
+    } else if (defect_rule) {
+      // The cycle's periodicity defect, from the second cycle on (the first runs from the steady
+      // pre-run; the change between two cycles' observables would need a third).
+      if (result.cycles > 1) predicted = observed_defect(observables, y0, ws.y, scale);
     } else {
       // On a closed loop the cycles start from mixed states: their change between cycles is
       // the step of the iteration, not its residual, so the periodicity defect is checked too.
       if (result.cycles > 1) predicted = observable_change(previous, out, scale);
-      predicted = std::max(predicted, observed_defect(observables, y0, ws.y, scale));
+      if (!volumes.empty())
+        predicted = std::max(predicted, observed_defect(observables, y0, ws.y, scale));
       previous.assign(out, out + n_obs);
     }
     result.predicted_error = predicted;

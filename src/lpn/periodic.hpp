@@ -41,13 +41,15 @@
 // valves that leak little a chamber's filling closes ~3e-4 of its distance per cycle, so plain
 // cycling would stop on a small change per cycle long before periodic (the peer's
 // chamber_elastance_inductor: 1.4 % off after 3 cycles; shooting: 4–7 cycles, within 4.4e-6).
-// Other open models without RCR outlets cycle until the observed variables' periodicity defect
+// Other models without RCR outlets cycle, for up to 200 cycles whatever max_cycles says. An
+// open model of vessels and boundary conditions alone (no heart chamber, no hard valve; its
+// modes all decay within a cycle or two) stops once the observed variables' periodicity defect
 // over a cycle (end state against start, relative to the observables) is below the tolerance,
-// for up to 200 cycles whatever max_cycles says: on 0080_0001 (resistance outlets) and the
-// peer's coronary, stenosis and CRL cases 2 cycles, the first from the steady pre-run, within
-// 1.1e-8 of long runs (the change between two cycles' observables needs a third).
-// A closed loop through heart chambers conserves its blood volume, which settles slowly
-// between the compartments (plain cycling: 46–71 cycles to a
+// from the second cycle on: 2 cycles on 0080_0001 (resistance outlets) and the peer's coronary,
+// stenosis and CRL cases, within 1.1e-8 of long runs (the change between two cycles'
+// observables needs a third). The others stop on that change. A closed loop through heart
+// chambers conserves its blood volume, which settles slowly between the compartments (plain
+// cycling: 46–71 cycles to a
 // 1e-11 change on the peer's closed_loop_two_hill over LV Emax·e^θ, θ ∈ [−1, 1]); there the
 // cycle map is Anderson-accelerated (depth 3, on the chambers' volumes and the observed
 // variables, mixing whole states: a mix of states of one blood volume keeps that volume): 7–9
