@@ -49,12 +49,12 @@
 // stenosis and CRL cases, within 1.1e-8 of long runs (the change between two cycles'
 // observables needs a third). The others stop on that change. A closed loop through heart
 // chambers conserves its blood volume, which settles slowly between the compartments (plain
-// cycling: 46–71 cycles to a
-// 1e-11 change on the peer's closed_loop_two_hill over LV Emax·e^θ, θ ∈ [−1, 1]); there the
-// cycle map is Anderson-accelerated (depth 3, on the chambers' volumes and the observed
-// variables, mixing whole states: a mix of states of one blood volume keeps that volume): 7–9
-// cycles on closed_loop_two_hill and closedLoopHeart_singleVessel_decomposed, within 4.5e-5 of
-// the plain runs (14–30 cycles, within 6.0e-5, without the acceleration).
+// cycling: 46–71 cycles to a 1e-11 change on the peer's closed_loop_two_hill over LV
+// Emax·e^θ, θ ∈ [−1, 1]); there the cycle map is Anderson-accelerated (depth 3, on the
+// chambers' volumes and the observed variables, mixing whole states: a mix of states of one
+// blood volume keeps that volume): 7–9 cycles on closed_loop_two_hill and
+// closedLoopHeart_singleVessel_decomposed, within 4.5e-5 of the plain runs (14–30 cycles,
+// within 6.0e-5, without the acceleration).
 // Verified against 60-cycle runs in tests/lpn/test_periodic.cpp (1e-4 relative on the VMR models
 // over θ ∈ [−1, 1] and at the edges of the prior box).
 #include <vector>

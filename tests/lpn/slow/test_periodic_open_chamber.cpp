@@ -1,9 +1,9 @@
 // Periodic state of an open heart chamber without RCR outlets (lpn/periodic.hpp, slow_states):
 // on svZeroDSolver's chamber_elastance_inductor (pressure inlet, valve, chamber, valve, RC
 // vessel, resistance) the chamber's filling settles by about 3e-4 of its distance per cycle, so
-// plain cycling needs 5.6·10⁴–2.5·10⁵ cycles to a 1e-11 change. Shooting on the
-// chamber's volume matches those runs within 1e-5 of each observed variable's peak
-// (measured: 4.4e-6), in a few cycles.
+// plain cycling needs 5.6·10⁴–2.5·10⁵ cycles to a 1e-11 change. Shooting on the chamber's volume
+// matches those runs within 1e-5 of each observed variable's peak (measured: 4.4e-6), in a few
+// cycles.
 #include <doctest/doctest.h>
 
 #include <algorithm>
