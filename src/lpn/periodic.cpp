@@ -19,6 +19,14 @@ constexpr std::size_t kClosedLoopDepth = 3;  // Anderson depth on closed loops (
 
 constexpr int kQuasiStaticIterations = 20;
 
+// The Newton tolerance of steps whose state is not observed to the file's accuracy (the coarse
+// grid of step 4, the defect rule's first cycle): kCoarseNewtonFactor times the file's, at
+// most the transient cycle's, never below the file's.
+double loose_newton_tolerance(const SimulationSettings& s, const PeriodicOptions& options) {
+  return std::max(s.absolute_tolerance, std::min(s.absolute_tolerance * kCoarseNewtonFactor,
+                                                 options.transient_tolerance));
+}
+
 // Relative change of the observables from one cycle to the next.
 double observable_change(const std::vector<double>& previous, const double* out,
                          const std::vector<double>& scale) {
@@ -587,6 +595,10 @@ PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
   // distance per cycle; there the change between cycles' observables stays the rule.
   const bool defect_rule =
       volumes.empty() && chamber_volumes(model).empty() && model.hard_valve_elements().empty();
+  // Its first cycle, from the steady pre-run, is never checked: the looser Newton tolerance
+  // (8 % less time per 0080_0001 evaluation, its observables unchanged to 3e-14).
+  const GeneralizedAlpha first_cycle(
+      model, {s.rho_infty, dt, loose_newton_tolerance(s, options), s.maximum_nonlinear_iterations});
   Anderson anderson(m > 0 ? slow : volumes, observables, m > 0 ? 1 : kClosedLoopDepth);
   const int restart_after = from != nullptr ? options.transfer_cycles : -1;
   // Nothing to shoot on (no RCR outlets; a closed loop through heart chambers): cycling, on a
@@ -595,7 +607,8 @@ PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
   while (result.cycles < max_cycles) {
     shooting.mark_start(ws);
     y0 = ws.y;
-    if (!runner.run(ws, steps, &acc, 0)) return result;
+    const bool unchecked = defect_rule && result.cycles == 0;
+    if (!runner.run(ws, steps, &acc, 0, unchecked ? &first_cycle : nullptr)) return result;
     if (!finite_values(acc, n_obs, out)) return fail(SolveStatus::kNonFinite);
     observable_scales(observables, out, scale, largest);
     double predicted = INFINITY;
@@ -656,10 +669,7 @@ PeriodicSummary simulate_periodic_coarse(const Model& model, const SimulationSet
   const int m = static_cast<int>(slow_states(model).size());
   SimulationSettings coarse = s;
   coarse.number_of_time_pts_per_cardiac_cycle = (s.number_of_time_pts_per_cardiac_cycle - 1) / k + 1;
-  // At least the file's Newton tolerance, at most the transient cycle's.
-  coarse.absolute_tolerance =
-      std::max(s.absolute_tolerance,
-               std::min(s.absolute_tolerance * kCoarseNewtonFactor, options.transient_tolerance));
+  coarse.absolute_tolerance = loose_newton_tolerance(s, options);
   PeriodicOptions coarse_options = options;
   coarse_options.two_grid = 0;
   Transfer capture;
