@@ -593,10 +593,11 @@ PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
   // alone (no RCR outlet, heart chamber or hard valve), whose every mode decays within a cycle or
   // two, stops on one cycle's periodicity defect. A chamber's filling changes only ~3e-4 of its
   // distance per cycle; there the change between cycles' observables stays the rule.
-  const bool defect_rule =
-      volumes.empty() && chamber_volumes(model).empty() && model.hard_valve_elements().empty();
-  // Its first cycle, from the steady pre-run, is never checked: the looser Newton tolerance
-  // (8 % less time per 0080_0001 evaluation, its observables unchanged to 3e-14).
+  const bool defect_rule = slow.empty() && volumes.empty() && chamber_volumes(model).empty() &&
+                           model.hard_valve_elements().empty();
+  // Its first cycle, from the steady pre-run or the file's initial state, is never checked: the
+  // looser Newton tolerance (8 % less time per 0080_0001 evaluation, its observables unchanged
+  // to 3e-14).
   const GeneralizedAlpha first_cycle(
       model, {s.rho_infty, dt, loose_newton_tolerance(s, options), s.maximum_nonlinear_iterations});
   Anderson anderson(m > 0 ? slow : volumes, observables, m > 0 ? 1 : kClosedLoopDepth);
@@ -672,6 +673,8 @@ PeriodicSummary simulate_periodic_coarse(const Model& model, const SimulationSet
   coarse.absolute_tolerance = loose_newton_tolerance(s, options);
   PeriodicOptions coarse_options = options;
   coarse_options.two_grid = 0;
+  // Looser already: its own loose_newton_tolerance must not loosen it again.
+  coarse_options.transient_tolerance = coarse.absolute_tolerance;
   Transfer capture;
   capture.fine_steps = s.number_of_time_pts_per_cardiac_cycle - 1;
   const bool shooting = options.shooting && m > 0 && coarse.number_of_time_pts_per_cardiac_cycle > 10;

@@ -45,10 +45,11 @@
 // open model of vessels and boundary conditions alone (no heart chamber, no hard valve; its
 // modes all decay within a cycle or two) stops once the observed variables' periodicity defect
 // over a cycle (end state against start, relative to the observables) is below the tolerance,
-// from the second cycle on (the first, from the steady pre-run, at the coarse grid's looser
-// Newton tolerance of step 4): 2 cycles on 0080_0001 (resistance outlets) and the peer's
-// coronary, stenosis and CRL cases, within 1.1e-8 of long runs (the change between two cycles'
-// observables needs a third). The others stop on that change. A closed loop through heart
+// from the second cycle on (the first, from the steady pre-run or the file's initial state, at
+// the looser Newton tolerance of step 4's coarse grid): 2 cycles on 0080_0001 (resistance
+// outlets) and the peer's coronary, stenosis and CRL cases, within 1.1e-8 of long runs (the
+// change between two cycles' observables needs a third). Other models that cycle (hard valves,
+// or plain cycling on a chamber model) stop on that change. A closed loop through heart
 // chambers conserves its blood volume, which settles slowly between the compartments (plain
 // cycling: 46–71 cycles to a 1e-11 change on the peer's closed_loop_two_hill over LV
 // Emax·e^θ, θ ∈ [−1, 1]); there the cycle map is Anderson-accelerated (depth 3, on the
