@@ -171,6 +171,34 @@ double assemble_nonlinear_residual(const double* z, Workspace& ws) {
   return std::isfinite(max_abs) && !nan ? max_abs : std::numeric_limits<double>::quiet_NaN();
 }
 
+double assemble_stenosis_residual(const double* z, int n, const double* d, Workspace& ws) {
+  const double* yd_am = z;
+  const double* y_af = z + n;
+  double* c = ws.c_solution.data();
+  double* r = ws.r.data();
+  double* dc_dy = ws.dc_dy.data();
+  double* dc_dydot = ws.dc_dydot.data();
+  const double* k = ws.stenosis_k.data();
+  std::fill(ws.r.begin(), ws.r.end(), 0.0);
+  double max_abs = 0.0;
+  bool nan = false;
+  for (const StenosisTerm& term : ws.stenosis) {
+    const int q = term.q_in, i = term.row0;
+    const StenosisTerm::Values v = StenosisTerm::terms(term.C, term.S, y_af[q], yd_am[q]);
+    r[i] = k[0] * d[q] - (v.c0 - c[i]);
+    r[i + 1] = k[1] * d[q] - (v.c1 - c[i + 1]);
+    k += 2;
+    c[i] = v.c0;
+    c[i + 1] = v.c1;
+    dc_dy[term.dy0] = v.dc0_dQ;
+    dc_dy[term.dy1] = v.dc1_dQ;
+    dc_dydot[term.dydot1] = v.dc1_ddQ;
+    nan |= std::isnan(r[i]) || std::isnan(r[i + 1]);
+    max_abs = std::max({max_abs, std::fabs(r[i]), std::fabs(r[i + 1])});
+  }
+  return std::isfinite(max_abs) && !nan ? max_abs : std::numeric_limits<double>::quiet_NaN();
+}
+
 double assemble_residual(const Model& model, const double* y, const double* ydot, Workspace& ws) {
   const int n = model.num_variables();
   std::copy(ydot, ydot + n, ws.z.begin());

@@ -26,6 +26,14 @@ bool GeneralizedAlpha::refactor(Workspace& ws) const {
   const std::size_t nnz = ws.K.size();
   for (std::size_t k = 0; k < nnz; ++k)
     ws.K[k] = a * (ws.E[k] + ws.dc_dydot[k]) + b * (ws.F[k] + ws.dc_dy[k]);
+  ws.stenosis_k.resize(2 * ws.stenosis.size());
+  double* k = ws.stenosis_k.data();
+  for (const StenosisTerm& t : ws.stenosis) {  // K − K_lin (assemble_stenosis_residual)
+    *k++ = a * ws.dc_dydot[static_cast<std::size_t>(t.dy0)] +
+           b * ws.dc_dy[static_cast<std::size_t>(t.dy0)];
+    *k++ = a * ws.dc_dydot[static_cast<std::size_t>(t.dydot1)] +
+           b * ws.dc_dy[static_cast<std::size_t>(t.dy1)];
+  }
   ws.factor_current = ws.lu.factor(model_.pattern(), model_.symbolic_lu(), ws.K.data());
   ++(ws.lu.last_was_update() ? ws.counters.updates : ws.counters.factorizations);
   ws.chord_rate = 0.0;
@@ -156,17 +164,26 @@ SolveStatus GeneralizedAlpha::newton(const double* params, const EvalContext& at
   const bool nonlinear = !ws.nonlinear.empty();
   const bool peer_path = model_.peer_newton_path();  // a fresh Jacobian at each iterate
   const bool hard_valves = !model_.hard_valve_elements().empty();
+  // Stenosis terms alone: the residual after a correction from K_f·d = r (assembly.hpp).
+  const bool stenosis_only = nonlinear && ws.nonlinear_other.empty() && !hard_valves && !peer_path;
   const double dy_step = gamma_ * dt, dyaf_step = alpha_f_ * gamma_ * dt;
   double d_sum = 0.0;  // of the last correction: not finite if any entry is not
   bool fresh = false;  // refactored in this step: exact Newton from then on
   double res_chord = 0.0;  // max|r| before the last correction, if that was a chord step
   for (int k = 0; k < settings_.maximum_nonlinear_iterations; ++k) {
-    if (nonlinear) assemble_solution(model_, params, y_af, yd_am, at, ws);
     // After a correction only the nonlinear rows can be off (assembly.hpp), unless the
     // correction itself was not finite.
-    const double res = k == 0 ? assemble_residual(model_, ws.z.data(), ws)
-                              : std::isfinite(d_sum) ? assemble_nonlinear_residual(ws.z.data(), ws)
-                                                     : d_sum;
+    double res = d_sum;
+    if (k > 0 && stenosis_only) {
+      if (std::isfinite(d_sum))
+        res = assemble_stenosis_residual(ws.z.data(), n, ws.correction.data(), ws);
+    } else {
+      if (nonlinear) assemble_solution(model_, params, y_af, yd_am, at, ws);
+      if (k == 0)
+        res = assemble_residual(model_, ws.z.data(), ws);
+      else if (std::isfinite(d_sum))
+        res = assemble_nonlinear_residual(ws.z.data(), ws);
+    }
     if (std::isnan(res) || std::isinf(res)) return SolveStatus::kNonFinite;
     if (res_chord > 0.0) ws.chord_rate = res / res_chord;
     if (res < settings_.absolute_tolerance) {
@@ -188,7 +205,8 @@ SolveStatus GeneralizedAlpha::newton(const double* params, const EvalContext& at
     ++ws.counters.newton_iterations;
     if (!ws.lu.solve(ws.r.data())) return SolveStatus::kSingularMatrix;
     if (hard_valves) close_valves(ws);
-    const double* d = ws.r.data();
+    if (stenosis_only) std::swap(ws.r, ws.correction);  // r is formed anew from d
+    const double* d = stenosis_only ? ws.correction.data() : ws.r.data();
     d_sum = 0.0;
     for (int i = 0; i < n; ++i) d_sum += d[i];
     correct(n, dy_step, alpha_m_, dyaf_step, d, y1, yd1, yd_am, y_af);

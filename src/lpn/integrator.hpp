@@ -5,7 +5,8 @@
 //   predictor ẏ⁰ = ẏₙ(γ − 1)/γ, y⁰ = yₙ; iterate at (y_{n+α_f}, ẏ_{n+α_m}), time tₙ + α_f·Δt:
 //   r = −(E·ẏ + F·y + c) and stop when max|r| < tol (checked before each solve; after a
 //   correction only on the nonlinear elements' rows, the others being solved exactly up to
-//   round-off, see assemble_nonlinear_residual), else
+//   round-off, see assemble_nonlinear_residual; with stenosis terms alone from the correction
+//   and the factored K, see assemble_stenosis_residual), else
 //   K·Δẏ = r with K = α_m(E + ∂c/∂ẏ) + α_f·γ·Δt(F + ∂c/∂y);  ẏ += Δẏ, y += γΔt·Δẏ.
 // A linear network's K is constant for fixed Δt: it is factored once per run. With stenosis,
 // each step's first correction reuses the previous factorization. A later correction is a

@@ -19,7 +19,7 @@ Workspace::Workspace(const Model& model) {
   const auto nnz = static_cast<std::size_t>(model.pattern().nnz());
   const auto n = static_cast<std::size_t>(model.num_variables());
   for (auto* v : {&E, &F, &dc_dy, &dc_dydot, &K}) v->assign(nnz, 0.0);
-  for (auto* v : {&c_time, &c_solution, &r, &y, &ydot, &y_next, &ydot_next})
+  for (auto* v : {&c_time, &c_solution, &r, &correction, &y, &ydot, &y_next, &ydot_next})
     v->assign(n, 0.0);
   z.assign(2 * n, 0.0);
   M_rows.ptr.assign(n + 1, 0);

@@ -56,6 +56,11 @@ class Workspace {
   // Of those, the stenotic BloodVessels as flat terms and the others (stamped through Element).
   std::vector<StenosisTerm> stenosis;
   std::vector<int> nonlinear_other;
+  // Per stenosis term, K − (α_m·E + α_f·γ·Δt·F) at its Q_in entries of rows 0 and 1 in the last
+  // factorization (GeneralizedAlpha::refactor; assemble_stenosis_residual).
+  std::vector<double> stenosis_k;
+  // The last Newton correction, where the residual after it is formed from it (the two swap).
+  std::vector<double> correction;
   std::vector<int> nonlinear_rows;  // the equations of the nonlinear elements, ascending
   // The pattern's entries in those rows (where ∂c/∂y, ∂c/∂ẏ can be nonzero): slot, row, column.
   struct Entry {

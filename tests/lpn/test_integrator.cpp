@@ -16,6 +16,7 @@
 
 #include "io/csv_output.hpp"
 #include "io/svzerod_model.hpp"
+#include "lpn/assembly.hpp"
 #include "lpn/integrator.hpp"
 #include "lpn/model.hpp"
 #include "lpn/periodic.hpp"
@@ -470,6 +471,52 @@ TEST_CASE("integrator: chord corrections keep exact Newton's steps with a third 
   CHECK(exact_ws.counters.factorizations >= steps);
   CHECK(chord_ws.counters.factorizations * 3 < exact_ws.counters.factorizations);
   CHECK(chord_ws.counters.newton_iterations < 1.1 * exact_ws.counters.newton_iterations);
+}
+
+// The residual after a correction is formed from K_f·d = r (assemble_stenosis_residual), not
+// from the rows: every accepted step of 0104_0001 (18 stenosed vessels), two cycles from the
+// steady pre-run, must still satisfy the file's tolerance on the whole residual
+// −(E·ẏ + F·y + c) assembled afresh at its α-level iterate in a second workspace.
+TEST_CASE(
+    "integrator: the stenosis residual from the correction leaves every step within the tolerance "
+    "on all rows") {
+  const io::LoadedModel m = io::load_model_file(
+      std::string(KESSEL_TEST_DATA) + "/svzerod/vmr/reference/0104_0001_optimal_from_0d.json");
+  const Model& model = *m.model;
+  const SimulationSettings& s = m.settings;
+  const std::vector<double> params = model.default_parameters();
+  const int steps = 2 * (s.number_of_time_pts_per_cardiac_cycle - 1);
+  const double dt = s.cardiac_period / (s.number_of_time_pts_per_cardiac_cycle - 1);
+  const double tol = s.absolute_tolerance;
+  const EvalContext ctx{0.0, false, s.cardiac_period, nullptr};
+  Workspace ws(model), check(model);
+  const GeneralizedAlpha ga(model, {s.rho_infty, dt, tol, s.maximum_nonlinear_iterations, true});
+  REQUIRE(initialize_state(model, s, params.data(), ws).status == SolveStatus::kOk);
+  ga.begin(params.data(), ctx, ws);
+  ga.begin(params.data(), ctx, check);
+  REQUIRE(check.stenosis.size() == 18);
+  const auto n = static_cast<std::size_t>(model.num_variables());
+  std::vector<double> z(2 * n);
+  double worst = 0.0, worst_row = 0.0;  // max |r| over all rows, and over the rows without c
+  for (int i = 0; i < steps; ++i) {
+    const std::vector<double> y0 = ws.y, yd0 = ws.ydot;
+    REQUIRE(ga.step(params.data(), dt * i, ctx, ws) == SolveStatus::kOk);
+    for (std::size_t v = 0; v < n; ++v) {
+      z[v] = yd0[v] + ga.alpha_m() * (ws.ydot[v] - yd0[v]);
+      z[n + v] = y0[v] + ga.alpha_f() * (ws.y[v] - y0[v]);
+    }
+    EvalContext at = ctx;
+    at.t = dt * i + ga.alpha_f() * dt;
+    assemble_time(model, params.data(), at, check);
+    assemble_solution(model, params.data(), z.data() + n, z.data(), at, check);
+    worst = std::max(worst, assemble_residual(model, z.data(), check));
+    for (std::size_t v = 0; v < n; ++v)
+      if (check.c_solution[v] == 0.0) worst_row = std::max(worst_row, std::fabs(check.r[v]));
+  }
+  MESSAGE("max |r| over all rows " << worst << ", over the linear rows " << worst_row
+                                   << " (tolerance " << tol << ")");
+  CHECK(worst < 1.01 * tol);     // round-off of the assembled rows: ~1e-11 here
+  CHECK(worst_row < 0.1 * tol);  // the solve's round-off on rows of pressures ~1e5 (cgs): ~2e-10
 }
 
 // The discrete tangent of the generalized-α step (GeneralizedAlpha::tangent) against central
