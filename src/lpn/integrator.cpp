@@ -1,7 +1,10 @@
 #include "lpn/integrator.hpp"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
+#include <cstdint>
+#include <limits>
 
 #include "lpn/assembly.hpp"
 
@@ -71,6 +74,16 @@ void predict_constant_y(int n, double gamma, double am, const double* __restrict
     yd_am[i] = yd[i] + am * (yd1[i] - yd[i]);
     y_af[i] = y[i];
   }
+}
+
+// Whether no entry is infinite or NaN, i.e. has all exponent bits set: adding the exponent's
+// lowest bit to the exponent bits carries into the sign bit exactly then. Integer ANDs, adds and
+// ORs vectorize (a floating-point sum to test would be one chain of dependent adds).
+bool all_finite(int n, const double* __restrict d) {
+  constexpr std::uint64_t kExponent = 0x7ff0000000000000ULL, kLowest = 0x0010000000000000ULL;
+  std::uint64_t seen = 0;
+  for (int i = 0; i < n; ++i) seen |= (std::bit_cast<std::uint64_t>(d[i]) & kExponent) + kLowest;
+  return (seen >> 63) == 0;
 }
 
 // Appendix B.1 update ẏ += Δẏ, y += γΔt·Δẏ, and the α-level iterate with it.
@@ -167,21 +180,20 @@ SolveStatus GeneralizedAlpha::newton(const double* params, const EvalContext& at
   // Stenosis terms alone: the residual after a correction from K_f·d = r (assembly.hpp).
   const bool stenosis_only = nonlinear && ws.nonlinear_other.empty() && !hard_valves && !peer_path;
   const double dy_step = gamma_ * dt, dyaf_step = alpha_f_ * gamma_ * dt;
-  double d_sum = 0.0;  // of the last correction: not finite if any entry is not
+  bool d_finite = true;  // every entry of the last correction
   bool fresh = false;  // refactored in this step: exact Newton from then on
   double res_chord = 0.0;  // max|r| before the last correction, if that was a chord step
   for (int k = 0; k < settings_.maximum_nonlinear_iterations; ++k) {
     // After a correction only the nonlinear rows can be off (assembly.hpp), unless the
     // correction itself was not finite.
-    double res = d_sum;
+    double res = std::numeric_limits<double>::quiet_NaN();
     if (k > 0 && stenosis_only) {
-      if (std::isfinite(d_sum))
-        res = assemble_stenosis_residual(ws.z.data(), n, ws.correction.data(), ws);
+      if (d_finite) res = assemble_stenosis_residual(ws.z.data(), n, ws.correction.data(), ws);
     } else {
       if (nonlinear) assemble_solution(model_, params, y_af, yd_am, at, ws);
       if (k == 0)
         res = assemble_residual(model_, ws.z.data(), ws);
-      else if (std::isfinite(d_sum))
+      else if (d_finite)
         res = assemble_nonlinear_residual(ws.z.data(), ws);
     }
     if (std::isnan(res) || std::isinf(res)) return SolveStatus::kNonFinite;
@@ -207,8 +219,7 @@ SolveStatus GeneralizedAlpha::newton(const double* params, const EvalContext& at
     if (hard_valves) close_valves(ws);
     if (stenosis_only) std::swap(ws.r, ws.correction);  // r is formed anew from d
     const double* d = stenosis_only ? ws.correction.data() : ws.r.data();
-    d_sum = 0.0;
-    for (int i = 0; i < n; ++i) d_sum += d[i];
+    d_finite = all_finite(n, d);
     correct(n, dy_step, alpha_m_, dyaf_step, d, y1, yd1, yd_am, y_af);
   }
   return SolveStatus::kNewtonDidNotConverge;
