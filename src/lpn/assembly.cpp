@@ -185,16 +185,17 @@ double assemble_stenosis_residual(const double* z, int n, const double* d, Works
   for (const StenosisTerm& term : ws.stenosis) {
     const int q = term.q_in, i = term.row0;
     const StenosisTerm::Values v = StenosisTerm::terms(term.C, term.S, y_af[q], yd_am[q]);
-    r[i] = k[0] * d[q] - (v.c0 - c[i]);
-    r[i + 1] = k[1] * d[q] - (v.c1 - c[i + 1]);
+    const double r0 = k[0] * d[q] - (v.c0 - c[i]), r1 = k[1] * d[q] - (v.c1 - c[i + 1]);
     k += 2;
+    r[i] = r0;  // the loads above before the stores below: the arrays may alias for all we know
+    r[i + 1] = r1;
     c[i] = v.c0;
     c[i + 1] = v.c1;
     dc_dy[term.dy0] = v.dc0_dQ;
     dc_dy[term.dy1] = v.dc1_dQ;
     dc_dydot[term.dydot1] = v.dc1_ddQ;
-    nan |= std::isnan(r[i]) || std::isnan(r[i + 1]);
-    max_abs = std::max({max_abs, std::fabs(r[i]), std::fabs(r[i + 1])});
+    nan |= std::isnan(r0) | std::isnan(r1);
+    max_abs = std::max(max_abs, std::max(std::fabs(r0), std::fabs(r1)));
   }
   return std::isfinite(max_abs) && !nan ? max_abs : std::numeric_limits<double>::quiet_NaN();
 }
