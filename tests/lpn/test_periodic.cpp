@@ -435,6 +435,22 @@ std::vector<lpn::Observable> boundary_observables(const lpn::Model& model) {
   }
   return obs;
 }
+
+// Checks a periodic solve's observables against a long plain run's, each to 1e-4 of itself (a
+// mean near 0: to 1e-12 of the largest observable); returns the worst relative error.
+double check_against_long_run(const std::vector<double>& reference,
+                              const std::vector<double>& fast) {
+  double scale = 0.0;  // a pressure's or flow's size: errors of a mean near 0 against it
+  for (const double v : reference) scale = std::max(scale, std::fabs(v));
+  double worst = 0.0;  // relative to each observable, or to the scale for a mean near 0
+  for (std::size_t k = 0; k < reference.size(); ++k) {
+    CAPTURE(k);
+    const double error = std::fabs(fast[k] - reference[k]);
+    CHECK(error <= 1e-4 * std::fabs(reference[k]) + 1e-12 * scale);
+    worst = std::max(worst, error / std::max(std::fabs(reference[k]), 1e-8 * scale));
+  }
+  return worst;
+}
 }  // namespace
 
 // Nothing to shoot on (resistance, coronary and pressure outlets): the solve stops on the
@@ -469,15 +485,38 @@ TEST_CASE("periodic: open models without RCR outlets match a long run to 1e-4 in
     CHECK(summary.converged);
     MESSAGE(file << ": " << summary.cycles << " cycles, estimate " << summary.predicted_error);
     CHECK(summary.cycles <= c.max_cycles);
-    double scale = 0.0;  // a pressure's or flow's size: errors of a mean near 0 against it
-    for (std::size_t k = 0; k < obs.size(); ++k) scale = std::max(scale, std::fabs(reference[k]));
-    double worst = 0.0;  // relative to each observable, or to the scale for a mean near 0
-    for (std::size_t k = 0; k < obs.size(); ++k) {
-      CAPTURE(k);
-      const double error = std::fabs(fast[k] - reference[k]);
-      CHECK(error <= 1e-4 * std::fabs(reference[k]) + 1e-12 * scale);
-      worst = std::max(worst, error / std::max(std::fabs(reference[k]), 1e-8 * scale));
-    }
-    MESSAGE(file << ": worst relative error " << worst);
+    MESSAGE(file << ": worst relative error " << check_against_long_run(reference, fast));
+  }
+}
+
+// Open models with hard valves (the closed-loop heart block, its loop closed from outside by a
+// coupling block): hard valves are not shot on (the tangents do not follow their zeroed flows)
+// and their chambers keep the change between cycles' observables as the rule; it must still land
+// on the long run's periodic state (the references agree at 100 and 200 cycles).
+TEST_CASE("periodic: open models with hard valves match a long run to 1e-4 on the change rule") {
+  for (const char* name : {"coupledBlock_closedLoopHeart_singleVessel.json",
+                           "coupledBlock_closedLoopHeart_withCoronaries.json"}) {
+    const std::string file = name;
+    CAPTURE(file);
+    const io::LoadedModel m = io::load_model_file(case_file(name).string());
+    const lpn::Model& model = *m.model;
+    REQUIRE(!model.hard_valve_elements().empty());
+    REQUIRE(lpn::slow_states(model).empty());
+    const auto obs = boundary_observables(model);
+    REQUIRE(obs.size() >= 8);
+    lpn::SimulationSettings long_run = m.settings;
+    long_run.number_of_cardiac_cycles = 100;
+    const lpn::ForwardModel fm(model, long_run);
+    lpn::Workspace ws(model);
+    const auto params = fm.defaults();
+    std::vector<double> reference(obs.size()), fast(obs.size());
+    REQUIRE(fm.evaluate(params.data(), obs, ws, reference.data()).status == lpn::SolveStatus::kOk);
+    const auto summary =
+        lpn::simulate_periodic(model, m.settings, params.data(), {}, obs, ws, fast.data());
+    REQUIRE(summary.simulation.status == lpn::SolveStatus::kOk);
+    CHECK(summary.converged);
+    MESSAGE(file << ": " << summary.cycles << " cycles, estimate " << summary.predicted_error);
+    CHECK(summary.cycles < 50);
+    MESSAGE(file << ": worst relative error " << check_against_long_run(reference, fast));
   }
 }
