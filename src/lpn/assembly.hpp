@@ -27,8 +27,9 @@ double assemble_nonlinear_residual(const double* z, Workspace& ws);
 // The same after a correction d (Δẏ; the iterate z already moved by [α_m·d; α_f·γ·Δt·d], appendix
 // B.1) solved on a factorization of K_f, where the only nonlinear elements are stenosis terms:
 // from K_f·d = r_old, r_new = r_old − (α_m·E + α_f·γ·Δt·F)·d − Δc = (K_f − K_lin)·d − Δc, i.e.
-// ws.stenosis_k·d_Q minus the change of each term's c, O(terms) instead of a product over the
-// rows (the linear part is exact up to the solve's round-off, as for the linear rows above).
+// ws.stenosis_k·d_Q minus the change of each term's c: a few operations per term (and zeroing r)
+// instead of a product over the rows (the linear part is exact up to the solve's round-off, as
+// for the linear rows above).
 // Stamps c, dc/dy, dc/dẏ at z like assemble_solution.
 double assemble_stenosis_residual(const double* z, int n, const double* d, Workspace& ws);
 // Initial-state constants of every element that has them (coronary BCs).

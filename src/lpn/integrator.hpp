@@ -14,8 +14,9 @@
 // predicts ρ·max|r| < tol/2, and otherwise refactors at the current iterate (numeric
 // refactorization only, see sparse_lu.hpp), exact Newton from there on; a chord step that
 // misses is measured and the next correction refactors. Every accepted step satisfies the same
-// max|r| < tol as the peer's exact Newton. A step whose Newton iteration does not converge
-// (it can cycle where a steep valve switches within the step) is taken as two half steps,
+// max|r| < tol as the peer's exact Newton (up to the solve's round-off on the rows whose
+// residual after a correction is not assembled afresh). A step whose Newton iteration does not
+// converge (it can cycle where a steep valve switches within the step) is taken as two half steps,
 // recursively; the peer fails there.
 #include "lpn/model.hpp"
 #include "lpn/workspace.hpp"

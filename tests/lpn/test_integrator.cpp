@@ -519,6 +519,55 @@ TEST_CASE(
   CHECK(worst_row < 0.1 * tol);  // the solve's round-off on rows of pressures ~1e5 (cgs): ~2e-10
 }
 
+// One correction from an iterate off the solution (the last step's end state as the α-level
+// iterate, residual ~1e2): the residual assemble_stenosis_residual forms from the correction and
+// the factored K against the one assembled afresh at the moved iterate in a second workspace, on
+// every row.
+TEST_CASE("assembly: the stenosis residual after a correction is the residual assembled afresh") {
+  const io::LoadedModel m = io::load_model_file(
+      std::string(KESSEL_TEST_DATA) + "/svzerod/vmr/reference/0104_0001_optimal_from_0d.json");
+  const Model& model = *m.model;
+  const SimulationSettings& s = m.settings;
+  const std::vector<double> params = model.default_parameters();
+  const double dt = s.cardiac_period / (s.number_of_time_pts_per_cardiac_cycle - 1);
+  const EvalContext ctx{0.0, false, s.cardiac_period, nullptr};
+  Workspace ws(model), fresh(model);
+  const GeneralizedAlpha ga(
+      model, {s.rho_infty, dt, s.absolute_tolerance, s.maximum_nonlinear_iterations, true});
+  REQUIRE(initialize_state(model, s, params.data(), ws).status == SolveStatus::kOk);
+  ga.begin(params.data(), ctx, ws);
+  ga.begin(params.data(), ctx, fresh);
+  for (int i = 0; i < 100; ++i)
+    REQUIRE(ga.step(params.data(), dt * i, ctx, ws) == SolveStatus::kOk);
+  REQUIRE(ws.factor_current);
+  const auto n = static_cast<std::size_t>(model.num_variables());
+  std::vector<double> z(2 * n);
+  std::copy(ws.ydot.begin(), ws.ydot.end(), z.begin());
+  std::copy(ws.y.begin(), ws.y.end(), z.begin() + static_cast<std::ptrdiff_t>(n));
+  EvalContext at = ctx;
+  at.t = 100 * dt + ga.alpha_f() * dt;
+  for (Workspace* w : {&ws, &fresh}) assemble_time(model, params.data(), at, *w);
+  assemble_solution(model, params.data(), z.data() + n, z.data(), at, ws);
+  const double before = assemble_residual(model, z.data(), ws);
+  REQUIRE(before > 1.0);
+  std::vector<double> d = ws.r;
+  REQUIRE(ws.lu.solve(d.data()));
+  for (std::size_t v = 0; v < n; ++v) {  // appendix B.1: ẏ += d, y += γΔt·d at the α levels
+    z[v] += ga.alpha_m() * d[v];
+    z[n + v] += ga.alpha_f() * ga.gamma() * dt * d[v];
+  }
+  const double after = assemble_stenosis_residual(z.data(), static_cast<int>(n), d.data(), ws);
+  assemble_solution(model, params.data(), z.data() + n, z.data(), at, fresh);
+  const double assembled = assemble_residual(model, z.data(), fresh);
+  double worst = 0.0;
+  for (std::size_t v = 0; v < n; ++v) worst = std::max(worst, std::fabs(ws.r[v] - fresh.r[v]));
+  MESSAGE("max |r| before " << before << ", after " << after << " (assembled " << assembled
+                            << "), largest difference " << worst);
+  CHECK(after > 1e-8);  // still a chord step off the solution: the comparison is not of zeros
+  CHECK(worst < 1e-11 * before);
+  CHECK(std::fabs(after - assembled) < 1e-11 * before);
+}
+
 // The discrete tangent of the generalized-α step (GeneralizedAlpha::tangent) against central
 // differences of whole runs, on 0104_0001 (stenosed vessels: a nonlinear network), 150 steps
 // from the steady pre-run with each RCR capacitor pressure perturbed.
