@@ -428,19 +428,30 @@ TEST_CASE("integrator: a linear network's Newton matrix is factored once per pha
   }
 }
 
+namespace {
+// 0104_0001 (18 stenosed vessels) at its file settings, for the Newton tests below.
+struct Stenosed {
+  io::LoadedModel m = io::load_model_file(std::string(KESSEL_TEST_DATA) +
+                                          "/svzerod/vmr/reference/0104_0001_optimal_from_0d.json");
+  const Model& model = *m.model;
+  const SimulationSettings& s = m.settings;
+  std::vector<double> params = model.default_parameters();
+  double dt = s.cardiac_period / (s.number_of_time_pts_per_cardiac_cycle - 1);
+};
+}  // namespace
+
 // Chord corrections (integrator.hpp) against exact Newton on 0104_0001 (stenosed vessels): two
 // cycles from the steady pre-run, step by step. Both accept only max|r| < tol, so the states
 // may differ by what the tolerance leaves (measured: 3e-13 relative); the chord run must need
 // under a third of the factorizations for at most 10 % more corrections (measured: 475 against
 // 1 935, 2.12 corrections per step against 2.00).
 TEST_CASE("integrator: chord corrections keep exact Newton's steps with a third of the factorizations") {
-  const io::LoadedModel m = io::load_model_file(
-      std::string(KESSEL_TEST_DATA) + "/svzerod/vmr/reference/0104_0001_optimal_from_0d.json");
-  const Model& model = *m.model;
-  const SimulationSettings& s = m.settings;
-  const std::vector<double> params = model.default_parameters();
+  const Stenosed f;
+  const Model& model = f.model;
+  const SimulationSettings& s = f.s;
+  const std::vector<double>& params = f.params;
   const int steps = 2 * (s.number_of_time_pts_per_cardiac_cycle - 1);
-  const double dt = s.cardiac_period / (s.number_of_time_pts_per_cardiac_cycle - 1);
+  const double dt = f.dt;
   const EvalContext ctx{0.0, false, s.cardiac_period, nullptr};
   Workspace exact_ws(model), chord_ws(model);
   const GeneralizedAlpha exact(model, {s.rho_infty, dt, s.absolute_tolerance, s.maximum_nonlinear_iterations, false});
@@ -480,13 +491,12 @@ TEST_CASE("integrator: chord corrections keep exact Newton's steps with a third 
 TEST_CASE(
     "integrator: the stenosis residual from the correction leaves every step within the tolerance "
     "on all rows") {
-  const io::LoadedModel m = io::load_model_file(
-      std::string(KESSEL_TEST_DATA) + "/svzerod/vmr/reference/0104_0001_optimal_from_0d.json");
-  const Model& model = *m.model;
-  const SimulationSettings& s = m.settings;
-  const std::vector<double> params = model.default_parameters();
+  const Stenosed f;
+  const Model& model = f.model;
+  const SimulationSettings& s = f.s;
+  const std::vector<double>& params = f.params;
   const int steps = 2 * (s.number_of_time_pts_per_cardiac_cycle - 1);
-  const double dt = s.cardiac_period / (s.number_of_time_pts_per_cardiac_cycle - 1);
+  const double dt = f.dt;
   const double tol = s.absolute_tolerance;
   const EvalContext ctx{0.0, false, s.cardiac_period, nullptr};
   Workspace ws(model), check(model);
@@ -524,12 +534,11 @@ TEST_CASE(
 // the factored K against the one assembled afresh at the moved iterate in a second workspace, on
 // every row.
 TEST_CASE("assembly: the stenosis residual after a correction is the residual assembled afresh") {
-  const io::LoadedModel m = io::load_model_file(
-      std::string(KESSEL_TEST_DATA) + "/svzerod/vmr/reference/0104_0001_optimal_from_0d.json");
-  const Model& model = *m.model;
-  const SimulationSettings& s = m.settings;
-  const std::vector<double> params = model.default_parameters();
-  const double dt = s.cardiac_period / (s.number_of_time_pts_per_cardiac_cycle - 1);
+  const Stenosed f;
+  const Model& model = f.model;
+  const SimulationSettings& s = f.s;
+  const std::vector<double>& params = f.params;
+  const double dt = f.dt;
   const EvalContext ctx{0.0, false, s.cardiac_period, nullptr};
   Workspace ws(model), fresh(model);
   const GeneralizedAlpha ga(

@@ -451,6 +451,27 @@ double check_against_long_run(const std::vector<double>& reference,
   }
   return worst;
 }
+
+struct LongRunComparison {
+  lpn::PeriodicSummary summary;
+  std::vector<double> reference, fast;
+};
+
+// The periodic solve of a file's model at its defaults and a plain run of reference_cycles.
+LongRunComparison against_long_run(const io::LoadedModel& m,
+                                   const std::vector<lpn::Observable>& obs, int reference_cycles) {
+  lpn::SimulationSettings long_run = m.settings;
+  long_run.number_of_cardiac_cycles = reference_cycles;
+  const lpn::ForwardModel fm(*m.model, long_run);
+  lpn::Workspace ws(*m.model);
+  const auto params = fm.defaults();
+  LongRunComparison c{{}, std::vector<double>(obs.size()), std::vector<double>(obs.size())};
+  REQUIRE(fm.evaluate(params.data(), obs, ws, c.reference.data()).status == lpn::SolveStatus::kOk);
+  c.summary =
+      lpn::simulate_periodic(*m.model, m.settings, params.data(), {}, obs, ws, c.fast.data());
+  REQUIRE(c.summary.simulation.status == lpn::SolveStatus::kOk);
+  return c;
+}
 }  // namespace
 
 // Nothing to shoot on (resistance, coronary and pressure outlets): the solve stops on the
@@ -471,21 +492,12 @@ TEST_CASE("periodic: open models without RCR outlets match a long run to 1e-4 in
     const io::LoadedModel m = io::load_model_file(case_file(c.file).string());
     const lpn::Model& model = *m.model;
     REQUIRE(lpn::capacitor_pressures(model).empty());
-    const auto obs = boundary_observables(model);
-    lpn::SimulationSettings long_run = m.settings;
-    long_run.number_of_cardiac_cycles = c.reference_cycles;
-    const lpn::ForwardModel fm(model, long_run);
-    lpn::Workspace ws(model);
-    const auto params = fm.defaults();
-    std::vector<double> reference(obs.size()), fast(obs.size());
-    REQUIRE(fm.evaluate(params.data(), obs, ws, reference.data()).status == lpn::SolveStatus::kOk);
-    const auto summary =
-        lpn::simulate_periodic(model, m.settings, params.data(), {}, obs, ws, fast.data());
-    REQUIRE(summary.simulation.status == lpn::SolveStatus::kOk);
-    CHECK(summary.converged);
-    MESSAGE(file << ": " << summary.cycles << " cycles, estimate " << summary.predicted_error);
-    CHECK(summary.cycles <= c.max_cycles);
-    MESSAGE(file << ": worst relative error " << check_against_long_run(reference, fast));
+    const LongRunComparison r =
+        against_long_run(m, boundary_observables(model), c.reference_cycles);
+    CHECK(r.summary.converged);
+    MESSAGE(file << ": " << r.summary.cycles << " cycles, estimate " << r.summary.predicted_error);
+    CHECK(r.summary.cycles <= c.max_cycles);
+    MESSAGE(file << ": worst relative error " << check_against_long_run(r.reference, r.fast));
   }
 }
 
@@ -504,19 +516,10 @@ TEST_CASE("periodic: open models with hard valves match a long run to 1e-4 on th
     REQUIRE(lpn::slow_states(model).empty());
     const auto obs = boundary_observables(model);
     REQUIRE(obs.size() >= 8);
-    lpn::SimulationSettings long_run = m.settings;
-    long_run.number_of_cardiac_cycles = 100;
-    const lpn::ForwardModel fm(model, long_run);
-    lpn::Workspace ws(model);
-    const auto params = fm.defaults();
-    std::vector<double> reference(obs.size()), fast(obs.size());
-    REQUIRE(fm.evaluate(params.data(), obs, ws, reference.data()).status == lpn::SolveStatus::kOk);
-    const auto summary =
-        lpn::simulate_periodic(model, m.settings, params.data(), {}, obs, ws, fast.data());
-    REQUIRE(summary.simulation.status == lpn::SolveStatus::kOk);
-    CHECK(summary.converged);
-    MESSAGE(file << ": " << summary.cycles << " cycles, estimate " << summary.predicted_error);
-    CHECK(summary.cycles < 50);
-    MESSAGE(file << ": worst relative error " << check_against_long_run(reference, fast));
+    const LongRunComparison r = against_long_run(m, obs, 100);
+    CHECK(r.summary.converged);
+    MESSAGE(file << ": " << r.summary.cycles << " cycles, estimate " << r.summary.predicted_error);
+    CHECK(r.summary.cycles < 50);
+    MESSAGE(file << ": worst relative error " << check_against_long_run(r.reference, r.fast));
   }
 }
