@@ -437,6 +437,8 @@ struct Stenosed {
   const SimulationSettings& s = m.settings;
   std::vector<double> params = model.default_parameters();
   double dt = s.cardiac_period / (s.number_of_time_pts_per_cardiac_cycle - 1);
+  int two_cycles = 2 * (s.number_of_time_pts_per_cardiac_cycle - 1);
+  EvalContext ctx{0.0, false, s.cardiac_period, nullptr};
 };
 }  // namespace
 
@@ -450,9 +452,9 @@ TEST_CASE("integrator: chord corrections keep exact Newton's steps with a third 
   const Model& model = f.model;
   const SimulationSettings& s = f.s;
   const std::vector<double>& params = f.params;
-  const int steps = 2 * (s.number_of_time_pts_per_cardiac_cycle - 1);
+  const int steps = f.two_cycles;
   const double dt = f.dt;
-  const EvalContext ctx{0.0, false, s.cardiac_period, nullptr};
+  const EvalContext& ctx = f.ctx;
   Workspace exact_ws(model), chord_ws(model);
   const GeneralizedAlpha exact(model, {s.rho_infty, dt, s.absolute_tolerance, s.maximum_nonlinear_iterations, false});
   const GeneralizedAlpha chord(model, {s.rho_infty, dt, s.absolute_tolerance, s.maximum_nonlinear_iterations, true});
@@ -495,10 +497,10 @@ TEST_CASE(
   const Model& model = f.model;
   const SimulationSettings& s = f.s;
   const std::vector<double>& params = f.params;
-  const int steps = 2 * (s.number_of_time_pts_per_cardiac_cycle - 1);
+  const int steps = f.two_cycles;
   const double dt = f.dt;
   const double tol = s.absolute_tolerance;
-  const EvalContext ctx{0.0, false, s.cardiac_period, nullptr};
+  const EvalContext& ctx = f.ctx;
   Workspace ws(model), check(model);
   const GeneralizedAlpha ga(model, {s.rho_infty, dt, tol, s.maximum_nonlinear_iterations, true});
   REQUIRE(initialize_state(model, s, params.data(), ws).status == SolveStatus::kOk);
@@ -539,7 +541,7 @@ TEST_CASE("assembly: the stenosis residual after a correction is the residual as
   const SimulationSettings& s = f.s;
   const std::vector<double>& params = f.params;
   const double dt = f.dt;
-  const EvalContext ctx{0.0, false, s.cardiac_period, nullptr};
+  const EvalContext& ctx = f.ctx;
   Workspace ws(model), fresh(model);
   const GeneralizedAlpha ga(
       model, {s.rho_infty, dt, s.absolute_tolerance, s.maximum_nonlinear_iterations, true});
