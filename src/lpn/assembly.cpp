@@ -176,24 +176,18 @@ double assemble_stenosis_residual(const double* z, int n, const double* d, Works
   const double* y_af = z + n;
   double* c = ws.c_solution.data();
   double* r = ws.r.data();
-  double* dc_dy = ws.dc_dy.data();
-  double* dc_dydot = ws.dc_dydot.data();
   const double* k = ws.stenosis_k.data();
   std::fill(ws.r.begin(), ws.r.end(), 0.0);
   double max_abs = 0.0;
   bool nan = false;
   for (const StenosisTerm& term : ws.stenosis) {
     const int q = term.q_in, i = term.row0;
-    const StenosisTerm::Values v = StenosisTerm::terms(term.C, term.S, y_af[q], yd_am[q]);
+    const StenosisTerm::Values v = term.at(y_af, yd_am);
     const double r0 = k[0] * d[q] - (v.c0 - c[i]), r1 = k[1] * d[q] - (v.c1 - c[i + 1]);
     k += 2;
     r[i] = r0;  // the loads above before the stores below: the arrays may alias for all we know
     r[i + 1] = r1;
-    c[i] = v.c0;
-    c[i + 1] = v.c1;
-    dc_dy[term.dy0] = v.dc0_dQ;
-    dc_dy[term.dy1] = v.dc1_dQ;
-    dc_dydot[term.dydot1] = v.dc1_ddQ;
+    term.store(v, c, ws.dc_dy.data(), ws.dc_dydot.data());
     nan |= std::isnan(r0) | std::isnan(r1);
     max_abs = std::max(max_abs, std::max(std::fabs(r0), std::fabs(r1)));
   }

@@ -22,8 +22,8 @@ Workspace::Workspace(const Model& model) {
   for (auto* v : {&c_time, &c_solution, &r, &correction, &y, &ydot, &y_next, &ydot_next})
     v->assign(n, 0.0);
   z.assign(2 * n, 0.0);
-  stenosis_k.reserve(2 *
-                     static_cast<std::size_t>(model.num_elements()));  // no allocation in a step
+  // At most two entries per element: refactor() never allocates within a step.
+  stenosis_k.reserve(2 * static_cast<std::size_t>(model.num_elements()));
   M_rows.ptr.assign(n + 1, 0);
   M_rows.col.reserve(2 * nnz);
   M_rows.val.reserve(2 * nnz);

@@ -439,6 +439,11 @@ struct Stenosed {
   double dt = s.cardiac_period / (s.number_of_time_pts_per_cardiac_cycle - 1);
   int two_cycles = 2 * (s.number_of_time_pts_per_cardiac_cycle - 1);
   EvalContext ctx{0.0, false, s.cardiac_period, nullptr};
+  // The integrator at the file's settings; chord false: exact Newton.
+  GeneralizedAlpha integrator(bool chord) const {
+    return GeneralizedAlpha(
+        model, {s.rho_infty, dt, s.absolute_tolerance, s.maximum_nonlinear_iterations, chord});
+  }
 };
 }  // namespace
 
@@ -447,17 +452,12 @@ struct Stenosed {
 // may differ by what the tolerance leaves (measured: 3e-13 relative); the chord run must need
 // under a third of the factorizations for at most 10 % more corrections (measured: 475 against
 // 1 935, 2.12 corrections per step against 2.00).
-TEST_CASE("integrator: chord corrections keep exact Newton's steps with a third of the factorizations") {
-  const Stenosed f;
-  const Model& model = f.model;
-  const SimulationSettings& s = f.s;
-  const std::vector<double>& params = f.params;
-  const int steps = f.two_cycles;
-  const double dt = f.dt;
-  const EvalContext& ctx = f.ctx;
+TEST_CASE_FIXTURE(
+    Stenosed,
+    "integrator: chord corrections keep exact Newton's steps with a third of the factorizations") {
+  const int steps = two_cycles;
   Workspace exact_ws(model), chord_ws(model);
-  const GeneralizedAlpha exact(model, {s.rho_infty, dt, s.absolute_tolerance, s.maximum_nonlinear_iterations, false});
-  const GeneralizedAlpha chord(model, {s.rho_infty, dt, s.absolute_tolerance, s.maximum_nonlinear_iterations, true});
+  const GeneralizedAlpha exact = integrator(false), chord = integrator(true);
   for (auto [ga, ws] : {std::pair{&exact, &exact_ws}, std::pair{&chord, &chord_ws}}) {
     REQUIRE(initialize_state(model, s, params.data(), *ws).status == SolveStatus::kOk);
     ws->counters = {};
@@ -490,19 +490,13 @@ TEST_CASE("integrator: chord corrections keep exact Newton's steps with a third 
 // from the rows: every accepted step of 0104_0001 (18 stenosed vessels), two cycles from the
 // steady pre-run, must still satisfy the file's tolerance on the whole residual
 // −(E·ẏ + F·y + c) assembled afresh at its α-level iterate in a second workspace.
-TEST_CASE(
-    "integrator: the stenosis residual from the correction leaves every step within the tolerance "
-    "on all rows") {
-  const Stenosed f;
-  const Model& model = f.model;
-  const SimulationSettings& s = f.s;
-  const std::vector<double>& params = f.params;
-  const int steps = f.two_cycles;
-  const double dt = f.dt;
+TEST_CASE_FIXTURE(Stenosed,
+                  "integrator: the stenosis residual from the correction leaves every step within "
+                  "the tolerance on all rows") {
+  const int steps = two_cycles;
   const double tol = s.absolute_tolerance;
-  const EvalContext& ctx = f.ctx;
   Workspace ws(model), check(model);
-  const GeneralizedAlpha ga(model, {s.rho_infty, dt, tol, s.maximum_nonlinear_iterations, true});
+  const GeneralizedAlpha ga = integrator(true);
   REQUIRE(initialize_state(model, s, params.data(), ws).status == SolveStatus::kOk);
   ga.begin(params.data(), ctx, ws);
   ga.begin(params.data(), ctx, check);
@@ -535,16 +529,11 @@ TEST_CASE(
 // iterate, residual ~1e2): the residual assemble_stenosis_residual forms from the correction and
 // the factored K against the one assembled afresh at the moved iterate in a second workspace, on
 // every row.
-TEST_CASE("assembly: the stenosis residual after a correction is the residual assembled afresh") {
-  const Stenosed f;
-  const Model& model = f.model;
-  const SimulationSettings& s = f.s;
-  const std::vector<double>& params = f.params;
-  const double dt = f.dt;
-  const EvalContext& ctx = f.ctx;
+TEST_CASE_FIXTURE(
+    Stenosed,
+    "assembly: the stenosis residual after a correction is the residual assembled afresh") {
   Workspace ws(model), fresh(model);
-  const GeneralizedAlpha ga(
-      model, {s.rho_infty, dt, s.absolute_tolerance, s.maximum_nonlinear_iterations, true});
+  const GeneralizedAlpha ga = integrator(true);
   REQUIRE(initialize_state(model, s, params.data(), ws).status == SolveStatus::kOk);
   ga.begin(params.data(), ctx, ws);
   ga.begin(params.data(), ctx, fresh);

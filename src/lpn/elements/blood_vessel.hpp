@@ -36,14 +36,19 @@ struct StenosisTerm {
     return {-S * absQ * Q, 2.0 * C * S * absQ * dQ, -2.0 * S * absQ, 2.0 * C * S * sgnQ * dQ,
             2.0 * C * S * absQ};
   }
-  void stamp(const double* y, const double* ydot, double* c, double* dc_dy,
-             double* dc_dydot) const {
-    const Values v = terms(C, S, y[q_in], ydot[q_in]);
+  // The terms at (y, ẏ) of the global system.
+  Values at(const double* y, const double* ydot) const { return terms(C, S, y[q_in], ydot[q_in]); }
+  // Writes v into the global c, dc/dy, dc/dẏ.
+  void store(const Values& v, double* c, double* dc_dy, double* dc_dydot) const {
     c[row0] = v.c0;
     c[row0 + 1] = v.c1;
     dc_dy[dy0] = v.dc0_dQ;
     dc_dy[dy1] = v.dc1_dQ;
     dc_dydot[dydot1] = v.dc1_ddQ;
+  }
+  void stamp(const double* y, const double* ydot, double* c, double* dc_dy,
+             double* dc_dydot) const {
+    store(at(y, ydot), c, dc_dy, dc_dydot);
   }
 };
 
