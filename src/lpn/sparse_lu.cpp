@@ -12,10 +12,7 @@
 namespace kessel::lpn {
 
 namespace {
-// A replayed pivot smaller than 1e-8 of an entry below it in its (updated) column, i.e. an L
-// multiplier above 1e8, triggers fresh partial pivoting: threshold partial pivoting's own
-// acceptance rule (KLU's tolerance for preferring the diagonal is 1e-3, i.e. 1e3).
-constexpr double kMaxMultiplier = 1e8;
+constexpr double kMaxMultiplier = NumericLu::kMaxMultiplier;
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
 double inf_norm(const double* A, int k) {  // row-major k×k

@@ -69,10 +69,15 @@ class NumericLu {
   void reset() { ready_ = scheduled_ = based_ = updated_ = inverse_ready_ = valid_ = false; }
   // Systems up to this size solve with K⁻¹ once a factorization serves a second solve.
   static constexpr int kMaxDenseInverse = 16;
+  // A replayed pivot smaller than 1e-8 of an entry below it in its (updated) column, i.e. an L
+  // multiplier above 1e8, triggers fresh partial pivoting: threshold partial pivoting's own
+  // acceptance rule (KLU's tolerance for preferring the diagonal is 1e-3, i.e. 1e3).
+  static constexpr double kMaxMultiplier = 1e8;
   long pivot_rebuilds() const { return rebuilds_; }          // pivots chosen by KLU
   long schedule_builds() const { return schedule_builds_; }  // of those, schedules frozen anew
 
  private:
+  friend class Lanes;  // replays this factorization's pivot order in lanes (lanes.hpp)
   bool pivot_with_klu(const CscPattern& pattern, const SymbolicLu& symbolic, const double* values);
   bool freeze(const CscPattern& pattern, const std::vector<int>& lp, const std::vector<int>& li,
               const std::vector<int>& up, const std::vector<int>& ui);

@@ -1,0 +1,539 @@
+#include "lpn/lanes.hpp"
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+
+#include "lpn/assembly.hpp"
+#include "lpn/elements/blood_vessel.hpp"
+
+namespace kessel::lpn {
+
+namespace {
+
+constexpr int W = Lanes::W;
+constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+// Lane l of src (n entries, scalar) into dst (interleaved), and back.
+void put(const double* src, int n, int l, double* dst) {
+  for (int i = 0; i < n; ++i) dst[i * W + l] = src[i];
+}
+void take(const double* src, int n, int l, double* dst) {
+  for (int i = 0; i < n; ++i) dst[i] = src[i * W + l];
+}
+template <class V>
+void put(const V& src, int l, std::vector<double>& dst) {
+  dst.resize(src.size() * W);
+  put(src.data(), static_cast<int>(src.size()), l, dst.data());
+}
+
+// dst = need ? a : b per lane, over n entries (dst may be b).
+void select(const bool* need, const std::vector<double>& a, const std::vector<double>& b,
+            std::vector<double>& dst) {
+  const std::size_t n = a.size();
+  for (std::size_t i = 0; i < n; i += W)
+    for (int l = 0; l < W; ++l) dst[i + l] = need[l] ? a[i + l] : b[i + l];
+}
+
+}  // namespace
+
+bool Lanes::supports(const Model& model, const Workspace& ws) {
+  return !ws.stenosis.empty() && ws.nonlinear_other.empty() &&
+         model.hard_valve_elements().empty() && !model.peer_newton_path() &&
+         !model.time_varying_matrix() && model.num_variables() > NumericLu::kMaxDenseInverse;
+}
+
+Lanes::Lanes(const Model& model, IntegratorSettings settings)
+    : model_(model), settings_(settings), alpha_(model, settings) {}
+
+bool Lanes::same_structure(const Workspace& a, const Workspace& b) const {
+  if (a.M_rows.ptr != b.M_rows.ptr || a.M_rows.col != b.M_rows.col) return false;
+  if (a.stenosis.size() != b.stenosis.size()) return false;
+  for (std::size_t t = 0; t < a.stenosis.size(); ++t) {
+    const StenosisTerm &p = a.stenosis[t], &q = b.stenosis[t];
+    if (p.q_in != q.q_in || p.row0 != q.row0 || p.dy0 != q.dy0 || p.dy1 != q.dy1 ||
+        p.dydot1 != q.dydot1)
+      return false;
+  }
+  const NumericLu &x = a.lu, &y = b.lu;
+  const bool usable = y.ready_ && y.scheduled_ && !y.updated_ && y.upd_slot_.empty();
+  return usable && x.valid_ == y.valid_ && x.P_ == y.P_ && x.Q_ == y.Q_ &&
+         x.l_ptr_ == y.l_ptr_ && x.l_row_ == y.l_row_ && x.u_ptr_ == y.u_ptr_ &&
+         x.u_row_ == y.u_row_;
+}
+
+bool Lanes::load(Spaces ws) {
+  for (int l = 0; l < W; ++l) {
+    ws_[l] = ws[l];
+    if (!supports(model_, *ws[l]) || !same_structure(*ws[0], *ws[l])) return false;
+  }
+  const Workspace& w0 = *ws[0];
+  const NumericLu& lu = w0.lu;
+  n_ = model_.num_variables();
+  nnz_ = model_.pattern().nnz();
+  n_l_ = lu.n_l_;
+  n_u_ = lu.n_u_;
+  partial_ = lu.valid_;
+  m_ptr_ = w0.M_rows.ptr;
+  m_col_ = w0.M_rows.col;
+  st_q_.clear();
+  st_row_.clear();
+  st_dy0_.clear();
+  st_dy1_.clear();
+  st_dydot1_.clear();
+  for (const StenosisTerm& t : w0.stenosis) {
+    st_q_.push_back(t.q_in);
+    st_row_.push_back(t.row0);
+    st_dy0_.push_back(t.dy0);
+    st_dy1_.push_back(t.dy1);
+    st_dydot1_.push_back(t.dydot1);
+  }
+  P_ = lu.P_;
+  Q_ = lu.Q_;
+  sl_row_ = lu.sl_row_;
+  sl_col_ = lu.sl_col_;
+  su_row_ = lu.su_row_;
+  su_col_ = lu.su_col_;
+  in_entry_ = lu.in_entry_;
+  in_slot_ = lu.in_slot_;
+  in_begin_ = lu.in_begin_;
+  in_column_ = lu.in_column_;
+  fill_slot_ = lu.fill_slot_;
+  l_ptr_ = lu.l_ptr_;
+  l_col_ = lu.l_col_;
+  l_pos_ = lu.l_pos_;
+  u_col_ = lu.u_col_;
+  u_pos_ = lu.u_pos_;
+  ops_.clear();
+  for (const auto& op : lu.ops_) ops_.push_back({op.t, op.a, op.b, op.d});
+  gather(ws);
+  return true;
+}
+
+// Every lane's values into the interleaved arrays.
+void Lanes::gather(Spaces ws) {
+  const auto n = static_cast<std::size_t>(n_);
+  for (auto* v : {&y1_, &yd1_, &r_, &corr_}) v->assign(n * W, 0.0);
+  z_.assign(2 * n * W, 0.0);
+  K_.assign(static_cast<std::size_t>(nnz_) * W, 0.0);
+  for (int l = 0; l < W; ++l) {
+    const Workspace& w = *ws[l];
+    const NumericLu& lu = w.lu;
+    put(w.y, l, y_);
+    put(w.ydot, l, yd_);
+    put(w.c_time, l, c_time_);
+    put(w.c_solution, l, c_sol_);
+    put(w.E, l, E_);
+    put(w.F, l, F_);
+    put(w.dc_dy, l, dc_dy_);
+    put(w.dc_dydot, l, dc_dydot_);
+    put(w.M_rows.val, l, m_val_);
+    std::vector<double> C, S;
+    for (const StenosisTerm& t : w.stenosis) {
+      C.push_back(t.C);
+      S.push_back(t.S);
+    }
+    put(C, l, st_C_);
+    put(S, l, st_S_);
+    put(lu.V_, l, cur_.V);
+    put(lu.L_, l, cur_.L);
+    put(lu.Us_, l, cur_.Us);
+    put(lu.inv_diag_, l, cur_.inv_diag);
+    put(lu.last_values_, l, cur_.last);
+    put(w.stenosis_k, l, cur_.stenosis_k);
+    lane_[l] = {w.factor_current, w.factor_fresh, w.chord_rate, w.counters};
+  }
+  prev_ = cur_;
+  new_ = cur_;
+  swapped_ = false;
+}
+
+void Lanes::store() const {
+  const Factor& f = failed_ && swapped_ ? prev_ : cur_;
+  for (int l = 0; l < W; ++l) {
+    Workspace& w = *ws_[l];
+    NumericLu& lu = w.lu;
+    const Lane& s = failed_ ? lane_start_[l] : lane_[l];
+    take(y_.data(), n_, l, w.y.data());
+    take(yd_.data(), n_, l, w.ydot.data());
+    take(f.V.data(), static_cast<int>(lu.V_.size()), l, lu.V_.data());
+    take(f.L.data(), n_l_, l, lu.L_.data());
+    take(f.Us.data(), n_u_, l, lu.Us_.data());
+    take(f.inv_diag.data(), n_, l, lu.inv_diag_.data());
+    take(f.last.data(), static_cast<int>(lu.last_values_.size()), l, lu.last_values_.data());
+    take(f.stenosis_k.data(), static_cast<int>(w.stenosis_k.size()), l, w.stenosis_k.data());
+    lu.ready_ = true;
+    lu.valid_ = partial_;
+    lu.inverse_ready_ = false;
+    w.factor_current = s.factor_current;
+    w.factor_fresh = s.factor_fresh;
+    w.chord_rate = s.chord_rate;
+    w.counters = s.counters;
+  }
+}
+
+void Lanes::y(int l, double* out) const { take(y_.data(), n_, l, out); }
+void Lanes::ydot(int l, double* out) const { take(yd_.data(), n_, l, out); }
+
+// GeneralizedAlpha::step_within with the predictor of non-peer models (integrator.cpp).
+bool Lanes::step(const double* const (&params)[W], double t_n, const EvalContext& ctx) {
+  swapped_ = false;
+  failed_ = true;
+  std::copy(lane_, lane_ + W, lane_start_);
+  const double dt = settings_.dt, am = alpha_.alpha_m(), af = alpha_.alpha_f();
+  const std::size_t nw = static_cast<std::size_t>(n_) * W;
+  double* __restrict yd_am = z_.data();
+  double* __restrict y_af = z_.data() + nw;
+  for (std::size_t i = 0; i < nw; ++i) {
+    y1_[i] = y_[i] + dt * yd_[i];
+    yd1_[i] = yd_[i];
+    yd_am[i] = yd_[i] + am * (yd1_[i] - yd_[i]);
+    y_af[i] = y_[i] + af * (y1_[i] - y_[i]);
+  }
+  EvalContext at = ctx;
+  at.t = t_n + af * dt;
+  for (int l = 0; l < W; ++l) {
+    assemble_time(model_, params[l], at, *ws_[l]);
+    put(ws_[l]->c_time.data(), n_, l, c_time_.data());
+  }
+  failed_ = !newton();
+  return !failed_;
+}
+
+// GeneralizedAlpha::newton on the stenosis-only path, each lane's decisions its own.
+bool Lanes::newton() {
+  const double tol = settings_.absolute_tolerance;
+  bool active[W], finite[W], fresh[W];
+  double res[W], res_chord[W];
+  std::fill(active, active + W, true);
+  std::fill(finite, finite + W, true);
+  std::fill(fresh, fresh + W, false);
+  std::fill(res_chord, res_chord + W, 0.0);
+  for (int k = 0; k < settings_.maximum_nonlinear_iterations; ++k) {
+    if (k == 0)
+      full_residual(res);
+    else
+      stenosis_residual(finite, res);
+    bool need[W] = {}, any_active = false, any_need = false;
+    for (int l = 0; l < W; ++l) {
+      if (!active[l]) continue;
+      Lane& s = lane_[l];
+      if (std::isnan(res[l]) || std::isinf(res[l])) return false;
+      if (res_chord[l] > 0.0) s.chord_rate = res[l] / res_chord[l];
+      if (res[l] < tol) {
+        active[l] = false;
+        s.factor_fresh = fresh[l];
+        ++s.counters.steps;
+        continue;
+      }
+      if (k + 1 == settings_.maximum_nonlinear_iterations) return false;
+      const bool chord = k > 0 && !fresh[l] && s.factor_current && settings_.chord &&
+                         s.chord_rate * res[l] < 0.5 * tol;
+      res_chord[l] = chord ? res[l] : 0.0;
+      need[l] = !s.factor_current || (k > 0 && !chord);
+      any_need |= need[l];
+      any_active = true;
+    }
+    if (!any_active) {
+      std::swap(y_, y1_);
+      std::swap(yd_, yd1_);
+      return true;
+    }
+    if (any_need && !refactor(need)) return false;
+    for (int l = 0; l < W; ++l) {
+      fresh[l] |= need[l];
+      if (active[l]) ++lane_[l].counters.newton_iterations;
+    }
+    solve(r_.data());
+    std::swap(r_, corr_);
+    correct(active, finite);
+  }
+  return false;
+}
+
+// assemble_solution (stenosis terms) and assemble_residual, lane by lane.
+void Lanes::full_residual(double* res) {
+  const std::size_t nw = static_cast<std::size_t>(n_) * W;
+  const double* yd_am = z_.data();
+  const double* y_af = z_.data() + nw;
+  for (std::size_t t = 0; t < st_q_.size(); ++t) {
+    const int q = st_q_[t], i = st_row_[t];
+    for (int l = 0; l < W; ++l) {
+      const StenosisTerm::Values v = StenosisTerm::terms(
+          st_C_[t * W + l], st_S_[t * W + l], y_af[q * W + l], yd_am[q * W + l]);
+      c_sol_[i * W + l] = v.c0;
+      c_sol_[(i + 1) * W + l] = v.c1;
+      dc_dy_[st_dy0_[t] * W + l] = v.dc0_dQ;
+      dc_dy_[st_dy1_[t] * W + l] = v.dc1_dQ;
+      dc_dydot_[st_dydot1_[t] * W + l] = v.dc1_ddQ;
+    }
+  }
+  double max_abs[W] = {};
+  bool nan[W] = {};
+  const double* z = z_.data();
+  for (int i = 0; i < n_; ++i) {
+    double s[W];
+    for (int l = 0; l < W; ++l) s[l] = c_time_[i * W + l] + c_sol_[i * W + l];
+    for (int k = m_ptr_[i]; k < m_ptr_[i + 1]; ++k) {
+      const double* v = m_val_.data() + static_cast<std::size_t>(k) * W;
+      const double* zc = z + static_cast<std::size_t>(m_col_[k]) * W;
+      for (int l = 0; l < W; ++l) s[l] += v[l] * zc[l];
+    }
+    for (int l = 0; l < W; ++l) {
+      r_[i * W + l] = -s[l];
+      nan[l] |= std::isnan(s[l]);
+      max_abs[l] = std::max(max_abs[l], std::fabs(s[l]));
+    }
+  }
+  for (int l = 0; l < W; ++l) res[l] = std::isfinite(max_abs[l]) && !nan[l] ? max_abs[l] : kNaN;
+}
+
+// assemble_stenosis_residual, lane by lane (a lane whose correction was not finite: NaN).
+void Lanes::stenosis_residual(const bool* finite, double* res) {
+  const std::size_t nw = static_cast<std::size_t>(n_) * W;
+  const double* yd_am = z_.data();
+  const double* y_af = z_.data() + nw;
+  const double* d = corr_.data();
+  const double* kk = cur_.stenosis_k.data();
+  std::fill(r_.begin(), r_.end(), 0.0);
+  double max_abs[W] = {};
+  bool nan[W] = {};
+  for (std::size_t t = 0; t < st_q_.size(); ++t) {
+    const int q = st_q_[t], i = st_row_[t];
+    for (int l = 0; l < W; ++l) {
+      const StenosisTerm::Values v = StenosisTerm::terms(
+          st_C_[t * W + l], st_S_[t * W + l], y_af[q * W + l], yd_am[q * W + l]);
+      const double k0 = kk[2 * t * W + l], k1 = kk[(2 * t + 1) * W + l];
+      const double r0 = k0 * d[q * W + l] - (v.c0 - c_sol_[i * W + l]);
+      const double r1 = k1 * d[q * W + l] - (v.c1 - c_sol_[(i + 1) * W + l]);
+      r_[i * W + l] = r0;
+      r_[(i + 1) * W + l] = r1;
+      c_sol_[i * W + l] = v.c0;
+      c_sol_[(i + 1) * W + l] = v.c1;
+      dc_dy_[st_dy0_[t] * W + l] = v.dc0_dQ;
+      dc_dy_[st_dy1_[t] * W + l] = v.dc1_dQ;
+      dc_dydot_[st_dydot1_[t] * W + l] = v.dc1_ddQ;
+      nan[l] |= std::isnan(r0) | std::isnan(r1);
+      max_abs[l] = std::max(max_abs[l], std::max(std::fabs(r0), std::fabs(r1)));
+    }
+  }
+  for (int l = 0; l < W; ++l)
+    res[l] = finite[l] && std::isfinite(max_abs[l]) && !nan[l] ? max_abs[l] : kNaN;
+}
+
+// GeneralizedAlpha::refactor and NumericLu::factor (a replay of the shared pivot order) for the
+// lanes in need; false if a lane's replay fails its checks (the scalar path then pivots anew).
+bool Lanes::refactor(const bool* need) {
+  const double a = alpha_.alpha_m(), b = alpha_.alpha_f() * alpha_.gamma() * settings_.dt;
+  const std::size_t nk = static_cast<std::size_t>(nnz_) * W;
+  for (std::size_t k = 0; k < nk; ++k)
+    K_[k] = a * (E_[k] + dc_dydot_[k]) + b * (F_[k] + dc_dy_[k]);
+  for (std::size_t t = 0; t < st_q_.size(); ++t)
+    for (int l = 0; l < W; ++l) {
+      new_.stenosis_k[2 * t * W + l] = a * dc_dydot_[st_dy0_[t] * W + l] + b * dc_dy_[st_dy0_[t] * W + l];
+      new_.stenosis_k[(2 * t + 1) * W + l] =
+          a * dc_dydot_[st_dydot1_[t] * W + l] + b * dc_dy_[st_dy1_[t] * W + l];
+    }
+  replay(K_.data(), new_);
+  const int n_in = in_begin_[static_cast<std::size_t>(n_)];
+  for (int l = 0; l < W; ++l) {
+    if (!need[l]) continue;
+    int j0 = partial_ ? n_ : 0;
+    for (int q = 0; q < n_in && partial_; ++q)
+      if (K_[in_entry_[q] * W + l] != cur_.last[q * W + l]) {
+        j0 = in_column_[q];
+        break;
+      }
+    if (!checks(l, new_, j0)) return false;
+  }
+  for (int q = 0; q < n_in; ++q)
+    for (int l = 0; l < W; ++l) new_.last[q * W + l] = K_[in_entry_[q] * W + l];
+  merge(need);
+  for (int l = 0; l < W; ++l) {
+    if (!need[l]) continue;
+    lane_[l].factor_current = true;
+    ++lane_[l].counters.factorizations;
+    lane_[l].chord_rate = 0.0;
+  }
+  return true;
+}
+
+// NumericLu::replay from the first column, every lane.
+void Lanes::replay(const double* K, Factor& out) const {
+  double* V = out.V.data();
+  for (const int s : fill_slot_)
+    for (int l = 0; l < W; ++l) V[s * W + l] = 0.0;
+  for (std::size_t q = 0; q < in_slot_.size(); ++q)
+    for (int l = 0; l < W; ++l) V[in_slot_[q] * W + l] = K[in_entry_[q] * W + l];
+  for (const Op& op : ops_) {
+    double* t = V + op.t * W;
+    const double *pa = V + op.a * W, *pb = V + op.b * W, *pd = V + op.d * W;
+    for (int l = 0; l < W; ++l) {
+      const double m = pa[l] / pd[l];
+      t[l] -= m * pb[l];
+    }
+  }
+  const double* d = V + static_cast<std::size_t>(n_l_ + n_u_) * W;
+  for (int j = 0; j < n_ * W; ++j) out.inv_diag[j] = 1.0 / d[j];
+  for (int m = 0; m < n_l_; ++m)
+    for (int l = 0; l < W; ++l)
+      out.L[l_pos_[m] * W + l] = V[m * W + l] * out.inv_diag[l_col_[m] * W + l];
+  const double* U = V + static_cast<std::size_t>(n_l_) * W;
+  for (int k = 0; k < n_u_; ++k)
+    for (int l = 0; l < W; ++l)
+      out.Us[u_pos_[k] * W + l] = U[k * W + l] * out.inv_diag[u_col_[k] * W + l];
+}
+
+// NumericLu::replay's checks of a replay from column j0 of lane l: finite pivots, multipliers
+// within NumericLu::kMaxMultiplier.
+bool Lanes::checks(int l, const Factor& f, int j0) const {
+  bool ok = true;
+  const double* d = f.V.data() + static_cast<std::size_t>(n_l_ + n_u_) * W;
+  for (int j = j0; j < n_; ++j)
+    ok &= std::fabs(d[j * W + l]) < kInf && std::fabs(f.inv_diag[j * W + l]) < kInf;
+  for (int m = l_ptr_[static_cast<std::size_t>(j0)]; m < n_l_; ++m) {
+    const double v = std::fabs(f.L[l_pos_[m] * W + l]);
+    ok &= v <= NumericLu::kMaxMultiplier;
+  }
+  return ok;
+}
+
+// The lanes in need take the new factorization. The first time in a step, the current one is
+// kept as prev_ (the step's start, for store() if the step is handed back).
+void Lanes::merge(const bool* need) {
+  if (!swapped_) {
+    std::swap(cur_, prev_);
+    swapped_ = true;
+  }
+  const Factor& old = prev_;
+  select(need, new_.V, old.V, cur_.V);
+  select(need, new_.L, old.L, cur_.L);
+  select(need, new_.Us, old.Us, cur_.Us);
+  select(need, new_.inv_diag, old.inv_diag, cur_.inv_diag);
+  select(need, new_.last, old.last, cur_.last);
+  select(need, new_.stenosis_k, old.stenosis_k, cur_.stenosis_k);
+}
+
+// NumericLu::solve_base, every lane.
+void Lanes::solve(double* rhs) const {
+  static thread_local std::vector<double> work;
+  work.resize(static_cast<std::size_t>(n_) * W);
+  double* w = work.data();
+  for (int k = 0; k < n_; ++k)
+    for (int l = 0; l < W; ++l) w[k * W + l] = rhs[P_[k] * W + l];
+  const double* L = cur_.L.data();
+  const double* U = cur_.Us.data();
+  for (int m = 0; m < n_l_; ++m) {
+    double* t = w + sl_row_[m] * W;
+    const double* c = w + sl_col_[m] * W;
+    for (int l = 0; l < W; ++l) t[l] -= L[m * W + l] * c[l];
+  }
+  for (int k = 0; k < n_u_; ++k) {
+    double* t = w + su_row_[k] * W;
+    const double* c = w + su_col_[k] * W;
+    for (int l = 0; l < W; ++l) t[l] -= U[k * W + l] * c[l];
+  }
+  for (int k = 0; k < n_; ++k)
+    for (int l = 0; l < W; ++l) rhs[Q_[k] * W + l] = w[k * W + l] * cur_.inv_diag[k * W + l];
+}
+
+// The correction's finiteness per lane (integrator.cpp's all_finite) and the appendix B.1
+// update of the active lanes.
+void Lanes::correct(const bool* active, bool* finite) {
+  constexpr std::uint64_t kExponent = 0x7ff0000000000000ULL, kLowest = 0x0010000000000000ULL;
+  const double dt = settings_.dt, am = alpha_.alpha_m(), g = alpha_.gamma();
+  const double dy_step = g * dt, dyaf_step = alpha_.alpha_f() * g * dt;
+  const std::size_t nw = static_cast<std::size_t>(n_) * W;
+  const double* d = corr_.data();
+  std::uint64_t seen[W] = {};
+  for (std::size_t i = 0; i < nw; i += W)
+    for (int l = 0; l < W; ++l) seen[l] |= (std::bit_cast<std::uint64_t>(d[i + l]) & kExponent) + kLowest;
+  for (int l = 0; l < W; ++l) finite[l] = (seen[l] >> 63) == 0;
+  double* __restrict yd_am = z_.data();
+  double* __restrict y_af = z_.data() + nw;
+  double* __restrict y1 = y1_.data();
+  double* __restrict yd1 = yd1_.data();
+  if (std::all_of(active, active + W, [](bool a) { return a; })) {
+    for (std::size_t j = 0; j < nw; ++j) {
+      yd1[j] += d[j];
+      y1[j] += dy_step * d[j];
+      yd_am[j] += am * d[j];
+      y_af[j] += dyaf_step * d[j];
+    }
+    return;
+  }
+  for (std::size_t i = 0; i < nw; i += W)
+    for (int l = 0; l < W; ++l) {
+      const std::size_t j = i + l;
+      yd1_[j] = active[l] ? yd1_[j] + d[j] : yd1_[j];
+      y1_[j] = active[l] ? y1_[j] + dy_step * d[j] : y1_[j];
+      yd_am[j] = active[l] ? yd_am[j] + am * d[j] : yd_am[j];
+      y_af[j] = active[l] ? y_af[j] + dyaf_step * d[j] : y_af[j];
+    }
+}
+
+namespace {
+
+// step_lanes' bookkeeping: which runs go on, and their observer.
+struct Runs {
+  SolveStatus (&status)[W];
+  LaneObserver* observer;
+  bool all_running() const {
+    return std::all_of(status, status + W, [](SolveStatus st) { return st == SolveStatus::kOk; });
+  }
+  void observe(int l, int i, const double* y, const double* ydot) {
+    if (observer != nullptr && !observer->after_step(l, i, y, ydot)) status[l] = SolveStatus::kStopped;
+  }
+};
+
+}  // namespace
+
+LaneSteps step_lanes(const Model& model, const IntegratorSettings& settings,
+                const double* const (&params)[W], const EvalContext& ctx, Lanes::Spaces ws,
+                int steps, SolveStatus (&status)[W], LaneObserver* observer) {
+  const GeneralizedAlpha alone(model, settings);
+  Lanes lanes(model, settings);
+  Runs runs{status, observer};
+  std::fill(status, status + W, SolveStatus::kOk);
+  const auto n = static_cast<std::size_t>(model.num_variables());
+  std::vector<double> y(n), ydot(n);
+  bool in_lanes = false, try_lanes = true;
+  LaneSteps count;
+  for (int i = 1; i <= steps; ++i) {
+    const double t = settings.dt * (i - 1);
+    if (!in_lanes && try_lanes && i > 1 && runs.all_running()) {
+      in_lanes = lanes.load(ws);
+      try_lanes = false;  // again only after a step handed back
+    }
+    if (in_lanes) {
+      if (lanes.step(params, t, ctx)) {
+        ++count.in_lanes;
+        for (int l = 0; l < W && observer != nullptr; ++l) {
+          lanes.y(l, y.data());
+          lanes.ydot(l, ydot.data());
+          runs.observe(l, i, y.data(), ydot.data());
+        }
+        if (runs.all_running()) continue;
+        lanes.store();  // a run stopped: the others go on alone
+        in_lanes = false;
+        continue;
+      }
+      lanes.store();
+      in_lanes = false;
+      try_lanes = true;
+      ++count.handed_back;
+    }
+    for (int l = 0; l < W; ++l) {
+      if (status[l] != SolveStatus::kOk) continue;
+      status[l] = alone.step(params[l], t, ctx, *ws[l]);
+      if (status[l] == SolveStatus::kOk) runs.observe(l, i, ws[l]->y.data(), ws[l]->ydot.data());
+    }
+  }
+  if (in_lanes) lanes.store();
+  return count;
+}
+
+}  // namespace kessel::lpn

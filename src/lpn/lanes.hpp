@@ -1,0 +1,104 @@
+#pragma once
+// W runs of one model through one generalized-α time loop ("lanes"). Each array holds the W
+// runs' values of an entry side by side, so that every operation of a step (residual, stenosis
+// terms, refactorization, triangular solves, update) works on W independent values: the
+// solves' chains of dependent loads overlap and the rest vectorizes. Each lane does exactly
+// the operations GeneralizedAlpha::step does on its own Workspace, in the same order, and takes
+// its own Newton decisions (chord or refactorization, convergence): a run's states are those of
+// the run alone, to the bit, whichever runs share its loop.
+// For models whose only nonlinear terms are stenoses (assemble_stenosis_residual), without hard
+// valves or a time-varying matrix, off the peer's Newton path and above the dense-inverse size.
+// The lanes share one pivot order: each lane's own, from its first factorization (load()
+// refuses lanes whose orders differ). A step that needs what lanes do not do (a fresh pivot
+// order, half steps, a non-finite value) is handed back: store() gives the state before it, and
+// GeneralizedAlpha::step takes it lane by lane.
+#include <vector>
+
+#include "lpn/integrator.hpp"
+
+namespace kessel::lpn {
+
+class Lanes {
+ public:
+  static constexpr int W = 4;
+  using Spaces = Workspace* const (&)[W];
+  // Whether lanes can integrate this model (ws after GeneralizedAlpha::begin).
+  static bool supports(const Model& model, const Workspace& ws);
+  Lanes(const Model& model, IntegratorSettings settings);
+  // Takes the W workspaces' states, each after begin() and a factorization (a step); false if
+  // the lanes do not share one structure (pattern of [E F], stenosis terms, pivot order).
+  bool load(Spaces ws);
+  // Advances every lane from t_n by one step; false: some lane's step is one lanes do not take
+  // (above), and store() then gives every lane's state before it.
+  bool step(const double* const (&params)[W], double t_n, const EvalContext& ctx);
+  // Writes the lanes' states back into the workspaces given to load().
+  void store() const;
+  // Lane l's y after the last step, length num_variables().
+  void y(int l, double* out) const;
+  void ydot(int l, double* out) const;
+
+ private:
+  struct Factor {  // a lane-interleaved factorization: V = [L̂ | U | diag(U)], L, Ũ, diag⁻¹
+    std::vector<double> V, L, Us, inv_diag, last, stenosis_k;
+  };
+  struct Lane {  // per-lane scalars of GeneralizedAlpha's Workspace
+    bool factor_current = false, factor_fresh = false;
+    double chord_rate = 0.0;
+    SolveCounters counters;
+  };
+  bool same_structure(const Workspace& a, const Workspace& b) const;
+  void gather(Spaces ws);
+  bool newton();
+  void full_residual(double* res);
+  void stenosis_residual(const bool* finite, double* res);
+  bool refactor(const bool* need);
+  void replay(const double* K, Factor& out) const;
+  bool checks(int l, const Factor& f, int j0) const;
+  void merge(const bool* need);
+  void solve(double* rhs) const;
+  void correct(const bool* active, bool* finite);
+
+  const Model& model_;
+  IntegratorSettings settings_;
+  GeneralizedAlpha alpha_;
+  Workspace* ws_[W] = {};
+  int n_ = 0, nnz_ = 0, n_l_ = 0, n_u_ = 0;
+  bool partial_ = false;
+  // Shared structure (lane 0's, equal in all lanes): [E F] rows, stenosis terms, LU schedule.
+  std::vector<int> m_ptr_, m_col_, st_q_, st_row_, st_dy0_, st_dy1_, st_dydot1_;
+  std::vector<int> P_, Q_, sl_row_, sl_col_, su_row_, su_col_, in_entry_, in_slot_, in_begin_,
+      in_column_, fill_slot_, l_ptr_, l_col_, l_pos_, u_col_, u_pos_;
+  struct Op {
+    int t, a, b, d;
+  };
+  std::vector<Op> ops_;
+  // Lane-interleaved values: entry i of lane l at [i·W + l].
+  std::vector<double> y_, yd_, y1_, yd1_, z_, r_, corr_, c_time_, c_sol_, E_, F_, dc_dy_,
+      dc_dydot_, K_, m_val_, st_C_, st_S_;
+  Factor cur_, prev_, new_;
+  bool swapped_ = false;  // cur_ and prev_ swapped in this step: prev_ is the step's start
+  bool failed_ = false;   // the last step was handed back
+  Lane lane_[W], lane_start_[W];
+};
+
+// Receives each lane's state after each step of step_lanes; false stops that lane's run
+// (SolveStatus::kStopped).
+class LaneObserver {
+ public:
+  virtual ~LaneObserver() = default;
+  virtual bool after_step(int lane, int i, const double* y, const double* ydot) = 0;
+};
+
+// Steps 1 … steps of W runs of one model from t = 0 (step i from (i − 1)·Δt), each workspace
+// after begin() at its run's start: in lanes where they can (Lanes), else lane by lane with
+// GeneralizedAlpha::step, with the same states either way. status[l]: kOk, or lane l's first
+// failure, after which its run takes no more steps.
+struct LaneSteps {
+  int in_lanes = 0;     // steps taken in lanes
+  int handed_back = 0;  // lane steps handed back and taken lane by lane
+};
+LaneSteps step_lanes(const Model& model, const IntegratorSettings& settings,
+                const double* const (&params)[Lanes::W], const EvalContext& ctx, Lanes::Spaces ws,
+                int steps, SolveStatus (&status)[Lanes::W], LaneObserver* observer);
+
+}  // namespace kessel::lpn
