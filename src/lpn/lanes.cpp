@@ -4,10 +4,19 @@
 #include <bit>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <limits>
 
 #include "lpn/assembly.hpp"
 #include "lpn/elements/blood_vessel.hpp"
+
+// The vectors below pass by value only between functions of this file, inlined: no ABI to keep.
+#pragma GCC diagnostic ignored "-Wpsabi"
+
+// The kernels below in two versions, chosen when the program starts: AVX2 (one instruction per
+// operation of the W = 4 lanes) where the processor has it, else the baseline's SSE2. Neither
+// contracts a multiply and an add (no FMA), so both give the same bits.
+#define KESSEL_LANE_KERNEL __attribute__((target_clones("avx2", "default")))
 
 namespace kessel::lpn {
 
@@ -16,6 +25,38 @@ namespace {
 constexpr int W = Lanes::W;
 constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+// One entry's W lanes as a vector (GCC's vector extension; each lane's operations are those
+// of a scalar double, IEEE to the bit), loaded from and stored to interleaved arrays.
+static_assert(W == 4);
+typedef double v4 __attribute__((vector_size(32)));
+typedef long long v4i __attribute__((vector_size(32)));
+inline v4 ld(const double* p) {
+  v4 v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+inline void st(double* p, v4 v) { std::memcpy(p, &v, sizeof v); }
+inline v4 vabs(v4 x) {
+  return reinterpret_cast<v4>(reinterpret_cast<v4i>(x) & 0x7fffffffffffffffLL);
+}
+inline v4 splat(double a) { return v4{a, a, a, a}; }
+// std::max(m, x) per lane (m if x is NaN).
+inline v4 vmax(v4 m, v4 x) { return m < x ? x : m; }
+
+// StenosisTerm::terms per lane, the same operations in the same order.
+struct TermValues {
+  v4 c0, c1, dc0_dQ, dc1_dQ, dc1_ddQ;
+};
+inline TermValues terms(v4 C, v4 S, v4 Q, v4 dQ) {
+  const v4 absQ = vabs(Q);
+  const v4i pos = Q > 0.0, neg = Q < 0.0;
+  const v4 sgnQ = reinterpret_cast<v4>((pos & reinterpret_cast<v4i>(splat(1.0))) |
+                                       (neg & reinterpret_cast<v4i>(splat(-1.0))));
+  const v4 two_c = 2.0 * C;
+  return {-S * absQ * Q, two_c * S * absQ * dQ, -2.0 * S * absQ, two_c * S * sgnQ * dQ,
+          two_c * S * absQ};
+}
 
 // Lane l of src (n entries, scalar) into dst (interleaved), and back.
 void put(const double* src, int n, int l, double* dst) {
@@ -116,7 +157,7 @@ bool Lanes::load(Spaces ws) {
 // Every lane's values into the interleaved arrays.
 void Lanes::gather(Spaces ws) {
   const auto n = static_cast<std::size_t>(n_);
-  for (auto* v : {&y1_, &yd1_, &r_, &corr_}) v->assign(n * W, 0.0);
+  for (auto* v : {&y1_, &yd1_, &r_, &corr_, &work_}) v->assign(n * W, 0.0);
   z_.assign(2 * n * W, 0.0);
   K_.assign(static_cast<std::size_t>(nnz_) * W, 0.0);
   for (int l = 0; l < W; ++l) {
@@ -179,7 +220,8 @@ void Lanes::y(int l, double* out) const { take(y_.data(), n_, l, out); }
 void Lanes::ydot(int l, double* out) const { take(yd_.data(), n_, l, out); }
 
 // GeneralizedAlpha::step_within with the predictor of non-peer models (integrator.cpp).
-bool Lanes::step(const double* const (&params)[W], double t_n, const EvalContext& ctx) {
+KESSEL_LANE_KERNEL bool Lanes::step(const double* const (&params)[W], double t_n,
+                                    const EvalContext& ctx) {
   swapped_ = false;
   failed_ = true;
   std::copy(lane_, lane_ + W, lane_start_);
@@ -254,79 +296,73 @@ bool Lanes::newton() {
   return false;
 }
 
-// assemble_solution (stenosis terms) and assemble_residual, lane by lane.
-void Lanes::full_residual(double* res) {
+// The stenosis terms at the iterate into c, dc/dy, dc/dẏ (StenosisTerm::store); with r0, r1
+// (rows 0 and 1) from the correction when d is given (assemble_stenosis_residual).
+KESSEL_LANE_KERNEL void Lanes::stenosis_terms(const double* d, v4* max_abs, v4i* nan) {
   const std::size_t nw = static_cast<std::size_t>(n_) * W;
   const double* yd_am = z_.data();
   const double* y_af = z_.data() + nw;
+  const double* kk = cur_.stenosis_k.data();
+  double* c = c_sol_.data();
   for (std::size_t t = 0; t < st_q_.size(); ++t) {
-    const int q = st_q_[t], i = st_row_[t];
-    for (int l = 0; l < W; ++l) {
-      const StenosisTerm::Values v = StenosisTerm::terms(
-          st_C_[t * W + l], st_S_[t * W + l], y_af[q * W + l], yd_am[q * W + l]);
-      c_sol_[i * W + l] = v.c0;
-      c_sol_[(i + 1) * W + l] = v.c1;
-      dc_dy_[st_dy0_[t] * W + l] = v.dc0_dQ;
-      dc_dy_[st_dy1_[t] * W + l] = v.dc1_dQ;
-      dc_dydot_[st_dydot1_[t] * W + l] = v.dc1_ddQ;
+    const int q = st_q_[t] * W, i = st_row_[t] * W;
+    const TermValues v = terms(ld(&st_C_[t * W]), ld(&st_S_[t * W]), ld(y_af + q), ld(yd_am + q));
+    if (d != nullptr) {
+      const v4 dq = ld(d + q);
+      const v4 r0 = ld(kk + 2 * t * W) * dq - (v.c0 - ld(c + i));
+      const v4 r1 = ld(kk + (2 * t + 1) * W) * dq - (v.c1 - ld(c + i + W));
+      st(&r_[static_cast<std::size_t>(i)], r0);
+      st(&r_[static_cast<std::size_t>(i + W)], r1);
+      *nan |= (r0 != r0) | (r1 != r1);
+      *max_abs = vmax(*max_abs, vmax(vabs(r0), vabs(r1)));
     }
+    st(c + i, v.c0);
+    st(c + i + W, v.c1);
+    st(&dc_dy_[static_cast<std::size_t>(st_dy0_[t]) * W], v.dc0_dQ);
+    st(&dc_dy_[static_cast<std::size_t>(st_dy1_[t]) * W], v.dc1_dQ);
+    st(&dc_dydot_[static_cast<std::size_t>(st_dydot1_[t]) * W], v.dc1_ddQ);
   }
-  double max_abs[W] = {};
-  bool nan[W] = {};
-  const double* z = z_.data();
-  for (int i = 0; i < n_; ++i) {
-    double s[W];
-    for (int l = 0; l < W; ++l) s[l] = c_time_[i * W + l] + c_sol_[i * W + l];
-    for (int k = m_ptr_[i]; k < m_ptr_[i + 1]; ++k) {
-      const double* v = m_val_.data() + static_cast<std::size_t>(k) * W;
-      const double* zc = z + static_cast<std::size_t>(m_col_[k]) * W;
-      for (int l = 0; l < W; ++l) s[l] += v[l] * zc[l];
-    }
-    for (int l = 0; l < W; ++l) {
-      r_[i * W + l] = -s[l];
-      nan[l] |= std::isnan(s[l]);
-      max_abs[l] = std::max(max_abs[l], std::fabs(s[l]));
-    }
-  }
-  for (int l = 0; l < W; ++l) res[l] = std::isfinite(max_abs[l]) && !nan[l] ? max_abs[l] : kNaN;
 }
 
-// assemble_stenosis_residual, lane by lane (a lane whose correction was not finite: NaN).
-void Lanes::stenosis_residual(const bool* finite, double* res) {
-  const std::size_t nw = static_cast<std::size_t>(n_) * W;
-  const double* yd_am = z_.data();
-  const double* y_af = z_.data() + nw;
-  const double* d = corr_.data();
-  const double* kk = cur_.stenosis_k.data();
-  std::fill(r_.begin(), r_.end(), 0.0);
-  double max_abs[W] = {};
-  bool nan[W] = {};
-  for (std::size_t t = 0; t < st_q_.size(); ++t) {
-    const int q = st_q_[t], i = st_row_[t];
-    for (int l = 0; l < W; ++l) {
-      const StenosisTerm::Values v = StenosisTerm::terms(
-          st_C_[t * W + l], st_S_[t * W + l], y_af[q * W + l], yd_am[q * W + l]);
-      const double k0 = kk[2 * t * W + l], k1 = kk[(2 * t + 1) * W + l];
-      const double r0 = k0 * d[q * W + l] - (v.c0 - c_sol_[i * W + l]);
-      const double r1 = k1 * d[q * W + l] - (v.c1 - c_sol_[(i + 1) * W + l]);
-      r_[i * W + l] = r0;
-      r_[(i + 1) * W + l] = r1;
-      c_sol_[i * W + l] = v.c0;
-      c_sol_[(i + 1) * W + l] = v.c1;
-      dc_dy_[st_dy0_[t] * W + l] = v.dc0_dQ;
-      dc_dy_[st_dy1_[t] * W + l] = v.dc1_dQ;
-      dc_dydot_[st_dydot1_[t] * W + l] = v.dc1_ddQ;
-      nan[l] |= std::isnan(r0) | std::isnan(r1);
-      max_abs[l] = std::max(max_abs[l], std::max(std::fabs(r0), std::fabs(r1)));
-    }
-  }
+// max|·| per lane into res, NaN where a lane's sum was NaN or its maximum infinite.
+void Lanes::finish(const v4& max_abs, const v4i& nan, const bool* finite, double* res) {
   for (int l = 0; l < W; ++l)
-    res[l] = finite[l] && std::isfinite(max_abs[l]) && !nan[l] ? max_abs[l] : kNaN;
+    res[l] = finite[l] && std::isfinite(max_abs[l]) && nan[l] == 0 ? max_abs[l] : kNaN;
+}
+
+// assemble_solution (stenosis terms) and assemble_residual, every lane.
+KESSEL_LANE_KERNEL void Lanes::full_residual(double* res) {
+  v4 max_abs = splat(0.0);
+  v4i nan = {0, 0, 0, 0};
+  stenosis_terms(nullptr, &max_abs, &nan);
+  const double* z = z_.data();
+  const double* val = m_val_.data();
+  for (int i = 0; i < n_; ++i) {
+    v4 s = ld(&c_time_[static_cast<std::size_t>(i) * W]) +
+           ld(&c_sol_[static_cast<std::size_t>(i) * W]);
+    for (int k = m_ptr_[i]; k < m_ptr_[i + 1]; ++k)
+      s += ld(val + static_cast<std::size_t>(k) * W) *
+           ld(z + static_cast<std::size_t>(m_col_[k]) * W);
+    st(&r_[static_cast<std::size_t>(i) * W], -s);
+    nan |= s != s;
+    max_abs = vmax(max_abs, vabs(s));
+  }
+  const bool all[W] = {true, true, true, true};
+  finish(max_abs, nan, all, res);
+}
+
+// assemble_stenosis_residual, every lane (a lane whose correction was not finite: NaN).
+KESSEL_LANE_KERNEL void Lanes::stenosis_residual(const bool* finite, double* res) {
+  std::fill(r_.begin(), r_.end(), 0.0);
+  v4 max_abs = splat(0.0);
+  v4i nan = {0, 0, 0, 0};
+  stenosis_terms(corr_.data(), &max_abs, &nan);
+  finish(max_abs, nan, finite, res);
 }
 
 // GeneralizedAlpha::refactor and NumericLu::factor (a replay of the shared pivot order) for the
 // lanes in need; false if a lane's replay fails its checks (the scalar path then pivots anew).
-bool Lanes::refactor(const bool* need) {
+KESSEL_LANE_KERNEL bool Lanes::refactor(const bool* need) {
   const double a = alpha_.alpha_m(), b = alpha_.alpha_f() * alpha_.gamma() * settings_.dt;
   const std::size_t nk = static_cast<std::size_t>(nnz_) * W;
   for (std::size_t k = 0; k < nk; ++k)
@@ -362,7 +398,7 @@ bool Lanes::refactor(const bool* need) {
 }
 
 // NumericLu::replay from the first column, every lane.
-void Lanes::replay(const double* K, Factor& out) const {
+KESSEL_LANE_KERNEL void Lanes::replay(const double* K, Factor& out) const {
   double* V = out.V.data();
   for (const int s : fill_slot_)
     for (int l = 0; l < W; ++l) V[s * W + l] = 0.0;
@@ -418,31 +454,26 @@ void Lanes::merge(const bool* need) {
 }
 
 // NumericLu::solve_base, every lane.
-void Lanes::solve(double* rhs) const {
-  static thread_local std::vector<double> work;
-  work.resize(static_cast<std::size_t>(n_) * W);
-  double* w = work.data();
-  for (int k = 0; k < n_; ++k)
-    for (int l = 0; l < W; ++l) w[k * W + l] = rhs[P_[k] * W + l];
+KESSEL_LANE_KERNEL void Lanes::solve(double* rhs) {
+  double* w = work_.data();
+  for (int k = 0; k < n_; ++k) st(w + k * W, ld(rhs + P_[k] * W));
   const double* L = cur_.L.data();
   const double* U = cur_.Us.data();
   for (int m = 0; m < n_l_; ++m) {
     double* t = w + sl_row_[m] * W;
-    const double* c = w + sl_col_[m] * W;
-    for (int l = 0; l < W; ++l) t[l] -= L[m * W + l] * c[l];
+    st(t, ld(t) - ld(L + m * W) * ld(w + sl_col_[m] * W));
   }
   for (int k = 0; k < n_u_; ++k) {
     double* t = w + su_row_[k] * W;
-    const double* c = w + su_col_[k] * W;
-    for (int l = 0; l < W; ++l) t[l] -= U[k * W + l] * c[l];
+    st(t, ld(t) - ld(U + k * W) * ld(w + su_col_[k] * W));
   }
-  for (int k = 0; k < n_; ++k)
-    for (int l = 0; l < W; ++l) rhs[Q_[k] * W + l] = w[k * W + l] * cur_.inv_diag[k * W + l];
+  const double* inv = cur_.inv_diag.data();
+  for (int k = 0; k < n_; ++k) st(rhs + Q_[k] * W, ld(w + k * W) * ld(inv + k * W));
 }
 
 // The correction's finiteness per lane (integrator.cpp's all_finite) and the appendix B.1
 // update of the active lanes.
-void Lanes::correct(const bool* active, bool* finite) {
+KESSEL_LANE_KERNEL void Lanes::correct(const bool* active, bool* finite) {
   constexpr std::uint64_t kExponent = 0x7ff0000000000000ULL, kLowest = 0x0010000000000000ULL;
   const double dt = settings_.dt, am = alpha_.alpha_m(), g = alpha_.gamma();
   const double dy_step = g * dt, dyaf_step = alpha_.alpha_f() * g * dt;

@@ -51,11 +51,15 @@ class Lanes {
   bool newton();
   void full_residual(double* res);
   void stenosis_residual(const bool* finite, double* res);
+  typedef double v4 __attribute__((vector_size(32)));
+  typedef long long v4i __attribute__((vector_size(32)));
+  void stenosis_terms(const double* d, v4* max_abs, v4i* nan);
+  static void finish(const v4& max_abs, const v4i& nan, const bool* finite, double* res);
   bool refactor(const bool* need);
   void replay(const double* K, Factor& out) const;
   bool checks(int l, const Factor& f, int j0) const;
   void merge(const bool* need);
-  void solve(double* rhs) const;
+  void solve(double* rhs);
   void correct(const bool* active, bool* finite);
 
   const Model& model_;
@@ -73,8 +77,8 @@ class Lanes {
   };
   std::vector<Op> ops_;
   // Lane-interleaved values: entry i of lane l at [i·W + l].
-  std::vector<double> y_, yd_, y1_, yd1_, z_, r_, corr_, c_time_, c_sol_, E_, F_, dc_dy_,
-      dc_dydot_, K_, m_val_, st_C_, st_S_;
+  std::vector<double> y_, yd_, y1_, yd1_, z_, r_, corr_, c_time_, c_sol_, E_, F_, dc_dy_, dc_dydot_,
+      K_, m_val_, st_C_, st_S_, work_;
   Factor cur_, prev_, new_;
   bool swapped_ = false;  // cur_ and prev_ swapped in this step: prev_ is the step's start
   bool failed_ = false;   // the last step was handed back
