@@ -64,6 +64,9 @@ target_link_libraries(kessel_options INTERFACE kessel_warnings kessel_sanitizers
 target_include_directories(kessel_options INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_compile_definitions(kessel_options INTERFACE
   KESSEL_VERSION="${PROJECT_VERSION}" EIGEN_MPL2_ONLY)
+# No multiply-add contracted into an FMA, whatever -march a build adds: runs in lanes
+# (src/lpn/lanes.hpp) repeat the scalar path's operations to the bit.
+target_compile_options(kessel_options INTERFACE -ffp-contract=off)
 
 add_subdirectory(src/lpn)
 add_subdirectory(src/smc)

@@ -206,6 +206,11 @@ void Lanes::store() const {
     take(f.inv_diag.data(), n_, l, lu.inv_diag_.data());
     take(f.last.data(), static_cast<int>(lu.last_values_.size()), l, lu.last_values_.data());
     take(f.stenosis_k.data(), static_cast<int>(w.stenosis_k.size()), l, w.stenosis_k.data());
+    // As last assembled (GeneralizedAlpha::tangent reads ∂c/∂y, ∂c/∂ẏ); after a step handed
+    // back, the step alone assembles them again before reading them.
+    take(c_sol_.data(), n_, l, w.c_solution.data());
+    take(dc_dy_.data(), nnz_, l, w.dc_dy.data());
+    take(dc_dydot_.data(), nnz_, l, w.dc_dydot.data());
     lu.ready_ = true;
     lu.valid_ = partial_;
     lu.inverse_ready_ = false;
@@ -437,14 +442,15 @@ bool Lanes::checks(int l, const Factor& f, int j0) const {
   return ok;
 }
 
-// The lanes in need take the new factorization. The first time in a step, the current one is
-// kept as prev_ (the step's start, for store() if the step is handed back).
+// The lanes in need take the new factorization, the others keep theirs. The first time in a step,
+// the current one is kept as prev_ (the step's start, for store() if the step is handed back).
 void Lanes::merge(const bool* need) {
-  if (!swapped_) {
+  const bool first = !swapped_;
+  if (first) {
     std::swap(cur_, prev_);
     swapped_ = true;
   }
-  const Factor& old = prev_;
+  const Factor& old = first ? prev_ : cur_;  // a lane's refactorization earlier in the step stays
   select(need, new_.V, old.V, cur_.V);
   select(need, new_.L, old.L, cur_.L);
   select(need, new_.Us, old.Us, cur_.Us);

@@ -134,7 +134,9 @@ struct Transfer {
 };
 
 // Advances the state in ws step by step on the T-periodic clock (every input is T-periodic,
-// so the clock wraps), from phase step `first`; records failures in result.
+// so the clock wraps), from phase step `first`; records failures in result. A run of `count`
+// steps is open(), step() for i = 1 … count (each after its step was taken), close(); run()
+// takes them all; runs in lanes (periodic_lanes) take the steps of several at once.
 struct CycleRunner {
   const GeneralizedAlpha& integrator;
   const double* params;
@@ -146,35 +148,52 @@ struct CycleRunner {
   Transfer* transfer = nullptr;  // two-grid: records the bracket of transfer->t_s in checked cycles
   long done = 0;
 
+  int phase() const { return static_cast<int>((first + done) % steps); }
+  // Records the starting state into acc if given.
+  void open(const Workspace& ws, ObservableAccumulator* acc) const {
+    if (acc == nullptr) return;
+    acc->reset();
+    acc->set_start_phase(dt * phase());
+    acc->record(0.0, ws.y.data(), ws.ydot.data());
+  }
+  // Whether the next step brackets the transfer time (its states before and after are kept).
+  bool brackets(const ObservableAccumulator* acc) const {
+    return acc != nullptr && transfer != nullptr && transfer->brackets(phase(), dt);
+  }
+  // After step i, taken with status st, of a run with m tangent columns: the tangents, the
+  // count, the state (y, ẏ) into acc; false (recorded in result) if the step failed.
+  bool after_step(SolveStatus st, int i, int m, const double* y, const double* ydot, Workspace& ws,
+                  ObservableAccumulator* acc) {
+    if (st == SolveStatus::kOk && m > 0 &&
+        !integrator.tangent(ws, m, ws.S_y.data(), ws.S_ydot.data()))
+      st = SolveStatus::kSingularMatrix;
+    if (st != SolveStatus::kOk) {
+      result.simulation.status = st;
+      result.simulation.failed_at = dt * static_cast<double>(first + done);
+      return false;
+    }
+    ++done;
+    if (acc != nullptr) acc->record(dt * i, y, ydot);
+    return true;
+  }
+  void close() { result.cycles = static_cast<int>((done + steps - 1) / steps); }
+
   // count steps; with m > 0 also propagates the m tangent columns ws.S_y, ws.S_ydot; records
   // every state (the starting one first) into acc if given.
   // with: another integrator for this run (the transient's looser Newton tolerance), or null.
   bool run(Workspace& ws, int count, ObservableAccumulator* acc, int m,
            const GeneralizedAlpha* with = nullptr) {
     const GeneralizedAlpha& stepper = with != nullptr ? *with : integrator;
-    if (acc != nullptr) {
-      acc->reset();
-      acc->set_start_phase(dt * static_cast<double>((first + done) % steps));
-      acc->record(0.0, ws.y.data(), ws.ydot.data());
-    }
+    open(ws, acc);
     for (int i = 1; i <= count; ++i) {
-      const auto phase = static_cast<int>((first + done) % steps);
-      const bool bracket = acc != nullptr && transfer != nullptr && transfer->brackets(phase, dt);
-      if (bracket) transfer->before(ws, dt * phase);
-      SolveStatus st = stepper.step(params, dt * phase, ctx, ws);
+      const bool bracket = brackets(acc);
+      const int at = phase();
+      if (bracket) transfer->before(ws, dt * at);
+      const SolveStatus st = stepper.step(params, dt * at, ctx, ws);
       if (bracket && st == SolveStatus::kOk) transfer->after(ws, dt);
-      if (st == SolveStatus::kOk && m > 0 &&
-          !integrator.tangent(ws, m, ws.S_y.data(), ws.S_ydot.data()))
-        st = SolveStatus::kSingularMatrix;
-      if (st != SolveStatus::kOk) {
-        result.simulation.status = st;
-        result.simulation.failed_at = dt * static_cast<double>(first + done);
-        return false;
-      }
-      ++done;
-      if (acc != nullptr) acc->record(dt * i, ws.y.data(), ws.ydot.data());
+      if (!after_step(st, i, m, ws.y.data(), ws.ydot.data(), ws, acc)) return false;
     }
-    result.cycles = static_cast<int>((done + steps - 1) / steps);
+    close();
     return true;
   }
 };
@@ -511,149 +530,271 @@ struct Anderson {
   }
 };
 
-// The periodic solve (header, steps 1–3). Two-grid (step 4): `capture` (coarse run) records the
-// state at capture->t_s in the converged checked cycle; `from` (fine run) starts there instead
-// of steps 1–2, with the coarse G for the error estimate and no chord step.
 PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
                                const double* params, const PeriodicOptions& options,
                                const std::vector<Observable>& observables, Workspace& ws,
-                               double* out, Transfer* capture, const Transfer* from) {
+                               double* out, Transfer* capture, const Transfer* from);
+
+// The periodic solve (header, steps 1–3) as the runs of cycles it asks for, with its own work
+// between them: start() and resume(the run's success) each return the next run to take, or
+// done. Two-grid (step 4): `capture` (coarse run) records the state at capture->t_s in the
+// converged checked cycle; `from` (fine run) starts there instead of steps 1–2, with the coarse
+// G for the error estimate and no chord step.
+class PeriodicRun {
+ public:
+  struct Request {
+    bool done = false;  // the solve is over: result
+    int count = 0;      // steps of the run
+    ObservableAccumulator* acc = nullptr;
+    int m = 0;                               // tangent columns
+    const GeneralizedAlpha* with = nullptr;  // the integrator, if not the run's own
+  };
+  PeriodicRun(const Model& model, const SimulationSettings& s, const double* params,
+              const PeriodicOptions& options, const std::vector<Observable>& observables,
+              Workspace& ws, double* out, Transfer* capture, const Transfer* from)
+      : model_(model),
+        s_(s),
+        params_(params),
+        options_(options),
+        observables_(observables),
+        ws_(ws),
+        out_(out),
+        capture_(capture),
+        from_(from),
+        steps_(s.number_of_time_pts_per_cardiac_cycle - 1),
+        dt_(s.cardiac_period / steps_),
+        integrator_(model,
+                    {s.rho_infty, dt_, s.absolute_tolerance, s.maximum_nonlinear_iterations}),
+        transient_(model,
+                   {s.rho_infty, dt_, std::max(s.absolute_tolerance, options.transient_tolerance),
+                    s.maximum_nonlinear_iterations}),
+        // Its first cycle, from the steady pre-run or the file's initial state, is never checked
+        // (defect rule below): the looser Newton tolerance (8 % less time per 0080_0001
+        // evaluation, its observables unchanged to 3e-14).
+        first_cycle_(model, {s.rho_infty, dt_, loose_newton_tolerance(s, options),
+                             s.maximum_nonlinear_iterations}),
+        // Plain cycling (no shooting: a reference) on an open chamber model keeps the rule of
+        // chamber models without RCR outlets, the change of the observables per cycle; the RCR
+        // rule's bound λ ≤ 0.95 per cycle does not hold for a chamber's filling.
+        slow_(options.shooting ? slow_states(model) : capacitor_pressures(model)),
+        m_(options.shooting ? static_cast<int>(slow_.size()) : 0),
+        n_(ws.y.size()),
+        acc_(observables, s.cardiac_period),
+        runner_{integrator_, params, unsteady(), dt_, steps_, 0, result, capture},
+        shooting_(slow_, n_, m_),
+        volumes_(closed_loop_volumes(model)),
+        anderson_(m_ > 0 ? slow_ : volumes_, observables, m_ > 0 ? 1 : kClosedLoopDepth) {}
+  PeriodicRun(const PeriodicRun&) = delete;
+  PeriodicRun& operator=(const PeriodicRun&) = delete;
+
+  Request start();
+  Request resume(bool ok);
+  bool run(const Request& r) { return runner_.run(ws_, r.count, r.acc, r.m, r.with); }
+  CycleRunner& runner() { return runner_; }
+  const GeneralizedAlpha& stepper(const Request& r) const {
+    return r.with != nullptr ? *r.with : integrator_;
+  }
   PeriodicSummary result;
-  result.simulation = initialize_state(model, s, params, ws);
-  if (result.simulation.status != SolveStatus::kOk) return result;
-  const double T = s.cardiac_period;
-  const int steps = s.number_of_time_pts_per_cardiac_cycle - 1;
-  const double dt = T / steps;
-  const GeneralizedAlpha integrator(
-      model, {s.rho_infty, dt, s.absolute_tolerance, s.maximum_nonlinear_iterations});
-  const EvalContext unsteady{0.0, false, T, nullptr};
-  integrator.begin(params, unsteady, ws);
+
+ private:
+  EvalContext unsteady() const { return {0.0, false, s_.cardiac_period, nullptr}; }
+  Request fail(SolveStatus status) {
+    result.simulation.status = status;
+    return {true};
+  }
+  Request initial_runs();
+  Request after_window();
+  Request next_cycle();
+  Request check_cycle();
+
+  enum class Stage { kTransient, kSettle, kWindow, kCycle };
+  const Model& model_;
+  const SimulationSettings& s_;
+  const double* params_;
+  const PeriodicOptions& options_;
+  const std::vector<Observable>& observables_;
+  Workspace& ws_;
+  double* out_;
+  Transfer* capture_;
+  const Transfer* from_;
+  int steps_;
+  double dt_;
+  GeneralizedAlpha integrator_, transient_, first_cycle_;
+  std::vector<int> slow_;
+  int m_;
+  std::size_t n_;
+  ObservableAccumulator acc_;
+  CycleRunner runner_;
+  Shooting shooting_;
+  std::vector<int> volumes_;
+  Anderson anderson_;
+  Stage stage_ = Stage::kCycle;
+  Eigen::MatrixXd A_;  // slow rows of the tangents at the window start
+  std::vector<double> previous_, y0_, scale_, largest_;
+  bool defect_rule_ = false;
+  int restart_after_ = -1, max_cycles_ = 0;
+};
+
+PeriodicRun::Request PeriodicRun::start() {
+  result.simulation = initialize_state(model_, s_, params_, ws_);
+  if (result.simulation.status != SolveStatus::kOk) return {true};
+  const EvalContext unsteady = this->unsteady();
+  integrator_.begin(params_, unsteady, ws_);
   // t_s: the fine grid's quietest phase (a state taken there carries the least L–C ringing into
   // the fine run), with this θ's state constants.
-  if (capture != nullptr) {
-    const double fine_dt = T / capture->fine_steps;
-    capture->t_s =
-        fine_dt * quietest_phase(model, params, unsteady, capture->fine_steps, fine_dt, ws);
+  if (capture_ != nullptr) {
+    const double fine_dt = s_.cardiac_period / capture_->fine_steps;
+    capture_->t_s =
+        fine_dt * quietest_phase(model_, params_, unsteady, capture_->fine_steps, fine_dt, ws_);
   }
-  // Plain cycling (no shooting: a reference) on an open chamber model keeps the rule of chamber
-  // models without RCR outlets, the change of the observables per cycle; the RCR rule's bound
-  // λ ≤ 0.95 per cycle does not hold for a chamber's filling.
-  const std::vector<int> slow = options.shooting ? slow_states(model) : capacitor_pressures(model);
   std::vector<int> rcr;
-  for (int i = 0; i < model.num_elements(); ++i)
-    if (dynamic_cast<const RcrBC*>(&model.element(i)) != nullptr) rcr.push_back(i);
-  const int m = options.shooting ? static_cast<int>(slow.size()) : 0;
-  const std::size_t n = ws.y.size(), n_obs = observables.size();
-  ObservableAccumulator acc(observables, T);
-  auto fail = [&](SolveStatus status) {
-    result.simulation.status = status;
-    return result;
-  };
-
+  for (int i = 0; i < model_.num_elements(); ++i)
+    if (dynamic_cast<const RcrBC*>(&model_.element(i)) != nullptr) rcr.push_back(i);
   int first = 0;
-  if (from != nullptr) {
-    first = static_cast<int>(std::lround(from->t_s / dt)) % steps;
-    ws.y = from->y_s;
-    ws.ydot = from->yd_s;
-  } else if (m > 0 && !rcr.empty()) {
-    first = quietest_phase(model, params, unsteady, steps, dt, ws);
+  if (from_ != nullptr) {
+    first = static_cast<int>(std::lround(from_->t_s / dt_)) % steps_;
+    ws_.y = from_->y_s;
+    ws_.ydot = from_->yd_s;
+  } else if (m_ > 0 && !rcr.empty()) {
+    first = quietest_phase(model_, params_, unsteady, steps_, dt_, ws_);
     EvalContext at = unsteady;
-    at.t = dt * first;
-    if (!quasi_static_start(model, params, at, rcr, s.absolute_tolerance, ws))
+    at.t = dt_ * first;
+    if (!quasi_static_start(model_, params_, at, rcr, s_.absolute_tolerance, ws_))
       return fail(SolveStatus::kNewtonDidNotConverge);
-  } else if (m > 0) {  // chamber volumes: from the initial state, each volume's unit direction
-    const auto nm = n * static_cast<std::size_t>(m);
-    ws.S_y.assign(nm, 0.0);
-    ws.S_ydot.assign(nm, 0.0);
-    for (int j = 0; j < m; ++j) ws.S_y[static_cast<std::size_t>(slow[j] * m + j)] = 1.0;
+  } else if (m_ > 0) {  // chamber volumes: from the initial state, each volume's unit direction
+    const auto nm = n_ * static_cast<std::size_t>(m_);
+    ws_.S_y.assign(nm, 0.0);
+    ws_.S_ydot.assign(nm, 0.0);
+    for (int j = 0; j < m_; ++j) ws_.S_y[static_cast<std::size_t>(slow_[j] * m_ + j)] = 1.0;
   }
-  CycleRunner runner{integrator, params, unsteady, dt, steps, first, result, capture};
-  Shooting shooting(slow, n, m);
-  if (from != nullptr && m > 0) {  // one unchecked cycle shakes off the transfer's fast error
-    shooting.from_cycle_map(from->G);
-    const GeneralizedAlpha transient(model, {s.rho_infty, dt, std::max(s.absolute_tolerance, options.transient_tolerance),
-                                             s.maximum_nonlinear_iterations});
-    if (!runner.run(ws, steps, nullptr, 0, &transient)) return result;
-  } else if (m > 0) {  // the tangents over offset·T to settle, then the shooting window
-    if (!runner.run(ws, static_cast<int>(std::lround(options.offset * steps)), nullptr, m))
-      return result;
-    Eigen::MatrixXd A(m, m);  // slow rows of the tangents at the window start
-    for (int i = 0; i < m; ++i)
-      for (int j = 0; j < m; ++j) A(i, j) = ws.S_y[static_cast<std::size_t>(slow[i] * m + j)];
-    shooting.mark_start(ws);
-    if (!runner.run(ws, steps, nullptr, m)) return result;
-    shooting.from_tangents(A, ws);
-    if (!std::isfinite(shooting.shoot(true, ws))) return fail(SolveStatus::kNonFinite);
-  }
-  result.transferred = from != nullptr;
+  runner_.first = first;
+  return initial_runs();
+}
 
-  std::vector<double> previous(n_obs), y0(n), scale(n_obs), largest;
-  const std::vector<int> volumes = closed_loop_volumes(model);
+// Before the checked cycles: after a transfer, one unchecked cycle shakes off its fast error;
+// cold, the tangents over offset·T to settle, then the shooting window.
+PeriodicRun::Request PeriodicRun::initial_runs() {
+  if (from_ != nullptr && m_ > 0) {
+    shooting_.from_cycle_map(from_->G);
+    stage_ = Stage::kTransient;
+    return {false, steps_, nullptr, 0, &transient_};
+  }
+  if (m_ > 0) {
+    stage_ = Stage::kSettle;
+    return {false, static_cast<int>(std::lround(options_.offset * steps_)), nullptr, m_};
+  }
+  return after_window();
+}
+
+PeriodicRun::Request PeriodicRun::resume(bool ok) {
+  if (!ok) return {true};
+  switch (stage_) {
+    case Stage::kTransient:
+      return after_window();
+    case Stage::kSettle:
+      A_.resize(m_, m_);
+      for (int i = 0; i < m_; ++i)
+        for (int j = 0; j < m_; ++j)
+          A_(i, j) = ws_.S_y[static_cast<std::size_t>(slow_[i] * m_ + j)];
+      shooting_.mark_start(ws_);
+      stage_ = Stage::kWindow;
+      return {false, steps_, nullptr, m_};
+    case Stage::kWindow:
+      shooting_.from_tangents(A_, ws_);
+      if (!std::isfinite(shooting_.shoot(true, ws_))) return fail(SolveStatus::kNonFinite);
+      return after_window();
+    case Stage::kCycle:
+      return check_cycle();
+  }
+  return {true};
+}
+
+PeriodicRun::Request PeriodicRun::after_window() {
+  result.transferred = from_ != nullptr;
+  previous_.assign(observables_.size(), 0.0);
+  y0_.assign(n_, 0.0);
+  scale_.assign(observables_.size(), 0.0);
   // Nothing slow to shoot on or to wait for: an open model of vessels and boundary conditions
   // alone (no RCR outlet, heart chamber or hard valve), whose every mode decays within a cycle or
   // two, stops on one cycle's periodicity defect. A chamber's filling changes only ~3e-4 of its
   // distance per cycle; there the change between cycles' observables stays the rule.
-  const bool defect_rule = slow.empty() && volumes.empty() && chamber_volumes(model).empty() &&
-                           model.hard_valve_elements().empty();
-  // Its first cycle, from the steady pre-run or the file's initial state, is never checked: the
-  // looser Newton tolerance (8 % less time per 0080_0001 evaluation, its observables unchanged
-  // to 3e-14).
-  const GeneralizedAlpha first_cycle(
-      model, {s.rho_infty, dt, loose_newton_tolerance(s, options), s.maximum_nonlinear_iterations});
-  Anderson anderson(m > 0 ? slow : volumes, observables, m > 0 ? 1 : kClosedLoopDepth);
-  const int restart_after = from != nullptr ? options.transfer_cycles : -1;
+  defect_rule_ = slow_.empty() && volumes_.empty() && chamber_volumes(model_).empty() &&
+                 model_.hard_valve_elements().empty();
+  restart_after_ = from_ != nullptr ? options_.transfer_cycles : -1;
   // Nothing to shoot on (no RCR outlets; a closed loop through heart chambers): cycling, on a
   // closed loop Anderson-accelerated, up to kPlainCycles.
-  const int max_cycles = slow.empty() ? std::max(options.max_cycles, kPlainCycles) : options.max_cycles;
-  while (result.cycles < max_cycles) {
-    shooting.mark_start(ws);
-    y0 = ws.y;
-    const bool unchecked = defect_rule && result.cycles == 0;
-    if (!runner.run(ws, steps, &acc, 0, unchecked ? &first_cycle : nullptr)) return result;
-    if (!finite_values(acc, n_obs, out)) return fail(SolveStatus::kNonFinite);
-    observable_scales(observables, out, scale, largest);
-    double predicted = INFINITY;
-    if (m > 0) {
-      predicted = std::max(shooting.shoot(false, ws), observed_defect(observables, y0, ws.y, scale));
-      if (!std::isfinite(predicted)) return fail(SolveStatus::kNonFinite);
-    } else if (!slow.empty()) {  // plain cycling, assuming the slow decay λ ≤ 0.95 per cycle
-      predicted = 0.0;
-      for (int v : slow) {
-        if (!std::isfinite(ws.y[v])) return fail(SolveStatus::kNonFinite);
-        predicted = std::max(predicted, std::fabs(ws.y[v] - y0[v]) /
-                                            std::max(std::fabs(ws.y[v]), 1e-300) / (1.0 - 0.95));
-      }
-    } else if (defect_rule) {
-      // The cycle's periodicity defect, from the second cycle on (the first runs from the steady
-      // pre-run; the change between two cycles' observables would need a third).
-      if (result.cycles > 1) predicted = observed_defect(observables, y0, ws.y, scale);
-    } else {
-      // On a closed loop the cycles start from mixed states: their change between cycles is
-      // the step of the iteration, not its residual, so the periodicity defect is checked too.
-      if (result.cycles > 1) predicted = observable_change(previous, out, scale);
-      if (!volumes.empty())
-        predicted = std::max(predicted, observed_defect(observables, y0, ws.y, scale));
-      previous.assign(out, out + n_obs);
+  max_cycles_ = slow_.empty() ? std::max(options_.max_cycles, kPlainCycles) : options_.max_cycles;
+  return next_cycle();
+}
+
+PeriodicRun::Request PeriodicRun::next_cycle() {
+  if (result.cycles >= max_cycles_) return fail(SolveStatus::kNoPeriodicState);
+  shooting_.mark_start(ws_);
+  y0_ = ws_.y;
+  const bool unchecked = defect_rule_ && result.cycles == 0;
+  stage_ = Stage::kCycle;
+  return {false, steps_, &acc_, 0, unchecked ? &first_cycle_ : nullptr};
+}
+
+// The error estimate of the cycle just run: done if converged (or restarted cold when a
+// transfer was too far off), else the chord step and Anderson's mix, and the next cycle.
+PeriodicRun::Request PeriodicRun::check_cycle() {
+  const std::size_t n_obs = observables_.size();
+  if (!finite_values(acc_, n_obs, out_)) return fail(SolveStatus::kNonFinite);
+  observable_scales(observables_, out_, scale_, largest_);
+  double predicted = INFINITY;
+  if (m_ > 0) {
+    predicted =
+        std::max(shooting_.shoot(false, ws_), observed_defect(observables_, y0_, ws_.y, scale_));
+    if (!std::isfinite(predicted)) return fail(SolveStatus::kNonFinite);
+  } else if (!slow_.empty()) {  // plain cycling, assuming the slow decay λ ≤ 0.95 per cycle
+    predicted = 0.0;
+    for (int v : slow_) {
+      if (!std::isfinite(ws_.y[v])) return fail(SolveStatus::kNonFinite);
+      predicted = std::max(predicted, std::fabs(ws_.y[v] - y0_[v]) /
+                                          std::max(std::fabs(ws_.y[v]), 1e-300) / (1.0 - 0.95));
     }
-    result.predicted_error = predicted;
-    if (predicted < options.tolerance) {
-      result.converged = true;
-      if (capture != nullptr && capture->have) capture->finish(shooting.G);
-      return result;
-    }
-    if (restart_after >= 0 && result.cycles >= restart_after) {  // too far off: start cold
-      result = periodic_solve(model, s, params, options, observables, ws, out, capture, nullptr);
-      result.transfer_failed = from != nullptr;
-      return result;
-    }
-    if (m > 0) {
-      if (from == nullptr) shooting.shoot(true, ws);  // chord step: the window's G and M
-      anderson.step(y0, scale, ws);
-    } else if (!volumes.empty() && options.shooting) {
-      anderson.step(y0, scale, ws);
-    }
+  } else if (defect_rule_) {
+    // The cycle's periodicity defect, from the second cycle on (the first runs from the steady
+    // pre-run; the change between two cycles' observables would need a third).
+    if (result.cycles > 1) predicted = observed_defect(observables_, y0_, ws_.y, scale_);
+  } else {
+    // On a closed loop the cycles start from mixed states: their change between cycles is
+    // the step of the iteration, not its residual, so the periodicity defect is checked too.
+    if (result.cycles > 1) predicted = observable_change(previous_, out_, scale_);
+    if (!volumes_.empty())
+      predicted = std::max(predicted, observed_defect(observables_, y0_, ws_.y, scale_));
+    previous_.assign(out_, out_ + n_obs);
   }
-  return fail(SolveStatus::kNoPeriodicState);
+  result.predicted_error = predicted;
+  if (predicted < options_.tolerance) {
+    result.converged = true;
+    if (capture_ != nullptr && capture_->have) capture_->finish(shooting_.G);
+    return {true};
+  }
+  if (restart_after_ >= 0 && result.cycles >= restart_after_) {  // too far off: start cold
+    result =
+        periodic_solve(model_, s_, params_, options_, observables_, ws_, out_, capture_, nullptr);
+    result.transfer_failed = from_ != nullptr;
+    return {true};
+  }
+  if (m_ > 0) {
+    if (from_ == nullptr) shooting_.shoot(true, ws_);  // chord step: the window's G and M
+    anderson_.step(y0_, scale_, ws_);
+  } else if (!volumes_.empty() && options_.shooting) {
+    anderson_.step(y0_, scale_, ws_);
+  }
+  return next_cycle();
+}
+
+PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
+                               const double* params, const PeriodicOptions& options,
+                               const std::vector<Observable>& observables, Workspace& ws,
+                               double* out, Transfer* capture, const Transfer* from) {
+  PeriodicRun solve(model, s, params, options, observables, ws, out, capture, from);
+  for (PeriodicRun::Request r = solve.start(); !r.done; r = solve.resume(solve.run(r))) {
+  }
+  return solve.result;
 }
 
 }  // namespace
