@@ -1,13 +1,15 @@
 #include "app/windkessel_calibration.hpp"
 
+#include <omp.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <map>
 #include <numbers>
 
-#include "io/memory_limit.hpp"
 #include "io/input_error.hpp"
+#include "io/memory_limit.hpp"
 
 namespace kessel::app {
 
@@ -237,11 +239,73 @@ double WindkesselCalibration::evaluate_with_payload(const double* theta, int /*d
     result = lpn::simulate_periodic_from(*loaded_.model, loaded_.settings, s.params.data(), periodic_,
                                          observables_, *s.ws, s.out.data(), handoff);
   }
+  return conclude(result, s.out.data(), payload);
+}
+
+double WindkesselCalibration::conclude(const lpn::PeriodicSummary& result, const double* out,
+                                       double* payload) const {
   if (result.transfer_failed) ++transfer_fallbacks_;
   const bool ok = result.simulation.status == lpn::SolveStatus::kOk;
-  store_observables(ok, s.out.data(), payload);
+  store_observables(ok, out, payload);
   if (!ok) return -INFINITY;
-  return log_likelihood_of(s.out.data());
+  return log_likelihood_of(out);
+}
+
+void WindkesselCalibration::evaluate_batch(const Eigen::Ref<const Eigen::MatrixXd>& theta,
+                                           Eigen::Ref<Eigen::VectorXd> loglik,
+                                           const smc::BatchContext& ctx) const {
+  const smc::BatchPayloads& p = ctx.payloads;
+  if (p.handoff == nullptr || handoff_size_ == 0)
+    return LogLikelihood::evaluate_batch(theta, loglik, ctx);
+  smc::WorkspacePool own(ctx.workspaces != nullptr ? 0 : ctx.threads);
+  smc::WorkspacePool& pool = ctx.workspaces != nullptr ? *ctx.workspaces : own;
+  // Chunks of a multiple of the lanes, about four per thread, at most 32 columns: a result does
+  // not depend on them (each column's is its own alone), only the time does.
+  const Eigen::Index n = theta.cols();
+  const Eigen::Index per = std::clamp<Eigen::Index>(n / (4 * ctx.threads) / 4 * 4, 4, 32);
+  const auto chunks = static_cast<int>((n + per - 1) / per);
+#pragma omp parallel for schedule(dynamic, 1) num_threads(ctx.threads)
+  for (int c = 0; c < chunks; ++c) {
+    Scratch& s = static_cast<Scratch&>(*pool.get(*this, omp_get_thread_num()));
+    const Eigen::Index j0 = c * per, j1 = std::min(n, j0 + per);
+    try {
+      evaluate_chunk(theta, j0, j1, loglik, p, s);
+    } catch (...) {  // each column alone, as the default evaluate_batch takes them
+      for (Eigen::Index j = j0; j < j1; ++j)
+        loglik[j] = smc::evaluate_column(*this, theta, j, &s, p);
+    }
+  }
+}
+
+void WindkesselCalibration::evaluate_chunk(const Eigen::Ref<const Eigen::MatrixXd>& theta,
+                                           Eigen::Index j0, Eigen::Index j1,
+                                           Eigen::Ref<Eigen::VectorXd> loglik,
+                                           const smc::BatchPayloads& p, Scratch& s) const {
+  const auto k = static_cast<std::size_t>(j1 - j0);
+  while (s.chunk_ws.size() < k) {
+    s.chunk_ws.push_back(std::make_unique<lpn::Workspace>(*loaded_.model));
+    s.chunk_params.push_back(loaded_.model->default_parameters());
+    s.chunk_out.emplace_back(observables_.size(), 0.0);
+  }
+  std::vector<const double*> params(k), transfer(k);
+  std::vector<double*> out(k);
+  std::vector<lpn::Workspace*> ws(k);
+  for (std::size_t i = 0; i < k; ++i) {
+    const auto j = j0 + static_cast<Eigen::Index>(i);
+    apply(theta.col(j).data(), s.chunk_params[i]);
+    params[i] = s.chunk_params[i].data();
+    transfer[i] = p.handoff->col(j).data();
+    out[i] = s.chunk_out[i].data();
+    ws[i] = s.chunk_ws[i].get();
+  }
+  std::vector<lpn::PeriodicSummary> results(k);
+  lpn::simulate_periodic_from_many(*loaded_.model, loaded_.settings, k, params.data(), periodic_,
+                                   observables_, ws.data(), out.data(), transfer.data(),
+                                   results.data());
+  for (std::size_t i = 0; i < k; ++i) {
+    const auto j = j0 + static_cast<Eigen::Index>(i);
+    loglik[j] = conclude(results[i], out[i], p.out != nullptr ? p.out->col(j).data() : nullptr);
+  }
 }
 
 // The entries model_json() writes: those θ moves; in the object form Rp, C and Rd of every RCR.

@@ -73,6 +73,12 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   // state.
   double evaluate_with_payload(const double* theta, int d, smc::Workspace* workspace, double* payload,
                                const double* handoff) const override;
+  // Each column's ℓ and payload are its evaluate_with_payload's, to the bit. With handoffs, each
+  // thread takes the columns in chunks whose fine solves run together
+  // (lpn::simulate_periodic_from_many: four at a time in lanes where they can).
+  void evaluate_batch(const Eigen::Ref<const Eigen::MatrixXd>& theta,
+                      Eigen::Ref<Eigen::VectorXd> loglik,
+                      const smc::BatchContext& ctx) const override;
   // Delayed acceptance (smc/mcmc.hpp): the same likelihood on a grid of every k-th time step
   // (config().coarse_grid = k), or null when off.
   const smc::LogLikelihood* surrogate() const override { return coarse_.get(); }
@@ -95,7 +101,16 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   struct Scratch final : smc::Workspace {
     std::unique_ptr<lpn::Workspace> ws;
     std::vector<double> params, out, transfer;  // transfer: the surrogate's, when nothing takes it
+    // A chunk's solves in evaluate_batch, one per column (made on first use).
+    std::vector<std::unique_ptr<lpn::Workspace>> chunk_ws;
+    std::vector<std::vector<double>> chunk_params, chunk_out;
   };
+  // evaluate_batch's columns [j0, j1) with their handoffs, in s.
+  void evaluate_chunk(const Eigen::Ref<const Eigen::MatrixXd>& theta, Eigen::Index j0,
+                      Eigen::Index j1, Eigen::Ref<Eigen::VectorXd> loglik,
+                      const smc::BatchPayloads& p, Scratch& s) const;
+  // The end of an evaluation: the fallbacks counted, the payload, ℓ.
+  double conclude(const lpn::PeriodicSummary& result, const double* out, double* payload) const;
   // The workspace given, or (null) a new one kept in `local`.
   Scratch& scratch(smc::Workspace* workspace, std::unique_ptr<smc::Workspace>& local) const;
   CalibrationConfig config_;

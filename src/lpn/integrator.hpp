@@ -55,6 +55,7 @@ class GeneralizedAlpha {
   // refactored at the accepted iterate first if the step made none, i.e. ended on chords).
   bool tangent(Workspace& ws, int m, double* dy, double* dydot) const;
 
+  const IntegratorSettings& settings() const { return settings_; }
   double alpha_m() const { return alpha_m_; }
   double alpha_f() const { return alpha_f_; }
   double gamma() const { return gamma_; }

@@ -87,6 +87,17 @@ bool Lanes::supports(const Model& model, const Workspace& ws) {
          !model.time_varying_matrix() && model.num_variables() > NumericLu::kMaxDenseInverse;
 }
 
+std::uint64_t Lanes::order_key(const Workspace& ws) {
+  std::uint64_t h = 1469598103934665603ULL;  // FNV-1a over the index arrays
+  auto mix = [&h](const std::vector<int>& v) {
+    for (const int x : v) h = (h ^ static_cast<std::uint32_t>(x)) * 1099511628211ULL;
+    h = (h ^ v.size()) * 1099511628211ULL;
+  };
+  const NumericLu& lu = ws.lu;
+  for (const auto* v : {&lu.P_, &lu.Q_, &lu.l_ptr_, &lu.l_row_, &lu.u_ptr_, &lu.u_row_}) mix(*v);
+  return h;
+}
+
 Lanes::Lanes(const Model& model, IntegratorSettings settings)
     : model_(model), settings_(settings), alpha_(model, settings) {}
 
@@ -225,7 +236,7 @@ void Lanes::y(int l, double* out) const { take(y_.data(), n_, l, out); }
 void Lanes::ydot(int l, double* out) const { take(yd_.data(), n_, l, out); }
 
 // GeneralizedAlpha::step_within with the predictor of non-peer models (integrator.cpp).
-KESSEL_LANE_KERNEL bool Lanes::step(const double* const (&params)[W], double t_n,
+KESSEL_LANE_KERNEL bool Lanes::step(const double* const (&params)[W], const double (&t_n)[W],
                                     const EvalContext& ctx) {
   swapped_ = false;
   failed_ = true;
@@ -241,8 +252,8 @@ KESSEL_LANE_KERNEL bool Lanes::step(const double* const (&params)[W], double t_n
     y_af[i] = y_[i] + af * (y1_[i] - y_[i]);
   }
   EvalContext at = ctx;
-  at.t = t_n + af * dt;
   for (int l = 0; l < W; ++l) {
+    at.t = t_n[l] + af * dt;
     assemble_time(model_, params[l], at, *ws_[l]);
     put(ws_[l]->c_time.data(), n_, l, c_time_.data());
   }
@@ -512,65 +523,105 @@ KESSEL_LANE_KERNEL void Lanes::correct(const bool* active, bool* finite) {
     }
 }
 
+LaneSteps run_lanes(const Model& model, const IntegratorSettings& settings,
+                    const double* const (&params)[W], const EvalContext& ctx, Lanes::Spaces ws,
+                    int i0, int i1, LaneClient& client, bool (&alive)[W]) {
+  Lanes lanes(model, settings);
+  LaneSteps count;
+  const auto n = static_cast<std::size_t>(model.num_variables());
+  std::vector<double> y(n), ydot(n);
+  bool in_lanes = false, try_lanes = true;
+  for (int i = i0; i <= i1; ++i) {
+    const bool all_alive = std::all_of(alive, alive + W, [](bool a) { return a; });
+    bool alone_only = false;
+    double t[W];
+    for (int l = 0; l < W; ++l) {
+      if (!alive[l]) continue;
+      t[l] = client.next_time(l);
+      alone_only |= client.alone_only(l);
+    }
+    if (in_lanes && (alone_only || !all_alive)) {
+      lanes.store();
+      in_lanes = false;
+      try_lanes = true;
+    }
+    if (!in_lanes && try_lanes && all_alive && !alone_only) {
+      in_lanes = lanes.load(ws);
+      try_lanes = false;  // again after a step alone that may have changed the pivot order
+    }
+    if (in_lanes) {
+      if (lanes.step(params, t, ctx)) {
+        ++count.in_lanes;
+        for (int l = 0; l < W; ++l) {
+          lanes.y(l, y.data());
+          lanes.ydot(l, ydot.data());
+          alive[l] = client.after_step(l, i, SolveStatus::kOk, y.data(), ydot.data());
+        }
+        continue;
+      }
+      lanes.store();
+      in_lanes = false;
+      ++count.handed_back;
+    }
+    try_lanes = true;
+    for (int l = 0; l < W; ++l) {
+      if (!alive[l]) continue;
+      const SolveStatus st = client.step_alone(l);
+      alive[l] = client.after_step(l, i, st, ws[l]->y.data(), ws[l]->ydot.data());
+    }
+  }
+  if (in_lanes) lanes.store();
+  return count;
+}
+
 namespace {
 
-// step_lanes' bookkeeping: which runs go on, and their observer.
-struct Runs {
-  SolveStatus (&status)[W];
-  LaneObserver* observer;
-  bool all_running() const {
-    return std::all_of(status, status + W, [](SolveStatus st) { return st == SolveStatus::kOk; });
+// step_lanes' client: the plain clock, every state to the observer.
+class Plain final : public LaneClient {
+ public:
+  Plain(const Model& model, const IntegratorSettings& settings, const double* const (&params)[W],
+        const EvalContext& ctx, Lanes::Spaces ws, SolveStatus (&status)[W], LaneObserver* observer)
+      : alone_(model, settings),
+        dt_(settings.dt),
+        params_(params),
+        ctx_(ctx),
+        ws_(ws),
+        status_(status),
+        observer_(observer) {}
+  double next_time(int l) override { return dt_ * steps_[l]; }
+  SolveStatus step_alone(int l) override {
+    return alone_.step(params_[l], next_time(l), ctx_, *ws_[l]);
   }
-  void observe(int l, int i, const double* y, const double* ydot) {
-    if (observer != nullptr && !observer->after_step(l, i, y, ydot)) status[l] = SolveStatus::kStopped;
+  bool after_step(int l, int i, SolveStatus st, const double* y, const double* ydot) override {
+    status_[l] = st;
+    if (st != SolveStatus::kOk) return false;
+    ++steps_[l];
+    if (observer_ != nullptr && !observer_->after_step(l, i, y, ydot))
+      status_[l] = SolveStatus::kStopped;
+    return status_[l] == SolveStatus::kOk;
   }
+
+ private:
+  const GeneralizedAlpha alone_;
+  double dt_;
+  const double* const (&params_)[W];
+  const EvalContext& ctx_;
+  Lanes::Spaces ws_;
+  SolveStatus (&status_)[W];
+  LaneObserver* observer_;
+  int steps_[W] = {};
 };
 
 }  // namespace
 
 LaneSteps step_lanes(const Model& model, const IntegratorSettings& settings,
-                const double* const (&params)[W], const EvalContext& ctx, Lanes::Spaces ws,
-                int steps, SolveStatus (&status)[W], LaneObserver* observer) {
-  const GeneralizedAlpha alone(model, settings);
-  Lanes lanes(model, settings);
-  Runs runs{status, observer};
+                     const double* const (&params)[W], const EvalContext& ctx, Lanes::Spaces ws,
+                     int steps, SolveStatus (&status)[W], LaneObserver* observer) {
   std::fill(status, status + W, SolveStatus::kOk);
-  const auto n = static_cast<std::size_t>(model.num_variables());
-  std::vector<double> y(n), ydot(n);
-  bool in_lanes = false, try_lanes = true;
-  LaneSteps count;
-  for (int i = 1; i <= steps; ++i) {
-    const double t = settings.dt * (i - 1);
-    if (!in_lanes && try_lanes && i > 1 && runs.all_running()) {
-      in_lanes = lanes.load(ws);
-      try_lanes = false;  // again only after a step handed back
-    }
-    if (in_lanes) {
-      if (lanes.step(params, t, ctx)) {
-        ++count.in_lanes;
-        for (int l = 0; l < W && observer != nullptr; ++l) {
-          lanes.y(l, y.data());
-          lanes.ydot(l, ydot.data());
-          runs.observe(l, i, y.data(), ydot.data());
-        }
-        if (runs.all_running()) continue;
-        lanes.store();  // a run stopped: the others go on alone
-        in_lanes = false;
-        continue;
-      }
-      lanes.store();
-      in_lanes = false;
-      try_lanes = true;
-      ++count.handed_back;
-    }
-    for (int l = 0; l < W; ++l) {
-      if (status[l] != SolveStatus::kOk) continue;
-      status[l] = alone.step(params[l], t, ctx, *ws[l]);
-      if (status[l] == SolveStatus::kOk) runs.observe(l, i, ws[l]->y.data(), ws[l]->ydot.data());
-    }
-  }
-  if (in_lanes) lanes.store();
-  return count;
+  Plain client(model, settings, params, ctx, ws, status, observer);
+  bool alive[W];
+  std::fill(alive, alive + W, true);
+  return run_lanes(model, settings, params, ctx, ws, 1, steps, client, alive);
 }
 
 }  // namespace kessel::lpn

@@ -12,6 +12,7 @@
 // refuses lanes whose orders differ). A step that needs what lanes do not do (a fresh pivot
 // order, half steps, a non-finite value) is handed back: store() gives the state before it, and
 // GeneralizedAlpha::step takes it lane by lane.
+#include <cstdint>
 #include <vector>
 
 #include "lpn/integrator.hpp"
@@ -24,13 +25,16 @@ class Lanes {
   using Spaces = Workspace* const (&)[W];
   // Whether lanes can integrate this model (ws after GeneralizedAlpha::begin).
   static bool supports(const Model& model, const Workspace& ws);
+  // A hash of what load() needs the lanes to share (the pivot order and the factors' pattern,
+  // ws after a factorization): runs with different keys never share lanes.
+  static std::uint64_t order_key(const Workspace& ws);
   Lanes(const Model& model, IntegratorSettings settings);
   // Takes the W workspaces' states, each after begin() and a factorization (a step); false if
   // the lanes do not share one structure (pattern of [E F], stenosis terms, pivot order).
   bool load(Spaces ws);
-  // Advances every lane from t_n by one step; false: some lane's step is one lanes do not take
-  // (above), and store() then gives every lane's state before it.
-  bool step(const double* const (&params)[W], double t_n, const EvalContext& ctx);
+  // Advances every lane l from t_n[l] by one step; false: some lane's step is one lanes do not
+  // take (above), and store() then gives every lane's state before it.
+  bool step(const double* const (&params)[W], const double (&t_n)[W], const EvalContext& ctx);
   // Writes the lanes' states back into the workspaces given to load().
   void store() const;
   // Lane l's y after the last step, length num_variables().
@@ -85,6 +89,29 @@ class Lanes {
   Lane lane_[W], lane_start_[W];
 };
 
+// What run_lanes asks of the runs it steps, lane l each.
+class LaneClient {
+ public:
+  virtual ~LaneClient() = default;
+  virtual double next_time(int l) = 0;                  // t_n of lane l's next step
+  virtual bool alone_only(int /*l*/) { return false; }  // the next step must be taken alone
+  virtual SolveStatus step_alone(int l) = 0;            // takes the next step alone
+  // After step i of lane l with status st and the state it reached; false: the lane's run ends.
+  virtual bool after_step(int l, int i, SolveStatus st, const double* y, const double* ydot) = 0;
+};
+
+struct LaneSteps {
+  int in_lanes = 0;     // steps taken in lanes
+  int handed_back = 0;  // lane steps handed back and taken lane by lane
+};
+
+// Steps i0 … i1 of the W runs still alive (each workspace in its run's phase), in lanes where
+// they can (Lanes::load, after any step alone), else lane by lane through the client, with the
+// same states either way. alive[l] becomes false where the client ends a run.
+LaneSteps run_lanes(const Model& model, const IntegratorSettings& settings,
+                    const double* const (&params)[Lanes::W], const EvalContext& ctx,
+                    Lanes::Spaces ws, int i0, int i1, LaneClient& client, bool (&alive)[Lanes::W]);
+
 // Receives each lane's state after each step of step_lanes; false stops that lane's run
 // (SolveStatus::kStopped).
 class LaneObserver {
@@ -94,15 +121,11 @@ class LaneObserver {
 };
 
 // Steps 1 … steps of W runs of one model from t = 0 (step i from (i − 1)·Δt), each workspace
-// after begin() at its run's start: in lanes where they can (Lanes), else lane by lane with
-// GeneralizedAlpha::step, with the same states either way. status[l]: kOk, or lane l's first
-// failure, after which its run takes no more steps.
-struct LaneSteps {
-  int in_lanes = 0;     // steps taken in lanes
-  int handed_back = 0;  // lane steps handed back and taken lane by lane
-};
+// after begin() at its run's start, with run_lanes. status[l]: kOk, or lane l's first failure,
+// after which its run takes no more steps.
 LaneSteps step_lanes(const Model& model, const IntegratorSettings& settings,
-                const double* const (&params)[Lanes::W], const EvalContext& ctx, Lanes::Spaces ws,
-                int steps, SolveStatus (&status)[Lanes::W], LaneObserver* observer);
+                     const double* const (&params)[Lanes::W], const EvalContext& ctx,
+                     Lanes::Spaces ws, int steps, SolveStatus (&status)[Lanes::W],
+                     LaneObserver* observer);
 
 }  // namespace kessel::lpn

@@ -4,10 +4,13 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <map>
+#include <memory>
 
 #include "lpn/assembly.hpp"
 #include "lpn/elements/rcr_bc.hpp"
 #include "lpn/integrator.hpp"
+#include "lpn/lanes.hpp"
 
 namespace kessel::lpn {
 
@@ -183,18 +186,27 @@ struct CycleRunner {
   // with: another integrator for this run (the transient's looser Newton tolerance), or null.
   bool run(Workspace& ws, int count, ObservableAccumulator* acc, int m,
            const GeneralizedAlpha* with = nullptr) {
-    const GeneralizedAlpha& stepper = with != nullptr ? *with : integrator;
     open(ws, acc);
-    for (int i = 1; i <= count; ++i) {
-      const bool bracket = brackets(acc);
-      const int at = phase();
-      if (bracket) transfer->before(ws, dt * at);
-      const SolveStatus st = stepper.step(params, dt * at, ctx, ws);
-      if (bracket && st == SolveStatus::kOk) transfer->after(ws, dt);
-      if (!after_step(st, i, m, ws.y.data(), ws.ydot.data(), ws, acc)) return false;
-    }
+    return run_from(ws, 1, count, acc, m, with);
+  }
+  // Steps i0 … count of an opened run, then close().
+  bool run_from(Workspace& ws, int i0, int count, ObservableAccumulator* acc, int m,
+                const GeneralizedAlpha* with) {
+    for (int i = i0; i <= count; ++i)
+      if (!after_step(step(ws, acc, with), i, m, ws.y.data(), ws.ydot.data(), ws, acc))
+        return false;
     close();
     return true;
+  }
+  // Takes the next step alone, the transfer's bracket kept.
+  SolveStatus step(Workspace& ws, const ObservableAccumulator* acc, const GeneralizedAlpha* with) {
+    const GeneralizedAlpha& stepper = with != nullptr ? *with : integrator;
+    const bool bracket = brackets(acc);
+    const int at = phase();
+    if (bracket) transfer->before(ws, dt * at);
+    const SolveStatus st = stepper.step(params, dt * at, ctx, ws);
+    if (bracket && st == SolveStatus::kOk) transfer->after(ws, dt);
+    return st;
   }
 };
 
@@ -797,6 +809,126 @@ PeriodicSummary periodic_solve(const Model& model, const SimulationSettings& s,
   return solve.result;
 }
 
+// A group of W solves' plain runs as run_lanes' client.
+class CycleLanes final : public LaneClient {
+ public:
+  PeriodicRun* run[Lanes::W];
+  const PeriodicRun::Request* req[Lanes::W];
+  Workspace* ws[Lanes::W];
+  double next_time(int l) override {
+    const CycleRunner& c = run[l]->runner();
+    return c.dt * c.phase();
+  }
+  bool alone_only(int l) override { return run[l]->runner().brackets(req[l]->acc); }
+  SolveStatus step_alone(int l) override {
+    return run[l]->runner().step(*ws[l], req[l]->acc, req[l]->with);
+  }
+  bool after_step(int l, int i, SolveStatus st, const double* y, const double* ydot) override {
+    return run[l]->runner().after_step(st, i, 0, y, ydot, *ws[l], req[l]->acc);
+  }
+};
+
+// Solves whose next runs can share lanes: a plain run of the same length and integrator
+// settings, taken from the same step, on the same pivot order.
+struct LaneGroupKey {
+  std::uint64_t order;
+  int count, begun;
+  double dt, tolerance;
+  bool observed;
+  auto operator<=>(const LaneGroupKey&) const = default;
+};
+
+// periodic_solve for every run, their plain runs in lanes where four share a LaneGroupKey. A run
+// whose workspace has no factorization of its phase yet takes its first step alone (its pivot
+// order is then known).
+class ManySolves {
+ public:
+  ManySolves(const Model& model, std::vector<std::unique_ptr<PeriodicRun>>& runs,
+             Workspace* const* ws)
+      : model_(model), runs_(runs), ws_(ws), req_(runs.size()), begun_(runs.size(), 0) {}
+  LaneSteps solve() {
+    for (std::size_t i = 0; i < runs_.size(); ++i) req_[i] = runs_[i]->start();
+    while (true) {
+      std::map<LaneGroupKey, std::vector<std::size_t>> groups;
+      for (std::size_t i = 0; i < runs_.size(); ++i) {
+        while (!req_[i].done && !laneable(i)) finish_alone(i);
+        if (req_[i].done || (begun_[i] == 0 && !probe(i))) continue;
+        const GeneralizedAlpha& g = runs_[i]->stepper(req_[i]);
+        groups[{Lanes::order_key(*ws_[i]), req_[i].count, begun_[i], g.settings().dt,
+                g.settings().absolute_tolerance, req_[i].acc != nullptr}]
+            .push_back(i);
+      }
+      if (groups.empty()) return count_;
+      for (const auto& [key, members] : groups) {
+        std::size_t k = 0;
+        for (; k + Lanes::W <= members.size(); k += Lanes::W) in_lanes(&members[k]);
+        for (; k < members.size(); ++k) finish_alone(members[k]);
+      }
+    }
+  }
+
+ private:
+  bool laneable(std::size_t i) const {
+    return req_[i].m == 0 && req_[i].count > 1 && Lanes::supports(model_, *ws_[i]);
+  }
+  // The run's first step alone where no factorization of this phase exists; false: it ended.
+  bool probe(std::size_t i) {
+    if (ws_[i]->lu.has_factor()) return true;
+    CycleRunner& c = runs_[i]->runner();
+    c.open(*ws_[i], req_[i].acc);
+    begun_[i] = 1;
+    const SolveStatus st = c.step(*ws_[i], req_[i].acc, req_[i].with);
+    if (c.after_step(st, 1, 0, ws_[i]->y.data(), ws_[i]->ydot.data(), *ws_[i], req_[i].acc))
+      return true;
+    begun_[i] = 0;
+    req_[i] = runs_[i]->resume(false);
+    return false;
+  }
+  void finish_alone(std::size_t i) {
+    const PeriodicRun::Request& r = req_[i];
+    CycleRunner& c = runs_[i]->runner();
+    const bool ok = begun_[i] == 0
+                        ? runs_[i]->run(r)
+                        : c.run_from(*ws_[i], begun_[i] + 1, r.count, r.acc, r.m, r.with);
+    begun_[i] = 0;
+    req_[i] = runs_[i]->resume(ok);
+  }
+  void in_lanes(const std::size_t* group) {
+    CycleLanes client;
+    const double* params[Lanes::W];
+    Workspace* ws[Lanes::W];
+    bool alive[Lanes::W];
+    for (int l = 0; l < Lanes::W; ++l) {
+      const std::size_t i = group[l];
+      client.run[l] = runs_[i].get();
+      client.req[l] = &req_[i];
+      client.ws[l] = ws[l] = ws_[i];
+      params[l] = runs_[i]->runner().params;
+      alive[l] = true;
+      if (begun_[i] == 0) runs_[i]->runner().open(*ws_[i], req_[i].acc);
+    }
+    const std::size_t i0 = group[0];
+    const GeneralizedAlpha& g = runs_[i0]->stepper(req_[i0]);
+    const LaneSteps c = run_lanes(model_, g.settings(), params, runs_[i0]->runner().ctx, ws,
+                                  begun_[i0] + 1, req_[i0].count, client, alive);
+    count_.in_lanes += c.in_lanes;
+    count_.handed_back += c.handed_back;
+    for (int l = 0; l < Lanes::W; ++l) {
+      const std::size_t i = group[l];
+      if (alive[l]) runs_[i]->runner().close();
+      begun_[i] = 0;
+      req_[i] = runs_[i]->resume(alive[l]);
+    }
+  }
+
+  const Model& model_;
+  std::vector<std::unique_ptr<PeriodicRun>>& runs_;
+  Workspace* const* ws_;
+  std::vector<PeriodicRun::Request> req_;
+  std::vector<int> begun_;  // steps of the current run already taken (a probe's first)
+  LaneSteps count_;
+};
+
 }  // namespace
 
 std::size_t transfer_size(const Model& model) {
@@ -862,6 +994,32 @@ PeriodicSummary simulate_periodic(const Model& model, const SimulationSettings& 
                                                   transfer.data());
   result.coarse_cycles = c.cycles;
   return result;
+}
+
+LaneSteps simulate_periodic_from_many(const Model& model, const SimulationSettings& s,
+                                      std::size_t count, const double* const* params,
+                                      const PeriodicOptions& options,
+                                      const std::vector<Observable>& observables,
+                                      Workspace* const* ws, double* const* out,
+                                      const double* const* transfer, PeriodicSummary* results) {
+  PeriodicOptions fine = options;
+  fine.two_grid = 0;
+  const auto n = static_cast<std::size_t>(model.num_variables());
+  const int m = static_cast<int>(slow_states(model).size());
+  std::vector<Transfer> from(count);
+  std::vector<char> usable(count);
+  std::vector<std::unique_ptr<PeriodicRun>> runs;
+  for (std::size_t k = 0; k < count; ++k) {
+    usable[k] = from[k].unpack(transfer[k], n, m);
+    runs.push_back(std::make_unique<PeriodicRun>(model, s, params[k], fine, observables, *ws[k],
+                                                 out[k], nullptr, usable[k] ? &from[k] : nullptr));
+  }
+  const LaneSteps lanes = ManySolves(model, runs, ws).solve();
+  for (std::size_t k = 0; k < count; ++k) {
+    results[k] = runs[k]->result;
+    results[k].transfer_failed = results[k].transfer_failed || !usable[k];
+  }
+  return lanes;
 }
 
 }  // namespace kessel::lpn

@@ -61,6 +61,7 @@
 // over θ ∈ [−1, 1] and at the edges of the prior box).
 #include <vector>
 
+#include "lpn/lanes.hpp"
 #include "lpn/model.hpp"
 #include "lpn/observables.hpp"
 #include "lpn/simulation.hpp"
@@ -116,6 +117,17 @@ PeriodicSummary simulate_periodic_from(const Model& model, const SimulationSetti
                                        const double* params, const PeriodicOptions& options,
                                        const std::vector<Observable>& observables, Workspace& ws,
                                        double* out, const double* transfer);
+
+// simulate_periodic_from for count parameter vectors at once (params[k], ws[k], out[k],
+// transfer[k] → results[k]), each result that of its own call to the bit. The solves whose
+// plain cycles (no tangents) share a pivot order and ask for the same run take them four at a
+// time in lanes (lanes.hpp); the others alone. Returns how many steps went through lanes.
+LaneSteps simulate_periodic_from_many(const Model& model, const SimulationSettings& settings,
+                                      std::size_t count, const double* const* params,
+                                      const PeriodicOptions& options,
+                                      const std::vector<Observable>& observables,
+                                      Workspace* const* ws, double* const* out,
+                                      const double* const* transfer, PeriodicSummary* results);
 
 // The RCR capacitor pressure variables, in element order.
 std::vector<int> capacitor_pressures(const Model& model);

@@ -46,7 +46,10 @@ struct Runs {
   Runs() {
     // The file's parameters in every lane: parameters 1 % apart already give KLU pivot orders
     // that differ in three row swaps, and load() refuses such lanes (work in progress).
-    for (int l = 0; l < W; ++l) params[l] = model.default_parameters();
+    for (int l = 0; l < W; ++l) {
+      params[l] = model.default_parameters();
+      for (auto& v : params[l]) v *= 1.0 + 1e-4 * l;
+    }
   }
   // From the steady pre-run, the unsteady phase begun.
   void start(Workspace& ws, int l) const {

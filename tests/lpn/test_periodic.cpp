@@ -247,6 +247,61 @@ TEST_CASE("periodic: the two-grid halves compose to the one-call solve, no trans
   CHECK(two == cold);
 }
 
+// Fine solves from their coarse transfers for twelve θ at once: each the solve alone to the bit
+// (observables and summary), the plain cycles of those sharing a pivot order in lanes.
+TEST_CASE("periodic: fine solves from their transfers in lanes are each solve alone to the bit") {
+  const io::LoadedModel m =
+      io::load_model_file(case_file("vmr/reference/0104_0001_optimal_from_0d.json").string());
+  const lpn::ForwardModel fm(*m.model, m.settings);
+  const auto obs = observables_of(*m.model, fm);
+  lpn::PeriodicOptions options;
+  options.two_grid = 16;
+  constexpr std::size_t kRuns = 12;
+  std::vector<std::vector<double>> params, transfer, alone(kRuns), many(kRuns);
+  std::vector<lpn::Workspace> spaces;
+  std::vector<lpn::PeriodicSummary> alone_summary;
+  for (std::size_t k = 0; k < kRuns; ++k) {
+    std::vector<double> theta(5);
+    for (std::size_t j = 0; j < 5; ++j)
+      theta[j] = 0.05 * std::sin(1.3 * static_cast<double>(k) + static_cast<double>(j));
+    params.push_back(scaled_params(fm, theta));
+    transfer.emplace_back(lpn::transfer_size(*m.model));
+    alone[k].resize(obs.size());
+    many[k].resize(obs.size());
+    spaces.emplace_back(*m.model);
+    REQUIRE(lpn::simulate_periodic_coarse(*m.model, m.settings, 16, params[k].data(), options, obs,
+                                          spaces[k], alone[k].data(), transfer[k].data())
+                .converged);
+    lpn::Workspace ws(*m.model);
+    alone_summary.push_back(lpn::simulate_periodic_from(*m.model, m.settings, params[k].data(),
+                                                        options, obs, ws, alone[k].data(),
+                                                        transfer[k].data()));
+  }
+  std::vector<const double*> p, t;
+  std::vector<double*> out;
+  std::vector<lpn::Workspace*> ws;
+  for (std::size_t k = 0; k < kRuns; ++k) {
+    p.push_back(params[k].data());
+    t.push_back(transfer[k].data());
+    out.push_back(many[k].data());
+    ws.push_back(&spaces[k]);
+  }
+  std::vector<lpn::PeriodicSummary> summary(kRuns);
+  const lpn::LaneSteps count =
+      lpn::simulate_periodic_from_many(*m.model, m.settings, kRuns, p.data(), options, obs,
+                                       ws.data(), out.data(), t.data(), summary.data());
+  MESSAGE("steps in lanes: " << count.in_lanes << ", handed back " << count.handed_back);
+  CHECK(count.in_lanes > 0);
+  for (std::size_t k = 0; k < kRuns; ++k) {
+    CHECK(many[k] == alone[k]);
+    CHECK(summary[k].simulation.status == alone_summary[k].simulation.status);
+    CHECK(summary[k].cycles == alone_summary[k].cycles);
+    CHECK(summary[k].predicted_error == alone_summary[k].predicted_error);
+    CHECK(summary[k].converged == alone_summary[k].converged);
+    CHECK(summary[k].transferred == alone_summary[k].transferred);
+  }
+}
+
 // A waveform (values at phases of the cycle, on and between time steps, at both ends) from the
 // periodic solve, which starts its cycles at the model's quietest phase, against a 60-cycle plain
 // run whose recorded cycle starts at phase 0: the phases must land in the same place.
