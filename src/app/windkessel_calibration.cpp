@@ -83,6 +83,31 @@ void WindkesselCalibration::set_noise() {
   for (double s : sigma_) log_normalizer_ -= std::log(s * std::sqrt(2.0 * std::numbers::pi));
 }
 
+// A batch's columns in chunks, one chunk per OpenMP iteration with its thread's scratch: about
+// four chunks per thread of a multiple of the lanes (lpn/lanes.hpp), at most 32 columns. A result
+// does not depend on the chunks (each column's is its own alone), only the time does. A chunk
+// that throws is evaluated column by column, as the default evaluate_batch does.
+template <class Scratch, class F>
+void in_chunks(const smc::LogLikelihood& self, const Eigen::Ref<const Eigen::MatrixXd>& theta,
+               Eigen::Ref<Eigen::VectorXd> loglik, const smc::BatchContext& ctx, F&& evaluate) {
+  smc::WorkspacePool own(ctx.workspaces != nullptr ? 0 : ctx.threads);
+  smc::WorkspacePool& pool = ctx.workspaces != nullptr ? *ctx.workspaces : own;
+  const Eigen::Index n = theta.cols();
+  const Eigen::Index per = std::clamp<Eigen::Index>(n / (4 * ctx.threads) / 4 * 4, 4, 32);
+  const auto chunks = static_cast<int>((n + per - 1) / per);
+#pragma omp parallel for schedule(dynamic, 1) num_threads(ctx.threads)
+  for (int c = 0; c < chunks; ++c) {
+    smc::Workspace* w = pool.get(self, omp_get_thread_num());
+    const Eigen::Index j0 = c * per, j1 = std::min(n, j0 + per);
+    try {
+      evaluate(j0, j1, static_cast<Scratch&>(*w));
+    } catch (...) {
+      for (Eigen::Index j = j0; j < j1; ++j)
+        loglik[j] = smc::evaluate_column(self, theta, j, w, ctx.payloads);
+    }
+  }
+}
+
 // The surrogate ℓ̃ of delayed acceptance: the calibration's own likelihood on the coarse grid.
 class WindkesselCalibration::Coarse final : public smc::LogLikelihood {
  public:
@@ -257,55 +282,40 @@ void WindkesselCalibration::evaluate_batch(const Eigen::Ref<const Eigen::MatrixX
   const smc::BatchPayloads& p = ctx.payloads;
   if (p.handoff == nullptr || handoff_size_ == 0)
     return LogLikelihood::evaluate_batch(theta, loglik, ctx);
-  smc::WorkspacePool own(ctx.workspaces != nullptr ? 0 : ctx.threads);
-  smc::WorkspacePool& pool = ctx.workspaces != nullptr ? *ctx.workspaces : own;
-  // Chunks of a multiple of the lanes, about four per thread, at most 32 columns: a result does
-  // not depend on them (each column's is its own alone), only the time does.
-  const Eigen::Index n = theta.cols();
-  const Eigen::Index per = std::clamp<Eigen::Index>(n / (4 * ctx.threads) / 4 * 4, 4, 32);
-  const auto chunks = static_cast<int>((n + per - 1) / per);
-#pragma omp parallel for schedule(dynamic, 1) num_threads(ctx.threads)
-  for (int c = 0; c < chunks; ++c) {
-    Scratch& s = static_cast<Scratch&>(*pool.get(*this, omp_get_thread_num()));
-    const Eigen::Index j0 = c * per, j1 = std::min(n, j0 + per);
-    try {
-      evaluate_chunk(theta, j0, j1, loglik, p, s);
-    } catch (...) {  // each column alone, as the default evaluate_batch takes them
-      for (Eigen::Index j = j0; j < j1; ++j)
-        loglik[j] = smc::evaluate_column(*this, theta, j, &s, p);
+  in_chunks<Scratch>(*this, theta, loglik, ctx, [&](Eigen::Index j0, Eigen::Index j1, Scratch& s) {
+    Chunk c = chunk(theta, j0, j1, s);
+    for (std::size_t i = 0; i < c.size; ++i)
+      c.transfer_in[i] = p.handoff->col(j0 + static_cast<Eigen::Index>(i)).data();
+    lpn::simulate_periodic_from_many(*loaded_.model, loaded_.settings, c.size, c.params.data(),
+                                     periodic_, observables_, c.ws.data(), c.out.data(),
+                                     c.transfer_in.data(), c.results.data());
+    for (std::size_t i = 0; i < c.size; ++i) {
+      const auto j = j0 + static_cast<Eigen::Index>(i);
+      loglik[j] =
+          conclude(c.results[i], c.out[i], p.out != nullptr ? p.out->col(j).data() : nullptr);
     }
-  }
+  });
 }
 
-void WindkesselCalibration::evaluate_chunk(const Eigen::Ref<const Eigen::MatrixXd>& theta,
-                                           Eigen::Index j0, Eigen::Index j1,
-                                           Eigen::Ref<Eigen::VectorXd> loglik,
-                                           const smc::BatchPayloads& p, Scratch& s) const {
-  const auto k = static_cast<std::size_t>(j1 - j0);
-  while (s.chunk_ws.size() < k) {
+WindkesselCalibration::Chunk WindkesselCalibration::chunk(
+    const Eigen::Ref<const Eigen::MatrixXd>& theta, Eigen::Index j0, Eigen::Index j1,
+    Scratch& s) const {
+  Chunk c;
+  c.size = static_cast<std::size_t>(j1 - j0);
+  while (s.chunk_ws.size() < c.size) {
     s.chunk_ws.push_back(std::make_unique<lpn::Workspace>(*loaded_.model));
     s.chunk_params.push_back(loaded_.model->default_parameters());
     s.chunk_out.emplace_back(observables_.size(), 0.0);
   }
-  std::vector<const double*> params(k), transfer(k);
-  std::vector<double*> out(k);
-  std::vector<lpn::Workspace*> ws(k);
-  for (std::size_t i = 0; i < k; ++i) {
-    const auto j = j0 + static_cast<Eigen::Index>(i);
-    apply(theta.col(j).data(), s.chunk_params[i]);
-    params[i] = s.chunk_params[i].data();
-    transfer[i] = p.handoff->col(j).data();
-    out[i] = s.chunk_out[i].data();
-    ws[i] = s.chunk_ws[i].get();
+  for (std::size_t i = 0; i < c.size; ++i) {
+    apply(theta.col(j0 + static_cast<Eigen::Index>(i)).data(), s.chunk_params[i]);
+    c.params.push_back(s.chunk_params[i].data());
+    c.out.push_back(s.chunk_out[i].data());
+    c.ws.push_back(s.chunk_ws[i].get());
   }
-  std::vector<lpn::PeriodicSummary> results(k);
-  lpn::simulate_periodic_from_many(*loaded_.model, loaded_.settings, k, params.data(), periodic_,
-                                   observables_, ws.data(), out.data(), transfer.data(),
-                                   results.data());
-  for (std::size_t i = 0; i < k; ++i) {
-    const auto j = j0 + static_cast<Eigen::Index>(i);
-    loglik[j] = conclude(results[i], out[i], p.out != nullptr ? p.out->col(j).data() : nullptr);
-  }
+  c.transfer_in.assign(c.size, nullptr);
+  c.results.resize(c.size);
+  return c;
 }
 
 // The entries model_json() writes: those θ moves; in the object form Rp, C and Rd of every RCR.

@@ -105,10 +105,17 @@ class WindkesselCalibration final : public smc::LogLikelihood {
     std::vector<std::unique_ptr<lpn::Workspace>> chunk_ws;
     std::vector<std::vector<double>> chunk_params, chunk_out;
   };
-  // evaluate_batch's columns [j0, j1) with their handoffs, in s.
-  void evaluate_chunk(const Eigen::Ref<const Eigen::MatrixXd>& theta, Eigen::Index j0,
-                      Eigen::Index j1, Eigen::Ref<Eigen::VectorXd> loglik,
-                      const smc::BatchPayloads& p, Scratch& s) const;
+  // The solves of a batch's columns [j0, j1) (evaluate_batch), set up in a scratch: the
+  // parameter vectors, workspaces and outputs, the handoffs (set by the caller), the results.
+  struct Chunk {
+    std::size_t size = 0;
+    std::vector<const double*> params, transfer_in;
+    std::vector<double*> out;
+    std::vector<lpn::Workspace*> ws;
+    std::vector<lpn::PeriodicSummary> results;
+  };
+  Chunk chunk(const Eigen::Ref<const Eigen::MatrixXd>& theta, Eigen::Index j0, Eigen::Index j1,
+              Scratch& s) const;
   // The end of an evaluation: the fallbacks counted, the payload, ℓ.
   double conclude(const lpn::PeriodicSummary& result, const double* out, double* payload) const;
   // The workspace given, or (null) a new one kept in `local`.

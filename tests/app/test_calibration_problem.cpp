@@ -532,6 +532,41 @@ TEST_CASE("calibration problem: the object form writes pinned bytes") {
   }
 }
 
+// A batch's full likelihoods from the surrogate's handoffs (evaluate_batch: the fine solves of a
+// chunk together, in lanes where they can) are each column's evaluate_with_payload, ℓ and payload
+// to the bit, on 0104_0001 (stenosed vessels: the lanes' model).
+TEST_CASE(
+    "calibration problem: a batch's full likelihoods from handoffs are each column's own to the "
+    "bit") {
+  const json cfg = {{"model", case_file("vmr/reference/0104_0001_optimal_from_0d.json").string()},
+                    {"observations", {{"from_model", true}, {"snr", 100}}},
+                    {"smc", {{"particles", 100}, {"seed", 1}}}};
+  const app::WindkesselCalibration problem(cfg, "test.json", 2);
+  const smc::LogLikelihood* coarse = problem.surrogate();
+  REQUIRE(coarse != nullptr);
+  const int d = problem.dimension();
+  constexpr int n = 10;
+  const std::vector<double> file = problem.file_theta();
+  Eigen::MatrixXd theta(d, n);
+  for (int j = 0; j < n; ++j)
+    for (int i = 0; i < d; ++i)
+      theta(i, j) = file[static_cast<std::size_t>(i)] + 0.05 * std::sin(1.7 * j + i);
+  Eigen::MatrixXd handoff(coarse->handoff_size(), n), payload(problem.payload_size(), n),
+      alone(problem.payload_size(), n);
+  Eigen::VectorXd screened(n), full(n);
+  coarse->evaluate_batch(theta, screened, {0, 0, 2, {&handoff, nullptr}});
+  problem.evaluate_batch(theta, full, {0, 0, 2, {&payload, &handoff}});
+  const auto ws = problem.make_workspace();
+  for (int j = 0; j < n; ++j) {
+    const double a = problem.evaluate_with_payload(theta.col(j).data(), d, ws.get(),
+                                                   alone.col(j).data(), handoff.col(j).data());
+    CHECK(std::isfinite(a));
+    CHECK(a == full[j]);
+  }
+  CHECK((payload.array() == alone.array()).all());
+  CHECK(problem.transfer_fallbacks() == 0);
+}
+
 TEST_CASE("calibration problem: particles whose clouds outgrow the machine's memory are refused before anything is allocated") {
   // 4 runs of 2.5·10^8 particles of 2 parameters: at least 8 bytes × 10^9 × (2 + 3) of clouds
   // alone, 40 GB, beyond 3/4 of the memory this process may use (checked below); 10^5 fit.

@@ -247,59 +247,90 @@ TEST_CASE("periodic: the two-grid halves compose to the one-call solve, no trans
   CHECK(two == cold);
 }
 
-// Fine solves from their coarse transfers for twelve θ at once: each the solve alone to the bit
-// (observables and summary), the plain cycles of those sharing a pivot order in lanes.
-TEST_CASE("periodic: fine solves from their transfers in lanes are each solve alone to the bit") {
-  const io::LoadedModel m =
+namespace {
+
+// Twelve θ (5 % apart in ln R) of 0104_0001 for the solves of a batch at once.
+struct Batch {
+  io::LoadedModel m =
       io::load_model_file(case_file("vmr/reference/0104_0001_optimal_from_0d.json").string());
-  const lpn::ForwardModel fm(*m.model, m.settings);
-  const auto obs = observables_of(*m.model, fm);
-  lpn::PeriodicOptions options;
-  options.two_grid = 16;
-  constexpr std::size_t kRuns = 12;
-  std::vector<std::vector<double>> params, transfer, alone(kRuns), many(kRuns);
+  lpn::ForwardModel fm{*m.model, m.settings};
+  std::vector<lpn::Observable> obs = observables_of(*m.model, fm);
+  static constexpr std::size_t kRuns = 12;
+  std::vector<std::vector<double>> params;
   std::vector<lpn::Workspace> spaces;
-  std::vector<lpn::PeriodicSummary> alone_summary;
-  for (std::size_t k = 0; k < kRuns; ++k) {
-    std::vector<double> theta(5);
-    for (std::size_t j = 0; j < 5; ++j)
-      theta[j] = 0.05 * std::sin(1.3 * static_cast<double>(k) + static_cast<double>(j));
-    params.push_back(scaled_params(fm, theta));
-    transfer.emplace_back(lpn::transfer_size(*m.model));
-    alone[k].resize(obs.size());
-    many[k].resize(obs.size());
-    spaces.emplace_back(*m.model);
+  lpn::PeriodicOptions options;
+  Batch() {
+    options.two_grid = 16;
+    for (std::size_t k = 0; k < kRuns; ++k) {
+      std::vector<double> theta(5);
+      for (std::size_t j = 0; j < 5; ++j)
+        theta[j] = 0.05 * std::sin(1.3 * static_cast<double>(k) + static_cast<double>(j));
+      params.push_back(scaled_params(fm, theta));
+      spaces.emplace_back(*m.model);
+    }
+  }
+  template <class T>
+  static std::vector<T*> pointers(std::vector<std::vector<T>>& v) {
+    std::vector<T*> p;
+    for (auto& x : v) p.push_back(x.data());
+    return p;
+  }
+  std::vector<const double*> param_pointers() const {
+    std::vector<const double*> p;
+    for (const auto& x : params) p.push_back(x.data());
+    return p;
+  }
+  std::vector<lpn::Workspace*> workspaces() {
+    std::vector<lpn::Workspace*> w;
+    for (auto& x : spaces) w.push_back(&x);
+    return w;
+  }
+  std::vector<std::vector<double>> vectors(std::size_t n) const {
+    return std::vector<std::vector<double>>(kRuns, std::vector<double>(n, 0.0));
+  }
+};
+
+void check_same(const lpn::PeriodicSummary& a, const lpn::PeriodicSummary& b) {
+  CHECK(a.simulation.status == b.simulation.status);
+  CHECK(a.cycles == b.cycles);
+  CHECK(a.predicted_error == b.predicted_error);
+  CHECK(a.converged == b.converged);
+  CHECK(a.transferred == b.transferred);
+  CHECK(a.transfer_failed == b.transfer_failed);
+}
+
+}  // namespace
+
+// Step 4's fine half for twelve θ at once, each from its coarse transfer: each solve is the
+// solve alone to the bit (observables, summary); the plain cycles of those sharing a pivot order
+// run in lanes.
+TEST_CASE_FIXTURE(Batch,
+                  "periodic: a batch's fine solves in lanes are each solve alone to the bit") {
+  const std::size_t nt = lpn::transfer_size(*m.model), no = obs.size();
+  auto out = vectors(no), transfer = vectors(nt), alone_out = vectors(no);
+  std::vector<lpn::PeriodicSummary> fine(kRuns);
+  lpn::Workspace ws(*m.model);
+  for (std::size_t k = 0; k < kRuns; ++k)
     REQUIRE(lpn::simulate_periodic_coarse(*m.model, m.settings, 16, params[k].data(), options, obs,
-                                          spaces[k], alone[k].data(), transfer[k].data())
+                                          ws, out[k].data(), transfer[k].data())
                 .converged);
-    lpn::Workspace ws(*m.model);
-    alone_summary.push_back(lpn::simulate_periodic_from(*m.model, m.settings, params[k].data(),
-                                                        options, obs, ws, alone[k].data(),
-                                                        transfer[k].data()));
-  }
-  std::vector<const double*> p, t;
-  std::vector<double*> out;
-  std::vector<lpn::Workspace*> ws;
-  for (std::size_t k = 0; k < kRuns; ++k) {
-    p.push_back(params[k].data());
-    t.push_back(transfer[k].data());
-    out.push_back(many[k].data());
-    ws.push_back(&spaces[k]);
-  }
-  std::vector<lpn::PeriodicSummary> summary(kRuns);
-  const lpn::LaneSteps count =
+  auto p = param_pointers();
+  auto w = workspaces();
+  auto po = pointers(out);
+  std::vector<const double*> handoff;
+  for (auto& t : transfer) handoff.push_back(t.data());
+  const lpn::LaneSteps f =
       lpn::simulate_periodic_from_many(*m.model, m.settings, kRuns, p.data(), options, obs,
-                                       ws.data(), out.data(), t.data(), summary.data());
-  MESSAGE("steps in lanes: " << count.in_lanes << ", handed back " << count.handed_back);
-  CHECK(count.in_lanes > 0);
+                                       w.data(), po.data(), handoff.data(), fine.data());
   for (std::size_t k = 0; k < kRuns; ++k) {
-    CHECK(many[k] == alone[k]);
-    CHECK(summary[k].simulation.status == alone_summary[k].simulation.status);
-    CHECK(summary[k].cycles == alone_summary[k].cycles);
-    CHECK(summary[k].predicted_error == alone_summary[k].predicted_error);
-    CHECK(summary[k].converged == alone_summary[k].converged);
-    CHECK(summary[k].transferred == alone_summary[k].transferred);
+    const auto a = lpn::simulate_periodic_from(*m.model, m.settings, params[k].data(), options, obs,
+                                               ws, alone_out[k].data(), transfer[k].data());
+    CHECK(a.transferred);
+    check_same(fine[k], a);
+    CHECK(out[k] == alone_out[k]);
   }
+  MESSAGE("steps in lanes: " << f.in_lanes << ", handed back " << f.handed_back);
+  CHECK(f.in_lanes > 0);
 }
 
 // A waveform (values at phases of the cycle, on and between time steps, at both ends) from the
