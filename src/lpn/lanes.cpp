@@ -395,7 +395,8 @@ KESSEL_LANE_KERNEL bool Lanes::refactor(const bool* need) {
     if (!need[l]) continue;
     int j0 = partial_ ? n_ : 0;
     for (int q = 0; q < n_in && partial_; ++q)
-      if (K_[in_entry_[q] * W + l] != cur_.last[q * W + l]) {
+      if (std::bit_cast<std::uint64_t>(K_[in_entry_[q] * W + l]) !=
+          std::bit_cast<std::uint64_t>(cur_.last[q * W + l])) {  // as NumericLu compares
         j0 = in_column_[q];
         break;
       }
