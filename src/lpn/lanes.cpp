@@ -31,6 +31,7 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 static_assert(W == 4);
 typedef double v4 __attribute__((vector_size(32)));
 typedef long long v4i __attribute__((vector_size(32)));
+typedef unsigned long long v4u __attribute__((vector_size(32)));
 inline v4 ld(const double* p) {
   v4 v;
   std::memcpy(&v, p, sizeof v);
@@ -161,6 +162,16 @@ bool Lanes::load(Spaces ws) {
   u_pos_ = lu.u_pos_;
   ops_.clear();
   for (const auto& op : lu.ops_) ops_.push_back({op.t, op.a, op.b, op.d});
+  stenosis_slots_.clear();
+  for (const std::vector<int>* v : {&st_dy0_, &st_dy1_, &st_dydot1_})
+    stenosis_slots_.insert(stenosis_slots_.end(), v->begin(), v->end());
+  std::sort(stenosis_slots_.begin(), stenosis_slots_.end());
+  stenosis_slots_.erase(std::unique(stenosis_slots_.begin(), stenosis_slots_.end()),
+                        stenosis_slots_.end());
+  time_rows_.clear();  // the rows assemble_time stamps; the others of c_time stay as loaded
+  for (const int e : model_.time_dependent_elements())
+    for (int k = 0; k < model_.element(e).num_equations(); ++k)
+      time_rows_.push_back(model_.element(e).first_equation() + k);
   gather(ws);
   return true;
 }
@@ -170,7 +181,6 @@ void Lanes::gather(Spaces ws) {
   const auto n = static_cast<std::size_t>(n_);
   for (auto* v : {&y1_, &yd1_, &r_, &corr_, &work_}) v->assign(n * W, 0.0);
   z_.assign(2 * n * W, 0.0);
-  K_.assign(static_cast<std::size_t>(nnz_) * W, 0.0);
   for (int l = 0; l < W; ++l) {
     const Workspace& w = *ws[l];
     const NumericLu& lu = w.lu;
@@ -190,7 +200,6 @@ void Lanes::gather(Spaces ws) {
     }
     put(C, l, st_C_);
     put(S, l, st_S_);
-    put(lu.V_, l, cur_.V);
     put(lu.L_, l, cur_.L);
     put(lu.Us_, l, cur_.Us);
     put(lu.inv_diag_, l, cur_.inv_diag);
@@ -198,6 +207,10 @@ void Lanes::gather(Spaces ws) {
     put(w.stenosis_k, l, cur_.stenosis_k);
     lane_[l] = {w.factor_current, w.factor_fresh, w.chord_rate, w.counters};
   }
+  const double a = alpha_.alpha_m(), b = alpha_.alpha_f() * alpha_.gamma() * settings_.dt;
+  K_.resize(E_.size());
+  for (std::size_t k = 0; k < K_.size(); ++k)
+    K_[k] = a * (E_[k] + dc_dydot_[k]) + b * (F_[k] + dc_dy_[k]);
   prev_ = cur_;
   new_ = cur_;
   swapped_ = false;
@@ -205,13 +218,13 @@ void Lanes::gather(Spaces ws) {
 
 void Lanes::store() const {
   const Factor& f = failed_ && swapped_ ? prev_ : cur_;
+  std::vector<double> K;
   for (int l = 0; l < W; ++l) {
     Workspace& w = *ws_[l];
     NumericLu& lu = w.lu;
     const Lane& s = failed_ ? lane_start_[l] : lane_[l];
     take(y_.data(), n_, l, w.y.data());
     take(yd_.data(), n_, l, w.ydot.data());
-    take(f.V.data(), static_cast<int>(lu.V_.size()), l, lu.V_.data());
     take(f.L.data(), n_l_, l, lu.L_.data());
     take(f.Us.data(), n_u_, l, lu.Us_.data());
     take(f.inv_diag.data(), n_, l, lu.inv_diag_.data());
@@ -222,6 +235,12 @@ void Lanes::store() const {
     take(c_sol_.data(), n_, l, w.c_solution.data());
     take(dc_dy_.data(), nnz_, l, w.dc_dy.data());
     take(dc_dydot_.data(), nnz_, l, w.dc_dydot.data());
+    if (partial_) {  // a later partial replay reads V_: the same replay again gives it
+      K.assign(static_cast<std::size_t>(nnz_), 0.0);
+      for (std::size_t q = 0; q < lu.last_values_.size(); ++q)
+        K[static_cast<std::size_t>(in_entry_[q])] = lu.last_values_[q];
+      lu.replay(K.data(), false, 0);
+    }
     lu.ready_ = true;
     lu.valid_ = partial_;
     lu.inverse_ready_ = false;
@@ -255,7 +274,8 @@ KESSEL_LANE_KERNEL bool Lanes::step(const double* const (&params)[W], const doub
   for (int l = 0; l < W; ++l) {
     at.t = t_n[l] + af * dt;
     assemble_time(model_, params[l], at, *ws_[l]);
-    put(ws_[l]->c_time.data(), n_, l, c_time_.data());
+    const double* c = ws_[l]->c_time.data();
+    for (const int i : time_rows_) c_time_[static_cast<std::size_t>(i) * W + l] = c[i];
   }
   failed_ = !newton();
   return !failed_;
@@ -380,9 +400,13 @@ KESSEL_LANE_KERNEL void Lanes::stenosis_residual(const bool* finite, double* res
 // lanes in need; false if a lane's replay fails its checks (the scalar path then pivots anew).
 KESSEL_LANE_KERNEL bool Lanes::refactor(const bool* need) {
   const double a = alpha_.alpha_m(), b = alpha_.alpha_f() * alpha_.gamma() * settings_.dt;
-  const std::size_t nk = static_cast<std::size_t>(nnz_) * W;
-  for (std::size_t k = 0; k < nk; ++k)
-    K_[k] = a * (E_[k] + dc_dydot_[k]) + b * (F_[k] + dc_dy_[k]);
+  // K = α_m(E + ∂c/∂ẏ) + α_f·γ·Δt(F + ∂c/∂y): anew at the stenosis terms' slots, the only ones
+  // whose ∂c changes within a phase (the others are as load() computed them).
+  for (const int k : stenosis_slots_)
+    for (int l = 0; l < W; ++l) {
+      const std::size_t j = static_cast<std::size_t>(k) * W + static_cast<std::size_t>(l);
+      K_[j] = a * (E_[j] + dc_dydot_[j]) + b * (F_[j] + dc_dy_[j]);
+    }
   for (std::size_t t = 0; t < st_q_.size(); ++t)
     for (int l = 0; l < W; ++l) {
       new_.stenosis_k[2 * t * W + l] = a * dc_dydot_[st_dy0_[t] * W + l] + b * dc_dy_[st_dy0_[t] * W + l];
@@ -415,8 +439,9 @@ KESSEL_LANE_KERNEL bool Lanes::refactor(const bool* need) {
 }
 
 // NumericLu::replay from the first column, every lane.
-KESSEL_LANE_KERNEL void Lanes::replay(const double* K, Factor& out) const {
-  double* V = out.V.data();
+KESSEL_LANE_KERNEL void Lanes::replay(const double* K, Factor& out) {
+  V_.resize(static_cast<std::size_t>(n_l_ + n_u_ + n_) * W);
+  double* V = V_.data();
   for (const int s : fill_slot_)
     for (int l = 0; l < W; ++l) V[s * W + l] = 0.0;
   for (std::size_t q = 0; q < in_slot_.size(); ++q)
@@ -444,7 +469,7 @@ KESSEL_LANE_KERNEL void Lanes::replay(const double* K, Factor& out) const {
 // within NumericLu::kMaxMultiplier.
 bool Lanes::checks(int l, const Factor& f, int j0) const {
   bool ok = true;
-  const double* d = f.V.data() + static_cast<std::size_t>(n_l_ + n_u_) * W;
+  const double* d = V_.data() + static_cast<std::size_t>(n_l_ + n_u_) * W;
   for (int j = j0; j < n_; ++j)
     ok &= std::fabs(d[j * W + l]) < kInf && std::fabs(f.inv_diag[j * W + l]) < kInf;
   for (int m = l_ptr_[static_cast<std::size_t>(j0)]; m < n_l_; ++m) {
@@ -463,7 +488,6 @@ void Lanes::merge(const bool* need) {
     swapped_ = true;
   }
   const Factor& old = first ? prev_ : cur_;  // a lane's refactorization earlier in the step stays
-  select(need, new_.V, old.V, cur_.V);
   select(need, new_.L, old.L, cur_.L);
   select(need, new_.Us, old.Us, cur_.Us);
   select(need, new_.inv_diag, old.inv_diag, cur_.inv_diag);
@@ -497,14 +521,14 @@ KESSEL_LANE_KERNEL void Lanes::correct(const bool* active, bool* finite) {
   const double dy_step = g * dt, dyaf_step = alpha_.alpha_f() * g * dt;
   const std::size_t nw = static_cast<std::size_t>(n_) * W;
   const double* d = corr_.data();
-  std::uint64_t seen[W] = {};
-  for (std::size_t i = 0; i < nw; i += W)
-    for (int l = 0; l < W; ++l) seen[l] |= (std::bit_cast<std::uint64_t>(d[i + l]) & kExponent) + kLowest;
-  for (int l = 0; l < W; ++l) finite[l] = (seen[l] >> 63) == 0;
   double* __restrict yd_am = z_.data();
   double* __restrict y_af = z_.data() + nw;
   double* __restrict y1 = y1_.data();
   double* __restrict yd1 = yd1_.data();
+  v4u seen = {0, 0, 0, 0};
+  for (std::size_t j = 0; j < nw; j += W)
+    seen |= (reinterpret_cast<v4u>(ld(d + j)) & kExponent) + kLowest;
+  for (int l = 0; l < W; ++l) finite[l] = (seen[l] >> 63) == 0;
   if (std::all_of(active, active + W, [](bool a) { return a; })) {
     for (std::size_t j = 0; j < nw; ++j) {
       yd1[j] += d[j];
@@ -514,14 +538,20 @@ KESSEL_LANE_KERNEL void Lanes::correct(const bool* active, bool* finite) {
     }
     return;
   }
-  for (std::size_t i = 0; i < nw; i += W)
-    for (int l = 0; l < W; ++l) {
-      const std::size_t j = i + l;
-      yd1_[j] = active[l] ? yd1_[j] + d[j] : yd1_[j];
-      y1_[j] = active[l] ? y1_[j] + dy_step * d[j] : y1_[j];
-      yd_am[j] = active[l] ? yd_am[j] + am * d[j] : yd_am[j];
-      y_af[j] = active[l] ? y_af[j] + dyaf_step * d[j] : y_af[j];
-    }
+  // The converged lanes keep their values: a select by bit masks, one per lane.
+  const v4i keep = {active[0] ? 0 : -1LL, active[1] ? 0 : -1LL, active[2] ? 0 : -1LL,
+                    active[3] ? 0 : -1LL};
+  auto blend = [&keep](v4 before, v4 after) {
+    return reinterpret_cast<v4>((reinterpret_cast<v4i>(before) & keep) |
+                                (reinterpret_cast<v4i>(after) & ~keep));
+  };
+  for (std::size_t j = 0; j < nw; j += W) {
+    const v4 dj = ld(d + j), a = ld(yd1 + j), b = ld(y1 + j), c = ld(yd_am + j), e = ld(y_af + j);
+    st(yd1 + j, blend(a, a + dj));
+    st(y1 + j, blend(b, b + dy_step * dj));
+    st(yd_am + j, blend(c, c + am * dj));
+    st(y_af + j, blend(e, e + dyaf_step * dj));
+  }
 }
 
 LaneSteps run_lanes(const Model& model, const IntegratorSettings& settings,
@@ -554,9 +584,13 @@ LaneSteps run_lanes(const Model& model, const IntegratorSettings& settings,
       if (lanes.step(params, t, ctx)) {
         ++count.in_lanes;
         for (int l = 0; l < W; ++l) {
-          lanes.y(l, y.data());
-          lanes.ydot(l, ydot.data());
-          alive[l] = client.after_step(l, i, SolveStatus::kOk, y.data(), ydot.data());
+          const bool states = client.wants_states(l);
+          if (states) {
+            lanes.y(l, y.data());
+            lanes.ydot(l, ydot.data());
+          }
+          alive[l] = client.after_step(l, i, SolveStatus::kOk, states ? y.data() : nullptr,
+                                       states ? ydot.data() : nullptr);
         }
         continue;
       }
@@ -590,6 +624,7 @@ class Plain final : public LaneClient {
         status_(status),
         observer_(observer) {}
   double next_time(int l) override { return dt_ * steps_[l]; }
+  bool wants_states(int /*l*/) override { return observer_ != nullptr; }
   SolveStatus step_alone(int l) override {
     return alone_.step(params_[l], next_time(l), ctx_, *ws_[l]);
   }

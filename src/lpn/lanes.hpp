@@ -42,8 +42,10 @@ class Lanes {
   void ydot(int l, double* out) const;
 
  private:
-  struct Factor {  // a lane-interleaved factorization: V = [L̂ | U | diag(U)], L, Ũ, diag⁻¹
-    std::vector<double> V, L, Us, inv_diag, last, stenosis_k;
+  // A lane-interleaved factorization: L, Ũ, diag(U)⁻¹ (NumericLu's), the entries of K it
+  // factorized and GeneralizedAlpha's K − K_lin at the stenosis terms.
+  struct Factor {
+    std::vector<double> L, Us, inv_diag, last, stenosis_k;
   };
   struct Lane {  // per-lane scalars of GeneralizedAlpha's Workspace
     bool factor_current = false, factor_fresh = false;
@@ -60,7 +62,7 @@ class Lanes {
   void stenosis_terms(const double* d, v4* max_abs, v4i* nan);
   static void finish(const v4& max_abs, const v4i& nan, const bool* finite, double* res);
   bool refactor(const bool* need);
-  void replay(const double* K, Factor& out) const;
+  void replay(const double* K, Factor& out);
   bool checks(int l, const Factor& f, int j0) const;
   void merge(const bool* need);
   void solve(double* rhs);
@@ -75,7 +77,7 @@ class Lanes {
   // Shared structure (lane 0's, equal in all lanes): [E F] rows, stenosis terms, LU schedule.
   std::vector<int> m_ptr_, m_col_, st_q_, st_row_, st_dy0_, st_dy1_, st_dydot1_;
   std::vector<int> P_, Q_, sl_row_, sl_col_, su_row_, su_col_, in_entry_, in_slot_, in_begin_,
-      in_column_, fill_slot_, l_ptr_, l_col_, l_pos_, u_col_, u_pos_;
+      in_column_, fill_slot_, l_ptr_, l_col_, l_pos_, u_col_, u_pos_, time_rows_, stenosis_slots_;
   struct Op {
     int t, a, b, d;
   };
@@ -84,6 +86,7 @@ class Lanes {
   std::vector<double> y_, yd_, y1_, yd1_, z_, r_, corr_, c_time_, c_sol_, E_, F_, dc_dy_, dc_dydot_,
       K_, m_val_, st_C_, st_S_, work_;
   Factor cur_, prev_, new_;
+  std::vector<double> V_;  // the replay's [L̂ | U | diag(U)] (scratch: store() replays it again)
   bool swapped_ = false;  // cur_ and prev_ swapped in this step: prev_ is the step's start
   bool failed_ = false;   // the last step was handed back
   Lane lane_[W], lane_start_[W];
@@ -96,7 +99,9 @@ class LaneClient {
   virtual double next_time(int l) = 0;                  // t_n of lane l's next step
   virtual bool alone_only(int /*l*/) { return false; }  // the next step must be taken alone
   virtual SolveStatus step_alone(int l) = 0;            // takes the next step alone
-  // After step i of lane l with status st and the state it reached; false: the lane's run ends.
+  virtual bool wants_states(int l) = 0;                 // after_step reads y and ẏ
+  // After step i of lane l with status st and the state it reached (null where the client does
+  // not want it, in lanes); false: the lane's run ends.
   virtual bool after_step(int l, int i, SolveStatus st, const double* y, const double* ydot) = 0;
 };
 

@@ -820,6 +820,7 @@ class CycleLanes final : public LaneClient {
     return c.dt * c.phase();
   }
   bool alone_only(int l) override { return run[l]->runner().brackets(req[l]->acc); }
+  bool wants_states(int l) override { return req[l]->acc != nullptr; }
   SolveStatus step_alone(int l) override {
     return run[l]->runner().step(*ws[l], req[l]->acc, req[l]->with);
   }
