@@ -286,9 +286,11 @@ void WindkesselCalibration::evaluate_batch(const Eigen::Ref<const Eigen::MatrixX
     Chunk c = chunk(theta, j0, j1, s);
     for (std::size_t i = 0; i < c.size; ++i)
       c.transfer_in[i] = p.handoff->col(j0 + static_cast<Eigen::Index>(i)).data();
-    lpn::simulate_periodic_from_many(*loaded_.model, loaded_.settings, c.size, c.params.data(),
-                                     periodic_, observables_, c.ws.data(), c.out.data(),
-                                     c.transfer_in.data(), c.results.data());
+    lane_steps_ +=
+        lpn::simulate_periodic_from_many(*loaded_.model, loaded_.settings, c.size, c.params.data(),
+                                         periodic_, observables_, c.ws.data(), c.out.data(),
+                                         c.transfer_in.data(), c.results.data())
+            .in_lanes;
     for (std::size_t i = 0; i < c.size; ++i) {
       const auto j = j0 + static_cast<Eigen::Index>(i);
       loglik[j] =
@@ -302,10 +304,15 @@ WindkesselCalibration::Chunk WindkesselCalibration::chunk(
     Scratch& s) const {
   Chunk c;
   c.size = static_cast<std::size_t>(j1 - j0);
+  for (auto* v : {&s.chunk_params, &s.chunk_out})
+    v->reserve(c.size);  // the pushes below cannot throw
+  s.chunk_ws.reserve(c.size);
   while (s.chunk_ws.size() < c.size) {
-    s.chunk_ws.push_back(std::make_unique<lpn::Workspace>(*loaded_.model));
-    s.chunk_params.push_back(loaded_.model->default_parameters());
-    s.chunk_out.emplace_back(observables_.size(), 0.0);
+    auto ws = std::make_unique<lpn::Workspace>(*loaded_.model);
+    std::vector<double> params = loaded_.model->default_parameters(), out(observables_.size(), 0.0);
+    s.chunk_ws.push_back(std::move(ws));
+    s.chunk_params.push_back(std::move(params));
+    s.chunk_out.push_back(std::move(out));
   }
   for (std::size_t i = 0; i < c.size; ++i) {
     apply(theta.col(j0 + static_cast<Eigen::Index>(i)).data(), s.chunk_params[i]);

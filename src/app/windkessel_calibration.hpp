@@ -89,6 +89,8 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   double memory_estimate() const;
   // Full solves whose two-grid start did not converge and that were redone cold.
   long transfer_fallbacks() const { return transfer_fallbacks_; }
+  // Time steps of full solves taken four at a time in lanes (evaluate_batch, lpn/lanes.hpp).
+  long lane_steps() const { return lane_steps_; }
   // The model file's JSON with every calibrated value for θ (a ready-to-run svZeroDSolver input).
   nlohmann::json model_json(const double* theta) const;
   // The whole problem as text that needs no file (the config as read with the data as used, the
@@ -130,7 +132,7 @@ class WindkesselCalibration final : public smc::LogLikelihood {
   std::vector<double> truth_;
   int handoff_size_ =
       0;  // lpn::transfer_size with a surrogate (it always hands its coarse state on)
-  mutable std::atomic<long> transfer_fallbacks_{0};
+  mutable std::atomic<long> transfer_fallbacks_{0}, lane_steps_{0};
   std::unique_ptr<smc::LogLikelihood> coarse_;  // the delayed-acceptance surrogate, or null
   nlohmann::json resolved_;
   void synthesize();

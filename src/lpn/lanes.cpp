@@ -85,7 +85,8 @@ void select(const bool* need, const std::vector<double>& a, const std::vector<do
 bool Lanes::supports(const Model& model, const Workspace& ws) {
   return !ws.stenosis.empty() && ws.nonlinear_other.empty() &&
          model.hard_valve_elements().empty() && !model.peer_newton_path() &&
-         !model.time_varying_matrix() && model.num_variables() > NumericLu::kMaxDenseInverse;
+         !model.time_varying_matrix() && !model.symbolic_lu().partial_replay() &&
+         model.num_variables() > NumericLu::kMaxDenseInverse;
 }
 
 std::uint64_t Lanes::order_key(const Workspace& ws) {
@@ -113,9 +114,8 @@ bool Lanes::same_structure(const Workspace& a, const Workspace& b) const {
   }
   const NumericLu &x = a.lu, &y = b.lu;
   const bool usable = y.ready_ && y.scheduled_ && !y.updated_ && y.upd_slot_.empty();
-  return usable && x.valid_ == y.valid_ && x.P_ == y.P_ && x.Q_ == y.Q_ &&
-         x.l_ptr_ == y.l_ptr_ && x.l_row_ == y.l_row_ && x.u_ptr_ == y.u_ptr_ &&
-         x.u_row_ == y.u_row_;
+  return usable && x.P_ == y.P_ && x.Q_ == y.Q_ && x.l_ptr_ == y.l_ptr_ && x.l_row_ == y.l_row_ &&
+         x.u_ptr_ == y.u_ptr_ && x.u_row_ == y.u_row_;
 }
 
 bool Lanes::load(Spaces ws) {
@@ -129,7 +129,6 @@ bool Lanes::load(Spaces ws) {
   nnz_ = model_.pattern().nnz();
   n_l_ = lu.n_l_;
   n_u_ = lu.n_u_;
-  partial_ = lu.valid_;
   m_ptr_ = w0.M_rows.ptr;
   m_col_ = w0.M_rows.col;
   st_q_.clear();
@@ -152,10 +151,7 @@ bool Lanes::load(Spaces ws) {
   su_col_ = lu.su_col_;
   in_entry_ = lu.in_entry_;
   in_slot_ = lu.in_slot_;
-  in_begin_ = lu.in_begin_;
-  in_column_ = lu.in_column_;
   fill_slot_ = lu.fill_slot_;
-  l_ptr_ = lu.l_ptr_;
   l_col_ = lu.l_col_;
   l_pos_ = lu.l_pos_;
   u_col_ = lu.u_col_;
@@ -203,7 +199,6 @@ void Lanes::gather(Spaces ws) {
     put(lu.L_, l, cur_.L);
     put(lu.Us_, l, cur_.Us);
     put(lu.inv_diag_, l, cur_.inv_diag);
-    put(lu.last_values_, l, cur_.last);
     put(w.stenosis_k, l, cur_.stenosis_k);
     lane_[l] = {w.factor_current, w.factor_fresh, w.chord_rate, w.counters};
   }
@@ -218,7 +213,6 @@ void Lanes::gather(Spaces ws) {
 
 void Lanes::store() const {
   const Factor& f = failed_ && swapped_ ? prev_ : cur_;
-  std::vector<double> K;
   for (int l = 0; l < W; ++l) {
     Workspace& w = *ws_[l];
     NumericLu& lu = w.lu;
@@ -228,21 +222,14 @@ void Lanes::store() const {
     take(f.L.data(), n_l_, l, lu.L_.data());
     take(f.Us.data(), n_u_, l, lu.Us_.data());
     take(f.inv_diag.data(), n_, l, lu.inv_diag_.data());
-    take(f.last.data(), static_cast<int>(lu.last_values_.size()), l, lu.last_values_.data());
     take(f.stenosis_k.data(), static_cast<int>(w.stenosis_k.size()), l, w.stenosis_k.data());
     // As last assembled (GeneralizedAlpha::tangent reads ∂c/∂y, ∂c/∂ẏ); after a step handed
     // back, the step alone assembles them again before reading them.
     take(c_sol_.data(), n_, l, w.c_solution.data());
     take(dc_dy_.data(), nnz_, l, w.dc_dy.data());
     take(dc_dydot_.data(), nnz_, l, w.dc_dydot.data());
-    if (partial_) {  // a later partial replay reads V_: the same replay again gives it
-      K.assign(static_cast<std::size_t>(nnz_), 0.0);
-      for (std::size_t q = 0; q < lu.last_values_.size(); ++q)
-        K[static_cast<std::size_t>(in_entry_[q])] = lu.last_values_[q];
-      lu.replay(K.data(), false, 0);
-    }
-    lu.ready_ = true;
-    lu.valid_ = partial_;
+    lu.ready_ =
+        true;  // its V_ (kept only for partial replays, which these models do not make) is stale
     lu.inverse_ready_ = false;
     w.factor_current = s.factor_current;
     w.factor_fresh = s.factor_fresh;
@@ -414,20 +401,8 @@ KESSEL_LANE_KERNEL bool Lanes::refactor(const bool* need) {
           a * dc_dydot_[st_dydot1_[t] * W + l] + b * dc_dy_[st_dy1_[t] * W + l];
     }
   replay(K_.data(), new_);
-  const int n_in = in_begin_[static_cast<std::size_t>(n_)];
-  for (int l = 0; l < W; ++l) {
-    if (!need[l]) continue;
-    int j0 = partial_ ? n_ : 0;
-    for (int q = 0; q < n_in && partial_; ++q)
-      if (std::bit_cast<std::uint64_t>(K_[in_entry_[q] * W + l]) !=
-          std::bit_cast<std::uint64_t>(cur_.last[q * W + l])) {  // as NumericLu compares
-        j0 = in_column_[q];
-        break;
-      }
-    if (!checks(l, new_, j0)) return false;
-  }
-  for (int q = 0; q < n_in; ++q)
-    for (int l = 0; l < W; ++l) new_.last[q * W + l] = K_[in_entry_[q] * W + l];
+  for (int l = 0; l < W; ++l)
+    if (need[l] && !checks(l, new_)) return false;
   merge(need);
   for (int l = 0; l < W; ++l) {
     if (!need[l]) continue;
@@ -465,17 +440,15 @@ KESSEL_LANE_KERNEL void Lanes::replay(const double* K, Factor& out) {
       out.Us[u_pos_[k] * W + l] = U[k * W + l] * out.inv_diag[u_col_[k] * W + l];
 }
 
-// NumericLu::replay's checks of a replay from column j0 of lane l: finite pivots, multipliers
-// within NumericLu::kMaxMultiplier.
-bool Lanes::checks(int l, const Factor& f, int j0) const {
+// NumericLu::replay's checks of lane l's replay (always from the first column: without partial
+// replays): finite pivots, multipliers within NumericLu::kMaxMultiplier.
+bool Lanes::checks(int l, const Factor& f) const {
   bool ok = true;
   const double* d = V_.data() + static_cast<std::size_t>(n_l_ + n_u_) * W;
-  for (int j = j0; j < n_; ++j)
+  for (int j = 0; j < n_; ++j)
     ok &= std::fabs(d[j * W + l]) < kInf && std::fabs(f.inv_diag[j * W + l]) < kInf;
-  for (int m = l_ptr_[static_cast<std::size_t>(j0)]; m < n_l_; ++m) {
-    const double v = std::fabs(f.L[l_pos_[m] * W + l]);
-    ok &= v <= NumericLu::kMaxMultiplier;
-  }
+  for (int m = 0; m < n_l_; ++m)
+    ok &= std::fabs(f.L[l_pos_[m] * W + l]) <= NumericLu::kMaxMultiplier;
   return ok;
 }
 
@@ -491,7 +464,6 @@ void Lanes::merge(const bool* need) {
   select(need, new_.L, old.L, cur_.L);
   select(need, new_.Us, old.Us, cur_.Us);
   select(need, new_.inv_diag, old.inv_diag, cur_.inv_diag);
-  select(need, new_.last, old.last, cur_.last);
   select(need, new_.stenosis_k, old.stenosis_k, cur_.stenosis_k);
 }
 
@@ -578,7 +550,10 @@ LaneSteps run_lanes(const Model& model, const IntegratorSettings& settings,
     }
     if (!in_lanes && try_lanes && all_alive && !alone_only) {
       in_lanes = lanes.load(ws);
-      try_lanes = false;  // again after a step alone that may have changed the pivot order
+      // Refused before a run's first factorization: again after the next step; refused for
+      // differing structures: again only after a step handed back (a new pivot order).
+      try_lanes = !in_lanes &&
+                  !std::all_of(ws, ws + W, [](const Workspace* w) { return w->lu.has_factor(); });
     }
     if (in_lanes) {
       if (lanes.step(params, t, ctx)) {
@@ -596,9 +571,9 @@ LaneSteps run_lanes(const Model& model, const IntegratorSettings& settings,
       }
       lanes.store();
       in_lanes = false;
+      try_lanes = true;
       ++count.handed_back;
     }
-    try_lanes = true;
     for (int l = 0; l < W; ++l) {
       if (!alive[l]) continue;
       const SolveStatus st = client.step_alone(l);

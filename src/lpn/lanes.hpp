@@ -7,7 +7,8 @@
 // its own Newton decisions (chord or refactorization, convergence): a run's states are those of
 // the run alone, to the bit, whichever runs share its loop.
 // For models whose only nonlinear terms are stenoses (assemble_stenosis_residual), without hard
-// valves or a time-varying matrix, off the peer's Newton path and above the dense-inverse size.
+// valves or a time-varying matrix, off the peer's Newton path, without partial replays (which
+// serve hard valves) and above the dense-inverse size.
 // The lanes share one pivot order: each lane's own, from its first factorization (load()
 // refuses lanes whose orders differ). A step that needs what lanes do not do (a fresh pivot
 // order, half steps, a non-finite value) is handed back: store() gives the state before it, and
@@ -42,10 +43,10 @@ class Lanes {
   void ydot(int l, double* out) const;
 
  private:
-  // A lane-interleaved factorization: L, Ũ, diag(U)⁻¹ (NumericLu's), the entries of K it
-  // factorized and GeneralizedAlpha's K − K_lin at the stenosis terms.
+  // A lane-interleaved factorization: L, Ũ, diag(U)⁻¹ (NumericLu's) and GeneralizedAlpha's
+  // K − K_lin at the stenosis terms.
   struct Factor {
-    std::vector<double> L, Us, inv_diag, last, stenosis_k;
+    std::vector<double> L, Us, inv_diag, stenosis_k;
   };
   struct Lane {  // per-lane scalars of GeneralizedAlpha's Workspace
     bool factor_current = false, factor_fresh = false;
@@ -63,7 +64,7 @@ class Lanes {
   static void finish(const v4& max_abs, const v4i& nan, const bool* finite, double* res);
   bool refactor(const bool* need);
   void replay(const double* K, Factor& out);
-  bool checks(int l, const Factor& f, int j0) const;
+  bool checks(int l, const Factor& f) const;
   void merge(const bool* need);
   void solve(double* rhs);
   void correct(const bool* active, bool* finite);
@@ -73,11 +74,10 @@ class Lanes {
   GeneralizedAlpha alpha_;
   Workspace* ws_[W] = {};
   int n_ = 0, nnz_ = 0, n_l_ = 0, n_u_ = 0;
-  bool partial_ = false;
   // Shared structure (lane 0's, equal in all lanes): [E F] rows, stenosis terms, LU schedule.
   std::vector<int> m_ptr_, m_col_, st_q_, st_row_, st_dy0_, st_dy1_, st_dydot1_;
-  std::vector<int> P_, Q_, sl_row_, sl_col_, su_row_, su_col_, in_entry_, in_slot_, in_begin_,
-      in_column_, fill_slot_, l_ptr_, l_col_, l_pos_, u_col_, u_pos_, time_rows_, stenosis_slots_;
+  std::vector<int> P_, Q_, sl_row_, sl_col_, su_row_, su_col_, in_entry_, in_slot_, fill_slot_,
+      l_col_, l_pos_, u_col_, u_pos_, time_rows_, stenosis_slots_;
   struct Op {
     int t, a, b, d;
   };
@@ -86,7 +86,7 @@ class Lanes {
   std::vector<double> y_, yd_, y1_, yd1_, z_, r_, corr_, c_time_, c_sol_, E_, F_, dc_dy_, dc_dydot_,
       K_, m_val_, st_C_, st_S_, work_;
   Factor cur_, prev_, new_;
-  std::vector<double> V_;  // the replay's [L̂ | U | diag(U)] (scratch: store() replays it again)
+  std::vector<double> V_;  // the replay's [L̂ | U | diag(U)] (scratch)
   bool swapped_ = false;  // cur_ and prev_ swapped in this step: prev_ is the step's start
   bool failed_ = false;   // the last step was handed back
   Lane lane_[W], lane_start_[W];

@@ -139,7 +139,7 @@ struct Transfer {
 // Advances the state in ws step by step on the T-periodic clock (every input is T-periodic,
 // so the clock wraps), from phase step `first`; records failures in result. A run of `count`
 // steps is open(), step() for i = 1 … count (each after its step was taken), close(); run()
-// takes them all; runs in lanes (periodic_lanes) take the steps of several at once.
+// takes them all; runs in lanes (ManySolves) take the steps of several at once.
 struct CycleRunner {
   const GeneralizedAlpha& integrator;
   const double* params;

@@ -4,9 +4,7 @@
 #include <klu.h>
 
 #include <algorithm>
-#include <bit>
 #include <cmath>
-#include <cstdint>
 #include <limits>
 
 #include "lpn/check.hpp"
@@ -481,14 +479,10 @@ bool NumericLu::schedule(const CscPattern& pattern, const std::vector<int>& pinv
 
 // The first column (in pivot order) whose entries of K differ from the last factorization's;
 // n if none does.
-// Compared bit for bit (a zero whose sign flips counts as a change): the columns kept are then
-// those a replay from the first column would give again, to the bit (lanes.hpp relies on it).
 int NumericLu::first_changed_column(const double* values) const {
   const int n_in = in_begin_[n_];
   for (int q = 0; q < n_in; ++q)
-    if (std::bit_cast<std::uint64_t>(values[in_entry_[q]]) !=
-        std::bit_cast<std::uint64_t>(last_values_[q]))
-      return in_column_[q];
+    if (values[in_entry_[q]] != last_values_[q]) return in_column_[q];
   return n_;
 }
 

@@ -565,6 +565,7 @@ TEST_CASE(
   }
   CHECK((payload.array() == alone.array()).all());
   CHECK(problem.transfer_fallbacks() == 0);
+  CHECK(problem.lane_steps() > 0);  // the batch went through lanes, not column by column
 }
 
 TEST_CASE("calibration problem: particles whose clouds outgrow the machine's memory are refused before anything is allocated") {

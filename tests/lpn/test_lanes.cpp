@@ -44,8 +44,9 @@ struct Runs {
   EvalContext ctx{0.0, false, s.cardiac_period, nullptr};
   int steps = 2 * (s.number_of_time_pts_per_cardiac_cycle - 1);
   Runs() {
-    // The file's parameters in every lane: parameters 1 % apart already give KLU pivot orders
-    // that differ in three row swaps, and load() refuses such lanes (work in progress).
+    // The file's parameters scaled by 1 + 1e-4·lane: every parameter 1 % apart already gives
+    // KLU pivot orders that differ in three row swaps, which load() refuses (a calibration's
+    // outlet resistances alone keep 0104_0001's order, test_periodic's batch).
     for (int l = 0; l < W; ++l) {
       params[l] = model.default_parameters();
       for (auto& v : params[l]) v *= 1.0 + 1e-4 * l;

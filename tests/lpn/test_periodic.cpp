@@ -292,6 +292,7 @@ struct Batch {
 
 void check_same(const lpn::PeriodicSummary& a, const lpn::PeriodicSummary& b) {
   CHECK(a.simulation.status == b.simulation.status);
+  CHECK(a.simulation.failed_at == b.simulation.failed_at);
   CHECK(a.cycles == b.cycles);
   CHECK(a.predicted_error == b.predicted_error);
   CHECK(a.converged == b.converged);
@@ -301,9 +302,9 @@ void check_same(const lpn::PeriodicSummary& a, const lpn::PeriodicSummary& b) {
 
 }  // namespace
 
-// Step 4's fine half for twelve θ at once, each from its coarse transfer: each solve is the
-// solve alone to the bit (observables, summary); the plain cycles of those sharing a pivot order
-// run in lanes.
+// Step 4's fine half for twelve θ at once, each from its coarse transfer (two without one: they
+// solve cold): each solve is the solve alone to the bit (observables, summary); the plain cycles
+// of those sharing a pivot order run in lanes.
 TEST_CASE_FIXTURE(Batch,
                   "periodic: a batch's fine solves in lanes are each solve alone to the bit") {
   const std::size_t nt = lpn::transfer_size(*m.model), no = obs.size();
@@ -314,6 +315,7 @@ TEST_CASE_FIXTURE(Batch,
     REQUIRE(lpn::simulate_periodic_coarse(*m.model, m.settings, 16, params[k].data(), options, obs,
                                           ws, out[k].data(), transfer[k].data())
                 .converged);
+  for (const std::size_t k : {3, 8}) transfer[k][0] = 0.0;  // marked invalid: a cold solve
   auto p = param_pointers();
   auto w = workspaces();
   auto po = pointers(out);
@@ -325,7 +327,7 @@ TEST_CASE_FIXTURE(Batch,
   for (std::size_t k = 0; k < kRuns; ++k) {
     const auto a = lpn::simulate_periodic_from(*m.model, m.settings, params[k].data(), options, obs,
                                                ws, alone_out[k].data(), transfer[k].data());
-    CHECK(a.transferred);
+    CHECK(a.transferred == (k != 3 && k != 8));
     check_same(fine[k], a);
     CHECK(out[k] == alone_out[k]);
   }
