@@ -143,21 +143,7 @@ bool Lanes::load(Spaces ws) {
     st_dy1_.push_back(t.dy1);
     st_dydot1_.push_back(t.dydot1);
   }
-  P_ = lu.P_;
-  Q_ = lu.Q_;
-  sl_row_ = lu.sl_row_;
-  sl_col_ = lu.sl_col_;
-  su_row_ = lu.su_row_;
-  su_col_ = lu.su_col_;
-  in_entry_ = lu.in_entry_;
-  in_slot_ = lu.in_slot_;
-  fill_slot_ = lu.fill_slot_;
-  l_col_ = lu.l_col_;
-  l_pos_ = lu.l_pos_;
-  u_col_ = lu.u_col_;
-  u_pos_ = lu.u_pos_;
-  ops_.clear();
-  for (const auto& op : lu.ops_) ops_.push_back({op.t, op.a, op.b, op.d});
+  lu_ = &lu;  // the schedule the lanes replay and solve with (same_structure: every lane's)
   stenosis_slots_.clear();
   for (const std::vector<int>* v : {&st_dy0_, &st_dy1_, &st_dydot1_})
     stenosis_slots_.insert(stenosis_slots_.end(), v->begin(), v->end());
@@ -415,13 +401,14 @@ KESSEL_LANE_KERNEL bool Lanes::refactor(const bool* need) {
 
 // NumericLu::replay from the first column, every lane.
 KESSEL_LANE_KERNEL void Lanes::replay(const double* K, Factor& out) {
+  const NumericLu& lu = *lu_;
   V_.resize(static_cast<std::size_t>(n_l_ + n_u_ + n_) * W);
   double* V = V_.data();
-  for (const int s : fill_slot_)
+  for (const int s : lu.fill_slot_)
     for (int l = 0; l < W; ++l) V[s * W + l] = 0.0;
-  for (std::size_t q = 0; q < in_slot_.size(); ++q)
-    for (int l = 0; l < W; ++l) V[in_slot_[q] * W + l] = K[in_entry_[q] * W + l];
-  for (const Op& op : ops_) {
+  for (std::size_t q = 0; q < lu.in_slot_.size(); ++q)
+    for (int l = 0; l < W; ++l) V[lu.in_slot_[q] * W + l] = K[lu.in_entry_[q] * W + l];
+  for (const NumericLu::Op& op : lu.ops_) {
     double* t = V + op.t * W;
     const double *pa = V + op.a * W, *pb = V + op.b * W, *pd = V + op.d * W;
     for (int l = 0; l < W; ++l) {
@@ -433,22 +420,23 @@ KESSEL_LANE_KERNEL void Lanes::replay(const double* K, Factor& out) {
   for (int j = 0; j < n_ * W; ++j) out.inv_diag[j] = 1.0 / d[j];
   for (int m = 0; m < n_l_; ++m)
     for (int l = 0; l < W; ++l)
-      out.L[l_pos_[m] * W + l] = V[m * W + l] * out.inv_diag[l_col_[m] * W + l];
+      out.L[lu.l_pos_[m] * W + l] = V[m * W + l] * out.inv_diag[lu.l_col_[m] * W + l];
   const double* U = V + static_cast<std::size_t>(n_l_) * W;
   for (int k = 0; k < n_u_; ++k)
     for (int l = 0; l < W; ++l)
-      out.Us[u_pos_[k] * W + l] = U[k * W + l] * out.inv_diag[u_col_[k] * W + l];
+      out.Us[lu.u_pos_[k] * W + l] = U[k * W + l] * out.inv_diag[lu.u_col_[k] * W + l];
 }
 
 // NumericLu::replay's checks of lane l's replay (always from the first column: without partial
 // replays): finite pivots, multipliers within NumericLu::kMaxMultiplier.
 bool Lanes::checks(int l, const Factor& f) const {
+  const NumericLu& lu = *lu_;
   bool ok = true;
   const double* d = V_.data() + static_cast<std::size_t>(n_l_ + n_u_) * W;
   for (int j = 0; j < n_; ++j)
     ok &= std::fabs(d[j * W + l]) < kInf && std::fabs(f.inv_diag[j * W + l]) < kInf;
   for (int m = 0; m < n_l_; ++m)
-    ok &= std::fabs(f.L[l_pos_[m] * W + l]) <= NumericLu::kMaxMultiplier;
+    ok &= std::fabs(f.L[lu.l_pos_[m] * W + l]) <= NumericLu::kMaxMultiplier;
   return ok;
 }
 
@@ -469,20 +457,21 @@ void Lanes::merge(const bool* need) {
 
 // NumericLu::solve_base, every lane.
 KESSEL_LANE_KERNEL void Lanes::solve(double* rhs) {
+  const NumericLu& lu = *lu_;
   double* w = work_.data();
-  for (int k = 0; k < n_; ++k) st(w + k * W, ld(rhs + P_[k] * W));
+  for (int k = 0; k < n_; ++k) st(w + k * W, ld(rhs + lu.P_[k] * W));
   const double* L = cur_.L.data();
   const double* U = cur_.Us.data();
   for (int m = 0; m < n_l_; ++m) {
-    double* t = w + sl_row_[m] * W;
-    st(t, ld(t) - ld(L + m * W) * ld(w + sl_col_[m] * W));
+    double* t = w + lu.sl_row_[m] * W;
+    st(t, ld(t) - ld(L + m * W) * ld(w + lu.sl_col_[m] * W));
   }
   for (int k = 0; k < n_u_; ++k) {
-    double* t = w + su_row_[k] * W;
-    st(t, ld(t) - ld(U + k * W) * ld(w + su_col_[k] * W));
+    double* t = w + lu.su_row_[k] * W;
+    st(t, ld(t) - ld(U + k * W) * ld(w + lu.su_col_[k] * W));
   }
   const double* inv = cur_.inv_diag.data();
-  for (int k = 0; k < n_; ++k) st(rhs + Q_[k] * W, ld(w + k * W) * ld(inv + k * W));
+  for (int k = 0; k < n_; ++k) st(rhs + lu.Q_[k] * W, ld(w + k * W) * ld(inv + k * W));
 }
 
 // The correction's finiteness per lane (integrator.cpp's all_finite) and the appendix B.1

@@ -76,12 +76,8 @@ class Lanes {
   int n_ = 0, nnz_ = 0, n_l_ = 0, n_u_ = 0;
   // Shared structure (lane 0's, equal in all lanes): [E F] rows, stenosis terms, LU schedule.
   std::vector<int> m_ptr_, m_col_, st_q_, st_row_, st_dy0_, st_dy1_, st_dydot1_;
-  std::vector<int> P_, Q_, sl_row_, sl_col_, su_row_, su_col_, in_entry_, in_slot_, fill_slot_,
-      l_col_, l_pos_, u_col_, u_pos_, time_rows_, stenosis_slots_;
-  struct Op {
-    int t, a, b, d;
-  };
-  std::vector<Op> ops_;
+  std::vector<int> time_rows_, stenosis_slots_;
+  const NumericLu* lu_ = nullptr;  // lane 0's factorization: every lane's pivot order and schedule
   // Lane-interleaved values: entry i of lane l at [i·W + l].
   std::vector<double> y_, yd_, y1_, yd1_, z_, r_, corr_, c_time_, c_sol_, E_, F_, dc_dy_, dc_dydot_,
       K_, m_val_, st_C_, st_S_, work_;
