@@ -13,10 +13,21 @@
 // The vectors below pass by value only between functions of this file, inlined: no ABI to keep.
 #pragma GCC diagnostic ignored "-Wpsabi"
 
-// The kernels below in two versions, chosen when the program starts: AVX2 (one instruction per
+// The kernels below in two versions, chosen when the program starts (each defined before its
+// first call, as clang asks of a multiversioned function): AVX2 (one instruction per
 // operation of the W = 4 lanes) where the processor has it, else the baseline's SSE2. Neither
 // contracts a multiply and an add (no FMA), so both give the same bits.
+// clang cannot pass the 32-byte vectors between the helpers below in its baseline clone: there
+// the kernels are AVX2 alone, and lanes serve only where the processor has it (Lanes::supports).
+#if defined(__clang__)
+#define KESSEL_LANE_KERNEL __attribute__((target("avx2")))
+#define KESSEL_LANE_HELPER __attribute__((target("avx2")))
+constexpr bool kKernelsNeedAvx2 = true;
+#else
 #define KESSEL_LANE_KERNEL __attribute__((target_clones("avx2", "default")))
+#define KESSEL_LANE_HELPER
+constexpr bool kKernelsNeedAvx2 = false;
+#endif
 
 namespace kessel::lpn {
 
@@ -32,24 +43,24 @@ static_assert(W == 4);
 typedef double v4 __attribute__((vector_size(32)));
 typedef long long v4i __attribute__((vector_size(32)));
 typedef unsigned long long v4u __attribute__((vector_size(32)));
-inline v4 ld(const double* p) {
+KESSEL_LANE_HELPER inline v4 ld(const double* p) {
   v4 v;
   std::memcpy(&v, p, sizeof v);
   return v;
 }
-inline void st(double* p, v4 v) { std::memcpy(p, &v, sizeof v); }
-inline v4 vabs(v4 x) {
+KESSEL_LANE_HELPER inline void st(double* p, v4 v) { std::memcpy(p, &v, sizeof v); }
+KESSEL_LANE_HELPER inline v4 vabs(v4 x) {
   return reinterpret_cast<v4>(reinterpret_cast<v4i>(x) & 0x7fffffffffffffffLL);
 }
-inline v4 splat(double a) { return v4{a, a, a, a}; }
+KESSEL_LANE_HELPER inline v4 splat(double a) { return v4{a, a, a, a}; }
 // std::max(m, x) per lane (m if x is NaN).
-inline v4 vmax(v4 m, v4 x) { return m < x ? x : m; }
+KESSEL_LANE_HELPER inline v4 vmax(v4 m, v4 x) { return m < x ? x : m; }
 
 // StenosisTerm::terms per lane, the same operations in the same order.
 struct TermValues {
   v4 c0, c1, dc0_dQ, dc1_dQ, dc1_ddQ;
 };
-inline TermValues terms(v4 C, v4 S, v4 Q, v4 dQ) {
+KESSEL_LANE_HELPER inline TermValues terms(v4 C, v4 S, v4 Q, v4 dQ) {
   const v4 absQ = vabs(Q);
   const v4i pos = Q > 0.0, neg = Q < 0.0;
   const v4 sgnQ = reinterpret_cast<v4>((pos & reinterpret_cast<v4i>(splat(1.0))) |
@@ -86,7 +97,8 @@ bool Lanes::supports(const Model& model, const Workspace& ws) {
   return !ws.stenosis.empty() && ws.nonlinear_other.empty() &&
          model.hard_valve_elements().empty() && !model.peer_newton_path() &&
          !model.time_varying_matrix() && !model.symbolic_lu().partial_replay() &&
-         model.num_variables() > NumericLu::kMaxDenseInverse;
+         model.num_variables() > NumericLu::kMaxDenseInverse &&
+         (!kKernelsNeedAvx2 || __builtin_cpu_supports("avx2"));
 }
 
 std::uint64_t Lanes::order_key(const Workspace& ws) {
@@ -254,57 +266,6 @@ KESSEL_LANE_KERNEL bool Lanes::step(const double* const (&params)[W], const doub
   return !failed_;
 }
 
-// GeneralizedAlpha::newton on the stenosis-only path, each lane's decisions its own.
-bool Lanes::newton() {
-  const double tol = settings_.absolute_tolerance;
-  bool active[W], finite[W], fresh[W];
-  double res[W], res_chord[W];
-  std::fill(active, active + W, true);
-  std::fill(finite, finite + W, true);
-  std::fill(fresh, fresh + W, false);
-  std::fill(res_chord, res_chord + W, 0.0);
-  for (int k = 0; k < settings_.maximum_nonlinear_iterations; ++k) {
-    if (k == 0)
-      full_residual(res);
-    else
-      stenosis_residual(finite, res);
-    bool need[W] = {}, any_active = false, any_need = false;
-    for (int l = 0; l < W; ++l) {
-      if (!active[l]) continue;
-      Lane& s = lane_[l];
-      if (std::isnan(res[l]) || std::isinf(res[l])) return false;
-      if (res_chord[l] > 0.0) s.chord_rate = res[l] / res_chord[l];
-      if (res[l] < tol) {
-        active[l] = false;
-        s.factor_fresh = fresh[l];
-        ++s.counters.steps;
-        continue;
-      }
-      if (k + 1 == settings_.maximum_nonlinear_iterations) return false;
-      const bool chord = k > 0 && !fresh[l] && s.factor_current && settings_.chord &&
-                         s.chord_rate * res[l] < 0.5 * tol;
-      res_chord[l] = chord ? res[l] : 0.0;
-      need[l] = !s.factor_current || (k > 0 && !chord);
-      any_need |= need[l];
-      any_active = true;
-    }
-    if (!any_active) {
-      std::swap(y_, y1_);
-      std::swap(yd_, yd1_);
-      return true;
-    }
-    if (any_need && !refactor(need)) return false;
-    for (int l = 0; l < W; ++l) {
-      fresh[l] |= need[l];
-      if (active[l]) ++lane_[l].counters.newton_iterations;
-    }
-    solve(r_.data());
-    std::swap(r_, corr_);
-    correct(active, finite);
-  }
-  return false;
-}
-
 // The stenosis terms at the iterate into c, dc/dy, dc/dẏ (StenosisTerm::store); with r0, r1
 // (rows 0 and 1) from the correction when d is given (assemble_stenosis_residual).
 KESSEL_LANE_KERNEL void Lanes::stenosis_terms(const double* d, v4* max_abs, v4i* nan) {
@@ -369,6 +330,34 @@ KESSEL_LANE_KERNEL void Lanes::stenosis_residual(const bool* finite, double* res
   finish(max_abs, nan, finite, res);
 }
 
+// NumericLu::replay from the first column, every lane.
+KESSEL_LANE_KERNEL void Lanes::replay(const double* K, Factor& out) {
+  const NumericLu& lu = *lu_;
+  V_.resize(static_cast<std::size_t>(n_l_ + n_u_ + n_) * W);
+  double* V = V_.data();
+  for (const int s : lu.fill_slot_)
+    for (int l = 0; l < W; ++l) V[s * W + l] = 0.0;
+  for (std::size_t q = 0; q < lu.in_slot_.size(); ++q)
+    for (int l = 0; l < W; ++l) V[lu.in_slot_[q] * W + l] = K[lu.in_entry_[q] * W + l];
+  for (const NumericLu::Op& op : lu.ops_) {
+    double* t = V + op.t * W;
+    const double *pa = V + op.a * W, *pb = V + op.b * W, *pd = V + op.d * W;
+    for (int l = 0; l < W; ++l) {
+      const double m = pa[l] / pd[l];
+      t[l] -= m * pb[l];
+    }
+  }
+  const double* d = V + static_cast<std::size_t>(n_l_ + n_u_) * W;
+  for (int j = 0; j < n_ * W; ++j) out.inv_diag[j] = 1.0 / d[j];
+  for (int m = 0; m < n_l_; ++m)
+    for (int l = 0; l < W; ++l)
+      out.L[lu.l_pos_[m] * W + l] = V[m * W + l] * out.inv_diag[lu.l_col_[m] * W + l];
+  const double* U = V + static_cast<std::size_t>(n_l_) * W;
+  for (int k = 0; k < n_u_; ++k)
+    for (int l = 0; l < W; ++l)
+      out.Us[lu.u_pos_[k] * W + l] = U[k * W + l] * out.inv_diag[lu.u_col_[k] * W + l];
+}
+
 // GeneralizedAlpha::refactor and NumericLu::factor (a replay of the shared pivot order) for the
 // lanes in need; false if a lane's replay fails its checks (the scalar path then pivots anew).
 KESSEL_LANE_KERNEL bool Lanes::refactor(const bool* need) {
@@ -397,34 +386,6 @@ KESSEL_LANE_KERNEL bool Lanes::refactor(const bool* need) {
     lane_[l].chord_rate = 0.0;
   }
   return true;
-}
-
-// NumericLu::replay from the first column, every lane.
-KESSEL_LANE_KERNEL void Lanes::replay(const double* K, Factor& out) {
-  const NumericLu& lu = *lu_;
-  V_.resize(static_cast<std::size_t>(n_l_ + n_u_ + n_) * W);
-  double* V = V_.data();
-  for (const int s : lu.fill_slot_)
-    for (int l = 0; l < W; ++l) V[s * W + l] = 0.0;
-  for (std::size_t q = 0; q < lu.in_slot_.size(); ++q)
-    for (int l = 0; l < W; ++l) V[lu.in_slot_[q] * W + l] = K[lu.in_entry_[q] * W + l];
-  for (const NumericLu::Op& op : lu.ops_) {
-    double* t = V + op.t * W;
-    const double *pa = V + op.a * W, *pb = V + op.b * W, *pd = V + op.d * W;
-    for (int l = 0; l < W; ++l) {
-      const double m = pa[l] / pd[l];
-      t[l] -= m * pb[l];
-    }
-  }
-  const double* d = V + static_cast<std::size_t>(n_l_ + n_u_) * W;
-  for (int j = 0; j < n_ * W; ++j) out.inv_diag[j] = 1.0 / d[j];
-  for (int m = 0; m < n_l_; ++m)
-    for (int l = 0; l < W; ++l)
-      out.L[lu.l_pos_[m] * W + l] = V[m * W + l] * out.inv_diag[lu.l_col_[m] * W + l];
-  const double* U = V + static_cast<std::size_t>(n_l_) * W;
-  for (int k = 0; k < n_u_; ++k)
-    for (int l = 0; l < W; ++l)
-      out.Us[lu.u_pos_[k] * W + l] = U[k * W + l] * out.inv_diag[lu.u_col_[k] * W + l];
 }
 
 // NumericLu::replay's checks of lane l's replay (always from the first column: without partial
@@ -502,7 +463,7 @@ KESSEL_LANE_KERNEL void Lanes::correct(const bool* active, bool* finite) {
   // The converged lanes keep their values: a select by bit masks, one per lane.
   const v4i keep = {active[0] ? 0 : -1LL, active[1] ? 0 : -1LL, active[2] ? 0 : -1LL,
                     active[3] ? 0 : -1LL};
-  auto blend = [&keep](v4 before, v4 after) {
+  auto blend = [&keep](v4 before, v4 after) KESSEL_LANE_HELPER {
     return reinterpret_cast<v4>((reinterpret_cast<v4i>(before) & keep) |
                                 (reinterpret_cast<v4i>(after) & ~keep));
   };
@@ -513,6 +474,57 @@ KESSEL_LANE_KERNEL void Lanes::correct(const bool* active, bool* finite) {
     st(yd_am + j, blend(c, c + am * dj));
     st(y_af + j, blend(e, e + dyaf_step * dj));
   }
+}
+
+// GeneralizedAlpha::newton on the stenosis-only path, each lane's decisions its own.
+bool Lanes::newton() {
+  const double tol = settings_.absolute_tolerance;
+  bool active[W], finite[W], fresh[W];
+  double res[W], res_chord[W];
+  std::fill(active, active + W, true);
+  std::fill(finite, finite + W, true);
+  std::fill(fresh, fresh + W, false);
+  std::fill(res_chord, res_chord + W, 0.0);
+  for (int k = 0; k < settings_.maximum_nonlinear_iterations; ++k) {
+    if (k == 0)
+      full_residual(res);
+    else
+      stenosis_residual(finite, res);
+    bool need[W] = {}, any_active = false, any_need = false;
+    for (int l = 0; l < W; ++l) {
+      if (!active[l]) continue;
+      Lane& s = lane_[l];
+      if (std::isnan(res[l]) || std::isinf(res[l])) return false;
+      if (res_chord[l] > 0.0) s.chord_rate = res[l] / res_chord[l];
+      if (res[l] < tol) {
+        active[l] = false;
+        s.factor_fresh = fresh[l];
+        ++s.counters.steps;
+        continue;
+      }
+      if (k + 1 == settings_.maximum_nonlinear_iterations) return false;
+      const bool chord = k > 0 && !fresh[l] && s.factor_current && settings_.chord &&
+                         s.chord_rate * res[l] < 0.5 * tol;
+      res_chord[l] = chord ? res[l] : 0.0;
+      need[l] = !s.factor_current || (k > 0 && !chord);
+      any_need |= need[l];
+      any_active = true;
+    }
+    if (!any_active) {
+      std::swap(y_, y1_);
+      std::swap(yd_, yd1_);
+      return true;
+    }
+    if (any_need && !refactor(need)) return false;
+    for (int l = 0; l < W; ++l) {
+      fresh[l] |= need[l];
+      if (active[l]) ++lane_[l].counters.newton_iterations;
+    }
+    solve(r_.data());
+    std::swap(r_, corr_);
+    correct(active, finite);
+  }
+  return false;
 }
 
 LaneSteps run_lanes(const Model& model, const IntegratorSettings& settings,
